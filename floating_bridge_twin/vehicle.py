@@ -1,0 +1,76 @@
+"""The vehicle as a load on the deck (physics.md section 4).
+
+``x_v`` is the distance along the deck from the bridge's left end (an odometer
+reading, m). A point vehicle at x_v is on pontoon ``k = floor(x_v / l)`` (0-based;
+at a node, the pontoon to its right; at the right end, the last one), at the
+material point ``s = x_v - k l`` of its deck. A footprint of length l_v spreads
+the load uniformly over ``[x_v - l_v/2, x_v + l_v/2]``; the part off the bridge
+rests on the shore. Load points are two-point Gauss points on each pontoon's
+share of the footprint, so integrals of functions linear along a pontoon (the
+deck's height and its Jacobian) are exact.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ['LoadPoints', 'load_points', 'nodes_under_footprint']
+
+_G = np.array([0.5 - 0.5 / np.sqrt(3.0), 0.5 + 0.5 / np.sqrt(3.0)])
+
+
+@dataclass(frozen=True)
+class LoadPoints:
+    """Where the vehicle's weight goes: pontoon (P,) 0-based, s (P,) m along its deck,
+    fraction (P,) of the vehicle's mass at each point (sums to the share on the bridge)."""
+
+    pontoon: np.ndarray
+    s: np.ndarray
+    fraction: np.ndarray
+
+    @property
+    def empty(self) -> bool:
+        return self.pontoon.size == 0
+
+
+_EMPTY = LoadPoints(np.zeros(0, dtype=np.intp), np.zeros(0), np.zeros(0))
+
+
+def load_points(x_v_m: float, footprint_m: float, n_pontoons: int, length_m: float) -> LoadPoints:
+    """Load points of a vehicle at deck abscissa x_v (m) with footprint l_v (m)."""
+    L = n_pontoons * length_m
+    if footprint_m <= 0.0:
+        if not 0.0 <= x_v_m <= L:
+            return _EMPTY
+        k = min(int(np.floor(x_v_m / length_m)), n_pontoons - 1)
+        return LoadPoints(np.array([k], dtype=np.intp), np.array([x_v_m - k * length_m]),
+                          np.array([1.0]))
+    a = max(x_v_m - 0.5 * footprint_m, 0.0)
+    b = min(x_v_m + 0.5 * footprint_m, L)
+    if b <= a:
+        return _EMPTY
+    k0 = min(int(np.floor(a / length_m)), n_pontoons - 1)
+    k1 = min(int(np.floor(b / length_m)), n_pontoons - 1)
+    ks = np.arange(k0, k1 + 1)
+    lo = np.maximum(a, ks * length_m)
+    hi = np.minimum(b, (ks + 1) * length_m)
+    keep = hi > lo
+    ks, lo, hi = ks[keep], lo[keep], hi[keep]
+    h = hi - lo
+    s = (lo - ks * length_m)[:, None] + h[:, None] * _G
+    frac = np.repeat(0.5 * h / footprint_m, 2)
+    return LoadPoints(np.repeat(ks, 2).astype(np.intp), s.ravel(), frac)
+
+
+def nodes_under_footprint(x_v_m: float, footprint_m: float, n_pontoons: int,
+                          length_m: float) -> np.ndarray:
+    """Interior nodes j (1..N-1) strictly inside a footprint (array of int)."""
+    if footprint_m <= 0.0:
+        return np.zeros(0, dtype=np.intp)
+    a = x_v_m - 0.5 * footprint_m
+    b = x_v_m + 0.5 * footprint_m
+    j = np.arange(1, n_pontoons)
+    xj = j * length_m
+    return j[(xj > a) & (xj < b)]
