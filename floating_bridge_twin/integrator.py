@@ -87,7 +87,8 @@ def step(model, state, dt: float | None = None):
                              f'{state.t:.6f} s') from err
     v_free = dq + cho_solve(cho, p)
     if model.has_stops and model.pontoons > 1:
-        v_next, side, imp = project_velocity(cho, v_free, q[2:], model.hinge_play, dt)
+        v_next, side, imp = project_velocity(cho, v_free, q[2:], model.hinge_play, dt,
+                                                warm=state.stop_side)
     else:
         v_next, side, imp = v_free, np.zeros(max(model.pontoons - 1, 0), np.int8), \
             np.zeros(max(model.pontoons - 1, 0))
