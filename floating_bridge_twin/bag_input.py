@@ -44,6 +44,7 @@ __all__ = [
 _TOPIC_RANK = {TOPIC_MASS: 0, TOPIC_POSITION: 1, TOPIC_SPEED: 2}
 
 _EMPTY_I8 = np.zeros(0, dtype=np.int64)
+_INT64_MAX = 2**63 - 1
 _EMPTY_F8 = np.zeros(0, dtype=np.float64)
 
 
@@ -207,6 +208,10 @@ def _scan(path: Path) -> tuple[dict[int, object], dict[int, object], dict[int, l
             try:
                 for record in StreamReader(f, validate_crcs=True).records:
                     if isinstance(record, Message):
+                        if record.log_time > _INT64_MAX:
+                            raise BagError(
+                                f'{path} is corrupt: message log_time {record.log_time} ns on '
+                                f'channel {record.channel_id} does not fit in int64')
                         messages.setdefault(record.channel_id, []).append(
                             _Raw(int(record.log_time), bytes(record.data)))
                     elif isinstance(record, Channel):
@@ -217,6 +222,8 @@ def _scan(path: Path) -> tuple[dict[int, object], dict[int, object], dict[int, l
                         metadata[record.name] = dict(record.metadata)
                     elif isinstance(record, Footer):
                         saw_footer = True
+            except BagError:
+                raise
             except InvalidMagic as err:
                 # Raised for the opening magic, or for the closing one after a Footer
                 # (then every record was read and the data is complete).
@@ -227,8 +234,9 @@ def _scan(path: Path) -> tuple[dict[int, object], dict[int, object], dict[int, l
                     raise BagError(f'{path} is not an MCAP file (empty or shorter than '
                                    f'the 8-byte magic)') from err
                 truncated = not saw_footer
-            except (McapError, ValueError, struct.error, UnicodeDecodeError, OSError,
-                    MemoryError) as err:
+            except (McapError, ValueError, struct.error, OSError, MemoryError, OverflowError,
+                    IndexError, KeyError, EOFError) as err:
+                # What a parser meets in a damaged file (lengths, strings, compression).
                 raise BagError(
                     f'{path} is corrupt: {type(err).__name__}: {err} (after '
                     f'{sum(len(v) for v in messages.values())} readable messages)') from err
