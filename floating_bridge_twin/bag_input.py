@@ -35,7 +35,7 @@ from .vehicle_profiles import (POSITION_FRAME_ID, TOPIC_MASS, TOPIC_POSITION, TO
                                TOPIC_TYPES)
 
 __all__ = [
-    'InputEvent', 'PositionSeries', 'ScalarSeries', 'TopicSeries', 'VehicleEstimate',
+    'InputEvent', 'PositionSeries', 'ScalarSeries', 'VehicleEstimate',
     'VehicleInputs', 'VehicleTracker', 'TrackResult', 'read_vehicle_bag',
     'TOPIC_SPEED', 'TOPIC_POSITION', 'TOPIC_MASS',
 ]
@@ -68,10 +68,6 @@ class ScalarSeries:
 
     def __len__(self) -> int:
         return int(self.t_ns.size)
-
-
-#: Alias kept for readability at call sites that do not care about the kind.
-TopicSeries = ScalarSeries
 
 
 @dataclass(frozen=True)
@@ -394,7 +390,8 @@ def read_vehicle_bag(path: str | os.PathLike, *, namespace: str = '/',
 class VehicleEstimate(NamedTuple):
     """Tracker output at one query time.
 
-    ``x_m`` is NaN until the first position fix; ``fix_age_s`` is the time since the last fix's stamp (NaN if none).
+    ``x_m`` is NaN until the first position fix; ``fix_age_s`` is the time
+    since the last fix's stamp (NaN if none).
     """
 
     t_ns: int

@@ -320,7 +320,8 @@ def realistic_crossing(mass_kg: float = 50_000.0, *,
     dec = _finite_positive('decel_m_s2', decel_m_s2, 'm/s^2')
     xs = _finite('stop_x_m', stop_x_m, 'm')
     t_stop = _finite_positive('stop_duration_s', stop_duration_s, 's', allow_zero=True)
-    ve = vc if exit_speed_m_s is None else _finite_positive('exit_speed_m_s', exit_speed_m_s, 'm/s')
+    ve = vc if exit_speed_m_s is None else _finite_positive(
+        'exit_speed_m_s', exit_speed_m_s, 'm/s')
     margin = _finite_positive('end_margin_m', end_margin_m, 'm', allow_zero=True)
     dt = _finite_positive('dt_s', dt_s, 's')
     if x0 >= 0.0:
