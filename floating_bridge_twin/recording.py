@@ -70,6 +70,12 @@ _COMPRESSIONS = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
 _MAX_CHUNK_BYTES = 1 << 30
 # Per-message bytes of a Message record besides the payload (opcode, length, fixed fields).
 _MESSAGE_OVERHEAD = 1 + 8 + 2 + 4 + 8 + 8
+# ... plus its entry in the chunk's MessageIndex record (log time, offset).
+_INDEX_OVERHEAD = 16
+# Upper bounds used by the size estimate: Chunk + ChunkIndex records per chunk, and the
+# fixed part of the summary (DataEnd, Statistics, SummaryOffsets, Footer, magic).
+_CHUNK_OVERHEAD = 200
+_SUMMARY_FIXED = 600
 
 
 # ============================================================================ writing
@@ -111,6 +117,7 @@ class _OpenFile:
     messages: int = 0
     first_log_ns: int | None = None
     pending_bytes: int = 0          # uncompressed bytes in the chunk in progress
+    summary_bytes: int = _SUMMARY_FIXED   # estimate of what finish() will add
     last_flush_log_ns: int | None = None
     last_flush_wall: float = 0.0
     bytes_at_last_write: int = 0
@@ -365,6 +372,7 @@ class McapRecorder:
                 return True                      # written when the file is opened
             try:
                 self._file.writer.add_metadata(name, record)
+                self._file.summary_bytes += 9 + 20 + len(name)
                 self._file.sink.flush()
             except OSError as err:
                 self._fail(f'writing metadata {name!r} to {str(self._file.path)!r}', err)
@@ -465,6 +473,7 @@ class McapRecorder:
             opened = _OpenFile(path, sink, writer, {}, last_flush_wall=time.monotonic())
             for name, record in self._metadata:
                 writer.add_metadata(name, record)
+                opened.summary_bytes += 9 + 20 + len(name)     # MetadataIndex
             for topic in self._topics:
                 self._register_in(opened, topic)
             sink.flush()
@@ -478,11 +487,18 @@ class McapRecorder:
         reg = self._topics[topic]
         schema_id = opened.schema_ids.get(reg.msg_type)
         if schema_id is None:
-            schema_id = opened.writer.register_schema(
-                reg.msg_type, 'ros2msg', MSGDEFS[reg.msg_type].encode('utf-8'))
+            text = MSGDEFS[reg.msg_type].encode('utf-8')
+            schema_id = opened.writer.register_schema(reg.msg_type, 'ros2msg', text)
             opened.schema_ids[reg.msg_type] = schema_id
+            size = 9 + 2 + 12 + len(reg.msg_type) + len('ros2msg') + len(text)
+            opened.pending_bytes += size        # in the next chunk ...
+            opened.summary_bytes += size        # ... and repeated in the summary
         opened.channel_ids[topic] = opened.writer.register_channel(
             topic, 'cdr', schema_id, dict(reg.channel_metadata))
+        size = 9 + 4 + 12 + len(topic) + 3 + sum(
+            8 + len(k) + len(v) for k, v in reg.channel_metadata.items())
+        opened.pending_bytes += size
+        opened.summary_bytes += size + 16       # + its count in the Statistics record
 
     def _payload(self, topic: str, msg_type: str, message: Any) -> bytes:
         if isinstance(message, (bytes, bytearray, memoryview)):
@@ -513,7 +529,8 @@ class McapRecorder:
                 return True
         if self._max_bytes is not None:
             estimate = (current.sink.bytes_written + current.pending_bytes
-                        + size + _MESSAGE_OVERHEAD)
+                        + current.summary_bytes + size + _MESSAGE_OVERHEAD + _INDEX_OVERHEAD
+                        + _CHUNK_OVERHEAD)
             if estimate > self._max_bytes:
                 return True
         return False
@@ -540,11 +557,12 @@ class McapRecorder:
             # The writer closed a chunk (size limit): push it to the OS now.
             opened.sink.flush()
             opened.pending_bytes = 0
+            opened.summary_bytes += _CHUNK_OVERHEAD
             opened.bytes_at_last_write = opened.sink.bytes_written
             opened.last_flush_log_ns = log_time
             opened.last_flush_wall = time.monotonic()
             return
-        opened.pending_bytes += len(data) + _MESSAGE_OVERHEAD
+        opened.pending_bytes += len(data) + _MESSAGE_OVERHEAD + _INDEX_OVERHEAD
         interval = self._flush_interval_ns
         if interval is not None and (
                 log_time - opened.last_flush_log_ns >= interval
@@ -554,6 +572,8 @@ class McapRecorder:
     @staticmethod
     def _flush_chunk(opened: _OpenFile, log_time: int | None) -> None:
         opened.writer.flush()           # closes the chunk in progress, flushes the stream
+        if opened.pending_bytes:
+            opened.summary_bytes += _CHUNK_OVERHEAD
         opened.pending_bytes = 0
         opened.bytes_at_last_write = opened.sink.bytes_written
         if log_time is not None:
@@ -691,12 +711,14 @@ def _scan(path: Path, fileobj: io.BufferedReader, size: int, state: dict[str, An
     With ``chunks=False`` chunk contents are not decompressed (metadata-only scan).
     """
     stream = _StrictStream(fileobj, size)
+    # No record_size_limit: _StrictStream refuses any read past the end of the file, so a
+    # record longer than what is left reads as truncation and memory stays bounded.
     reader = StreamReader(stream, skip_magic=False, emit_chunks=True, validate_crcs=False,
-                          record_size_limit=size)
+                          record_size_limit=None)
     schemas: dict[int, Schema] = state.setdefault('schemas', {})
     channels: dict[int, Channel] = state.setdefault('channels', {})
     state.setdefault('metadata', [])
-    state.update(complete=False, error=None, skipped_chunks=0)
+    state.update(complete=False, error=None, corrupt=False, skipped_chunks=0)
     records = reader.records
     first = True
     while True:
@@ -714,6 +736,7 @@ def _scan(path: Path, fileobj: io.BufferedReader, size: int, state: dict[str, An
             if first:
                 raise BagError(f'{str(path)!r} is not a readable MCAP file: {err}') from err
             state['error'] = f'unreadable data after byte {size - stream._left}: {err}'
+            state['corrupt'] = True
             return
         if first:
             first = False
@@ -725,11 +748,14 @@ def _scan(path: Path, fileobj: io.BufferedReader, size: int, state: dict[str, An
                 continue
             if record.uncompressed_size > _MAX_CHUNK_BYTES:
                 state['skipped_chunks'] += 1
+                state['error'] = (f'chunk claims {record.uncompressed_size} uncompressed '
+                                  'bytes; skipped')
                 continue
             try:
                 inner = breakup_chunk(record, validate_crc=True)
-            except Exception:   # CRC mismatch, zstd / lz4 error, inner framing error
+            except Exception as err:   # CRC mismatch, zstd / lz4 error, inner framing error
                 state['skipped_chunks'] += 1
+                state['error'] = f'corrupt chunk skipped: {err}'
                 continue
         else:
             inner = (record,)
@@ -793,7 +819,7 @@ def _read_one(path: Any, wanted: set[str] | None, allow_truncated: bool
                 tail = fileobj.read(8)
                 fileobj.seek(0)
                 if tail == _MAGIC:
-                    reader = make_reader(fileobj)
+                    reader = make_reader(fileobj, validate_crcs=True)
                     summary = reader.get_summary()
             except Exception:
                 summary = None
@@ -815,6 +841,10 @@ def _read_one(path: Any, wanted: set[str] | None, allow_truncated: bool
             if wanted is None or channel.topic in wanted:
                 yield RecordedMessage(channel.topic, message.log_time,
                                       decoders.decode(schema, channel, message))
+        if state['corrupt'] or state['skipped_chunks']:
+            raise BagError(f'{str(p)!r} is corrupt ({state["error"]}; '
+                           f'{state["skipped_chunks"]} chunk(s) skipped); use recover() to '
+                           'salvage the readable part')
         if not state['complete'] and not allow_truncated:
             raise BagError(f'{str(p)!r} is not a finished MCAP file '
                            f'({state["error"] or "no footer"}); use recover() to read it')
