@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -31,6 +32,7 @@ MAX_PONTOONS = 20000
 #: of 20 % of the critical value of one pontoon on it (see physics.md section 4).
 PINNED_STIFFNESS_N_M = 1.0e8
 
+_FLOAT_RE = re.compile(r'^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$')
 _BUOYANCY = ('nonlinear', 'linear')
 _VEHICLE_MODELS = ('moving_mass', 'moving_force')
 _DAMPING_MODELS = ('critical_fraction', 'per_unit_mass')
@@ -77,7 +79,13 @@ class EndSupport:
 
 def _number(value: Any, name: str, unit: str, *, minimum: float | None = None,
             exclusive: bool = False, maximum: float | None = None) -> float:
-    """Validate a finite real number; the error names the key, the value and the unit."""
+    """Validate a finite real number; the error names the key, the value and the unit.
+
+    A string holding a plain decimal literal is accepted, because YAML 1.1 (PyYAML)
+    reads exponents without a sign, such as ``1.0e7``, as strings.
+    """
+    if isinstance(value, str) and _FLOAT_RE.match(value.strip()):
+        value = float(value)
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
         raise ConfigError(f'{name} must be a number ({unit}), got {value!r} '
                           f'of type {type(value).__name__}')

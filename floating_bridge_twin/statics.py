@@ -104,7 +104,7 @@ def static_equilibrium(model, vehicle_x: float | None = None, vehicle_mass: floa
     scale = model.pontoon_mass * G
     l = model.pontoon_length
 
-    def residual(u, side):
+    def residual(u, side, vm):
         z0 = u[0]
         theta = u[1:N + 1]
         V = np.concatenate([[0.0], u[N + 1:2 * N] * scale, [0.0]])
@@ -118,35 +118,48 @@ def static_equilibrium(model, vehicle_x: float | None = None, vehicle_mass: floa
         r_h = np.where(side == 0, m[1:-1] / (scale * l), a - side * (alpha0 or 0.0))
         return np.concatenate([r_f / scale, r_m / (scale * l), r_h])
 
-    u = np.zeros(3 * N - 1)
-    u[0] = model.hinge_height - model.draft
-    for _ in range(max_rounds):
-        sol = root(residual, u, args=(side,), method='hybr', options={'xtol': 1e-13})
-        if not sol.success or np.max(np.abs(sol.fun)) > 1e-8:
-            sol = root(residual, sol.x, args=(side,), method='lm', options={'xtol': 1e-14})
-            if np.max(np.abs(sol.fun)) > 1e-7:
-                raise NumericalError(f'static solve did not converge: {sol.message}')
-        u = sol.x
-        theta = u[1:N + 1]
-        a = theta[1:] - theta[:-1]
-        m = u[2 * N:3 * N - 1]
-        if alpha0 is None:
-            break
-        new = side.copy()
-        over = (side == 0) & (np.abs(a) > alpha0 + 1e-12)
-        new[over] = np.sign(a[over]).astype(np.int8)
-        # contact moment on the right pontoon: at the upper stop it must be <= 0
-        pull = (side != 0) & (side * m > 1e-12)
-        new[pull] = 0
-        if np.array_equal(new, side):
-            break
-        if over.any():     # lock the worst first, release all pulling
-            worst = np.argmax(np.where(over, np.abs(a), -1.0))
+    def solve_at(u, side, vm):
+        for _ in range(max_rounds):
+            sol = root(residual, u, args=(side, vm), method='hybr', options={'xtol': 1e-13})
+            if not sol.success or np.max(np.abs(sol.fun)) > 1e-8:
+                sol = root(residual, sol.x, args=(side, vm), method='lm', options={'xtol': 1e-14})
+                if np.max(np.abs(sol.fun)) > 1e-7:
+                    sol = root(residual, u0, args=(side, vm), method='hybr', options={'xtol': 1e-13})
+                if np.max(np.abs(sol.fun)) > 1e-7:
+                    raise NumericalError(f'static solve did not converge: {sol.message}')
+            u = sol.x
+            theta = u[1:N + 1]
+            a = theta[1:] - theta[:-1]
+            m = u[2 * N:3 * N - 1]
+            if alpha0 is None:
+                break
             new = side.copy()
+            over = (side == 0) & (np.abs(a) > alpha0 + 1e-12)
+            new[over] = np.sign(a[over]).astype(np.int8)
+            # contact moment on the right pontoon: at the upper stop it must be <= 0
+            pull = (side != 0) & (side * m > 1e-12)
             new[pull] = 0
-            new[worst] = np.sign(a[worst])
-        side = new
-    else:
-        raise NumericalError('static hinge active set did not settle')
+            if np.array_equal(new, side):
+                break
+            if over.any():     # lock the worst first, release all pulling
+                worst = np.argmax(np.where(over, np.abs(a), -1.0))
+                new = side.copy()
+                new[pull] = 0
+                new[worst] = np.sign(a[worst])
+            side = new
+        else:
+            raise NumericalError('static hinge active set did not settle')
+        return u, side
+
+    u0 = np.zeros(3 * N - 1)
+    u0[0] = model.hinge_height - model.draft
+    u = u0.copy()
+    # continuation in the vehicle's mass: robust through hinge locking and immersion
+    fractions = [1.0] if vm <= 0.0 else list(np.linspace(0.0, 1.0, 9)[1:])
+    for frac in fractions:
+        u, side = solve_at(u, side, vm * frac)
+    theta = u[1:N + 1]
+    a = theta[1:] - theta[:-1]
+    m = u[2 * N:3 * N - 1]
     x, z = _geometry(model, u[0], theta)
     return StaticSolution(z, theta, a, side, u[N + 1:2 * N] * scale, m * scale * l)
