@@ -39,6 +39,8 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType
 from mcap.writer import Writer as _McapWriter
 from mcap_ros2.decoder import DecoderFactory
+from rosbags.interfaces import Nodetype
+from rosbags.typesys import get_types_from_msg
 
 try:  # mcap_ros2 exposes its dict -> CDR encoder only through this module
     from mcap_ros2._dynamic import serialize_dynamic as _serialize_dynamic
@@ -174,7 +176,9 @@ class McapRecorder:
     :param root_dir: if given, ``path`` (relative paths are taken relative to it) must
         resolve inside this directory; ``..`` and symlinks out of it are refused.
     :param max_bytes: rotate to ``<stem>_001.mcap``, ``_002`` ... before a file would
-        exceed this many bytes (payload estimate; the summary adds a little).
+        exceed this many bytes (a conservative estimate that includes indexes and the
+        summary; with compression files end up smaller; a single message larger than the
+        limit still gets a file of its own).
     :param max_duration_ns: rotate when a file's log-time span would reach this length.
     :param flush_interval_ns: close the chunk in progress when this much log time or
         wall time has passed since the last one (bounds SIGKILL loss; None: size only).
@@ -219,10 +223,13 @@ class McapRecorder:
                 f'recording file {str(self._path)!r} already exists; '
                 'pass overwrite=True to replace it')
         self._metadata: list[tuple[str, dict[str, str]]] = []
+        if metadata is not None and not isinstance(metadata, Mapping):
+            raise InputError('metadata must be a mapping {name: {key: value}}, got '
+                             f'{type(metadata).__name__}')
         for name, data in (metadata or {}).items():
             self._metadata.append((name, _check_metadata(name, data)))
         self._topics: dict[str, _Topic] = {}
-        self._encoders: dict[str, Any] = {}
+        self._encoders: dict[str, tuple[Any, Any]] = {}
         self._counts: dict[str, int] = {}
         self._paths: list[Path] = []
         self._file: _OpenFile | None = None
@@ -508,10 +515,13 @@ class McapRecorder:
                     f'raw payload for topic {topic!r} ({msg_type}) does not start with a CDR '
                     f'encapsulation header: {data[:4]!r} ({len(data)} bytes)')
             return data
-        encoder = self._encoders.get(msg_type)
-        if encoder is None:
-            encoder = _serialize_dynamic(msg_type, MSGDEFS[msg_type])[msg_type]
-            self._encoders[msg_type] = encoder
+        codec = self._encoders.get(msg_type)
+        if codec is None:
+            codec = (_serialize_dynamic(msg_type, MSGDEFS[msg_type])[msg_type],
+                     get_types_from_msg(MSGDEFS[msg_type], msg_type))
+            self._encoders[msg_type] = codec
+        encoder, types = codec
+        message = _prepare(message, msg_type, types, topic)
         try:
             return encoder(message)
         except Exception as err:  # the encoder raises ValueError, TypeError, struct.error...
@@ -536,11 +546,17 @@ class McapRecorder:
         return False
 
     def _rotate(self) -> None:
-        old, self._file = self._file, None
+        old = self._file
         assert old is not None
-        old.writer.finish()
-        old.sink.flush()
-        old.sink.close()
+        try:
+            old.writer.finish()
+            old.sink.flush()
+            old.sink.close()
+        except OSError:
+            _close_quietly(old.sink)
+            raise
+        finally:
+            self._file = None
         # RecordingError is an OSError: write() turns it into the failed state.
         self._file = self._open_file(self._rotated_path(len(self._paths)))
 
@@ -587,6 +603,45 @@ class McapRecorder:
             _close_quietly(current.sink)
         raise RecordingError(
             f'{self.failed}; recording stopped, later writes are ignored') from err
+
+
+def _prepare(value: Any, typename: str, types: Mapping[str, Any], where: str) -> Any:
+    """Check a dict message's field names; turn numpy / array sequences into lists.
+
+    mcap_ros2's encoder silently encodes a misspelt or missing field as its default
+    and refuses numpy arrays, so dicts are walked first.  Objects (attribute access)
+    are passed through unchanged.
+    """
+    if not isinstance(value, Mapping):
+        return value
+    fields = types[typename][1]
+    names = [name for name, _ in fields]
+    unknown = [key for key in value if key not in names]
+    if unknown:
+        raise InputError(f'{where}: {typename} has no field(s) {unknown}; its fields are '
+                         f'{names}')
+    out = {}
+    for name, (kind, spec) in fields:
+        if name in value:
+            out[name] = _prepare_field(value[name], kind, spec, types, f'{where}.{name}')
+    return out
+
+
+def _prepare_field(value: Any, kind: int, spec: Any, types: Mapping[str, Any],
+                   where: str) -> Any:
+    if kind == Nodetype.NAME:
+        return _prepare(value, spec, types, where)
+    if kind == Nodetype.BASE:
+        return value
+    (inner_kind, inner_spec), _ = spec            # ARRAY / SEQUENCE: ((kind, spec), size)
+    if hasattr(value, 'tolist') and not isinstance(value, (list, tuple, bytes, bytearray)):
+        value = value.tolist()                     # numpy.ndarray, array.array
+    if inner_kind == Nodetype.NAME and isinstance(value, (list, tuple)):
+        return [_prepare(item, inner_spec, types, f'{where}[{i}]')
+                for i, item in enumerate(value)]
+    if isinstance(value, tuple):
+        value = list(value)
+    return value
 
 
 def _close_quietly(sink: _Sink) -> None:

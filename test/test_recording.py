@@ -319,9 +319,11 @@ def test_read_only_directory(tmp_path):  # pragma: no cover - CI runs as root he
     ro.chmod(0o500)
     try:
         rec = McapRecorder(ro / 'run.mcap')
-        with pytest.raises(RecordingError, match='ro'):
+        rec.register('speed', 'std_msgs/msg/Float64')
+        with pytest.raises(RecordingError, match='run.mcap'):
             rec.open()
-        assert rec.write is not None and rec.failed
+        assert rec.failed
+        assert rec.write('speed', {'data': 1.0}, T0) is False
     finally:
         ro.chmod(0o700)
 
@@ -400,6 +402,11 @@ def test_bad_inputs_raise_input_error_naming_the_problem(tmp_path):
             rec.write('nope', {'data': 1.0}, T0)
         with pytest.raises(InputError, match="'speed'.*std_msgs/msg/Float64"):
             rec.write('speed', {'data': 'fast'}, T0)
+        rec.register('poses', 'geometry_msgs/msg/PoseArray')
+        with pytest.raises(InputError, match=r"poses\.poses\[1\]\.position.*no field.*'yy'"):
+            rec.write('poses', {'poses': [{}, {'position': {'x': 1.0, 'yy': 2.0}}]}, T0)
+        with pytest.raises(InputError, match=r"speed.*'dta'"):
+            rec.write('speed', {'dta': 1.0}, T0)
         with pytest.raises(InputError, match='CDR encapsulation'):
             rec.write('speed', b'\xff\xff\x00\x00abcdefgh', T0)
         with pytest.raises(InputError, match='nav_msgs/msg/Odometry'):
@@ -410,7 +417,25 @@ def test_bad_inputs_raise_input_error_naming_the_problem(tmp_path):
         with pytest.raises(InputError, match='str -> str'):
             rec.add_metadata('params', {'rate': 100.0})
         assert rec.failed is None
-    assert rec.counts == {'speed': 1}
+    assert rec.counts == {'speed': 1, 'poses': 0}
+
+
+def test_numpy_arrays_and_tuples_in_dict_messages(tmp_path):
+    """Dict messages may hold numpy arrays and tuples; they are stored as their values."""
+    path = tmp_path / 'np.mcap'
+    values = np.linspace(0.0, 1.0, 7)
+    with McapRecorder(path) as rec:
+        rec.register('nodes', 'std_msgs/msg/Float64MultiArray')
+        rec.register('poses', 'geometry_msgs/msg/PoseArray')
+        layout = {'dim': ({'label': 'node', 'size': 7, 'stride': 7},), 'data_offset': 0}
+        assert rec.write('nodes', {'layout': layout, 'data': values}, T0)
+        poses = tuple({'position': {'x': x, 'y': np.float32(0.5)}} for x in values[:3])
+        assert rec.write('poses', {'poses': poses}, T0 + 1)
+    got = rosbags_read(path)
+    assert got[0][3]['data'] == values.tolist()
+    assert got[0][3]['layout']['dim'][0]['label'] == 'node'
+    assert [p['position']['x'] for p in got[1][3]['poses']] == values[:3].tolist()
+    assert got[1][3]['poses'][0]['position']['y'] == 0.5
 
 
 def test_lifecycle_open_close_idempotent(tmp_path):
