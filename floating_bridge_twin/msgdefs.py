@@ -1007,4 +1007,5 @@ def msgdef(msg_type: str) -> str:
         return MSGDEFS[full]
     except KeyError:
         known = ', '.join(sorted(MSGDEFS))
-        raise KeyError(f'no bundled message definition for {msg_type!r}; known: {known}') from None
+        raise KeyError(
+            f'no bundled message definition for {msg_type!r}; known: {known}') from None

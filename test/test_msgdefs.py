@@ -39,7 +39,8 @@ ALL_TYPES = sorted(MSGDEFS)
 
 # --------------------------------------------------------------------------- helpers
 _INT_RANGES = {
-    'int8': 100, 'uint8': 200, 'byte': 100, 'char': 100,   # rosbags packs byte as int8 'int16': 30000,
+    # byte stays below 128: rosbags packs byte as int8, mcap_ros2 as uint8
+    'int8': 100, 'uint8': 200, 'byte': 100, 'char': 100, 'int16': 30000,
     'uint16': 60000, 'int32': 2**30, 'uint32': 2**31, 'int64': 2**40, 'uint64': 2**41,
 }
 _NP_DTYPES = {
@@ -256,7 +257,8 @@ def test_definitions_match_compiled_rclpy_types(msg_type):
 
 def test_generated_module_is_up_to_date():
     """msgdefs.py equals what scripts/gen_msgdefs.py produces from the installed .msg files."""
-    spec = importlib.util.spec_from_file_location('gen_msgdefs', REPO / 'scripts' / 'gen_msgdefs.py')
+    script = REPO / 'scripts' / 'gen_msgdefs.py'
+    spec = importlib.util.spec_from_file_location('gen_msgdefs', script)
     gen = importlib.util.module_from_spec(spec)
     sys.modules['gen_msgdefs'] = gen
     spec.loader.exec_module(gen)

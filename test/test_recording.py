@@ -270,6 +270,7 @@ def test_rotation_by_size(tmp_path):
             assert {c.topic for c in reader.connections} == {'nodes', 'quiet'}
     assert total == 600 == rec.counts['nodes']
     assert values == list(range(600))
+    assert [int(m.message.data[0]) for m in read_messages(paths)] == list(range(600))
 
 
 def test_rotation_by_duration(tmp_path):
