@@ -782,7 +782,10 @@ def _scan(path: Path, fileobj: io.BufferedReader, size: int, state: dict[str, An
         except StopIteration:
             return
         except EndOfFile:
-            state['error'] = 'file ends inside a record (truncated, e.g. by SIGKILL)'
+            state['error'] = ('file ends without a footer (not finished, e.g. SIGKILLed)'
+                              if stream._left == 0 else
+                              f'file ends inside a record at byte {size - stream._left} '
+                              '(truncated, e.g. by SIGKILL)')
             if first:
                 raise BagError(f'{str(path)!r} is truncated before its MCAP header') from None
             return
