@@ -1,0 +1,73 @@
+"""The `floating-bridge-twin simulate` command: JSON summary, CSV history, clean errors."""
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _run(*args):
+    return subprocess.run([sys.executable, '-m', 'floating_bridge_twin.cli', *args],
+                          capture_output=True, text=True, cwd=ROOT, timeout=300)
+
+
+def _config(tmp_path, **vehicle):
+    cfg = {'bridge': {'pontoons': 5}, 'vehicle': {'mass': 40000.0, 'speed': 8.0, **vehicle},
+           'solver': {'dt': 0.002}}
+    p = tmp_path / 'small.yaml'
+    p.write_text(yaml.safe_dump(cfg))
+    return p
+
+
+def test_simulate_summary_matches_csv(tmp_path):
+    """The JSON per-node accumulation/min/max equal those recomputed independently from the
+    CSV history (accumulation: max upward displacement while vehicle_x < node x); the
+    default duration is the crossing time plus 5 s."""
+    cfg = _config(tmp_path)
+    out = tmp_path / 'h.csv'
+    r = _run('simulate', str(cfg), '--csv', str(out))
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout)
+    assert summary['run']['duration_s'] == np.float64(5 * 6.7 / 8.0 + 5.0).round(3)
+    with out.open() as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == ['t', 'vehicle_x'] + [f'node_{j}' for j in range(6)]
+    data = np.array(rows[1:], dtype=float)
+    x, d = data[:, 1], data[:, 2:]
+    assert len(summary['nodes']) == 6
+    for j, node in enumerate(summary['nodes']):
+        before = x < j * 6.7
+        acc = max(0.0, d[before, j].max()) if before.any() else 0.0
+        assert abs(node['accumulation_m'] - acc) < 1e-8
+        assert abs(node['min_m'] - d[:, j].min()) < 1e-8
+        assert abs(node['max_m'] - d[:, j].max()) < 1e-8
+    assert d[0].tolist() == [0.0] * 6               # starts in the unloaded equilibrium
+    assert d[:, 2].min() < -0.05                     # the load pushes node 2 down
+
+
+def test_overrides(tmp_path):
+    """--speed, --mass and --duration override the scenario and appear in the metadata."""
+    r = _run('simulate', str(_config(tmp_path)), '--speed', '2', '--mass', '1000',
+             '--duration', '1.0')
+    assert r.returncode == 0, r.stderr
+    run = json.loads(r.stdout)['run']
+    assert (run['vehicle_speed_m_s'], run['vehicle_mass_kg'], run['steps']) == (2.0, 1000.0, 500)
+
+
+def test_errors_are_one_line(tmp_path):
+    """A bad key, a missing file and a negative mass exit 2 with a message naming the
+    problem, and no traceback."""
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('bridge: {pontoon_mass: -3}\n')
+    for args, needle in (((str(bad),), 'bridge.pontoon_mass'),
+                         ((str(tmp_path / 'none.yaml'),), 'cannot read'),
+                         ((str(_config(tmp_path)), '--mass', '-5'), 'mass')):
+        r = _run('simulate', *args)
+        assert r.returncode == 2
+        assert needle in r.stderr and 'Traceback' not in r.stderr
