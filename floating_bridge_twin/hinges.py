@@ -58,7 +58,8 @@ def _primal(P, lo, hi, scale, max_iter):
     """Primal active-set method (exact, monotone): the fallback of :func:`_pdas`."""
     h = lo.shape[0]
     y = np.clip(0.0, lo, hi)
-    active = {int(i): (1 if y[i] > 0 else -1) for i in np.flatnonzero(y != 0.0)}
+    # y0 > 0 means y0 = lo (a lower bound is active), y0 < 0 means y0 = hi (upper)
+    active = {int(i): (-1 if y[i] > 0 else 1) for i in np.flatnonzero(y != 0.0)}
     for i in np.flatnonzero(hi - lo <= scale):
         active.setdefault(int(i), 1)
     for _ in range(max_iter):
