@@ -35,7 +35,6 @@ from scipy.linalg import cho_factor, cholesky
 from scipy.optimize import lsq_linear
 
 from floating_bridge_twin.dynamics import VehicleLoad, assemble, mass_matrix
-from floating_bridge_twin.errors import NumericalError
 from floating_bridge_twin.hinges import _primal, project_velocity
 from floating_bridge_twin.kinematics import kinematics
 from floating_bridge_twin.model import BridgeModel
@@ -245,19 +244,17 @@ def test_long_chains_with_every_hinge_at_a_stop(N):
         assert np.count_nonzero(side) >= (N - 1) // 3
 
 
-@pytest.mark.xfail(strict=True, raises=NumericalError, reason=(
-    'hinges._primal labels its starting active set inverted: y0 = clip(0, lo, hi) equals '
-    'lo (> 0, a LOWER bound) or hi (< 0, an UPPER bound), but the code marks y0 > 0 as +1 '
-    '(upper) and y0 < 0 as -1 (lower), so its first solve pins those hinges at the '
-    'opposite end of the box (a velocity change of 2 alpha0/dt), breaking the method\'s '
-    'monotone descent and wasting iterations (the final answer is still right because '
-    'the wrong sides are later dropped). Fix: (-1 if y[i] > 0 else 1).'))
 def test_primal_active_set_starts_on_the_bound_it_is_at():
-    """One hinge whose free velocity overshoots its upper stop: the start point
-    y0 = clip(0, lo, hi) = hi is already optimal (lambda = hi / P < 0, right sign for an
-    upper stop), so the monotone primal active-set method must finish in one iteration
-    with y = hi, side +1."""
+    """Regression (fixed in b110339): one hinge whose free velocity overshoots its upper
+    stop. The start point y0 = clip(0, lo, hi) = hi is already optimal (lambda = hi / P < 0,
+    the right sign for an upper stop), so the monotone primal active-set method must
+    finish in one iteration with y = hi, side +1; a lower-stop overshoot likewise gives
+    y = lo, side -1. (Before the fix the start was labelled with the opposite side, the
+    first solve pinned the hinge at the far end of its box, and this raised
+    NumericalError for max_iter = 1.)"""
     P = np.array([[2.0]])
     lo, hi = np.array([-10.0]), np.array([-1.0])
     y, lam, side = _primal(P, lo, hi, 1e-12, 1)
     assert side[0] == 1 and y[0] == pytest.approx(-1.0) and lam[0] == pytest.approx(-0.5)
+    y, lam, side = _primal(P, -hi, -lo, 1e-12, 1)
+    assert side[0] == -1 and y[0] == pytest.approx(1.0) and lam[0] == pytest.approx(0.5)
