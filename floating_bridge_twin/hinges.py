@@ -24,7 +24,7 @@ from .errors import NumericalError
 __all__ = ['project_velocity']
 
 
-def _pdas(P, lo, hi, warm, scale, max_iter=40):
+def _pdas(P, lo, hi, warm, scale, max_iter=12):
     """Primal-dual active set (semismooth Newton) on the hinge box; warm-started.
 
     Returns (y, lam, side) or None when it does not settle (caller falls back)."""
