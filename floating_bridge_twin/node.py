@@ -1,0 +1,576 @@
+"""The ``twin`` node: a thin rclpy adapter over the simulation core.
+
+Inputs (relative names, reliable, keep-last 50): ``vehicle/speed``
+(std_msgs/Float64, m/s), ``vehicle/position`` (geometry_msgs/PointStamped, frame
+``bridge``, x m along the deck), ``vehicle/mass`` (std_msgs/Float64, kg), fed into
+:class:`~floating_bridge_twin.bag_input.VehicleTracker`; or, with ``input_bag``
+set, the same inputs read straight from a bag and fed by node-clock time.
+
+A fixed-rate timer (``rate_hz``) advances the core (:func:`integrator.step`) by
+sub-steps of ``model.dt`` until the core's time catches up with the node clock
+(``use_sim_time`` works: the clock is ``self.get_clock()``); a tick that needs
+more than ``WALL_BUDGET_FRACTION`` of the period in core steps (wall clock), or
+more than ``MAX_CATCHUP_PERIODS`` periods' worth of steps, drops the backlog (the
+twin stays live, ``dropped_steps`` counts what it skipped) and counts an overrun,
+as does a tick whose wall time exceeds the period. Under ``use_sim_time`` only the
+step-count cap applies: the ``/clock`` publisher sets the pace.
+
+Outputs: ``bridge/pontoon_poses`` (PoseArray, every tick),
+``bridge/node_displacements`` (Float64MultiArray, m, every tick),
+``bridge/markers`` (MarkerArray, ``markers_hz``), ``bridge/wave_warning``
+(DiagnosticArray, transient-local, 10 Hz and on every level change),
+``bridge/advised_speed`` (Float64, m/s, PROVISIONAL rule, see
+:func:`ros_convert.advised_speed`) and ``diagnostics`` (node health, 1 Hz).
+
+All physics is in the core; this module converts and wires.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PointStamped, PoseArray
+from rcl_interfaces.msg import (FloatingPointRange, ParameterDescriptor, ParameterType,
+                                SetParametersResult)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
+from std_msgs.msg import Float64, Float64MultiArray
+from visualization_msgs.msg import MarkerArray
+
+from . import __version__
+from . import ros_convert as rc
+from .bag_input import TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED, VehicleTracker, read_vehicle_bag
+from .config import config_dir
+from .errors import BridgeTwinError, InputError
+from .integrator import step
+from .kinematics import kinematics
+from .model import BridgeModel
+from .state import equilibrium_state
+
+__all__ = ['TwinNode', 'main', 'INPUT_QOS', 'WARNING_QOS']
+
+INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+OUTPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+WARNING_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+TOPIC_POSES = 'bridge/pontoon_poses'
+TOPIC_DISP = 'bridge/node_displacements'
+TOPIC_MARKERS = 'bridge/markers'
+TOPIC_WARNING = 'bridge/wave_warning'
+TOPIC_ADVISED = 'bridge/advised_speed'
+TOPIC_DIAG = 'diagnostics'
+
+#: A tick may take at most this many periods' worth of steps; beyond, the backlog is dropped.
+MAX_CATCHUP_PERIODS = 5
+#: Wall-clock share of a timer period the core may use per tick (not under use_sim_time).
+WALL_BUDGET_FRACTION = 0.7
+#: Largest |speed| accepted on vehicle/speed (m/s), as the model's vehicle.speed.
+MAX_SPEED_M_S = 100.0
+MAX_MASS_KG = 1.0e7
+
+
+def _desc(text: str, unit: str, *, read_only: bool = False, lo: float | None = None,
+          hi: float | None = None) -> ParameterDescriptor:
+    d = ParameterDescriptor(description=f'{text} [{unit}]' if unit else text,
+                            additional_constraints=f'unit: {unit}' if unit else '',
+                            read_only=read_only)
+    if lo is not None and hi is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+    return d
+
+
+class TwinNode(Node):
+    """The floating-bridge digital twin node (name ``twin``)."""
+
+    def __init__(self, *, context=None, **kwargs):
+        super().__init__('twin', context=context, **kwargs)
+        default_cfg = str(config_dir() / 'reference_50t.yaml')
+        self.declare_parameter('config', default_cfg, _desc(
+            'scenario YAML (bridge model); read-only after start', 'path', read_only=True))
+        cfg = self.get_parameter('config').value
+        self.model = BridgeModel.from_yaml(cfg)
+        m = self.model
+        P = ParameterType
+        self.declare_parameter('rate_hz', 100.0, _desc(
+            'timer rate of the twin (poses, displacements); in (0, 1000]', 'Hz'))
+        self.declare_parameter('markers_hz', 10.0, _desc(
+            'rate of bridge/markers and of the periodic wave warning; in (0, 100]', 'Hz'))
+        self.declare_parameter('record_path', '', _desc(
+            "MCAP file to record every topic to ('' = none); read-only after start",
+            'path', read_only=True))
+        self.declare_parameter('record_overwrite', False, _desc(
+            'replace an existing record_path file; read-only after start', '',
+            read_only=True))
+        self.declare_parameter('input_bag', '', _desc(
+            "'' = vehicle inputs from topics; a path = read them from this MCAP bag and "
+            'feed them by node-clock time; read-only after start', 'path', read_only=True))
+        self.declare_parameter('vehicle_mass', float(m.vehicle_mass), _desc(
+            'vehicle mass until a vehicle/mass message arrives; > 0', 'kg'))
+        self.declare_parameter('warn_accumulation_m', 0.05, _desc(
+            'accumulation ahead of the vehicle that raises WARN; >= 0, < error', 'm'))
+        self.declare_parameter('error_accumulation_m', 0.15, _desc(
+            'accumulation ahead of the vehicle that raises ERROR; > warn', 'm'))
+        self.declare_parameter('lookahead_m', 30.0, _desc(
+            'window ahead of the vehicle searched for accumulation; > 0', 'm'))
+        self.declare_parameter('stale_after_s', 2.0, _desc(
+            'an input older than this is reported stale on diagnostics; > 0', 's'))
+        del P
+        # Validate the start values with the same rule as later changes.
+        bad = self._validate({p: self.get_parameter(p).value for p in self._MUTABLE})
+        if bad:
+            raise InputError(f'twin: invalid parameter: {bad}')
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self._p = {p: self.get_parameter(p).value for p in self._MUTABLE}
+        self.detector = rc.WaveDetector(self._p['warn_accumulation_m'],
+                                        self._p['error_accumulation_m'],
+                                        self._p['lookahead_m'])
+        self._reset_core()
+        self.rejected = {TOPIC_SPEED: 0, TOPIC_POSITION: 0, TOPIC_MASS: 0}
+        self.received = {TOPIC_SPEED: 0, TOPIC_POSITION: 0, TOPIC_MASS: 0}
+        self._last_input_ns = {TOPIC_SPEED: None, TOPIC_POSITION: None, TOPIC_MASS: None}
+        self.ticks = 0
+        self.overruns = 0
+        self.dropped_steps = 0
+        self.numerical_errors = 0
+        self._step_us_sum = 0.0
+        self._step_us_n = 0
+        self._tick_us_max = 0.0
+        self.tick_times_ns: list[int] = []     # node-clock time of each tick (for tests)
+        self._last_markers_ns = None
+        self._last_warning_ns = None
+        self._last_diag_ns = None
+        self._last_level = None
+        self._last_now_ns = None
+
+        # ---- publishers
+        self.pub_poses = self.create_publisher(PoseArray, TOPIC_POSES, OUTPUT_QOS)
+        self.pub_disp = self.create_publisher(Float64MultiArray, TOPIC_DISP, OUTPUT_QOS)
+        self.pub_markers = self.create_publisher(MarkerArray, TOPIC_MARKERS, OUTPUT_QOS)
+        self.pub_warning = self.create_publisher(DiagnosticArray, TOPIC_WARNING, WARNING_QOS)
+        self.pub_advised = self.create_publisher(Float64, TOPIC_ADVISED, OUTPUT_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, TOPIC_DIAG, OUTPUT_QOS)
+
+        # ---- inputs
+        self.input_bag = self.get_parameter('input_bag').value
+        self._bag_events = []
+        self._bag_i = 0
+        self._bag_offset_ns = None
+        in_names = {}
+        if self.input_bag:
+            inputs = read_vehicle_bag(self.input_bag)
+            self._bag_events = inputs.schedule()
+            self._bag_start_ns = inputs.start_ns
+            for t in (TOPIC_SPEED, TOPIC_POSITION, TOPIC_MASS):
+                in_names[t] = self.resolve_topic_name(t)
+            self.get_logger().info(
+                f'reading vehicle inputs from {self.input_bag} ({len(self._bag_events)} events)')
+        else:
+            s1 = self.create_subscription(Float64, TOPIC_SPEED, self._on_speed, INPUT_QOS)
+            s2 = self.create_subscription(PointStamped, TOPIC_POSITION, self._on_position,
+                                          INPUT_QOS)
+            s3 = self.create_subscription(Float64, TOPIC_MASS, self._on_mass, INPUT_QOS)
+            for t, s in ((TOPIC_SPEED, s1), (TOPIC_POSITION, s2), (TOPIC_MASS, s3)):
+                in_names[t] = s.topic_name
+        self._in_names = in_names
+
+        # ---- recording
+        self.recorder = None
+        record_path = self.get_parameter('record_path').value
+        if record_path:
+            self._open_recorder(record_path)
+
+        self._sim_time = bool(self.get_parameter('use_sim_time').value)
+        self._timer = None
+        self._make_timer()
+        self.get_logger().info(
+            f'twin {__version__}: {m.pontoons} pontoons, dt {m.dt * 1e3:g} ms, '
+            f"{self._p['rate_hz']:g} Hz, config {cfg}"
+            + (f', recording to {self.recorder.path}' if self.recorder else ''))
+
+    # ------------------------------------------------------------------ parameters
+    _MUTABLE = ('rate_hz', 'markers_hz', 'vehicle_mass', 'warn_accumulation_m',
+                'error_accumulation_m', 'lookahead_m', 'stale_after_s')
+
+    @staticmethod
+    def _validate(p: dict) -> str:
+        """'' if the combined values are valid, else the reason."""
+        for k, v in p.items():
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                return f'{k} must be a finite number, got {v!r}'
+        if not 0.0 < p['rate_hz'] <= 1000.0:
+            return f"rate_hz must be in (0, 1000] Hz, got {p['rate_hz']:g} Hz"
+        if not 0.0 < p['markers_hz'] <= 100.0:
+            return f"markers_hz must be in (0, 100] Hz, got {p['markers_hz']:g} Hz"
+        if not 0.0 < p['vehicle_mass'] <= MAX_MASS_KG:
+            return f"vehicle_mass must be in (0, {MAX_MASS_KG:g}] kg, got {p['vehicle_mass']:g} kg"
+        w, e = p['warn_accumulation_m'], p['error_accumulation_m']
+        if w < 0.0 or e < 0.0:
+            return f'accumulation thresholds must be >= 0 m, got warn {w:g} m, error {e:g} m'
+        if not w < e:
+            return f'warn_accumulation_m ({w:g} m) must be < error_accumulation_m ({e:g} m)'
+        if not p['lookahead_m'] > 0.0:
+            return f"lookahead_m must be > 0 m, got {p['lookahead_m']:g} m"
+        if not p['stale_after_s'] > 0.0:
+            return f"stale_after_s must be > 0 s, got {p['stale_after_s']:g} s"
+        return ''
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        new = dict(self._p)
+        for prm in params:
+            if prm.name in new:
+                v = prm.value
+                if isinstance(v, int) and not isinstance(v, bool):
+                    v = float(v)
+                new[prm.name] = v
+        reason = self._validate(new)
+        if reason:
+            self.get_logger().warning(f'parameter change rejected: {reason}')
+            return SetParametersResult(successful=False, reason=reason)
+        rate_changed = new['rate_hz'] != self._p['rate_hz']
+        self._p = new
+        self.detector.warn_m = new['warn_accumulation_m']
+        self.detector.error_m = new['error_accumulation_m']
+        self.detector.lookahead_m = new['lookahead_m']
+        self.tracker.default_mass_kg = new['vehicle_mass']
+        if rate_changed:
+            self._rate_change_pending = True
+        return SetParametersResult(successful=True)
+
+    def parameter_snapshot(self) -> dict:
+        names = ['config', 'record_path', 'record_overwrite', 'input_bag', *self._MUTABLE,
+                 'use_sim_time']
+        return {n: self.get_parameter(n).value for n in names}
+
+    # ------------------------------------------------------------------ core
+    def _reset_core(self):
+        m = self.model
+        self.state = equilibrium_state(m, vehicle_x=-1.0e6, vehicle_speed=0.0, vehicle_mass=0.0)
+        self.tracker = VehicleTracker(default_mass_kg=self._p['vehicle_mass'])
+        self._t0_ns = None
+        self._bag_i = 0
+        self._bag_offset_ns = None
+        self._has_vehicle = False
+        self._rate_change_pending = False
+
+    def _make_timer(self):
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+        self._period_s = 1.0 / self._p['rate_hz']
+        self._timer = self.create_timer(self._period_s, self._on_tick)
+        self._rate_change_pending = False
+
+    def _feed_bag(self, until_ns: int):
+        ev = self._bag_events
+        while self._bag_i < len(ev) and ev[self._bag_i].t_ns + self._bag_offset_ns <= until_ns:
+            e = ev[self._bag_i]
+            self._bag_i += 1
+            t = e.t_ns + self._bag_offset_ns
+            stamp = e.stamp_ns + self._bag_offset_ns
+            self._apply_input(e.topic, t, e.value, stamp)
+            if self.recorder is not None:
+                if e.topic == TOPIC_POSITION:
+                    msg = PointStamped()
+                    msg.header.stamp = rc.stamp_from_ns(stamp)
+                    msg.header.frame_id = rc.FRAME_ID
+                    msg.point.x = float(e.value)
+                else:
+                    msg = Float64(data=float(e.value))
+                self._record(self._in_names[e.topic], msg, t)
+
+    def _on_tick(self):
+        wall0 = time.perf_counter()
+        now_ns = self.get_clock().now().nanoseconds
+        if now_ns <= 0:
+            return                      # sim time without /clock yet
+        if self._rate_change_pending:
+            self._make_timer()
+        if self._last_now_ns is not None and now_ns < self._last_now_ns:
+            self.get_logger().warning('node clock jumped back; resetting the twin to '
+                                      'its unloaded equilibrium')
+            self._reset_core()
+        self._last_now_ns = now_ns
+        if self._t0_ns is None:
+            self._t0_ns = now_ns
+            if self.input_bag:
+                self._bag_offset_ns = now_ns - self._bag_start_ns
+        m = self.model
+        dt = m.dt
+        dt_ns = int(round(dt * 1e9))
+        target = now_ns - self._t0_ns
+        n = int((target - self.state.steps * dt_ns) // dt_ns)
+        max_n = int(math.ceil(MAX_CATCHUP_PERIODS * self._period_s / dt))
+        if self._sim_time:
+            budget_s = math.inf            # the /clock publisher sets the pace
+        else:
+            budget_s = WALL_BUDGET_FRACTION * self._period_s
+        n = max(n, 0)
+        st = self.state
+        t_step0 = time.perf_counter()
+        done = 0
+        try:
+            while done < n and done < max_n:
+                if done and time.perf_counter() - wall0 > budget_s:
+                    break
+                t_ns = self._t0_ns + st.steps * dt_ns
+                if self.input_bag:
+                    self._feed_bag(t_ns)
+                e = self.tracker.estimate(t_ns)
+                if e.has_position:
+                    st.vehicle_x = e.x_m
+                    st.vehicle_speed = e.speed_m_s
+                    st.vehicle_mass = e.mass_kg
+                self._has_vehicle = e.has_position
+                step(m, st)
+                done += 1
+        except BridgeTwinError as err:
+            self.numerical_errors += 1
+            self.get_logger().error(f'core step failed ({err}); resetting the twin')
+            self._reset_core()
+            return
+        overrun = done < n
+        if overrun:                        # cannot keep up: drop the backlog, stay live
+            self.dropped_steps += n - done
+            self._t0_ns += (n - done) * dt_ns
+        n = done
+        if n > 0:
+            self._step_us_sum += (time.perf_counter() - t_step0) * 1e6
+            self._step_us_n += n
+        self._publish(now_ns)
+        self.ticks += 1
+        self.tick_times_ns.append(now_ns)
+        if len(self.tick_times_ns) > 100000:
+            del self.tick_times_ns[:50000]
+        tick_us = (time.perf_counter() - wall0) * 1e6
+        self._tick_us_max = max(self._tick_us_max, tick_us)
+        if overrun or tick_us > self._period_s * 1e6:
+            self.overruns += 1
+
+    # ------------------------------------------------------------------ outputs
+    def _publish(self, now_ns: int):
+        m, st = self.model, self.state
+        kin = kinematics(st.q, st.dq, m.pontoon_length)
+        poses = rc.pontoon_poses(m, st.q, now_ns, kin)
+        self.pub_poses.publish(poses)
+        self._record(self.pub_poses.topic_name, poses, now_ns)
+        disp = rc.displacements_msg(m, st.q)
+        self.pub_disp.publish(disp)
+        self._record(self.pub_disp.topic_name, disp, now_ns)
+
+        vx = st.vehicle_x if self._has_vehicle else math.nan
+        a = self.detector.update(m, st.q, st.stop_side, vx, self._has_vehicle, kin)
+        self.last_assessment = a
+        speed = self.tracker.estimate(now_ns).speed_m_s
+        adv = rc.advised_speed(a, speed, self.detector.warn_m)
+        periodic = self._due('_last_warning_ns', now_ns, 1.0 / self._p['markers_hz'])
+        if periodic or a.level != self._last_level:
+            w = rc.wave_warning_msg(a, now_ns, advised_speed_m_s=adv)
+            self.pub_warning.publish(w)
+            self._record(self.pub_warning.topic_name, w, now_ns)
+            if a.level != self._last_level and self._last_level is not None:
+                self.get_logger().info(f'wave warning {rc.LEVEL_NAMES[a.level]}: {a.message}')
+            self._last_level = a.level
+            am = Float64(data=float(adv))
+            self.pub_advised.publish(am)
+            self._record(self.pub_advised.topic_name, am, now_ns)
+        if self._due('_last_markers_ns', now_ns, 1.0 / self._p['markers_hz']):
+            mk = rc.markers_msg(m, st.q, vx, self._has_vehicle, now_ns, a.level, kin)
+            self.pub_markers.publish(mk)
+            self._record(self.pub_markers.topic_name, mk, now_ns)
+        if self._due('_last_diag_ns', now_ns, 1.0):
+            d = self.health(now_ns)
+            self.pub_diag.publish(d)
+            self._record(self.pub_diag.topic_name, d, now_ns)
+
+    def _due(self, attr: str, now_ns: int, period_s: float) -> bool:
+        last = getattr(self, attr)
+        if last is None or now_ns - last >= period_s * 1e9 * 0.999 or now_ns < last:
+            setattr(self, attr, now_ns)
+            return True
+        return False
+
+    @property
+    def mean_step_us(self) -> float:
+        return self._step_us_sum / self._step_us_n if self._step_us_n else math.nan
+
+    def health(self, now_ns: int) -> DiagnosticArray:
+        stale = []
+        kv = []
+        for t in (TOPIC_SPEED, TOPIC_POSITION, TOPIC_MASS):
+            last = self._last_input_ns[t]
+            age = math.nan if last is None else (now_ns - last) * 1e-9
+            kv.append(KeyValue(key=f'{t}_age_s', value=f'{age:.3f}'))
+            kv.append(KeyValue(key=f'{t}_rejected', value=str(self.rejected[t])))
+            if t != TOPIC_MASS and (last is None or age > self._p['stale_after_s']):
+                stale.append(t)
+        kv += [KeyValue(key='step_time_us', value=f'{self.mean_step_us:.1f}'),
+               KeyValue(key='tick_time_max_us', value=f'{self._tick_us_max:.1f}'),
+               KeyValue(key='ticks', value=str(self.ticks)),
+               KeyValue(key='overruns', value=str(self.overruns)),
+               KeyValue(key='dropped_steps', value=str(self.dropped_steps)),
+               KeyValue(key='steps', value=str(self.state.steps)),
+               KeyValue(key='sim_time_s', value=f'{self.state.t:.3f}'),
+               KeyValue(key='numerical_errors', value=str(self.numerical_errors))]
+        if self.recorder is not None:
+            kv.append(KeyValue(key='recording', value=str(self.recorder.path)))
+            kv.append(KeyValue(key='recording_failed', value=str(self.recorder.failed or '')))
+        level = DiagnosticStatus.OK
+        msgs = []
+        if stale:
+            level = DiagnosticStatus.WARN
+            msgs.append('stale input: ' + ', '.join(stale))
+        if self.overruns:
+            msgs.append(f'{self.overruns} overruns')
+        if self.recorder is not None and self.recorder.failed:
+            level = DiagnosticStatus.ERROR
+            msgs.append('recording failed')
+        st = DiagnosticStatus(level=level, name='twin: node health', hardware_id='twin',
+                              message='; '.join(msgs) or 'running', values=kv)
+        return DiagnosticArray(header=rc._header(now_ns), status=[st])
+
+    # ------------------------------------------------------------------ inputs
+    def _apply_input(self, topic: str, t_ns: int, value: float, stamp_ns: int) -> bool:
+        self.received[topic] += 1
+        ok = math.isfinite(value)
+        if topic == TOPIC_MASS:
+            ok = ok and 0.0 < value <= MAX_MASS_KG
+        elif topic == TOPIC_SPEED:
+            ok = ok and abs(value) <= MAX_SPEED_M_S
+        if not ok:
+            self.rejected[topic] += 1
+            self.get_logger().warning(
+                f'rejected {topic} value {value!r} ({self.rejected[topic]} so far)',
+                throttle_duration_sec=5.0)
+            return False
+        try:
+            if topic == TOPIC_SPEED:
+                self.tracker.update_speed(t_ns, value)
+            elif topic == TOPIC_POSITION:
+                self.tracker.update_position(stamp_ns, value)
+            else:
+                self.tracker.update_mass(t_ns, value)
+        except InputError as err:
+            self.rejected[topic] += 1
+            self.get_logger().warning(f'rejected {topic}: {err}', throttle_duration_sec=5.0)
+            return False
+        self._last_input_ns[topic] = t_ns
+        return True
+
+    def _on_speed(self, msg: Float64):
+        now = self.get_clock().now().nanoseconds
+        self._record(self._in_names[TOPIC_SPEED], msg, now)
+        self._apply_input(TOPIC_SPEED, now, float(msg.data), now)
+
+    def _on_mass(self, msg: Float64):
+        now = self.get_clock().now().nanoseconds
+        self._record(self._in_names[TOPIC_MASS], msg, now)
+        self._apply_input(TOPIC_MASS, now, float(msg.data), now)
+
+    def _on_position(self, msg: PointStamped):
+        now = self.get_clock().now().nanoseconds
+        self._record(self._in_names[TOPIC_POSITION], msg, now)
+        if msg.header.frame_id not in ('', rc.FRAME_ID):
+            self.received[TOPIC_POSITION] += 1
+            self.rejected[TOPIC_POSITION] += 1
+            self.get_logger().warning(
+                f'rejected vehicle/position in frame {msg.header.frame_id!r} '
+                f'(expected {rc.FRAME_ID!r})', throttle_duration_sec=5.0)
+            return
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if stamp == 0:
+            stamp = now
+        self._apply_input(TOPIC_POSITION, now, float(msg.point.x), stamp)
+
+    # ------------------------------------------------------------------ recording
+    def _open_recorder(self, record_path: str):
+        from .recording import McapRecorder
+        p = Path(record_path).expanduser().resolve()
+        params = {k: str(v) for k, v in self.parameter_snapshot().items()}
+        model_meta = {}
+        for section, body in self.model.to_dict().items():
+            for k, v in body.items():
+                model_meta[f'{section}.{k}'] = str(v)
+        self.recorder = McapRecorder(
+            p, root_dir=p.parent, overwrite=bool(self.get_parameter('record_overwrite').value),
+            metadata={'floating_bridge_twin.parameters': params,
+                      'floating_bridge_twin.model': model_meta,
+                      'floating_bridge_twin.version': {'version': __version__}})
+        topics = {self._in_names[TOPIC_SPEED]: 'std_msgs/msg/Float64',
+                  self._in_names[TOPIC_POSITION]: 'geometry_msgs/msg/PointStamped',
+                  self._in_names[TOPIC_MASS]: 'std_msgs/msg/Float64',
+                  self.pub_poses.topic_name: 'geometry_msgs/msg/PoseArray',
+                  self.pub_disp.topic_name: 'std_msgs/msg/Float64MultiArray',
+                  self.pub_markers.topic_name: 'visualization_msgs/msg/MarkerArray',
+                  self.pub_warning.topic_name: 'diagnostic_msgs/msg/DiagnosticArray',
+                  self.pub_advised.topic_name: 'std_msgs/msg/Float64',
+                  self.pub_diag.topic_name: 'diagnostic_msgs/msg/DiagnosticArray'}
+        for t, typ in topics.items():
+            self.recorder.register(t, typ)
+        self.recorder.open()
+
+    def _record(self, topic: str, msg, t_ns: int):
+        rec = self.recorder
+        if rec is None or rec.failed is not None or rec.closed:
+            return
+        try:
+            rec.write(topic, serialize_message(msg), log_time_ns=max(int(t_ns), 0))
+        except BridgeTwinError as err:
+            self.get_logger().error(f'recording failed: {err}', once=True)
+
+    def finish_recording(self):
+        if self.recorder is not None and not self.recorder.closed:
+            try:
+                self.recorder.finish()
+                self.get_logger().info(f'recording finished: {self.recorder.path} '
+                                       f'({self.recorder.message_count} messages)')
+            except BridgeTwinError as err:
+                self.get_logger().error(f'finishing the recording failed: {err}')
+
+    def destroy_node(self):
+        self.finish_recording()
+        return super().destroy_node()
+
+
+def main(argv=None) -> int:
+    """Entry point: ``twin [--ros-args ...]`` (argv[0] is the program name)."""
+    argv = list(sys.argv if argv is None else argv)
+
+    def _term(signum, frame):           # SIGTERM = orderly shutdown (recorder finishes)
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, _term)
+    node = None
+    try:
+        with rclpy.init(args=argv):
+            try:
+                node = TwinNode()
+            except BridgeTwinError as err:
+                print(f'twin: error: {err}', file=sys.stderr)
+                return 2
+            try:
+                rclpy.spin(node)
+            finally:
+                node.destroy_node()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        if node is not None:
+            node.finish_recording()
+    return 0
+
+
+if __name__ == '__main__':  # pragma: no cover
+    sys.exit(main())

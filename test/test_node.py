@@ -1,0 +1,239 @@
+"""Launch-free integration tests of the ``twin`` node (real rclpy, in this process).
+
+Each test makes a private ``rclpy.Context``, a SingleThreadedExecutor, spins
+for a bounded wall time and tears everything down in ``finally``. Discovery is
+kept on this machine on a random domain id (set before the first init).
+"""
+
+import math
+import os
+import random
+import time
+
+import pytest
+
+os.environ['ROS_DOMAIN_ID'] = str(random.randint(1, 101))
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+rclpy = pytest.importorskip('rclpy')
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from geometry_msgs.msg import PointStamped, PoseArray  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from std_msgs.msg import Float64  # noqa: E402
+
+from floating_bridge_twin.node import INPUT_QOS, WARNING_QOS, TwinNode  # noqa: E402
+
+
+class Rig:
+    """A private context with the twin node and a test node (publishers/subscribers)."""
+
+    def __init__(self, parameter_overrides=()):
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.twin = None
+        self.test = None
+        try:
+            self.twin = TwinNode(context=self.ctx, parameter_overrides=list(parameter_overrides))
+            self.test = rclpy.create_node('twin_test', context=self.ctx)
+            self.executor.add_node(self.twin)
+            self.executor.add_node(self.test)
+        except Exception:
+            self.close()
+            raise
+
+    def spin_for(self, seconds, every=None, period=0.1):
+        """Spin for ``seconds`` of wall time; call ``every(elapsed)`` each ``period`` s."""
+        t0 = time.monotonic()
+        nxt = t0
+        while True:
+            now = time.monotonic()
+            if now - t0 >= seconds:
+                break
+            if every is not None and now >= nxt:
+                every(now - t0)
+                nxt += period
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def close(self):
+        try:
+            if self.twin is not None:
+                self.twin.destroy_node()
+            if self.test is not None:
+                self.test.destroy_node()
+            self.executor.shutdown(timeout_sec=1.0)
+        finally:
+            if self.ctx.ok():
+                rclpy.shutdown(context=self.ctx)
+
+
+def _drive(rig, speed, mass, start_x):
+    """A feeder: vehicle/speed at 10 Hz and vehicle/position at 10 Hz (stamped, frame bridge)
+    for a vehicle moving at constant ``speed`` from ``start_x``; mass once per second."""
+    p_speed = rig.test.create_publisher(Float64, 'vehicle/speed', INPUT_QOS)
+    p_pos = rig.test.create_publisher(PointStamped, 'vehicle/position', INPUT_QOS)
+    p_mass = rig.test.create_publisher(Float64, 'vehicle/mass', INPUT_QOS)
+    clock = rig.test.get_clock()
+    state = {'n': 0}
+
+    def feed(elapsed):
+        msg = PointStamped()
+        msg.header.stamp = clock.now().to_msg()
+        msg.header.frame_id = 'bridge'
+        msg.point.x = start_x + speed * elapsed
+        p_speed.publish(Float64(data=float(speed)))
+        p_pos.publish(msg)
+        if mass is not None and state['n'] % 10 == 0:
+            p_mass.publish(Float64(data=float(mass)))
+        state['n'] += 1
+    return feed
+
+
+def test_poses_at_configured_rate():
+    """Fed by a test publisher (speed + position), the node publishes PoseArrays of N
+    finite pontoon poses in frame 'bridge' at rate_hz (100 Hz) within 10 % over ~3 s."""
+    rig = Rig()
+    try:
+        got = []
+        rig.test.create_subscription(PoseArray, 'bridge/pontoon_poses',
+                                     lambda m: got.append((time.monotonic(), m)), 50)
+        feed = _drive(rig, 3.0, 50000.0, -2.0)
+        rig.spin_for(1.0, feed)                      # discovery, warm-up
+        n0 = len(got)
+        t0 = time.monotonic()
+        rig.spin_for(3.0, feed)
+        rate = (len(got) - n0) / (time.monotonic() - t0)
+        N = rig.twin.model.pontoons
+        assert got, 'no poses received'
+        for _, m in got[-50:]:
+            assert m.header.frame_id == 'bridge'
+            assert len(m.poses) == N
+            for p in m.poses:
+                vals = (p.position.x, p.position.y, p.position.z, p.orientation.x,
+                        p.orientation.y, p.orientation.z, p.orientation.w)
+                assert all(math.isfinite(v) for v in vals)
+                assert abs(math.hypot(p.orientation.y, p.orientation.w) - 1.0) < 1e-9
+        assert 90.0 <= rate <= 110.0, f'pose rate {rate:.1f} Hz, expected 100 Hz +- 10 %'
+        print(f'pose rate {rate:.1f} Hz, mean step {rig.twin.mean_step_us:.0f} us, '
+              f'overruns {rig.twin.overruns}')
+    finally:
+        rig.close()
+
+
+def _max_level(speed, mass, start_x, sim_seconds, factor=0.4):
+    """Run the twin under use_sim_time with a /clock this test publishes at ``factor`` x
+    real time (so the core keeps up on a loaded machine), feeding a vehicle at constant
+    speed stamped in sim time; return the highest warning level and accumulation seen."""
+    from rosgraph_msgs.msg import Clock
+    rig = Rig([Parameter('use_sim_time', value=True)])
+    try:
+        levels = []
+        rig.test.create_subscription(DiagnosticArray, 'bridge/wave_warning',
+                                     lambda m: levels.append(m.status[0]), WARNING_QOS)
+        p_clock = rig.test.create_publisher(Clock, '/clock', 10)
+        p_speed = rig.test.create_publisher(Float64, 'vehicle/speed', INPUT_QOS)
+        p_pos = rig.test.create_publisher(PointStamped, 'vehicle/position', INPUT_QOS)
+        p_mass = rig.test.create_publisher(Float64, 'vehicle/mass', INPUT_QOS)
+        t_start_ns = 1_000_000_000_000
+        last = {'input': None}
+
+        def tick(elapsed):
+            sim = max(elapsed - 1.0, 0.0) * factor      # 1 s of discovery at t = start
+            t_ns = t_start_ns + int(sim * 1e9)
+            c = Clock()
+            c.clock.sec, c.clock.nanosec = divmod(t_ns, 1_000_000_000)
+            p_clock.publish(c)
+            if last['input'] is None or t_ns - last['input'] >= 100_000_000:
+                last['input'] = t_ns
+                msg = PointStamped()
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
+                msg.header.frame_id = 'bridge'
+                msg.point.x = start_x + speed * sim
+                p_mass.publish(Float64(data=float(mass)))
+                p_speed.publish(Float64(data=float(speed)))
+                p_pos.publish(msg)
+        rig.spin_for(1.0 + sim_seconds / factor, tick, period=0.005)
+        assert levels, 'no wave warning received'
+        assert rig.twin.state.t >= 0.9 * sim_seconds, rig.twin.state.t
+        acc = max(float({kv.key: kv.value for kv in s.values}['accumulation_m'])
+                  for s in levels)
+        return max(_level(s) for s in levels), acc, rig.twin
+    finally:
+        rig.close()
+
+
+def _level(status):
+    lv = status.level
+    return lv[0] if isinstance(lv, (bytes, bytearray)) else int(lv)
+
+
+def test_warning_rises_for_fast_heavy_and_stays_ok_for_slow_light():
+    """Under use_sim_time (/clock from the test): 50 t at 15 m/s entering the bridge raises
+    the wave warning above OK (WARN at the default 0.05 m) within 4 s; 5 t at 1 m/s over
+    3 s stays OK. (Offline, the largest accumulation ahead is ~0.069 m for the first and
+    ~0.027 m for a full slow light crossing.)"""
+    level, acc, tw = _max_level(15.0, 50000.0, -3.0, 4.0)
+    print(f'fast heavy: level {level}, accumulation {acc:.4f} m, sim {tw.state.t:.2f} s')
+    assert level >= _level(DiagnosticStatus(level=DiagnosticStatus.WARN)), \
+        f'fast heavy: level {level}, max accumulation {acc:.4f} m'
+    level, acc, tw = _max_level(1.0, 5000.0, -1.0, 3.0)
+    print(f'slow light: level {level}, accumulation {acc:.4f} m, sim {tw.state.t:.2f} s')
+    assert level == _level(DiagnosticStatus(level=DiagnosticStatus.OK)), \
+        f'slow light: level {level}, max accumulation {acc:.4f} m'
+
+
+def test_recording_has_every_topic(tmp_path):
+    """With record_path in tmp_path, after the node ran and was destroyed, rosbags'
+    AnyReader reads every input and output topic with counts > 0 and monotonic log times,
+    and the parameters and model are in the metadata."""
+    from rosbags.highlevel import AnyReader
+    from pathlib import Path
+    path = tmp_path / 'run.mcap'
+    rig = Rig([Parameter('record_path', value=str(path))])
+    try:
+        feed = _drive(rig, 5.0, 50000.0, 0.0)
+        rig.spin_for(2.5, feed)
+    finally:
+        rig.close()
+    assert path.exists()
+    with AnyReader([Path(path)]) as reader:
+        counts = {c.topic: 0 for c in reader.connections}
+        last = {}
+        for conn, t, _raw in reader.messages():
+            counts[conn.topic] += 1
+            assert t >= last.get(conn.topic, 0), f'{conn.topic} not monotonic'
+            last[conn.topic] = t
+    expected = {'/vehicle/speed', '/vehicle/position', '/vehicle/mass',
+                '/bridge/pontoon_poses', '/bridge/node_displacements', '/bridge/markers',
+                '/bridge/wave_warning', '/bridge/advised_speed', '/diagnostics'}
+    assert expected <= set(counts), sorted(counts)
+    for t in expected:
+        assert counts[t] > 0, f'{t}: no messages ({counts})'
+    from floating_bridge_twin.recording import read_metadata
+    meta = read_metadata(path)
+    assert meta['floating_bridge_twin.parameters']['record_path'] == str(path)
+    assert meta['floating_bridge_twin.model']['bridge.pontoons'] == '15'
+
+
+def test_bad_parameter_rejected_old_value_kept():
+    """Setting rate_hz = -5 or warn >= error is rejected with a reason and the old values
+    stay; a valid change is accepted; the read-only 'config' cannot be changed."""
+    rig = Rig()
+    try:
+        tw = rig.twin
+        res = tw.set_parameters([Parameter('rate_hz', value=-5.0)])[0]
+        assert not res.successful and 'rate_hz' in res.reason
+        assert tw.get_parameter('rate_hz').value == 100.0
+        res = tw.set_parameters([Parameter('warn_accumulation_m', value=0.2)])[0]
+        assert not res.successful and 'error_accumulation_m' in res.reason
+        assert tw.get_parameter('warn_accumulation_m').value == 0.05
+        res = tw.set_parameters([Parameter('vehicle_mass', value=float('nan'))])[0]
+        assert not res.successful
+        res = tw.set_parameters([Parameter('config', value='/tmp/other.yaml')])[0]
+        assert not res.successful
+        res = tw.set_parameters([Parameter('lookahead_m', value=40.0)])[0]
+        assert res.successful and tw.detector.lookahead_m == 40.0
+    finally:
+        rig.close()
