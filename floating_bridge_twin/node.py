@@ -28,7 +28,6 @@ All physics is in the core; this module converts and wires.
 from __future__ import annotations
 
 import math
-import signal
 import sys
 import time
 from pathlib import Path
@@ -358,7 +357,7 @@ class TwinNode(Node):
             del self.tick_times_ns[:50000]
         tick_us = (time.perf_counter() - wall0) * 1e6
         self._tick_us_max = max(self._tick_us_max, tick_us)
-        if overrun or tick_us > self._period_s * 1e6:
+        if overrun or (not self._sim_time and tick_us > self._period_s * 1e6):
             self.overruns += 1
 
     # ------------------------------------------------------------------ outputs
@@ -536,10 +535,17 @@ class TwinNode(Node):
         if self.recorder is not None and not self.recorder.closed:
             try:
                 self.recorder.finish()
-                self.get_logger().info(f'recording finished: {self.recorder.path} '
-                                       f'({self.recorder.message_count} messages)')
+                self._say(f'recording finished: {self.recorder.path} '
+                          f'({self.recorder.message_count} messages)')
             except BridgeTwinError as err:
-                self.get_logger().error(f'finishing the recording failed: {err}')
+                self._say(f'finishing the recording failed: {err}', error=True)
+
+    def _say(self, text: str, error: bool = False):
+        """Log, or print to stderr once the context is shut down (no /rosout then)."""
+        if self.context.ok():
+            (self.get_logger().error if error else self.get_logger().info)(text)
+        else:
+            print(f'[twin] {text}', file=sys.stderr)
 
     def destroy_node(self):
         self.finish_recording()
@@ -550,10 +556,9 @@ def main(argv=None) -> int:
     """Entry point: ``twin [--ros-args ...]`` (argv[0] is the program name)."""
     argv = list(sys.argv if argv is None else argv)
 
-    def _term(signum, frame):           # SIGTERM = orderly shutdown (recorder finishes)
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGTERM, _term)
+    # rclpy.init installs SIGINT and SIGTERM handlers (SignalHandlerOptions.ALL): either
+    # shuts the context down, spin raises ExternalShutdownException and the recorder is
+    # finished in destroy_node.
     node = None
     try:
         with rclpy.init(args=argv):

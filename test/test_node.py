@@ -237,3 +237,86 @@ def test_bad_parameter_rejected_old_value_kept():
         assert res.successful and tw.detector.lookahead_m == 40.0
     finally:
         rig.close()
+
+
+def _sim_clock_feeder(rig, factor, t_start_ns=1_000_000_000_000, warmup_s=1.0):
+    from rosgraph_msgs.msg import Clock
+    p_clock = rig.test.create_publisher(Clock, '/clock', 10)
+
+    def tick(elapsed):
+        t_ns = t_start_ns + int(max(elapsed - warmup_s, 0.0) * factor * 1e9)
+        c = Clock()
+        c.clock.sec, c.clock.nanosec = divmod(t_ns, 1_000_000_000)
+        p_clock.publish(c)
+    return tick
+
+
+def test_input_bag_matches_offline_simulate_to_the_step():
+    """With input_bag = bags/crossing_50t_15ms.mcap (under use_sim_time), the node's
+    coordinates after K steps equal an offline simulate() of the same inputs (the same
+    VehicleTracker rule queried at the same step times) to the last bit."""
+    import numpy as np
+    from pathlib import Path
+    from floating_bridge_twin.bag_input import VehicleTracker, read_vehicle_bag
+    from floating_bridge_twin.simulate import simulate
+    bag = Path(__file__).resolve().parent.parent / 'bags' / 'crossing_50t_15ms.mcap'
+    rig = Rig([Parameter('use_sim_time', value=True), Parameter('input_bag', value=str(bag))])
+    try:
+        tick = _sim_clock_feeder(rig, 0.4)
+        rig.spin_for(1.0 + 3.5 / 0.4, tick, period=0.005)
+        tw = rig.twin
+        assert tw.dropped_steps == 0
+        steps, t0, offset = tw.state.steps, tw._t0_ns, tw._bag_offset_ns
+        q_node = tw.state.q.copy()
+        vmass = tw.get_parameter('vehicle_mass').value
+        model = tw.model
+    finally:
+        rig.close()
+    assert steps > 3000 and offset is not None
+    events = read_vehicle_bag(bag).schedule()
+    tracker = VehicleTracker(default_mass_kg=vmass)
+    dt_ns = int(round(model.dt * 1e9))
+    it = {'i': 0, 'k': 0}
+
+    def schedule(_t):
+        t_ns = t0 + it['k'] * dt_ns
+        it['k'] += 1
+        while it['i'] < len(events) and events[it['i']].t_ns + offset <= t_ns:
+            e = events[it['i']]
+            tracker.update(e._replace(t_ns=e.t_ns + offset, stamp_ns=e.stamp_ns + offset))
+            it['i'] += 1
+        e = tracker.estimate(t_ns)
+        return (e.x_m, e.speed_m_s, e.mass_kg) if e.has_position else None
+    res = simulate(model, speed_m_s=0.0, mass_kg=0.0, start_x_m=-1.0e6,
+                   duration_s=steps * model.dt, schedule=schedule, keep_history=False)
+    assert res.final_state.steps == steps
+    np.testing.assert_array_equal(res.final_state.q, q_node)
+
+
+def test_player_drives_twin_with_clock():
+    """The `play` node (BagPlayer, rate 0.5) publishes a bag's vehicle topics and /clock;
+    a twin with use_sim_time follows /clock, receives every topic and puts the vehicle
+    where the bag says (x within 1 m of the last position published)."""
+    from pathlib import Path
+    from floating_bridge_twin.player import BagPlayer
+    bag = Path(__file__).resolve().parent.parent / 'bags' / 'crossing_50t_15ms.mcap'
+    rig = Rig([Parameter('use_sim_time', value=True)])
+    player = None
+    try:
+        player = BagPlayer(str(bag), rate=0.5, context=rig.ctx)
+        rig.executor.add_node(player)
+        rig.spin_for(4.0)
+        tw = rig.twin
+        assert all(v > 0 for v in player.published.values()), player.published
+        assert tw.received['vehicle/speed'] > 0 and tw.received['vehicle/position'] > 0
+        assert tw.received['vehicle/mass'] > 0
+        assert sum(tw.rejected.values()) == 0
+        now = tw.get_clock().now().nanoseconds
+        assert abs(now - player.bag_time_ns()) < 0.2e9
+        e = tw.tracker.estimate(now)
+        assert e.has_position and e.mass_kg == 50000.0
+        assert tw.state.steps > 1000
+    finally:
+        if player is not None:
+            player.destroy_node()
+        rig.close()

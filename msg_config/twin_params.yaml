@@ -1,0 +1,19 @@
+# Parameters of the `twin` node:
+#   ros2 run floating_bridge_twin twin --ros-args --params-file msg_config/twin_params.yaml
+#   floating-bridge-twin twin --ros-args --params-file msg_config/twin_params.yaml
+# Doubles must be written with a decimal point (1 is an int and is refused for a double).
+# `config` (scenario YAML, default msg_config/reference_50t.yaml of the package) is
+# read-only after start; set it here or with -p config:=/path/scenario.yaml.
+twin:
+  ros__parameters:
+    rate_hz: 100.0               # Hz, timer rate (poses, displacements), (0, 1000]
+    markers_hz: 10.0             # Hz, bridge/markers and periodic bridge/wave_warning, (0, 100]
+    record_path: ''              # MCAP file to record to; '' = no recording (read-only)
+    record_overwrite: false      # replace an existing record_path (read-only)
+    input_bag: ''                # '' = inputs from topics; a path = inputs from this bag (read-only)
+    vehicle_mass: 50000.0        # kg, used until a vehicle/mass message arrives
+    warn_accumulation_m: 0.05    # m, accumulation ahead of the vehicle raising WARN
+    error_accumulation_m: 0.15   # m, ... raising ERROR (must be > warn)
+    lookahead_m: 30.0            # m, window ahead of the vehicle
+    stale_after_s: 2.0           # s, input age reported as stale on diagnostics
+    use_sim_time: false          # true: follow /clock (e.g. from `play`)
