@@ -32,12 +32,10 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseArray
-from rcl_interfaces.msg import (FloatingPointRange, ParameterDescriptor, ParameterType,
-                                SetParametersResult)
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -83,14 +81,10 @@ MAX_SPEED_M_S = 100.0
 MAX_MASS_KG = 1.0e7
 
 
-def _desc(text: str, unit: str, *, read_only: bool = False, lo: float | None = None,
-          hi: float | None = None) -> ParameterDescriptor:
-    d = ParameterDescriptor(description=f'{text} [{unit}]' if unit else text,
-                            additional_constraints=f'unit: {unit}' if unit else '',
-                            read_only=read_only)
-    if lo is not None and hi is not None:
-        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
-    return d
+def _desc(text: str, unit: str, *, read_only: bool = False) -> ParameterDescriptor:
+    return ParameterDescriptor(description=f'{text} [{unit}]' if unit else text,
+                               additional_constraints=f'unit: {unit}' if unit else '',
+                               read_only=read_only)
 
 
 class TwinNode(Node):
@@ -104,7 +98,6 @@ class TwinNode(Node):
         cfg = self.get_parameter('config').value
         self.model = BridgeModel.from_yaml(cfg)
         m = self.model
-        P = ParameterType
         self.declare_parameter('rate_hz', 100.0, _desc(
             'timer rate of the twin (poses, displacements); in (0, 1000]', 'Hz'))
         self.declare_parameter('markers_hz', 10.0, _desc(
@@ -128,7 +121,6 @@ class TwinNode(Node):
             'window ahead of the vehicle searched for accumulation; > 0', 'm'))
         self.declare_parameter('stale_after_s', 2.0, _desc(
             'an input older than this is reported stale on diagnostics; > 0', 's'))
-        del P
         # Validate the start values with the same rule as later changes.
         bad = self._validate({p: self.get_parameter(p).value for p in self._MUTABLE})
         if bad:
@@ -424,6 +416,7 @@ class TwinNode(Node):
                KeyValue(key='dropped_steps', value=str(self.dropped_steps)),
                KeyValue(key='steps', value=str(self.state.steps)),
                KeyValue(key='sim_time_s', value=f'{self.state.t:.3f}'),
+               KeyValue(key='dropped_s', value=f'{self.dropped_steps * self.model.dt:.3f}'),
                KeyValue(key='numerical_errors', value=str(self.numerical_errors))]
         if self.recorder is not None:
             kv.append(KeyValue(key='recording', value=str(self.recorder.path)))

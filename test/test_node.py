@@ -320,3 +320,52 @@ def test_player_drives_twin_with_clock():
         if player is not None:
             player.destroy_node()
         rig.close()
+
+
+def test_separate_processes_play_then_sigterm(tmp_path):
+    """`floating-bridge-twin twin` (via the CLI module) and the `play` executable run as
+    separate processes on this test's random domain: the twin follows play's /clock,
+    records, and on SIGTERM finishes the MCAP cleanly (rosbags reads it; every input
+    and output topic is there; exit status 0)."""
+    import signal
+    import subprocess
+    import sys
+    from pathlib import Path
+    from rosbags.highlevel import AnyReader
+    root = Path(__file__).resolve().parent.parent
+    rec = tmp_path / 'proc.mcap'
+    env = dict(os.environ, PYTHONPATH=str(root))
+    twin = subprocess.Popen(
+        [sys.executable, '-m', 'floating_bridge_twin.cli', 'twin', '--ros-args',
+         '--params-file', str(root / 'msg_config' / 'twin_params.yaml'),
+         '-p', 'use_sim_time:=true', '-p', f'record_path:={rec}'],
+        env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    play = None
+    try:
+        time.sleep(1.5)
+        play = subprocess.Popen(
+            [sys.executable, '-c', 'import sys; from floating_bridge_twin.player import main; '
+             'sys.exit(main(sys.argv))', str(root / 'bags' / 'crossing_50t_15ms.mcap'),
+             '--rate', '0.5'], env=env, cwd=tmp_path,
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        time.sleep(6.0)
+        assert twin.poll() is None, twin.communicate()[0].decode()
+        twin.send_signal(signal.SIGTERM)
+        out = twin.communicate(timeout=15)[0].decode()
+        assert twin.returncode == 0, out
+    finally:
+        for p in (twin, play):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.communicate()
+    assert 'recording finished' in out, out
+    with AnyReader([rec]) as reader:
+        counts = {}
+        for conn, _t, _raw in reader.messages():
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+    for t in ('/vehicle/speed', '/vehicle/position', '/vehicle/mass', '/bridge/pontoon_poses',
+              '/bridge/node_displacements', '/bridge/markers', '/bridge/wave_warning',
+              '/bridge/advised_speed', '/diagnostics'):
+        assert counts.get(t, 0) > 0, (t, counts, out)
+    # about 100 Hz of sim time over ~3 s of bag time at rate 0.5
+    assert counts['/bridge/pontoon_poses'] > 150, counts
