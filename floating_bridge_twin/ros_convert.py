@@ -11,7 +11,7 @@ Frames and conventions (frame ``bridge``, SI units):
 - ``node_displacements``: Float64MultiArray, m, nodes 0..N, height above the
   unloaded equilibrium (up positive); layout dim label ``'node'``.
 - Markers: one CUBE per pontoon (the hull box, centred at the box centre), a
-  water-line LINE_STRIP at z = 0, a CYLINDER for the vehicle.
+  water-line LINE_STRIP at z = 0, a CUBE for the vehicle (on the deck).
 
 :class:`WaveDetector` is the wave-accumulation warning rule (pure numpy, no
 rclpy); it lives here for this slice and belongs in the core's detector module.

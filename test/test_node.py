@@ -369,3 +369,61 @@ def test_separate_processes_play_then_sigterm(tmp_path):
         assert counts.get(t, 0) > 0, (t, counts, out)
     # about 100 Hz of sim time over ~3 s of bag time at rate 0.5
     assert counts['/bridge/pontoon_poses'] > 150, counts
+
+
+def test_conversions_match_kinematics():
+    """ros_convert (no spinning): pose i is M_0k applied to the centroid, its quaternion's
+    rotation matrix is M_0k's rotation (about y by theta_k); displacements have N+1 values
+    with layout label 'node'; markers hold N cubes, the water line and the vehicle."""
+    import numpy as np
+    from floating_bridge_twin import ros_convert as rc
+    from floating_bridge_twin.config import config_dir
+    from floating_bridge_twin.kinematics import kinematics
+    from floating_bridge_twin.model import BridgeModel
+    from floating_bridge_twin.state import equilibrium_state
+    m = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml')
+    st = equilibrium_state(m)
+    rng = np.random.default_rng(3)
+    q = st.q + rng.normal(0, 0.02, st.q.shape)
+    kin = kinematics(q, np.zeros_like(q), m.pontoon_length)
+    pa = rc.pontoon_poses(m, q, 1_500_000_000)
+    assert pa.header.frame_id == 'bridge' and pa.header.stamp.sec == 1
+    c = np.append(m.centroid_in_pontoon, 1.0)
+    for k, p in enumerate(pa.poses):
+        w = kin.M_0k[k] @ c
+        np.testing.assert_allclose([p.position.x, p.position.y, p.position.z], w[:3],
+                                   atol=1e-12)
+        x, y, z, qw = p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w
+        R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * qw), 2 * (x * z + y * qw)],
+                      [2 * (x * y + z * qw), 1 - 2 * (x * x + z * z), 2 * (y * z - x * qw)],
+                      [2 * (x * z - y * qw), 2 * (y * z + x * qw), 1 - 2 * (x * x + y * y)]])
+        np.testing.assert_allclose(R, kin.M_0k[k][:3, :3], atol=1e-12)
+    d = rc.displacements_msg(m, q)
+    assert d.layout.dim[0].label == 'node' and d.layout.dim[0].size == m.pontoons + 1
+    assert len(d.data) == m.pontoons + 1
+    mk = rc.markers_msg(m, q, 20.0, True, 0)
+    ns = [x.ns for x in mk.markers]
+    assert ns.count('pontoons') == m.pontoons and 'water' in ns and 'vehicle' in ns
+
+
+def test_detector_hysteresis():
+    """WaveDetector: rises to WARN at warn_m and ERROR at error_m; falls back only below
+    80 % of the threshold of its level; only nodes within lookahead ahead count."""
+    import numpy as np
+    from floating_bridge_twin import ros_convert as rc
+    from floating_bridge_twin.model import BridgeModel
+    from floating_bridge_twin.state import equilibrium_state
+    m = BridgeModel(pontoons=4, hinge_play=None)
+    q0 = equilibrium_state(m).q
+    det = rc.WaveDetector(0.05, 0.15, 30.0)
+    stops = np.zeros(3)
+
+    def lvl(h, x=-1.0):
+        q = q0.copy()
+        q[0] += h                      # lift the whole bridge by h (all nodes)
+        return det.update(m, q, stops, x, True).level
+    assert [lvl(h) for h in (0.0, 0.0501, 0.041, 0.039, 0.1501, 0.121, 0.119, 0.039)] == \
+        [rc.OK, rc.WARN, rc.WARN, rc.OK, rc.ERROR, rc.ERROR, rc.WARN, rc.OK]
+    assert lvl(0.2, x=100.0) == rc.OK            # vehicle past every node: nothing ahead
+    a = det.update(m, q0 + np.r_[0.06, np.zeros(4)], stops, 0.0, True)
+    assert a.accumulation_x_m > 0.0 and abs(a.accumulation_m - 0.06) < 1e-12
