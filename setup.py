@@ -28,6 +28,8 @@ setup(
     entry_points={
         'console_scripts': [
             'floating-bridge-twin = floating_bridge_twin.cli:main',
+            'twin = floating_bridge_twin.node:main',
+            'play = floating_bridge_twin.player:main',
         ],
     },
 )
