@@ -68,14 +68,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _load_extras() -> None:
-    """Import optional command modules (each calls :func:`register` on import)."""
+    """Import the sub-command modules ``cmd_*.py`` of the package.
+
+    Each such module calls :func:`register` at import with a function that adds its
+    sub-parser(s); keeping one module per job keeps this file small.
+    """
     import importlib
-    for name in ('commands',):
-        try:
-            importlib.import_module(f'{__package__}.{name}')
-        except ModuleNotFoundError as err:
-            if err.name != f'{__package__}.{name}':
-                raise
+    import pkgutil
+    from pathlib import Path
+    if _EXTRA:
+        return
+    for info in sorted(pkgutil.iter_modules([str(Path(__file__).parent)]), key=lambda i: i.name):
+        if info.name.startswith('cmd_'):
+            importlib.import_module(f'{__package__}.{info.name}')
 
 
 def main(argv: list[str] | None = None) -> int:
