@@ -1,0 +1,205 @@
+"""The package as a ROS 2 workspace sees it: ``colcon build``, the ament index, ``ros2 run``.
+
+A module-scoped fixture copies the package sources into a temporary workspace
+(``src/floating_bridge_twin``; the copy keeps the working tree free of build
+output) and runs ``colcon build`` there. The environment of ``. install/setup.bash``
+(with ``AMENT_PREFIX_PATH`` pointing at the venv first, as ``ros-env.md`` says
+the pip wheels need) is captured once and used for every process below.
+
+``ros2 run P E`` is not on PyPI; what it does is ``prefix =
+ament_index_python.get_package_prefix(P)``, then run ``prefix/lib/P/E``, and the
+tests do exactly that, in the workspace's environment.
+
+The separate-process test runs the installed ``twin`` fed by the installed
+``play`` from ``bags/crossing_50t_15ms.mcap`` on a random ``ROS_DOMAIN_ID`` with
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``; this test process subscribes to the
+twin's outputs in a private rclpy context on the same domain.
+"""
+
+import math
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PKG = 'floating_bridge_twin'
+VENV = Path(sys.prefix)
+#: What colcon needs from the source tree (setup.py's data_files and packages).
+SOURCES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', PKG, 'msg_config', 'bags')
+
+
+def _colcon() -> str | None:
+    exe = VENV / 'bin' / 'colcon'
+    if exe.is_file():
+        return str(exe)
+    return shutil.which('colcon')
+
+
+@pytest.fixture(scope='module')
+def workspace(tmp_path_factory):
+    """(workspace path, environment dict of ``. install/setup.bash``) after colcon build."""
+    colcon = _colcon()
+    if colcon is None:
+        pytest.skip('colcon is not installed (pip install -r requirements-dev.txt installs '
+                    'colcon-common-extensions)')
+    ws = tmp_path_factory.mktemp('ws')
+    src = ws / 'src' / PKG
+    src.mkdir(parents=True)
+    ignore = shutil.ignore_patterns('__pycache__', '*.pyc', '*.egg-info')
+    for name in SOURCES:
+        p = ROOT / name
+        if p.is_dir():
+            shutil.copytree(p, src / name, ignore=ignore)
+        else:
+            shutil.copy2(p, src / name)
+    env = dict(os.environ, VIRTUAL_ENV=str(VENV),
+               PATH=f"{VENV / 'bin'}{os.pathsep}{os.environ.get('PATH', '')}")
+    env.pop('PYTHONPATH', None)
+    env.pop('AMENT_PREFIX_PATH', None)
+    build = subprocess.run(
+        [colcon, 'build', '--base-paths', 'src', '--event-handlers', 'console_direct-'],
+        cwd=ws, env=env, capture_output=True, text=True, timeout=180)
+    assert build.returncode == 0, build.stdout + build.stderr
+    # The environment of `. install/setup.bash`, as a user's shell would have it.
+    dump = subprocess.run(
+        ['bash', '-c', f'export AMENT_PREFIX_PATH="{VENV}"; . install/setup.bash && env -0'],
+        cwd=ws, env=env, capture_output=True, timeout=60)
+    assert dump.returncode == 0, dump.stderr.decode()
+    ros_env = dict(item.split('=', 1) for item in dump.stdout.decode().split('\0') if '=' in item)
+    return ws, ros_env
+
+
+def _ros2_run_path(ros_env, ws, exe: str) -> Path:
+    """``ros2 run floating_bridge_twin EXE``'s resolution, in the workspace's environment."""
+    code = ('from ament_index_python.packages import get_package_prefix; '
+            f'print(get_package_prefix({PKG!r}))')
+    out = subprocess.run([sys.executable, '-c', code], env=ros_env, cwd=ws,
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    return Path(out.stdout.strip()) / 'lib' / PKG / exe
+
+
+def test_colcon_build_and_ament_index_resolve_twin(workspace):
+    """After ``colcon build`` and ``. install/setup.bash``, the ament index gives the
+    workspace's install prefix for the package, ``prefix/lib/floating_bridge_twin/twin``
+    (and ``play``) are executable files there, the package imported in that environment
+    is the installed copy (not the source tree) and its default scenario and parameter
+    file resolve to the installed ``share/`` directory."""
+    ws, ros_env = workspace
+    install = (ws / 'install' / PKG).resolve()
+    for exe in ('twin', 'play', 'floating-bridge-twin'):
+        p = _ros2_run_path(ros_env, ws, exe)
+        assert p.resolve().parent == install / 'lib' / PKG, p
+        assert p.is_file() and os.access(p, os.X_OK), p
+    code = ('import floating_bridge_twin as f; from floating_bridge_twin.config import '
+            'config_dir; print(f.__file__); print(config_dir())')
+    out = subprocess.run([sys.executable, '-c', code], env=ros_env, cwd=ws,
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    mod_file, cfg_dir = (Path(x) for x in out.stdout.split())
+    assert install in mod_file.resolve().parents, mod_file
+    assert cfg_dir.resolve() == install / 'share' / PKG / 'msg_config'
+    assert (cfg_dir / 'twin_params.yaml').is_file() and (cfg_dir / 'reference_50t.yaml').is_file()
+    assert (install / 'share' / PKG / 'bags' / 'crossing_50t_15ms.mcap').is_file()
+
+
+def _level(status) -> int:
+    lv = status.level
+    return lv[0] if isinstance(lv, (bytes, bytearray)) else int(lv)
+
+
+def test_installed_twin_fed_by_installed_play(workspace, tmp_path):
+    """``ros2 run floating_bridge_twin twin --ros-args --params-file <share>/twin_params.yaml``
+    (resolved through the ament index) and ``ros2 run floating_bridge_twin play`` of the
+    15 m/s, 50 t bag (rate 0.5, /clock) run as separate processes on a random domain,
+    localhost discovery. This process receives N finite pontoon poses in frame 'bridge'
+    and a wave warning that rises to WARN (the fast heavy case); SIGINT stops both with
+    exit status 0 and no traceback; the recording read back with rosbags has poses at
+    rate_hz (100 Hz of sim time, within 10 %) over its sim-time span."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from geometry_msgs.msg import PoseArray
+    from rclpy.executors import SingleThreadedExecutor
+    from rosbags.highlevel import AnyReader
+
+    from floating_bridge_twin.node import WARNING_QOS
+
+    ws, ros_env = workspace
+    domain = random.randint(1, 101)
+    env = dict(ros_env, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               PYTHONUNBUFFERED='1')
+    share = ws / 'install' / PKG / 'share' / PKG
+    twin_exe = _ros2_run_path(env, ws, 'twin')
+    play_exe = _ros2_run_path(env, ws, 'play')
+    rec = tmp_path / 'twin.mcap'
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    procs = []
+    poses, warnings = [], []
+    try:
+        node = rclpy.create_node('colcon_test', context=ctx)
+        node.create_subscription(PoseArray, 'bridge/pontoon_poses', poses.append, 50)
+        node.create_subscription(DiagnosticArray, 'bridge/wave_warning',
+                                 lambda m: warnings.append(m.status[0]), WARNING_QOS)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        twin = subprocess.Popen(
+            [str(twin_exe), '--ros-args', '--params-file', str(share / 'msg_config' /
+             'twin_params.yaml'), '-p', 'use_sim_time:=true', '-p', f'record_path:={rec}'],
+            env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        procs.append(twin)
+        t_end = time.monotonic() + 1.5
+        while time.monotonic() < t_end:
+            ex.spin_once(timeout_sec=0.05)
+        play = subprocess.Popen(
+            [str(play_exe), str(share / 'bags' / 'crossing_50t_15ms.mcap'), '--rate', '0.5'],
+            env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        procs.append(play)
+        warn = _level(DiagnosticStatus(level=DiagnosticStatus.WARN))
+        t_end = time.monotonic() + 20.0          # the bag lasts 18 s at rate 0.5
+        while time.monotonic() < t_end:
+            ex.spin_once(timeout_sec=0.05)
+            if poses and any(_level(s) >= warn for s in warnings) and \
+                    time.monotonic() > t_end - 12.0:
+                break
+        assert twin.poll() is None, twin.communicate()[0].decode()
+        twin.send_signal(signal.SIGINT)
+        play.send_signal(signal.SIGINT)
+        out = twin.communicate(timeout=20)[0].decode()
+        play_out = play.communicate(timeout=20)[0].decode()
+        ex.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.communicate()
+        if ctx.ok():
+            rclpy.shutdown(context=ctx)
+    assert twin.returncode == 0, out
+    assert play.returncode == 0, play_out
+    assert 'Traceback' not in out and 'Traceback' not in play_out, out + play_out
+    assert 'recording finished' in out, out
+    assert poses, f'no poses received\n{out}'
+    for m in poses[-20:]:
+        assert m.header.frame_id == 'bridge' and len(m.poses) == 15
+        for p in m.poses:
+            assert all(math.isfinite(v) for v in (p.position.x, p.position.z,
+                                                  p.orientation.y, p.orientation.w))
+    levels = [_level(s) for s in warnings]
+    assert max(levels) >= warn, f'levels seen {sorted(set(levels))}\n{out}'
+    with AnyReader([rec]) as reader:
+        t_poses = [t for conn, t, _ in reader.messages()
+                   if conn.topic == '/bridge/pontoon_poses']
+    span_s = (t_poses[-1] - t_poses[0]) * 1e-9
+    assert span_s > 3.0, span_s
+    rate = (len(t_poses) - 1) / span_s
+    assert 90.0 <= rate <= 110.0, f'{rate:.1f} Hz of sim time over {span_s:.2f} s'
