@@ -1,0 +1,169 @@
+"""The twin's recording survives a SIGKILL: everything up to about the last second comes back.
+
+The node runs in a separate process (``floating-bridge-twin twin``, wall clock, inputs
+straight from ``bags/realistic_crossing_50t.mcap``, ``record_path`` set) on a random
+``ROS_DOMAIN_ID`` with localhost discovery, and is SIGKILLed a few seconds in. The
+recorder closes a chunk every 0.5 s of log time, so the truncated file must give back
+data up to about one second before the kill. What comes back is checked against
+things that do not depend on the recorder: the source bag (read with rosbags), the
+node's own tick counter on ``diagnostics``, the configured rates, and three readers
+(``recording.recover``, mcap's ``NonSeekingReader`` on the truncated file, rosbags and
+mcap_ros2 on the rewritten one).
+"""
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+BAG = ROOT / 'bags' / 'realistic_crossing_50t.mcap'
+TOPICS = ('/vehicle/speed', '/vehicle/position', '/vehicle/mass', '/bridge/pontoon_poses',
+          '/bridge/node_displacements', '/bridge/markers', '/bridge/wave_warning',
+          '/bridge/advised_speed', '/diagnostics')
+
+
+def _bag_series(topic):
+    """(log times ns, decoded messages) of one topic of the source bag, via rosbags."""
+    from rosbags.highlevel import AnyReader
+    with AnyReader([BAG]) as reader:
+        conns = [c for c in reader.connections if c.topic == topic]
+        rows = [(t, reader.deserialize(raw, c.msgtype))
+                for c, t, raw in reader.messages(connections=conns)]
+    rows.sort(key=lambda r: r[0])
+    return [r[0] for r in rows], [r[1] for r in rows]
+
+
+@pytest.fixture(scope='module')
+def killed_run(tmp_path_factory):
+    """Run the twin recording, SIGKILL it ~4 s after its first chunk; (path, kill time ns)."""
+    tmp = tmp_path_factory.mktemp('kill')
+    rec = tmp / 'killed.mcap'
+    env = dict(os.environ, PYTHONPATH=str(ROOT), ROS_DOMAIN_ID=str(random.randint(1, 101)),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'floating_bridge_twin.cli', 'twin', '--ros-args',
+         '--params-file', str(ROOT / 'msg_config' / 'twin_params.yaml'),
+         '-p', f'input_bag:={BAG}', '-p', f'record_path:={rec}'],
+        env=env, cwd=tmp, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        t_end = time.monotonic() + 30.0
+        while time.monotonic() < t_end and not (rec.exists() and rec.stat().st_size > 20000):
+            assert proc.poll() is None, 'twin exited early'
+            time.sleep(0.05)
+        assert rec.exists(), 'no recording after 30 s'
+        time.sleep(4.0)
+        assert proc.poll() is None, 'twin exited early'
+        kill_ns = time.time_ns()
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    return rec, kill_ns
+
+
+def test_sigkilled_recording_recovers_up_to_about_the_last_second(killed_run, tmp_path):
+    """recover() on the SIGKILLed file: not complete, every topic present, the last log
+    time within 1 s of the kill (0.5 s chunks), the model/parameter metadata there; the
+    rewritten file read by rosbags and by mcap_ros2 and the truncated original read by
+    mcap's NonSeekingReader give the same per-topic counts, with monotonic log times."""
+    from mcap.exceptions import EndOfFile
+    from mcap.reader import NonSeekingReader
+    from mcap_ros2.decoder import DecoderFactory
+    from mcap_ros2.reader import read_ros2_messages
+    from rosbags.highlevel import AnyReader
+
+    from floating_bridge_twin.recording import recover
+    rec, kill_ns = killed_run
+    out = tmp_path / 'recovered.mcap'
+    s = recover(rec, out)
+    assert not s.complete
+    assert set(TOPICS) <= set(s.counts), s.counts
+    lost_s = (kill_ns - s.last_log_time_ns) * 1e-9
+    print(f'recovered {s.message_count} messages; last log time {lost_s:.3f} s before the kill')
+    assert -0.05 < lost_s < 1.0, f'last recovered message {lost_s:.3f} s before the kill'
+    assert s.metadata['floating_bridge_twin.model']['bridge.pontoons'] == '15'
+    assert s.metadata['floating_bridge_twin.parameters']['input_bag'] == str(BAG)
+
+    def counts_of(pairs):
+        counts, last = {}, {}
+        for topic, t in pairs:
+            counts[topic] = counts.get(topic, 0) + 1
+            assert t >= last.get(topic, 0), f'{topic}: log time goes back'
+            last[topic] = t
+        return counts
+    with AnyReader([out]) as reader:
+        by_rosbags = counts_of((c.topic, t) for c, t, _ in reader.messages())
+    by_mcap_ros2 = counts_of((m.channel.topic, m.log_time_ns) for m in read_ros2_messages(out))
+    pairs = []
+    with open(rec, 'rb') as f:
+        it = NonSeekingReader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+            log_time_order=False)
+        try:
+            for _schema, channel, message, _decoded in it:
+                pairs.append((channel.topic, message.log_time))
+        except EndOfFile:
+            pass
+    by_stream = counts_of(pairs)
+    assert by_rosbags == s.counts
+    assert by_mcap_ros2 == s.counts
+    assert by_stream == s.counts
+
+
+def test_sigkilled_recording_counts_match_the_bag_and_the_rates(killed_run):
+    """The recovered inputs are the source bag's messages, in order, each shifted by one
+    common offset (the node feeds the bag by node-clock time) with the same values; the
+    poses are exactly one per tick (the node's own 'ticks' on its last recovered
+    diagnostics message + 1), displacements as many (+-1, the cut), at about rate_hz
+    (100 Hz, within 15 % on a shared machine), markers at about markers_hz (10 Hz) and
+    diagnostics at 1 Hz over the recovered span."""
+    from floating_bridge_twin.recording import read_messages
+    rec, _kill_ns = killed_run
+    got = {t: [] for t in TOPICS}
+    for m in read_messages(rec):
+        got[m.topic].append((m.log_time_ns, m.message))
+
+    # Inputs: a prefix of the bag, shifted by one offset, same values.
+    for topic, value in (('/vehicle/speed', lambda m: m.data),
+                         ('/vehicle/mass', lambda m: m.data),
+                         ('/vehicle/position', lambda m: m.point.x)):
+        bag_t, bag_msgs = _bag_series(topic)
+        rec_t = [t for t, _ in got[topic]]
+        assert 0 < len(rec_t) <= len(bag_t)
+        offset = rec_t[0] - bag_t[0]
+        assert [t - offset for t in rec_t] == bag_t[:len(rec_t)], topic
+        assert [value(m) for _, m in got[topic]] == \
+            [value(m) for m in bag_msgs[:len(rec_t)]], topic
+    bag_t, bag_pos = _bag_series('/vehicle/position')
+    rec_pos = got['/vehicle/position']
+    offset = rec_pos[0][0] - bag_t[0]
+    for (_, m), b in zip(rec_pos, bag_pos):
+        stamp = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+        assert stamp - offset == b.header.stamp.sec * 10**9 + b.header.stamp.nanosec
+        assert m.header.frame_id == 'bridge'
+
+    # Outputs: one pose per tick, at the configured rates.
+    poses = [t for t, _ in got['/bridge/pontoon_poses']]
+    disp = [t for t, _ in got['/bridge/node_displacements']]
+    assert abs(len(poses) - len(disp)) <= 1
+    t_diag, diag = got['/diagnostics'][-1]
+    kv = {v.key: v.value for v in diag.status[0].values}
+    assert sum(1 for t in poses if t <= t_diag) == int(kv['ticks']) + 1
+    span_s = (poses[-1] - poses[0]) * 1e-9
+    assert span_s > 2.5, span_s
+    rate = (len(poses) - 1) / span_s
+    print(f'{len(poses)} poses over {span_s:.2f} s: {rate:.1f} Hz; overruns {kv["overruns"]}')
+    assert 85.0 <= rate <= 115.0, f'pose rate {rate:.1f} Hz, expected 100 Hz'
+    n_mk = len(got['/bridge/markers'])
+    assert abs(n_mk - 10.0 * span_s) <= 0.15 * 10.0 * span_s + 1, (n_mk, span_s)
+    assert abs(len(got['/diagnostics']) - span_s) <= 1.5, (len(got['/diagnostics']), span_s)
+    assert len(got['/bridge/wave_warning']) >= n_mk - 1
+    assert len(got['/bridge/advised_speed']) == len(got['/bridge/wave_warning'])
