@@ -1,0 +1,590 @@
+"""Compiled O(N) kernels of the fast step (numba, ``cache=True``); see :mod:`fast_step`.
+
+Planar spatial algebra in world coordinates at the world origin, exactly the
+content of Legnani's W (physics.md section 3): a body velocity is
+``V = (omega, vOx, vOz)`` (rad/s, m/s) with the velocity of a world point (x, z) of
+the body ``vx = a . V``, ``vz = b . V``, ``a = (z, 1, 0)``, ``b = (-x, 0, 1)``.
+Joint motion vectors: heave ``s = (0, 0, 1)``, hinge at node (x_h, z_h)
+``s = (1, -z_h, x_h)`` (from ``L = [[0,0,1,-z_h],[0,0,0,0],[-1,0,0,x_h],[0,0,0,0]]``).
+A spatial force ``f = (c_y about the origin N m, fx N, fz N)`` has power ``f . V``;
+a force (fx, fz) at (x, z) is ``fx a + fz b``. A body's 3x3 inertia at the origin is
+``sum m_x a a^T + m_z b b^T + I_c e_w e_w^T`` over (anisotropic) point masses, so the
+added heave mass and the moving-mass vehicle are point masses with m_x = 0.
+Then ``Mq = sum_k J_k^T I_k J_k`` and ``Mq^-1 tau`` is the articulated-body recursion
+(:func:`sweep`), O(N), with the hybrid-dynamics variant for hinges held at a stop.
+
+Chain layout: link 0 is massless (after the heave joint), link i >= 1 is pontoon
+i-1, moved by joints 0..i. Inertias are stored as 6 numbers
+``(I00, I01, I02, I11, I12, I22)``.
+
+Everything here is pure arithmetic on arrays; no Python objects, no rclpy.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# parameter vector layout (see fast_step.params)
+P_L, P_HINGE_H, P_CX, P_CZ, P_DECK_E, P_MASS, P_IC, P_DM, P_DI, P_RGB, P_DEPTH, \
+    P_NONLIN, P_CZD, P_CTH, P_KL, P_CL, P_KR, P_CR, P_ZEQ, P_MOVING_MASS, P_FOOT, \
+    P_ALPHA0, P_N, P_G, P_HAS_L, P_HAS_R = range(26)
+N_PARAMS = 26
+
+#: status codes of :func:`step_kernel`
+OK, NOT_PD, QP_FAIL, NOT_FINITE = 0, 1, 2, 3
+
+_G1 = 0.5 - 0.5 / math.sqrt(3.0)
+_G2 = 0.5 + 0.5 / math.sqrt(3.0)
+
+
+@njit(cache=True)
+def _point_force(f, k, x, z, fx, fz):
+    f[k, 0] += z * fx - x * fz
+    f[k, 1] += fx
+    f[k, 2] += fz
+
+
+@njit(cache=True)
+def _vertical_mass(I, k, x, mu):
+    """``mu b b^T`` with ``b = (-x, 0, 1)``: a mass that follows only vertically."""
+    I[k, 0] += mu * x * x
+    I[k, 2] -= mu * x
+    I[k, 5] += mu
+
+
+@njit(cache=True)
+def kinematics(par, q, dq, th, om, nx, nz, vnx, vnz, anx, anz):
+    """Pitch th, rate om (N,); nodes (nx, nz), their velocities and velocity-only
+    accelerations (N+1,), by recursion along the chain (m, m/s, m/s^2)."""
+    N = th.shape[0]
+    l = par[P_L]
+    t = 0.0
+    w = 0.0
+    cx = 0.0
+    cz = 0.0
+    nx[0] = 0.0
+    nz[0] = q[0]
+    vnx[0] = 0.0
+    vnz[0] = dq[0]
+    anx[0] = 0.0
+    anz[0] = 0.0
+    for k in range(N):
+        t += q[k + 1]
+        w += dq[k + 1]
+        th[k] = t
+        om[k] = w
+        c = math.cos(t)
+        s = math.sin(t)
+        dx = l * c
+        dz = -l * s
+        cx += dx
+        cz += dz
+        nx[k + 1] = cx
+        nz[k + 1] = cz + q[0]
+        vnx[k + 1] = vnx[k] + w * dz
+        vnz[k + 1] = vnz[k] - w * dx
+        anx[k + 1] = anx[k] - w * w * dx
+        anz[k + 1] = anz[k] - w * w * dz
+
+
+@njit(cache=True)
+def loads(par, q, dq, vx, vv, va, vm, landing, x_next, with_impulse, th, om, nx, nz,
+          Ilink, S, tau, imp):
+    """Link inertias Ilink (n, 6), joint motion vectors S (n, 3), generalised forces
+    ``tau = Q - C`` (n,) and the generalised vehicle impulse imp (n,) (kink/landing),
+    every term of :func:`dynamics.assemble` and :func:`integrator.step`.
+
+    vx, vv, va, vm: vehicle deck abscissa (m), speed (m/s), along-deck acceleration
+    (m/s^2) and mass (kg); ``landing``: a point moving mass arrives from the shore in
+    this step (its load is then taken at x = 0); x_next (m): its abscissa after the
+    step (for kink impulses); ``with_impulse``: compute imp (else zero).
+    """
+    N = th.shape[0]
+    n = N + 1
+    l = par[P_L]
+    hh = par[P_HINGE_H]
+    g = par[P_G]
+    mass = par[P_MASS]
+    dm = par[P_DM]
+    vnx = np.empty(N + 1)
+    vnz = np.empty(N + 1)
+    anx = np.empty(N + 1)
+    anz = np.empty(N + 1)
+    kinematics(par, q, dq, th, om, nx, nz, vnx, vnz, anx, anz)
+    f = np.zeros((N, 3))
+    fi = np.zeros((N, 3))
+    Ilink[0, :] = 0.0
+    Ic = par[P_IC] + par[P_DI]
+    rgb = par[P_RGB]
+    depth = par[P_DEPTH]
+    nonlin = par[P_NONLIN] > 0.5
+    czd = par[P_CZD]
+    cth = par[P_CTH]
+    for k in range(N):
+        c = math.cos(th[k])
+        s = math.sin(th[k])
+        w = om[k]
+        # centroid: rigid mass (isotropic) + added heave mass (vertical only)
+        rx = c * par[P_CX] + s * par[P_CZ]
+        rz = -s * par[P_CX] + c * par[P_CZ]
+        x = nx[k] + rx
+        z = nz[k] + rz
+        I = Ilink[k + 1]
+        I[0] = mass * (x * x + z * z) + Ic + dm * x * x
+        I[1] = mass * z
+        I[2] = -(mass + dm) * x
+        I[3] = mass
+        I[4] = 0.0
+        I[5] = mass + dm
+        acx = anx[k] - w * w * rx
+        acz = anz[k] - w * w * rz
+        vcz = vnz[k] - w * rx
+        # rigid bias and gravity (-m (a_c - g)), added-mass bias, heave damping
+        _point_force(f, k, x, z, -mass * acx, -mass * (acz + g) - dm * acz - czd * vcz)
+        f[k, 0] -= cth * w
+        # buoyancy along the keel: -z_keel(s) = e0 + e1 s, clamp to [0, D] if nonlinear
+        e0 = -nz[k] + hh * c
+        e1 = s
+        b0 = 0.0
+        b1 = l
+        b2 = l
+        npieces = 1
+        if nonlin:
+            npieces = 3
+            if e1 != 0.0:
+                u1 = -e0 / e1
+                u2 = (depth - e0) / e1
+            else:
+                u1 = -1.0
+                u2 = -1.0
+            if u2 < u1:
+                u1, u2 = u2, u1
+            b1 = min(max(u1, 0.0), l)
+            b2 = min(max(u2, 0.0), l)
+        for p in range(npieces):
+            if npieces == 1:
+                lo, hi = 0.0, l
+            elif p == 0:
+                lo, hi = b0, b1
+            elif p == 1:
+                lo, hi = b1, b2
+            else:
+                lo, hi = b2, l
+            h = hi - lo
+            for gq in range(2):
+                sq = lo + h * (_G1 if gq == 0 else _G2)
+                d = e0 + e1 * sq
+                if nonlin:
+                    d = min(max(d, 0.0), depth)
+                fz = rgb * d * (0.5 * h)
+                xk = nx[k] + c * sq - s * hh
+                f[k, 0] -= xk * fz
+                f[k, 2] += fz
+    # end supports
+    zeq = par[P_ZEQ]
+    if par[P_HAS_L] > 0.5:
+        fz = -par[P_KL] * (nz[0] - zeq) - par[P_CL] * vnz[0]
+        _point_force(f, 0, nx[0], nz[0], 0.0, fz)
+    if par[P_HAS_R] > 0.5:
+        fz = -par[P_KR] * (nz[N] - zeq) - par[P_CR] * vnz[N]
+        _point_force(f, N - 1, nx[N], nz[N], 0.0, fz)
+    # vehicle
+    if vm > 0.0:
+        mm = par[P_MOVING_MASS] > 0.5
+        foot = par[P_FOOT]
+        e = par[P_DECK_E]
+        xv = 0.0 if landing else vx
+        Lb = N * l
+        if foot <= 0.0:
+            if 0.0 <= xv <= Lb:
+                k = min(int(math.floor(xv / l)), N - 1)
+                _vehicle_point(f, Ilink, k, xv - k * l, vm, e, mm, vv, va, g, th, om,
+                               nx, nz, vnx, vnz, anx, anz)
+        else:
+            a = max(xv - 0.5 * foot, 0.0)
+            b = min(xv + 0.5 * foot, Lb)
+            if b > a:
+                k0 = min(int(math.floor(a / l)), N - 1)
+                k1 = min(int(math.floor(b / l)), N - 1)
+                for k in range(k0, k1 + 1):
+                    lo = max(a, k * l)
+                    hi = min(b, (k + 1) * l)
+                    if hi > lo:
+                        h = hi - lo
+                        mu = vm * (0.5 * h / foot)
+                        for gq in range(2):
+                            sq = (lo - k * l) + h * (_G1 if gq == 0 else _G2)
+                            _vehicle_point(f, Ilink, k, sq, mu, e, mm, vv, va, g, th, om,
+                                           nx, nz, vnx, vnz, anx, anz)
+            if mm:
+                # mass flux over kinks under the footprint and landing from the shore
+                rho_v = vm / foot
+                lo = xv - 0.5 * foot
+                hi = xv + 0.5 * foot
+                for j in range(1, N):
+                    xj = j * l
+                    if lo < xj < hi:
+                        dg = -math.sin(th[j]) + math.sin(th[j - 1])
+                        _point_force(f, j - 1, nx[j], nz[j], 0.0, -rho_v * vv * vv * dg)
+                if lo < 0.0 < hi:
+                    u = vnz[0] - math.sin(th[0]) * vv
+                    _point_force(f, 0, nx[0], nz[0], 0.0, -rho_v * vv * u)
+        if with_impulse and mm and foot <= 0.0:
+            if landing:
+                u = vnz[0] - math.sin(th[0]) * vv
+                _point_force(fi, 0, nx[0], nz[0], 0.0, -vm * u)
+            else:
+                k0f = math.floor(vx / l)
+                k1f = math.floor(x_next / l)
+                if not (k1f == k0f or x_next < 0.0 or vx > Lb):
+                    if k1f > k0f:
+                        lo_n, hi_n = int(k0f) + 1, int(k1f)
+                    else:
+                        lo_n, hi_n = int(k1f) + 1, int(k0f)
+                    for node in range(max(lo_n, 1), min(hi_n, N - 1) + 1):
+                        if vv >= 0:
+                            left, right = node - 1, node
+                        else:
+                            left, right = node, node - 1
+                        dg = -math.sin(th[right]) + math.sin(th[left])
+                        _point_force(fi, node - 1, nx[node], nz[node], 0.0, -vm * dg * vv)
+    # joint motion vectors and projection tau_i = s_i . sum_{k >= b(i)} f_k
+    S[0, 0] = 0.0
+    S[0, 1] = 0.0
+    S[0, 2] = 1.0
+    for i in range(1, n):
+        S[i, 0] = 1.0
+        S[i, 1] = -nz[i - 1]
+        S[i, 2] = nx[i - 1]
+    F0 = F1 = F2 = 0.0
+    G0 = G1 = G2 = 0.0
+    for i in range(n - 1, 0, -1):
+        k = i - 1
+        F0 += f[k, 0]
+        F1 += f[k, 1]
+        F2 += f[k, 2]
+        G0 += fi[k, 0]
+        G1 += fi[k, 1]
+        G2 += fi[k, 2]
+        tau[i] = F0 + S[i, 1] * F1 + S[i, 2] * F2
+        imp[i] = G0 + S[i, 1] * G1 + S[i, 2] * G2
+    tau[0] = F2
+    imp[0] = G2
+
+
+@njit(cache=True)
+def _vehicle_point(f, Ilink, k, sq, mu, e, mm, vv, va, g, th, om, nx, nz, vnx, vnz, anx, anz):
+    c = math.cos(th[k])
+    s = math.sin(th[k])
+    rx = c * sq + s * e
+    rz = -s * sq + c * e
+    x = nx[k] + rx
+    fz = -mu * g
+    if mm:
+        w = om[k]
+        _vertical_mass(Ilink, k + 1, x, mu)
+        az = anz[k] - w * w * rz
+        fz -= mu * (az - 2.0 * vv * c * w - s * va)
+    _point_force(f, k, x, nz[k] + rz, 0.0, fz)
+
+
+@njit(cache=True)
+def sweep(Ilink, S, tau, presc, val, x, lam, IAs, pAs, U, D, u):
+    """Articulated-body (hybrid-dynamics) solve of ``Mq x = tau + E_A^T lam``, O(N).
+
+    Joints with ``presc[i]`` have prescribed ``x[i] = val[i]`` and unknown generalised
+    force ``lam[i]``; the others have force ``tau[i]`` (lam 0). A prescribed joint passes
+    its child's articulated inertia through rigidly. Work arrays IAs (n, 6), pAs (n, 3),
+    U (n, 3), D (n,), u (n,). Returns False when an articulated pivot D is not
+    positive and finite (Mq not positive definite).
+    """
+    n = S.shape[0]
+    c0 = c1 = c2 = c3 = c4 = c5 = 0.0
+    p0 = p1 = p2 = 0.0
+    for i in range(n - 1, -1, -1):
+        A0 = Ilink[i, 0] + c0
+        A1 = Ilink[i, 1] + c1
+        A2 = Ilink[i, 2] + c2
+        A3 = Ilink[i, 3] + c3
+        A4 = Ilink[i, 4] + c4
+        A5 = Ilink[i, 5] + c5
+        s0 = S[i, 0]
+        s1 = S[i, 1]
+        s2 = S[i, 2]
+        U0 = A0 * s0 + A1 * s1 + A2 * s2
+        U1 = A1 * s0 + A3 * s1 + A4 * s2
+        U2 = A2 * s0 + A4 * s1 + A5 * s2
+        if presc[i]:
+            IAs[i, 0] = A0
+            IAs[i, 1] = A1
+            IAs[i, 2] = A2
+            IAs[i, 3] = A3
+            IAs[i, 4] = A4
+            IAs[i, 5] = A5
+            pAs[i, 0] = p0
+            pAs[i, 1] = p1
+            pAs[i, 2] = p2
+            qd = val[i]
+            c0, c1, c2, c3, c4, c5 = A0, A1, A2, A3, A4, A5
+            p0 += U0 * qd
+            p1 += U1 * qd
+            p2 += U2 * qd
+        else:
+            Dd = s0 * U0 + s1 * U1 + s2 * U2
+            if not (Dd > 0.0) or not math.isfinite(Dd):
+                return False
+            uu = tau[i] - (s0 * p0 + s1 * p1 + s2 * p2)
+            U[i, 0] = U0
+            U[i, 1] = U1
+            U[i, 2] = U2
+            D[i] = Dd
+            u[i] = uu
+            r = 1.0 / Dd
+            c0 = A0 - U0 * U0 * r
+            c1 = A1 - U0 * U1 * r
+            c2 = A2 - U0 * U2 * r
+            c3 = A3 - U1 * U1 * r
+            c4 = A4 - U1 * U2 * r
+            c5 = A5 - U2 * U2 * r
+            k = uu * r
+            p0 += U0 * k
+            p1 += U1 * k
+            p2 += U2 * k
+    a0 = a1 = a2 = 0.0
+    for i in range(n):
+        s0 = S[i, 0]
+        s1 = S[i, 1]
+        s2 = S[i, 2]
+        if presc[i]:
+            qd = val[i]
+            a0 += s0 * qd
+            a1 += s1 * qd
+            a2 += s2 * qd
+            f0 = IAs[i, 0] * a0 + IAs[i, 1] * a1 + IAs[i, 2] * a2 + pAs[i, 0]
+            f1 = IAs[i, 1] * a0 + IAs[i, 3] * a1 + IAs[i, 4] * a2 + pAs[i, 1]
+            f2 = IAs[i, 2] * a0 + IAs[i, 4] * a1 + IAs[i, 5] * a2 + pAs[i, 2]
+            lam[i] = s0 * f0 + s1 * f1 + s2 * f2
+            x[i] = qd
+        else:
+            qd = (u[i] - (U[i, 0] * a0 + U[i, 1] * a1 + U[i, 2] * a2)) / D[i]
+            lam[i] = 0.0
+            x[i] = qd
+            a0 += s0 * qd
+            a1 += s1 * qd
+            a2 += s2 * qd
+    return True
+
+
+@njit(cache=True)
+def _hybrid(Ilink, S, side, lo, hi, zero, presc, val, x, lam, IAs, pAs, U, D, u):
+    """Velocity change x (n,) and stop impulses lam with hinges ``side != 0`` held at
+    their bound (hi for +1, lo for -1) and no other impulse."""
+    h = side.shape[0]
+    for k in range(h):
+        presc[k + 2] = side[k] != 0
+        val[k + 2] = hi[k] if side[k] > 0 else lo[k]
+    return sweep(Ilink, S, zero, presc, val, x, lam, IAs, pAs, U, D, u)
+
+
+@njit(cache=True)
+def project(Ilink, S, vf, a, alpha0, dt, warm, invD, side, imp, vnext, tol):
+    """Moreau-Jean hinge projection of vf (n,) in the Mq metric (same QP and same
+    active-set logic as :func:`hinges.project_velocity`): warm-started primal-dual
+    active set (12 rounds), then the exact primal active-set method. ``invD`` (h,)
+    weights the PDAS multiplier test (the reference uses diag(Mq^-1)).
+    Returns a status code; fills side (h,) int8, imp (h,) N m s, vnext (n,)."""
+    n = vf.shape[0]
+    h = n - 2
+    lo = np.empty(h)
+    hi = np.empty(h)
+    vmax = 0.0
+    for k in range(h):
+        lo[k] = (-alpha0 - a[k]) / dt - vf[k + 2]
+        hi[k] = (alpha0 - a[k]) / dt - vf[k + 2]
+        vmax = max(vmax, abs(vf[k + 2]))
+    scale = tol * max(1.0, vmax, alpha0 / dt)
+    no_warm = True
+    inside = True
+    for k in range(h):
+        if warm[k] != 0:
+            no_warm = False
+        if lo[k] > scale or hi[k] < -scale:
+            inside = False
+    if h == 0 or (no_warm and inside):
+        for i in range(n):
+            vnext[i] = vf[i]
+        for k in range(h):
+            side[k] = 0
+            imp[k] = 0.0
+        return OK
+    zero = np.zeros(n)
+    presc = np.zeros(n, dtype=np.bool_)
+    val = np.zeros(n)
+    x = np.empty(n)
+    lam = np.empty(n)
+    IAs = np.empty((n, 6))
+    pAs = np.empty((n, 3))
+    U = np.empty((n, 3))
+    D = np.empty(n)
+    u = np.empty(n)
+    point = np.empty(h, dtype=np.bool_)
+    cur = np.empty(h, dtype=np.int8)
+    new = np.empty(h, dtype=np.int8)
+    for k in range(h):
+        point[k] = (hi[k] - lo[k]) <= scale
+        cur[k] = warm[k]
+        if point[k] and cur[k] == 0:
+            cur[k] = 1
+    done = False
+    for _ in range(12):
+        if not _hybrid(Ilink, S, cur, lo, hi, zero, presc, val, x, lam, IAs, pAs, U, D, u):
+            return NOT_PD
+        same = True
+        for k in range(h):
+            test = x[k + 2] - invD[k] * lam[k + 2]
+            nk = 0
+            if test > hi[k] + scale:
+                nk = 1
+            elif test < lo[k] - scale:
+                nk = -1
+            if point[k]:
+                nk = cur[k] if cur[k] != 0 else 1
+            new[k] = nk
+            if nk != cur[k]:
+                same = False
+        if same:
+            done = True
+            break
+        for k in range(h):
+            cur[k] = new[k]
+    if not done:
+        # primal active-set method (exact, monotone), as hinges._primal
+        y = np.empty(h)
+        for k in range(h):
+            y[k] = min(max(0.0, lo[k]), hi[k])
+            cur[k] = 0
+            if y[k] != 0.0:
+                cur[k] = -1 if y[k] > 0 else 1
+            if hi[k] - lo[k] <= scale and cur[k] == 0:
+                cur[k] = 1
+        max_iter = 4 * h + 20
+        for _ in range(max_iter):
+            if not _hybrid(Ilink, S, cur, lo, hi, zero, presc, val, x, lam, IAs, pAs, U, D, u):
+                return NOT_PD
+            jbest = -1
+            tbest = np.inf
+            upper_best = True
+            for k in range(h):
+                if cur[k] != 0:
+                    continue
+                ys = x[k + 2]
+                dv = ys - y[k]
+                t_lo = np.inf
+                t_hi = np.inf
+                if ys < lo[k] - scale and dv < 0:
+                    t_lo = (lo[k] - y[k]) / dv
+                if ys > hi[k] + scale and dv > 0:
+                    t_hi = (hi[k] - y[k]) / dv
+                t = min(t_lo, t_hi)
+                if t < tbest:
+                    tbest = t
+                    jbest = k
+                    upper_best = t_hi <= t_lo
+            if jbest < 0:
+                any_active = False
+                lmax = 0.0
+                for k in range(h):
+                    y[k] = x[k + 2]
+                    if cur[k] != 0:
+                        any_active = True
+                        lmax = max(lmax, abs(lam[k + 2]))
+                if not any_active:
+                    done = True
+                    break
+                kw = -1
+                wbest = -np.inf
+                for k in range(h):
+                    if cur[k] == 0:
+                        continue
+                    wr = lam[k + 2] if cur[k] > 0 else -lam[k + 2]
+                    if hi[k] - lo[k] <= scale:
+                        wr = -np.inf
+                    if kw < 0 or wr > wbest:
+                        wbest = wr
+                        kw = k
+                if wbest <= 1e-14 * max(1.0, lmax):
+                    done = True
+                    break
+                cur[kw] = 0
+                continue
+            tc = min(max(tbest, 0.0), 1.0)
+            for k in range(h):
+                y[k] = y[k] + tc * (x[k + 2] - y[k])
+            cur[jbest] = 1 if upper_best else -1
+        if not done:
+            return QP_FAIL
+    for k in range(h):
+        side[k] = cur[k]
+        imp[k] = lam[k + 2] if cur[k] != 0 else 0.0
+    for i in range(n):
+        vnext[i] = vf[i] + x[i]
+    return OK
+
+
+@njit(cache=True)
+def step_kernel(par, q, dq, warm, vx, vv, va, vm, dt, q_out, dq_out, side_out, imp_out):
+    """One Moreau-Jean step (same physics as :func:`integrator.step`); writes q_out,
+    dq_out (n,), side_out (N-1,) int8, imp_out (N-1,) N m s. Returns a status code."""
+    n = q.shape[0]
+    N = n - 1
+    x_next = vx + vv * dt + 0.5 * va * dt * dt
+    point_mm = par[P_MOVING_MASS] > 0.5 and par[P_FOOT] <= 0.0 and vm > 0.0
+    landing = point_mm and vx < 0.0 <= x_next
+    th = np.empty(N)
+    om = np.empty(N)
+    nx = np.empty(N + 1)
+    nz = np.empty(N + 1)
+    Ilink = np.empty((n, 6))
+    S = np.empty((n, 3))
+    tau = np.empty(n)
+    imp = np.empty(n)
+    loads(par, q, dq, vx, vv, va, vm, landing, x_next, True, th, om, nx, nz, Ilink, S, tau, imp)
+    p = np.empty(n)
+    for i in range(n):
+        p[i] = dt * tau[i] + imp[i]
+    presc = np.zeros(n, dtype=np.bool_)
+    x = np.empty(n)
+    lam = np.empty(n)
+    IAs = np.empty((n, 6))
+    pAs = np.empty((n, 3))
+    U = np.empty((n, 3))
+    D = np.empty(n)
+    u = np.empty(n)
+    if not sweep(Ilink, S, p, presc, p, x, lam, IAs, pAs, U, D, u):
+        return NOT_PD
+    vf = np.empty(n)
+    for i in range(n):
+        vf[i] = dq[i] + x[i]
+    alpha0 = par[P_ALPHA0]
+    if alpha0 >= 0.0 and N > 1:
+        invD = np.empty(N - 1)
+        for k in range(N - 1):
+            invD[k] = 1.0 / D[k + 2]
+        st = project(Ilink, S, vf, q[2:], alpha0, dt, warm, invD, side_out, imp_out, dq_out,
+                     1e-12)
+        if st != OK:
+            return st
+    else:
+        for i in range(n):
+            dq_out[i] = vf[i]
+        for k in range(N - 1):
+            side_out[k] = 0
+            imp_out[k] = 0.0
+    for i in range(n):
+        q_out[i] = q[i] + dt * dq_out[i]
+        if not (math.isfinite(q_out[i]) and math.isfinite(dq_out[i])):
+            return NOT_FINITE
+    return OK
