@@ -167,3 +167,41 @@ def test_sigkilled_recording_counts_match_the_bag_and_the_rates(killed_run):
     assert abs(len(got['/diagnostics']) - span_s) <= 1.5, (len(got['/diagnostics']), span_s)
     assert len(got['/bridge/wave_warning']) >= n_mk - 1
     assert len(got['/bridge/advised_speed']) == len(got['/bridge/wave_warning'])
+
+
+def test_demo_runs_the_twin_on_a_bag_and_summarizes_its_recording(tmp_path):
+    """demo.run_twin_demo on the 15 m/s, 50 t bag for 6 s of sim time: one tick per 10 ms
+    of /clock (601 ticks, 6000 steps, nothing dropped), the recording read back holds one
+    pose and one displacement per tick and exactly the bag's input messages up to the end
+    of the run; the fast heavy crossing raises WARN; the summary files say so; a second
+    run replaces twin.mcap on purpose instead of refusing."""
+    import json
+    from rosbags.highlevel import AnyReader
+    from floating_bridge_twin import demo
+    bag = ROOT / 'bags' / 'crossing_50t_15ms.mcap'
+    out = tmp_path / 'demo'
+    assert demo.main(['--bag', str(bag), '--out', str(out), '--duration', '6']) == 0
+    s = json.loads((out / 'summary.json').read_text())
+    node, rec = s['node'], s['recording']
+    assert node['ticks'] == 601 and node['steps'] == 6000, node
+    assert node['dropped_steps'] == 0 and node['clock_stalls'] == 0
+    assert rec['counts']['/bridge/pontoon_poses'] == 601
+    assert rec['counts']['/bridge/node_displacements'] == 601
+    end_ns = node['bag_start_ns'] + 6_000_000_000
+    with AnyReader([bag]) as reader:
+        expected = {}
+        for conn, t, _ in reader.messages():
+            if t <= end_ns:
+                expected[conn.topic] = expected.get(conn.topic, 0) + 1
+    for topic, n in expected.items():
+        assert rec['counts'][topic] == n, (topic, rec['counts'][topic], n)
+    assert rec['warning_levels']['WARN'] > 0, rec['warning_levels']
+    assert rec['max_accumulation']['accumulation_m'] >= node['warn_accumulation_m']
+    assert rec['displacements_finite']
+    md = (out / 'summary.md').read_text()
+    assert '| `/bridge/pontoon_poses` | 601 |' in md and '| WARN |' in md
+    first = (out / 'twin.mcap').stat().st_size
+    assert demo.main(['--bag', str(bag), '--out', str(out), '--duration', '1']) == 0
+    s2 = json.loads((out / 'summary.json').read_text())
+    assert s2['recording']['counts']['/bridge/pontoon_poses'] == 101
+    assert (out / 'twin.mcap').stat().st_size < first
