@@ -1,0 +1,125 @@
+"""Prediction and speed advice against what then happens (issue 5).
+
+"What then happens" is the simulation run on from the same state at the model's own
+step (1 ms) and constant speed, measuring the same quantity after every step; the
+prediction uses the node's coarser step (4 ms). Stated tolerance: 2 mm, which is
+also the advice's default margin.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from floating_bridge_twin.detector import deck_uplift_ahead
+from floating_bridge_twin.errors import InputError
+from floating_bridge_twin.integrator import step
+from floating_bridge_twin.kinematics import kinematics
+from floating_bridge_twin.model import BridgeModel
+from floating_bridge_twin.predict import AdviceJob, SpeedAdvisor, advise, predict
+from floating_bridge_twin.simulate import simulate
+from floating_bridge_twin.state import equilibrium_state
+
+TOL_M = 0.002
+REF = 'msg_config/reference_50t.yaml'
+
+
+def _what_happens(model, state, speed, horizon_s, lookahead_m=30.0):
+    """Run on at model.dt and constant speed; largest deck uplift ahead seen, and where."""
+    st = state.copy()
+    st.vehicle_speed, st.vehicle_accel = speed, 0.0
+    best, where = 0.0, math.nan
+    for _ in range(int(round(horizon_s / model.dt))):
+        step(model, st)
+        kin = kinematics(st.q, st.dq, model.pontoon_length)
+        up, x, _ = deck_uplift_ahead(model, kin, st.vehicle_x, st.vehicle_x + lookahead_m)
+        if up > best:
+            best, where = up, x
+    return best, where, st
+
+
+def test_prediction_matches_the_continued_run():
+    """From a state 1.5 s into a 10 m/s crossing, the 2 s prediction at a 4 ms step gives the
+    largest uplift ahead, its place and the vehicle's end position as the 1 ms run that
+    follows does, within 2 mm (place: within one pontoon); the state is not modified."""
+    m = BridgeModel.from_yaml(REF)
+    st = simulate(m, speed_m_s=10.0, duration_s=1.5, keep_history=False).final_state
+    q0 = st.q.copy()
+    p = predict(m, st, horizon_s=2.0, dt_s=0.004)
+    got, where, end = _what_happens(m, st, 10.0, 2.0)
+    assert got > 0.02                               # a real hill, not a zero-vs-zero check
+    assert p.accumulation_m == pytest.approx(got, abs=TOL_M)
+    assert abs(p.x_m - where) <= m.pontoon_length
+    assert p.vehicle_x_end_m == pytest.approx(end.vehicle_x, abs=1e-9)
+    np.testing.assert_array_equal(st.q, q0)
+    assert p.steps == 500 and p.horizon_s == pytest.approx(2.0)
+
+
+def test_advised_speed_keeps_the_accumulation_below_the_threshold():
+    """A 50 t vehicle 5 m before the bridge: entering fast raises a bigger hill within 3 s
+    than entering slowly. With the threshold half-way between the predictions at the
+    floor and at the current speed, the advice is a speed in between, and driving it
+    (1 ms run) keeps the uplift ahead below the threshold while the current speed
+    exceeds it."""
+    m = BridgeModel.from_yaml(REF)
+    st = equilibrium_state(m, vehicle_x=-5.0, vehicle_speed=15.0)
+    floor = 3.0
+    lo = predict(m, st, speed_m_s=floor, horizon_s=3.0).accumulation_m
+    hi = predict(m, st, speed_m_s=15.0, horizon_s=3.0).accumulation_m
+    assert hi - lo > 0.02
+    thr = 0.5 * (lo + hi)
+    a = advise(m, st, threshold_m=thr, floor_m_s=floor, horizon_s=3.0, dt_s=0.004)
+    assert a.feasible and floor <= a.advised_speed_m_s < 15.0
+    assert a.predicted_at_current_m > thr > a.predicted_at_advised_m + 0.002
+    got_adv, _, _ = _what_happens(m, st, a.advised_speed_m_s, 3.0)
+    got_cur, _, _ = _what_happens(m, st, 15.0, 3.0)
+    assert got_adv < thr < got_cur
+
+
+def test_advice_when_safe_or_hopeless():
+    """Below the threshold at the current speed the advice is the current speed; when even
+    the floor is predicted above it, the floor with feasible False."""
+    m = BridgeModel.from_yaml(REF).replace(pontoons=6)
+    st = equilibrium_state(m, vehicle_x=-2.0, vehicle_speed=6.0)
+    safe = advise(m, st, threshold_m=1.0, horizon_s=1.0, dt_s=0.004)
+    assert safe.feasible and safe.advised_speed_m_s == 6.0 and safe.evaluations == 1
+    st2 = simulate(m, speed_m_s=6.0, duration_s=1.5, keep_history=False).final_state
+    now = predict(m, st2, horizon_s=0.5, dt_s=0.004).accumulation_m
+    assert now > 0.01
+    bad = advise(m, st2, threshold_m=0.5 * now, floor_m_s=1.0, horizon_s=0.5, dt_s=0.004,
+                 margin_m=0.0)
+    assert not bad.feasible and bad.advised_speed_m_s == 1.0 and bad.evaluations == 2
+
+
+def test_time_sliced_job_equals_one_shot_and_advisor_ticks():
+    """Running the advice a few steps at a time gives exactly the one-shot result; the
+    advisor starts a new job from a copy of the live state after each result."""
+    m = BridgeModel.from_yaml(REF).replace(pontoons=6)
+    st = equilibrium_state(m, vehicle_x=-2.0, vehicle_speed=8.0)
+    kw = dict(threshold_m=0.03, floor_m_s=2.0, horizon_s=0.6, dt_s=0.004)
+    one = advise(m, st, **kw)
+    job = AdviceJob(m, st, **kw)
+    calls = 0
+    while job.run(37) is None:
+        calls += 1
+    assert calls > 3 and job.result.advised_speed_m_s == one.advised_speed_m_s
+    assert job.result.predicted_at_advised_m == one.predicted_at_advised_m
+    adv = SpeedAdvisor(threshold_m=0.03, floor_m_s=2.0, horizon_s=0.6, dt_s=0.004)
+    res = None
+    for _ in range(1000):
+        res = adv.tick(m, st, wall_budget_s=1.0, max_steps=50)
+        if res is not None:
+            break
+    assert res is not None and res.advised_speed_m_s == one.advised_speed_m_s
+    assert adv.age_s(st.t + 1.0) == pytest.approx(1.0)
+
+
+def test_bad_arguments_name_themselves():
+    m = BridgeModel(pontoons=3)
+    st = equilibrium_state(m)
+    with pytest.raises(InputError, match='horizon_s'):
+        predict(m, st, horizon_s=-1.0)
+    with pytest.raises(InputError, match='threshold_m'):
+        advise(m, st, threshold_m=float('nan'))
+    with pytest.raises(InputError, match='margin_m'):
+        advise(m, st, threshold_m=0.01, margin_m=0.02)
