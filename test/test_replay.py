@@ -1,0 +1,298 @@
+"""Replay of a real twin recording into rerun, read back with rerun.chunk.RrdReader.
+
+The recording is made once per module by the real ``TwinNode`` (in this process, private
+rclpy context, ``use_sim_time`` with a /clock this test advances in 10 ms steps, one
+node tick per step) fed by ``bags/crossing_50t_15ms.mcap`` through ``input_bag``: 6 s
+of bag time, which raises wave warnings. The recording is read back independently with
+``mcap_ros2.reader.read_ros2_messages`` to compare.
+"""
+
+import os
+import random
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(1, 101)))
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+from floating_bridge_twin import cli  # noqa: E402
+from floating_bridge_twin.replay import replay  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+BAG = ROOT / 'bags' / 'crossing_50t_15ms.mcap'
+SIM_S = 6.0
+# The console script's entry point (``-m floating_bridge_twin.cli`` would import cli twice).
+CLI = 'import sys; from floating_bridge_twin.cli import main; sys.exit(main())'
+
+
+def record_twin(bag: Path, out: Path, sim_s: float, period_ns: int = 10_000_000) -> int:
+    """Run TwinNode on ``bag`` (input_bag, use_sim_time) for ``sim_s`` of /clock time,
+    recording to ``out``; return the number of ticks."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+
+    from floating_bridge_twin.node import TwinNode
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    twin = clock_node = None
+    try:
+        twin = TwinNode(context=ctx, parameter_overrides=[
+            Parameter('use_sim_time', value=True), Parameter('input_bag', value=str(bag)),
+            Parameter('record_path', value=str(out))])
+        clock_node = rclpy.create_node('replay_test_clock', context=ctx)
+        ex.add_node(twin)
+        ex.add_node(clock_node)
+        pub = clock_node.create_publisher(Clock, '/clock', 10)
+        t0 = 1_000_000_000_000
+        deadline = time.monotonic() + 120.0
+        k = 0
+        while k * period_ns <= sim_s * 1e9 and time.monotonic() < deadline:
+            c = Clock()
+            c.clock.sec, c.clock.nanosec = divmod(t0 + k * period_ns, 1_000_000_000)
+            n = twin.ticks
+            pub.publish(c)
+            wait = time.monotonic() + 2.0
+            while twin.ticks == n and time.monotonic() < wait:
+                ex.spin_once(timeout_sec=0.005)
+            k += 1
+        return twin.ticks
+    finally:
+        if twin is not None:
+            twin.destroy_node()             # finishes the recording
+        if clock_node is not None:
+            clock_node.destroy_node()
+        ex.shutdown(timeout_sec=1.0)
+        if ctx.ok():
+            rclpy.shutdown(context=ctx)
+
+
+@pytest.fixture(scope='module')
+def recording(tmp_path_factory):
+    out = tmp_path_factory.mktemp('twin') / 'twin_15ms.mcap'
+    ticks = record_twin(BAG, out, SIM_S)
+    assert ticks >= 0.9 * SIM_S * 100, ticks
+    return out
+
+
+def _independent(path, suffix):
+    """[(log_time_ns, msg)] of the topic ending with ``suffix``, read by mcap_ros2."""
+    from mcap_ros2.reader import read_ros2_messages
+    return [(m.log_time_ns, m.ros_msg) for m in read_ros2_messages(str(path))
+            if m.channel.topic.endswith(suffix)]
+
+
+def _rrd_rows(path, entity):
+    """Rows of one entity over every chunk: {column: list}, None where a chunk lacks the
+    column (static chunks have no time columns)."""
+    from rerun.chunk import RrdReader
+    cols, n = {}, 0
+    for ch in RrdReader(path).stream():
+        if ch.entity_path != entity:
+            continue
+        rb = ch.to_record_batch()
+        for name in rb.schema.names:
+            if name == 'rerun.controls.RowId':
+                continue
+            col = rb.column(name)
+            if name in ('time', 't'):
+                col = col.cast('int64')
+            cols.setdefault(name, [None] * n).extend(col.to_pylist())
+        n += rb.num_rows
+        for v in cols.values():
+            v.extend([None] * (n - len(v)))
+    return cols
+
+
+@pytest.fixture(scope='module')
+def rrd(recording, tmp_path_factory):
+    out = tmp_path_factory.mktemp('rrd') / 'twin.rrd'
+    summary = replay(recording, rrd=out, batch_frames=64)   # several send_columns batches
+    assert summary.complete and summary.error is None
+    return out, summary
+
+
+def test_one_box_per_pontoon_per_frame_at_the_recorded_pose(recording, rrd):
+    """Every bridge/pontoon_poses frame of the recording is one row of bridge/pontoons with
+    one box per pontoon; box centres and rotations equal the recorded poses (rerun stores
+    f32: relative 1e-6; for this model the hull-box centre is the centroid, D/2 =
+    centroid_height), at the recorded log time; box sizes are the model's."""
+    path, summary = rrd
+    poses = _independent(recording, 'bridge/pontoon_poses')
+    rows = _rrd_rows(path, '/bridge/pontoons')
+    temporal = [i for i, t in enumerate(rows['time']) if t is not None]
+    assert len(temporal) == len(poses) == summary.frames > 500
+    by_time = {rows['time'][i]: i for i in temporal}
+    for t_ns, msg in poses:
+        i = by_time[t_ns]
+        want_c = np.array([(p.position.x, p.position.y, p.position.z) for p in msg.poses])
+        want_q = np.array([(p.orientation.x, p.orientation.y, p.orientation.z,
+                            p.orientation.w) for p in msg.poses])
+        got_c, got_q = np.array(rows['Boxes3D:centers'][i]), np.array(
+            rows['Boxes3D:quaternions'][i])
+        assert got_c.shape == (15, 3) and got_q.shape == (15, 4)
+        np.testing.assert_allclose(got_c, want_c, rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(got_q, want_q, rtol=1e-6, atol=1e-9)
+    static = [i for i, t in enumerate(rows['time']) if t is None]
+    half = np.array(rows['Boxes3D:half_sizes'][static[0]])
+    np.testing.assert_allclose(half, np.tile([3.35, 4.05, 0.6], (15, 1)), rtol=1e-6)
+
+
+def test_node_series_equal_the_recording(recording, rrd):
+    """timeseries/node_displacement holds, per recorded bridge/node_displacements message,
+    the N+1 values of the recording (float64, exactly) at its log time; nodes 3 and 6 are
+    the visible series by default."""
+    path, _ = rrd
+    disp = _independent(recording, 'bridge/node_displacements')
+    rows = _rrd_rows(path, '/timeseries/node_displacement')
+    got = {t: v for t, v in zip(rows['time'], rows['Scalars:scalars']) if t is not None}
+    assert len(got) == len(disp)
+    for t_ns, msg in disp:
+        np.testing.assert_array_equal(np.array(got[t_ns]), np.array(msg.data))
+    assert max(abs(v) for _, m in disp for v in m.data) > 0.1      # the vehicle was there
+    visible = [v for v in rows['SeriesLines:visible_series'] if v is not None][0]
+    assert [j for j, on in enumerate(visible) if on] == [3, 6]
+
+
+def test_vehicle_speed_and_position_series(recording, rrd):
+    """Vehicle speed and position series carry every recorded vehicle/speed and
+    vehicle/position value at its log time."""
+    path, _ = rrd
+    for suffix, entity, get in (('vehicle/speed', '/timeseries/vehicle/speed',
+                                 lambda m: m.data),
+                                ('vehicle/position', '/timeseries/vehicle/position',
+                                 lambda m: m.point.x)):
+        want = {t: get(m) for t, m in _independent(recording, suffix)}
+        rows = _rrd_rows(path, entity)
+        got = {t: v[0] for t, v in zip(rows['time'], rows['Scalars:scalars']) if t is not None}
+        assert got == want and len(got) > 50
+
+
+def test_blueprint_present(rrd):
+    """The .rrd carries a blueprint store with a 3-D view rooted at bridge, time-series
+    views (node displacements first) and a text-log view."""
+    from rerun.chunk import RrdReader
+    path, _ = rrd
+    reader = RrdReader(path)
+    stores = reader.blueprints()
+    assert len(stores) == 1
+    kinds, origins = [], []
+    for ch in reader.stream(store=stores[0]):
+        rb = ch.to_record_batch()
+        if 'ViewBlueprint:class_identifier' in rb.schema.names:
+            kinds += rb.column('ViewBlueprint:class_identifier').to_pylist()
+            origins += rb.column('ViewBlueprint:space_origin').to_pylist()
+    kinds = [k[0] if isinstance(k, list) else k for k in kinds]
+    origins = [o[0] if isinstance(o, list) else o for o in origins]
+    assert sorted(set(kinds)) == ['3D', 'TextLog', 'TimeSeries'], kinds
+    assert 'bridge' in origins and 'timeseries/node_displacement' in origins, origins
+
+
+def test_warnings_in_the_text_log(recording, rrd):
+    """log/warnings has one line per change of the recorded wave-warning level (counted
+    independently from the recording), with WARN lines naming the accumulation."""
+    path, summary = rrd
+    levels = [int(m.status[0].level) for _, m in _independent(recording, 'bridge/wave_warning')]
+    changes = 1 + sum(1 for a, b in zip(levels, levels[1:]) if a != b)
+    assert max(levels) >= 1, 'the 15 m/s crossing should raise a warning'
+    rows = _rrd_rows(path, '/log/warnings')
+    assert len(rows['TextLog:text']) == changes
+    warn = [t for t, lv in zip(rows['TextLog:text'], rows['TextLog:level']) if lv == ['WARN']
+            or lv == 'WARN']
+    assert warn and all('wave accumulation' in w[0] for w in warn), rows
+    health = _rrd_rows(path, '/log/health')
+    assert health['TextLog:text'] and 'node health' in health['TextLog:text'][0][0]
+
+
+def test_hinges_at_stops_agree_with_the_solver(recording, rrd):
+    """Hinges highlighted at their stops (|theta_k - theta_k-1| >= play - 1e-6 rad, from the
+    recorded poses) include every hinge the solver flagged (hinges_at_stops of the wave
+    warning at the same tick), and equal that count in at least 90 % of the ticks."""
+    path, _ = rrd
+    rows = _rrd_rows(path, '/bridge/hinges')
+    lit = {t: sum(1 for r in radii if r > 0.3) for t, radii in
+           zip(rows['time'], rows['Points3D:radii'])}
+    pairs = []
+    for t, m in _independent(recording, 'bridge/wave_warning'):
+        v = {kv.key: kv.value for kv in m.status[0].values}
+        pairs.append((lit[t], int(v['hinges_at_stops'])))
+    assert max(p[1] for p in pairs) > 0, 'no hinge ever at a stop: a weak test'
+    assert all(a >= b for a, b in pairs), pairs
+    assert sum(a == b for a, b in pairs) >= 0.9 * len(pairs)
+
+
+def test_window_and_cli(recording, tmp_path, capsys):
+    """`replay --start 2 --end 4` keeps only messages with 2 <= t <= 4 s on the t time
+    line; the CLI reports what it did and exits 0."""
+    out = tmp_path / 'w.rrd'
+    rc = cli.main(['replay', str(recording), '--rrd', str(out), '--start', '2', '--end', '4',
+                   '--progress', 'off'])
+    assert rc == 0
+    assert 'pose frames' in capsys.readouterr().out
+    t = [v for v in _rrd_rows(out, '/bridge/pontoons')['t'] if v is not None]
+    assert 195 <= len(t) <= 202
+    assert min(t) >= 2.0e9 - 1 and max(t) <= 4.0e9 + 1
+
+
+def test_truncated_recording_replays_its_readable_part(recording, tmp_path):
+    """A copy cut at 60 % (a killed writer) replays up to its last complete chunk: exit 0, a
+    warning on stderr, no traceback, and fewer but some pose frames in the .rrd."""
+    data = recording.read_bytes()
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(data[:int(0.6 * len(data))])
+    out = tmp_path / 'cut.rrd'
+    r = subprocess.run([sys.executable, '-c', CLI, 'replay', str(cut),
+                        '--rrd', str(out)], capture_output=True, text=True, cwd=ROOT,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert 'Traceback' not in r.stderr and 'not finished' in r.stderr
+    n = len([v for v in _rrd_rows(out, '/bridge/pontoons')['t'] if v is not None])
+    full = len(_independent(recording, 'bridge/pontoon_poses'))
+    assert 0.3 * full < n < full
+
+
+@pytest.mark.parametrize('damage', ['garbage', 'empty', 'flipped'])
+def test_corrupt_recording_clear_error(recording, tmp_path, damage):
+    """A non-MCAP file or an empty one gives one error line and exit 2; a recording with
+    bytes overwritten in the middle replays what it can (exit 1, a warning) or fails with
+    one line (exit 2); never a traceback."""
+    data = recording.read_bytes()
+    bad = tmp_path / f'{damage}.mcap'
+    if damage == 'garbage':
+        bad.write_bytes(b'this is not an mcap file' * 10)
+    elif damage == 'empty':
+        bad.write_bytes(b'')
+    else:
+        mid = len(data) // 2
+        bad.write_bytes(data[:mid] + bytes(200) + data[mid + 200:])
+    r = subprocess.run([sys.executable, '-c', CLI, 'replay', str(bad),
+                        '--rrd', str(tmp_path / 'x.rrd')], capture_output=True, text=True,
+                       cwd=ROOT, timeout=120)
+    assert 'Traceback' not in r.stderr, r.stderr
+    if damage == 'flipped':
+        assert r.returncode in (1, 2), r.stderr
+    else:
+        assert r.returncode == 2
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith('floating-bridge-twin replay: error:')
+
+
+def test_plot_from_the_recording(recording, tmp_path):
+    """`plot RECORDING.mcap` writes the node histories (nodes 3 and 6, against time and
+    x/L) and the deck profile as valid PNGs of 1200 x 675 px (8 x 4.5 in at 150 dpi)."""
+    import struct
+    rc = cli.main(['plot', str(recording), '--out', str(tmp_path)])
+    assert rc == 0
+    stem = recording.stem
+    for name in (f'{stem}_node3_time.png', f'{stem}_node6_time.png', f'{stem}_node3_xL.png',
+                 f'{stem}_node6_xL.png', f'{stem}_deck_profile.png'):
+        head = (tmp_path / name).read_bytes()[:24]
+        assert head[:8] == b'\x89PNG\r\n\x1a\n' and head[12:16] == b'IHDR'
+        assert struct.unpack('>II', head[16:24]) == (1200, 675)
