@@ -390,10 +390,11 @@ def _hybrid(Ilink, S, side, lo, hi, zero, presc, val, x, lam, IAs, pAs, U, D, u)
 
 
 @njit(cache=True)
-def project(Ilink, S, vf, a, alpha0, dt, warm, invD, side, imp, vnext, tol):
+def project(Ilink, S, vf, a, alpha0, dt, warm, invD, side, imp, vnext, tol, pdas_rounds):
     """Moreau-Jean hinge projection of vf (n,) in the Mq metric (same QP and same
     active-set logic as :func:`hinges.project_velocity`): warm-started primal-dual
-    active set (12 rounds), then the exact primal active-set method. ``invD`` (h,)
+    active set (``pdas_rounds``, 12 in a step), then the exact primal active-set method
+    (started cold, as the reference's fallback). ``invD`` (h,)
     weights the PDAS multiplier test (the reference uses diag(Mq^-1)).
     Returns a status code; fills side (h,) int8, imp (h,) N m s, vnext (n,)."""
     n = vf.shape[0]
@@ -439,7 +440,7 @@ def project(Ilink, S, vf, a, alpha0, dt, warm, invD, side, imp, vnext, tol):
         if point[k] and cur[k] == 0:
             cur[k] = 1
     done = False
-    for _ in range(12):
+    for _ in range(pdas_rounds):
         if not _hybrid(Ilink, S, cur, lo, hi, zero, presc, val, x, lam, IAs, pAs, U, D, u):
             return NOT_PD
         same = True
@@ -574,7 +575,7 @@ def step_kernel(par, q, dq, warm, vx, vv, va, vm, dt, q_out, dq_out, side_out, i
         for k in range(N - 1):
             invD[k] = 1.0 / D[k + 2]
         st = project(Ilink, S, vf, q[2:], alpha0, dt, warm, invD, side_out, imp_out, dq_out,
-                     1e-12)
+                     1e-12, 12)
         if st != OK:
             return st
     else:

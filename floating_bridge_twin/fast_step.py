@@ -28,7 +28,8 @@ from .dynamics import VehicleLoad, check_q
 from .errors import InputError, NumericalError
 from .homogeneous import GRAVITY
 
-__all__ = ['params', 'step', 'rhs', 'solve_mass', 'accelerations', 'warm_up']
+__all__ = ['params', 'step', 'rhs', 'solve_mass', 'accelerations', 'project_velocity',
+           'warm_up']
 
 _CACHE: dict[int, tuple] = {}
 _CACHE_MAX = 64
@@ -88,14 +89,21 @@ def step(model, state, dt: float | None = None):
     """
     dt = model.dt if dt is None else dt
     par = params(model)
-    n = state.q.shape[0]
-    h = max(n - 2, 0)
+    n = model.pontoons + 1
+    h = n - 2
+    q = np.ascontiguousarray(state.q, dtype=np.float64)
+    dq = np.ascontiguousarray(state.dq, dtype=np.float64)
+    warm = np.ascontiguousarray(state.stop_side, dtype=np.int8)
+    if q.shape != (n,) or dq.shape != (n,) or warm.shape != (h,):
+        raise InputError(f'state arrays must have shapes q, dq ({n},) and stop_side ({h},) '
+                         f'for {model.pontoons} pontoons, got {q.shape}, {dq.shape}, '
+                         f'{warm.shape}')
     q_out = np.empty(n)
     dq_out = np.empty(n)
     side = np.empty(h, dtype=np.int8)
     imp = np.empty(h)
-    st = fk.step_kernel(par, state.q, state.dq, state.stop_side, state.vehicle_x,
-                        state.vehicle_speed, state.vehicle_accel, state.vehicle_mass, dt,
+    st = fk.step_kernel(par, q, dq, warm, float(state.vehicle_x), float(state.vehicle_speed),
+                        float(state.vehicle_accel), float(state.vehicle_mass), float(dt),
                         q_out, dq_out, side, imp)
     if st:
         raise NumericalError(f'{_MESSAGES.get(st, "step failed")} at t = {state.t:.6f} s '
@@ -166,6 +174,39 @@ def accelerations(model, q, dq, vehicle: VehicleLoad | None = None) -> np.ndarra
     return _solve(Ilink, S, tau)
 
 
+def project_velocity(model, q, v_free, *, vehicle: VehicleLoad | None = None, warm=None,
+                     dt: float | None = None, pdas_rounds: int = 12):
+    """The hinge projection of one step by the O(N) hybrid sweeps (the QP of
+    :func:`hinges.project_velocity` in the metric of Mq at q with this vehicle).
+
+    ``pdas_rounds=0`` runs only the exact primal active-set method (the fallback).
+    Returns ``(v_next (n,), side (N-1,) int8, impulse (N-1,) N m s)``.
+    """
+    if not model.has_stops or model.pontoons < 2:
+        raise InputError(f'project_velocity needs hinge stops and >= 2 pontoons, got '
+                         f'hinge_play {model.hinge_play!r} and {model.pontoons} pontoon(s)')
+    dt = model.dt if dt is None else float(dt)
+    q = check_q(model, q)
+    vf = check_q(model, v_free, 'v_free')
+    h = model.pontoons - 1
+    warm = np.zeros(h, np.int8) if warm is None else np.ascontiguousarray(warm, dtype=np.int8)
+    Ilink, S, _ = _assemble(model, q, np.zeros_like(q), vehicle)
+    n = S.shape[0]
+    D = np.empty(n)
+    zero = np.zeros(n)
+    if not fk.sweep(Ilink, S, zero, np.zeros(n, dtype=np.bool_), zero, np.empty(n), np.empty(n),
+                    np.empty((n, 6)), np.empty((n, 3)), np.empty((n, 3)), D, np.empty(n)):
+        raise NumericalError('mass matrix not positive definite or not finite (fast engine)')
+    side = np.empty(h, dtype=np.int8)
+    imp = np.empty(h)
+    v_next = np.empty(n)
+    st = fk.project(Ilink, S, vf, np.ascontiguousarray(q[2:]), model.hinge_play, dt, warm,
+                    1.0 / D[2:], side, imp, v_next, 1e-12, int(pdas_rounds))
+    if st:
+        raise NumericalError(_MESSAGES.get(st, 'projection failed') + ' (fast engine)')
+    return v_next, side, imp
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel once, on a tiny bridge."""
     from .model import BridgeModel
@@ -176,3 +217,4 @@ def warm_up() -> None:
         step(m, s)
     rhs(m, s.q, s.dq)
     solve_mass(m, s.q, np.ones(m.n_coordinates))
+    project_velocity(m, s.q, s.dq + 1.0, pdas_rounds=0)

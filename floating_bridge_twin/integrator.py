@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
+from . import fast_step
 from .dynamics import VehicleLoad, assemble, jacobian_row
 from .errors import NumericalError
 from .hinges import project_velocity
@@ -57,8 +58,12 @@ def step(model, state, dt: float | None = None):
     """Advance ``state`` in place by one fixed step dt (s); returns the state.
 
     Raises :class:`NumericalError` (state untouched) when the step is not finite or
-    the mass matrix is not positive definite.
+    the mass matrix is not positive definite. With ``model.engine == 'fast'`` the
+    step is taken by the O(N) engine :func:`fast_step.step` (same physics, same
+    results to round-off); ``'reference'`` runs the dense code below.
     """
+    if model.engine == 'fast':
+        return fast_step.step(model, state, dt)
     dt = model.dt if dt is None else dt
     q, dq = state.q, state.dq
     kin = kinematics(q, dq, model.pontoon_length)

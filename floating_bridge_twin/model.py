@@ -36,6 +36,7 @@ _FLOAT_RE = re.compile(r'^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$')
 _BUOYANCY = ('nonlinear', 'linear')
 _VEHICLE_MODELS = ('moving_mass', 'moving_force')
 _DAMPING_MODELS = ('critical_fraction', 'per_unit_mass')
+_ENGINES = ('fast', 'reference')
 
 
 @dataclass(frozen=True)
@@ -127,7 +128,7 @@ _SECTIONS: dict[str, dict[str, str]] = {
         'mass': 'vehicle_mass', 'model': 'vehicle_model', 'footprint': 'vehicle_footprint',
         'speed': 'vehicle_speed', 'start_x': 'vehicle_start_x',
     },
-    'solver': {'dt': 'dt'},
+    'solver': {'dt': 'dt', 'engine': 'engine'},
 }
 
 
@@ -144,6 +145,8 @@ class BridgeModel:
     ``critical_fraction`` (default): ``c_z = 2 mu_y sqrt(k_z (m + dm))``,
     ``c_th = 2 mu_th sqrt(k_th (I + dI))``; ``per_unit_mass``:
     ``c_z = mu_y (m + dm)``, ``c_th = mu_th (I + dI)`` (1/s times inertia).
+    ``engine`` (``solver.engine``): ``fast`` (default, the O(N) compiled step of
+    :mod:`fast_step`) or ``reference`` (dense pure-numpy step); same physics.
     """
 
     pontoons: int = 15
@@ -170,6 +173,7 @@ class BridgeModel:
     vehicle_speed: float = 3.0
     vehicle_start_x: float = 0.0
     dt: float = 1.0e-3
+    engine: str = 'fast'
 
     def __post_init__(self):
         n = self.pontoons
@@ -210,6 +214,7 @@ class BridgeModel:
                            _choice(self.vehicle_model, 'vehicle.model', _VEHICLE_MODELS))
         object.__setattr__(self, 'damping_model',
                            _choice(self.damping_model, 'hydro.damping_model', _DAMPING_MODELS))
+        object.__setattr__(self, 'engine', _choice(self.engine, 'solver.engine', _ENGINES))
         object.__setattr__(self, 'left_end', EndSupport.parse(self.left_end, 'bridge.left_end'))
         object.__setattr__(self, 'right_end', EndSupport.parse(self.right_end, 'bridge.right_end'))
 
