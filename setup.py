@@ -30,6 +30,8 @@ setup(
             'floating-bridge-twin = floating_bridge_twin.cli:main',
             'twin = floating_bridge_twin.node:main',
             'play = floating_bridge_twin.player:main',
+            'replay = floating_bridge_twin.cmd_replay:replay_main',
+            'plot = floating_bridge_twin.cmd_replay:plot_main',
         ],
     },
 )
