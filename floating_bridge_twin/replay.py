@@ -253,9 +253,14 @@ class ReplaySummary:
         span = ('' if self.first_s is None else
                 f', t = {self.first_s:.2f} .. {self.last_s:.2f} s')
         state = '' if self.complete else ' (truncated file: replayed up to its last chunk)'
-        return (f'{self.messages} messages, {self.frames} pose frames{span}{state}'
-                + ('' if self.model_from_recording else
-                   '; no model in the recording: default geometry'))
+        if self.frames == 0:
+            note = ('; no bridge/pontoon_poses (a vehicle bag?): only the vehicle series; run '
+                    'it through the twin (input_bag, record_path) to see the bridge')
+        elif not self.model_from_recording:
+            note = '; no model in the recording: default geometry'
+        else:
+            note = ''
+        return f'{self.messages} messages, {self.frames} pose frames{span}{state}{note}'
 
 
 # ============================================================================ replay
