@@ -14,8 +14,9 @@
 ``bridge/water``, ``bridge/vehicle``, ``bridge/hill``
     the still-water surface z = 0 (static); the vehicle as a box on the deck at each
     ``vehicle/position`` (height and tilt from the latest poses); an arrow pointing
-    at the accumulation hill (``accumulation_x_m`` of ``bridge/wave_warning``),
-    labelled with its height, coloured by the warning level.
+    at the accumulation hill (``accumulation_x_m`` of ``bridge/wave_warning``, when
+    ``accumulation_m >= HILL_MIN_M``), labelled with its height, coloured by the
+    warning level.
 ``timeseries/...``
     node displacements (m, one entity, one series per node; the ``nodes`` chosen are
     visible, the others one click away in the legend), vehicle speed (m/s), position
@@ -65,6 +66,8 @@ APP_ID = 'floating_bridge_twin'
 DEFAULT_NODES = (3, 6)
 #: A hinge counts as at its stop when |relative angle| >= hinge_play - this (rad).
 STOP_TOLERANCE_RAD = 1.0e-6
+#: Smallest accumulation marked by the hill arrow (m).
+HILL_MIN_M = 0.01
 #: Vehicle box (m): length (at least the footprint), width, height.
 VEHICLE_SIZE_M = (4.0, 2.5, 2.0)
 _LEVEL_COLORS = {0: (90, 180, 90), 1: (240, 180, 20), 2: (230, 40, 25)}
@@ -566,12 +569,12 @@ class _State:
             if self.level is not None:
                 self.summary.warnings += 1
             self.level = level
-        if self.centroids is not None and math.isfinite(acc) and acc > 0 \
+        if self.centroids is not None and math.isfinite(acc) and acc >= HILL_MIN_M \
                 and math.isfinite(x_acc):
             j = int(round(x_acc / self.model.pontoon_length))
             j = min(max(j, 0), self.n)
             top = hinge_points(self.model, self.centroids, self.theta)[j]
-            top = top + np.array([0.0, 0.0, self.model.deck_z_in_pontoon])
+            top = np.array([x_acc, 0.0, top[2] + self.model.deck_z_in_pontoon])
             ahead = _float(v, 'accumulation_ahead_m')
             label = f'hill {100 * acc:.1f} cm' + (
                 f', {ahead:.1f} m ahead' if math.isfinite(ahead) else '')

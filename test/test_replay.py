@@ -296,3 +296,55 @@ def test_plot_from_the_recording(recording, tmp_path):
         head = (tmp_path / name).read_bytes()[:24]
         assert head[:8] == b'\x89PNG\r\n\x1a\n' and head[12:16] == b'IHDR'
         assert struct.unpack('>II', head[16:24]) == (1200, 675)
+
+
+def test_deck_points_agree_with_the_core_kinematics(recording):
+    """deck_points() from the recorded poses gives, for deck abscissae along the whole bridge,
+    the deck point the core's kinematics gives for the chain q rebuilt from the recorded
+    pitches (th1, a_k = theta_k - theta_k-1) and node 0's recorded displacement (z1 =
+    displacement + unloaded equilibrium height), at the material point s = x - k l of
+    physics.md section 4, to 1e-9 m, at every pose frame."""
+    from floating_bridge_twin.kinematics import kinematics, point_world
+    from floating_bridge_twin.recording import read_metadata
+    from floating_bridge_twin.replay import deck_points, model_from_metadata, \
+        theta_from_quaternions
+    from floating_bridge_twin.state import equilibrium_node_height
+    model = model_from_metadata(read_metadata(recording))
+    assert model.pontoons == 15
+    disp = dict(_independent(recording, 'bridge/node_displacements'))
+    z_eq = equilibrium_node_height(model)
+    x = np.linspace(0.0, model.bridge_length - 1e-9, 41)
+    k = np.floor(x / model.pontoon_length).astype(int)
+    for t, pa in _independent(recording, 'bridge/pontoon_poses')[::10]:
+        c = np.array([(p.position.x, p.position.y, p.position.z) for p in pa.poses])
+        th = theta_from_quaternions(np.array([(p.orientation.x, p.orientation.y,
+                                               p.orientation.z, p.orientation.w)
+                                              for p in pa.poses]))
+        q = np.concatenate([[disp[t].data[0] + z_eq, th[0]], np.diff(th)])
+        kin = kinematics(q, np.zeros_like(q), model.pontoon_length)
+        xw, zw = point_world(kin, k, x - k * model.pontoon_length, model.deck_z_in_pontoon)
+        pt, _ = deck_points(model, c, th, x)
+        np.testing.assert_allclose(pt[:, 0], xw, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(pt[:, 2], zw, rtol=0, atol=1e-9)
+
+
+def test_hill_marked_ahead_of_the_vehicle(recording, rrd):
+    """At every wave warning with an accumulation of at least 1 cm, bridge/hill is an arrow
+    at the recorded accumulation_x_m, labelled with the height in cm; otherwise the hill
+    is cleared."""
+    path, _ = rrd
+    rows = _rrd_rows(path, '/bridge/hill')
+    by_t = {t: i for i, t in enumerate(rows['time']) if t is not None}
+    marked = 0
+    for t, m in _independent(recording, 'bridge/wave_warning'):
+        v = {kv.key: kv.value for kv in m.status[0].values}
+        acc, x = float(v['accumulation_m']), float(v['accumulation_x_m'])
+        i = by_t[t]
+        if acc >= 0.01:
+            origin = rows['Arrows3D:origins'][i][0]
+            assert abs(origin[0] - x) <= 1e-6 * abs(x) and rows['Arrows3D:vectors'][i][0][2] < 0
+            assert f'hill {100 * acc:.1f} cm' in rows['Arrows3D:labels'][i][0]
+            marked += 1
+        else:
+            assert rows['Arrows3D:origins'][i] is None and rows['Clear:is_recursive'][i]
+    assert marked > 10
