@@ -102,7 +102,8 @@ class Assessment:
     """One detector update. Field names match the warning message's keys (units in names).
 
     ``accumulation_m`` is the live uplift ahead (the warned quantity),
-    ``node_accumulation_m`` (N+1,) the per-node accumulation so far.
+    ``node_accumulation_m`` (N+1,) the per-node accumulation so far;
+    ``wave_speed_ratio`` vehicle speed / deflection-wave speed when the caller knows both.
     """
 
     level: int
@@ -119,6 +120,7 @@ class Assessment:
     message: str
     node_accumulation_m: np.ndarray = field(default=None, repr=False)
     measure: DeckMeasure | None = field(default=None, repr=False)
+    wave_speed_ratio: float = math.nan
 
 
 def assess_pontoons(model, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
@@ -130,18 +132,22 @@ def assess_pontoons(model, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
     return (keel[0] > 0.0) | (keel[1] > 0.0), (deck[0] < 0.0) | (deck[1] < 0.0)
 
 
-def deck_uplift_ahead(model, kin: Kinematics, lo_m: float, hi_m: float):
+def deck_uplift_ahead(model, theta: np.ndarray, node_z: np.ndarray, lo_m: float, hi_m: float):
     """Highest deck uplift (m) over deck abscissae in (lo, hi] and where: (uplift, x, pontoon).
 
-    Returns (0-or-less uplift, nan, -1) when the window misses the bridge. The
-    unloaded deck height is ``hinge_height - draft + (depth - hinge_height)``.
+    theta (N,) rad pontoon pitches, node_z (N+1,) m node heights (a
+    :class:`~floating_bridge_twin.kinematics.Kinematics` has both). The deck of pontoon
+    k at material abscissa s is ``node_z[k] - s sin(theta_k) + e cos(theta_k)`` (e the
+    deck above the hinge line), straight, so only its ends inside the window and the
+    window's ends are candidates. Returns (-inf, nan, -1) when the window misses the
+    bridge. The unloaded deck height is ``hinge_height - draft + e``.
     """
     N, l = model.pontoons, model.pontoon_length
     lo, hi = max(lo_m, 0.0), min(hi_m, N * l)
     if not hi > lo:
         return -math.inf, math.nan, -1
-    k0 = min(int(math.floor(lo / l)), N - 1)
-    k1 = min(int(math.floor(hi / l)), N - 1)
+    k0 = min(int(lo // l), N - 1)
+    k1 = min(int(hi // l), N - 1)
     ks = np.arange(k0, k1 + 1)
     # candidates: each pontoon's deck ends clipped to the window; the window's lower
     # bound (a limit point of the open interval) last, so ties go to points inside
@@ -149,11 +155,12 @@ def deck_uplift_ahead(model, kin: Kinematics, lo_m: float, hi_m: float):
     s_start = np.clip(lo - ks * l, 0.0, l)
     s = np.concatenate([s_end, s_start[1:], s_start[:1]])
     kk = np.concatenate([ks, ks[1:], ks[:1]])
-    _, z = point_world(kin, kk, s, model.deck_z_in_pontoon)
-    z_eq = equilibrium_node_height(model) + model.deck_z_in_pontoon
-    up = z - z_eq
-    i = int(np.argmax(up))
-    return float(up[i]), float(kk[i] * l + s[i]), int(kk[i])
+    th = theta[kk]
+    e = model.deck_z_in_pontoon
+    z = node_z[kk] - np.sin(th) * s + e * np.cos(th)
+    i = int(np.argmax(z))
+    z_eq = equilibrium_node_height(model) + e
+    return float(z[i] - z_eq), float(kk[i] * l + s[i]), int(kk[i])
 
 
 def measure_deck(model, q: np.ndarray, stop_side: np.ndarray, vehicle_x_m: float,
@@ -171,7 +178,7 @@ def measure_deck(model, q: np.ndarray, stop_side: np.ndarray, vehicle_x_m: float
         hi = vehicle_x_m + lookahead_m
     else:
         lo, hi = -1.0, N * l
-    up, x_up, k_up = deck_uplift_ahead(model, kin, lo, hi)
+    up, x_up, k_up = deck_uplift_ahead(model, kin.theta, kin.node_z, lo, hi)
     if k_up >= 0:
         node = int(np.clip(round(x_up / l), 0, N))
         k0 = min(int(math.floor(max(lo, 0.0) / l)), N - 1)

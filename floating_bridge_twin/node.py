@@ -19,8 +19,10 @@ Outputs: ``bridge/pontoon_poses`` (PoseArray, every tick),
 ``bridge/node_displacements`` (Float64MultiArray, m, every tick),
 ``bridge/markers`` (MarkerArray, ``markers_hz``), ``bridge/wave_warning``
 (DiagnosticArray, transient-local, 10 Hz and on every level change),
-``bridge/advised_speed`` (Float64, m/s, PROVISIONAL rule, see
-:func:`ros_convert.advised_speed`) and ``diagnostics`` (node health, 1 Hz).
+``bridge/advised_speed`` (Float64, m/s: the highest speed, down to a floor, predicted
+to keep the accumulation ahead below ``warn_accumulation_m``; computed by
+:class:`predict.SpeedAdvisor` in time slices of ``ADVICE_BUDGET_FRACTION`` of each
+period) and ``diagnostics`` (node health, 1 Hz).
 
 All physics is in the core; this module converts and wires.
 """
@@ -52,6 +54,7 @@ from .errors import BridgeTwinError, InputError
 from .integrator import step
 from .kinematics import kinematics
 from .model import BridgeModel
+from .predict import SpeedAdvisor
 from .state import equilibrium_state
 
 __all__ = ['TwinNode', 'main', 'INPUT_QOS', 'WARNING_QOS']
@@ -77,6 +80,13 @@ TOPIC_DIAG = 'diagnostics'
 MAX_CATCHUP_PERIODS = 5
 #: Wall-clock share of a timer period the core may use per tick (not under use_sim_time).
 WALL_BUDGET_FRACTION = 0.7
+#: Wave warning: a level falls only after this long below its release level (s), and
+#: the speed advice: wall-time slice per tick, steps per tick under sim time (fixed, so
+#: lock-step replays are reproducible), prediction horizon (s), step (s), floor (m/s).
+DETECTOR_HOLD_S = 2.0
+ADVICE_BUDGET_FRACTION = 0.1
+ADVICE_SIM_STEPS = 20
+ADVICE_HORIZON_S, ADVICE_DT_S, ADVICE_FLOOR_M_S = 3.0, 0.004, 1.0
 #: Largest |speed| accepted on vehicle/speed (m/s), as the model's vehicle.speed.
 MAX_SPEED_M_S = 100.0
 MAX_MASS_KG = 1.0e7
@@ -131,7 +141,10 @@ class TwinNode(Node):
         self._p = {p: self.get_parameter(p).value for p in self._MUTABLE}
         self.detector = rc.WaveDetector(self._p['warn_accumulation_m'],
                                         self._p['error_accumulation_m'],
-                                        self._p['lookahead_m'])
+                                        self._p['lookahead_m'], hold_s=DETECTOR_HOLD_S)
+        self.advisor = SpeedAdvisor(threshold_m=self._p['warn_accumulation_m'],
+                                    floor_m_s=ADVICE_FLOOR_M_S, horizon_s=ADVICE_HORIZON_S,
+                                    lookahead_m=self._p['lookahead_m'], dt_s=ADVICE_DT_S)
         self._reset_core()
         self.rejected = {TOPIC_SPEED: 0, TOPIC_POSITION: 0, TOPIC_MASS: 0}
         self.received = {TOPIC_SPEED: 0, TOPIC_POSITION: 0, TOPIC_MASS: 0}
@@ -239,6 +252,9 @@ class TwinNode(Node):
         self.detector.warn_m = new['warn_accumulation_m']
         self.detector.error_m = new['error_accumulation_m']
         self.detector.lookahead_m = new['lookahead_m']
+        self.advisor.threshold_m = new['warn_accumulation_m']
+        self.advisor.lookahead_m = new['lookahead_m']
+        self.advisor.reset()
         self.tracker.default_mass_kg = new['vehicle_mass']
         if rate_changed:
             self._rate_change_pending = True
@@ -259,6 +275,8 @@ class TwinNode(Node):
         self._bag_offset_ns = None
         self._has_vehicle = False
         self._rate_change_pending = False
+        self.detector.reset()
+        self.advisor.reset()
 
     def _make_timer(self):
         if self._timer is not None:
@@ -365,13 +383,19 @@ class TwinNode(Node):
         self._record(self.pub_disp.topic_name, disp, now_ns)
 
         vx = st.vehicle_x if self._has_vehicle else math.nan
-        a = self.detector.update(m, st.q, st.stop_side, vx, self._has_vehicle, kin)
-        self.last_assessment = a
         speed = self.tracker.estimate(now_ns).speed_m_s
-        adv = rc.advised_speed(a, speed, self.detector.warn_m)
+        a = self.detector.update(m, st.q, st.stop_side, vx, self._has_vehicle, kin, t_s=st.t,
+                                 speed_m_s=speed)
+        self.last_assessment = a
+        if self._sim_time:
+            adv_wall, adv_steps = math.inf, ADVICE_SIM_STEPS
+        else:
+            adv_wall, adv_steps = ADVICE_BUDGET_FRACTION * self._period_s, 1 << 30
+        adv = self.advisor.advised_speed(m, st, speed, self._has_vehicle, adv_wall, adv_steps)
         periodic = self._due('_last_warning_ns', now_ns, 1.0 / self._p['markers_hz'])
         if periodic or a.level != self._last_level:
-            w = rc.wave_warning_msg(a, now_ns, advised_speed_m_s=adv)
+            w = rc.wave_warning_msg(a, now_ns, advised_speed_m_s=adv,
+                                    extra=self.advisor.keys(st.t))
             self.pub_warning.publish(w)
             self._record(self.pub_warning.topic_name, w, now_ns)
             if a.level != self._last_level and self._last_level is not None:

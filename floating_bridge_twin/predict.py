@@ -35,9 +35,8 @@ import numpy as np
 from .detector import deck_uplift_ahead
 from .errors import InputError
 from .integrator import step
-from .kinematics import kinematics
 from .simulate import AccumulationTracker
-from .state import State, node_displacements
+from .state import State, equilibrium_node_height
 
 __all__ = ['Prediction', 'Advice', 'predict', 'advise', 'AdviceJob', 'SpeedAdvisor',
            'prediction_steps']
@@ -103,13 +102,19 @@ def _predict_gen(model, state: State, speed_m_s: float, horizon_s: float, lookah
     half = 0.5 * model.vehicle_footprint
     best, best_x, best_t = 0.0, math.nan, math.nan
     n = prediction_steps(horizon_s, dt_s)
+    l, z_eq = model.pontoon_length, equilibrium_node_height(model)
+    node_z = np.empty(N1)
     for i in range(1, n + 1):
         step(model, st, dt_s)
-        kin = kinematics(st.q, st.dq, model.pontoon_length)
-        up, x, _ = deck_uplift_ahead(model, kin, st.vehicle_x + half, st.vehicle_x + lookahead_m)
+        theta = np.cumsum(st.q[1:])
+        node_z[0] = st.q[0]
+        np.cumsum(-l * np.sin(theta), out=node_z[1:])
+        node_z[1:] += st.q[0]
+        up, x, _ = deck_uplift_ahead(model, theta, node_z, st.vehicle_x + half,
+                                     st.vehicle_x + lookahead_m)
         if up > best:
             best, best_x, best_t = up, x, i * dt_s
-        tracker.update(node_displacements(model, st.q), st.vehicle_x, i * dt_s)
+        tracker.update(node_z - z_eq, st.vehicle_x, i * dt_s)
         yield None
     return Prediction(speed_m_s, n * dt_s, dt_s, best, best_x, best_t,
                       tracker.accumulation.copy(), n, st.vehicle_x)
@@ -270,3 +275,28 @@ class SpeedAdvisor:
 
     def age_s(self, t_s: float) -> float:
         return math.nan if self.last is None else t_s - self.last.state_t_s
+
+    def advised_speed(self, model, state: State, speed_m_s: float, has_vehicle: bool,
+                      wall_budget_s: float, max_steps: int = 1 << 30) -> float:
+        """The node's advised speed (m/s): the latest advice, or the current speed while
+        there is none, no vehicle, or the vehicle has left the bridge (no job then)."""
+        v = abs(float(speed_m_s)) if math.isfinite(speed_m_s) else 0.0
+        if not has_vehicle or not state.is_finite() or state.vehicle_x > model.bridge_length:
+            self.job = None
+            return v
+        live = state.copy()
+        live.vehicle_speed = v
+        res = self.tick(model, live, wall_budget_s, max_steps)
+        return v if res is None else min(res.advised_speed_m_s, max(v, res.floor_m_s))
+
+    def keys(self, t_s: float) -> dict:
+        """Key/values (units in the names) for the wave warning message."""
+        a = self.last
+        if a is None:
+            return {'advice_available': False}
+        return {'advice_available': True, 'advice_feasible': bool(a.feasible),
+                'advice_age_s': float(t_s - a.state_t_s),
+                'predicted_accumulation_m': float(a.predicted_at_current_m),
+                'predicted_at_advised_m': float(a.predicted_at_advised_m),
+                'prediction_horizon_s': float(self.horizon_s),
+                'advice_floor_m_s': float(a.floor_m_s)}

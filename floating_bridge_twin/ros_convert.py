@@ -13,14 +13,13 @@ Frames and conventions (frame ``bridge``, SI units):
 - Markers: one CUBE per pontoon (the hull box, centred at the box centre), a
   water-line LINE_STRIP at z = 0, a CUBE for the vehicle (on the deck).
 
-:class:`WaveDetector` is the wave-accumulation warning rule (pure numpy, no
-rclpy); it lives here for this slice and belongs in the core's detector module.
+:class:`WaveDetector` adapts the core's wave-accumulation detector (:mod:`detector`)
+to the node's call; the advised speed comes from :class:`predict.SpeedAdvisor`.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
@@ -29,16 +28,17 @@ from geometry_msgs.msg import Point, Pose, PoseArray
 from std_msgs.msg import ColorRGBA, Float64MultiArray, Header, MultiArrayDimension
 from visualization_msgs.msg import Marker, MarkerArray
 
+from . import detector as _detector
+from .detector import ERROR, LEVEL_NAMES, OK, WARN, DetectorConfig, assess_pontoons
+from .detector import Assessment as WaveAssessment
 from .kinematics import kinematics, point_world
 from .state import node_displacements
 
 __all__ = ['FRAME_ID', 'LEVEL_NAMES', 'WaveAssessment', 'WaveDetector', 'stamp_from_ns',
            'pontoon_poses', 'displacements_msg', 'markers_msg', 'wave_warning_msg',
-           'assess_pontoons']
+           'assess_pontoons', 'OK', 'WARN', 'ERROR']
 
 FRAME_ID = 'bridge'
-OK, WARN, ERROR = 0, 1, 2
-LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
 _LEVEL_BYTES = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN,
                 ERROR: DiagnosticStatus.ERROR}
 
@@ -83,21 +83,6 @@ def displacements_msg(model, q: np.ndarray) -> Float64MultiArray:
     msg.layout.data_offset = 0
     msg.data = [float(v) for v in d]
     return msg
-
-
-def assess_pontoons(model, kin) -> tuple[np.ndarray, np.ndarray]:
-    """Per pontoon (N,) bool: ``emerged`` (a keel end above the water line z = 0) and
-    ``awash`` (a deck end below it)."""
-    idx = np.arange(model.pontoons)
-    l = model.pontoon_length
-    ends = []
-    for s in (0.0, l):
-        _, zk = point_world(kin, idx, s, model.keel_z_in_pontoon)
-        _, zd = point_world(kin, idx, s, model.deck_z_in_pontoon)
-        ends.append((zk, zd))
-    emerged = (ends[0][0] > 0.0) | (ends[1][0] > 0.0)
-    awash = (ends[0][1] < 0.0) | (ends[1][1] < 0.0)
-    return emerged, awash
 
 
 def markers_msg(model, q: np.ndarray, vehicle_x_m: float, has_vehicle: bool, t_ns: int,
@@ -152,86 +137,35 @@ def _deck_height(model, kin, x_m: float) -> float:
     return float(z[0])
 
 
-@dataclass
-class WaveAssessment:
-    """One evaluation of the detector (SI units)."""
+class WaveDetector(_detector.WaveDetector):
+    """The core detector (:class:`detector.WaveDetector`) with the node's call signature.
 
-    level: int
-    accumulation_m: float
-    accumulation_x_m: float
-    accumulation_node: int
-    deck_grade_percent: float
-    hinges_at_stops: int
-    pontoons_emerged: int
-    pontoons_awash: int
-    vehicle_x_m: float
-    lookahead_m: float
-    message: str
-
-
-class WaveDetector:
-    """Warning level from the accumulation ahead of the vehicle, with hysteresis.
-
-    accumulation = max(0, max node displacement above equilibrium) over the nodes
-    with ``vehicle_x + footprint/2 < x_j <= vehicle_x + lookahead`` (every node
-    when no position is known). Level rises to WARN at ``>= warn_m``, to ERROR at
-    ``>= error_m``; it falls back only below ``(1 - hysteresis)`` times the
-    threshold of the level it is in. deck grade = max |100 tan(theta)| over the
-    pontoons touching that window.
+    ``hysteresis`` is ``1 - release_fraction``; ``hold_s`` the hold time before a level
+    falls (0 = plain two-threshold hysteresis). ``update`` also reports the ratio of
+    the vehicle speed to the bridge's deflection-wave speed (:mod:`linear`, computed
+    once per model).
     """
 
     def __init__(self, warn_m: float, error_m: float, lookahead_m: float,
-                 hysteresis: float = 0.2):
-        self.warn_m, self.error_m, self.lookahead_m = warn_m, error_m, lookahead_m
-        self.hysteresis = hysteresis
-        self.level = OK
+                 hysteresis: float = 0.2, hold_s: float = 0.0):
+        super().__init__(DetectorConfig(warn_m, error_m, lookahead_m, hold_s, 1.0 - hysteresis))
+        self._wave = (None, math.nan)
 
-    def _level(self, acc: float) -> int:
-        h = 1.0 - self.hysteresis
-        lvl = self.level
-        if acc >= self.error_m:
-            return ERROR
-        if lvl == ERROR and acc >= h * self.error_m:
-            return ERROR
-        if acc >= self.warn_m:
-            return WARN
-        if lvl >= WARN and acc >= h * self.warn_m:
-            return WARN
-        return OK
+    def wave_speed_m_s(self, model) -> float:
+        if self._wave[0] is not model:
+            from .linear import analyse
+            c = analyse(model)['wave_speed_m_s']
+            self._wave = (model, math.nan if c is None else float(c))
+        return self._wave[1]
 
     def update(self, model, q: np.ndarray, stop_side: np.ndarray, vehicle_x_m: float,
-               has_vehicle: bool, kin=None) -> WaveAssessment:
-        kin = kinematics(q, np.zeros_like(q), model.pontoon_length) if kin is None else kin
-        disp = node_displacements(model, q)
-        nx = kin.node_x
-        if has_vehicle and math.isfinite(vehicle_x_m):
-            lo = vehicle_x_m + 0.5 * model.vehicle_footprint
-            window = (nx > lo) & (nx <= vehicle_x_m + self.lookahead_m)
-        else:
-            window = np.ones(nx.size, dtype=bool)
-        if np.any(window):
-            d = np.where(window, disp, -np.inf)
-            j = int(np.argmax(d))
-            acc = max(float(d[j]), 0.0)
-            nodes = np.nonzero(window)[0]
-            pont = np.unique(np.clip(np.concatenate([nodes - 1, nodes]), 0, model.pontoons - 1))
-            grade = float(np.max(np.abs(100.0 * np.tan(kin.theta[pont]))))
-        else:
-            j, acc, grade = -1, 0.0, 0.0
-        self.level = self._level(acc)
-        emerged, awash = assess_pontoons(model, kin)
-        stops = int(np.count_nonzero(stop_side))
-        x_acc = float(nx[j]) if j >= 0 else math.nan
-        if self.level == OK:
-            text = f'no wave accumulation ahead ({acc * 100:.1f} cm)'
-        else:
-            text = (f'wave accumulation {acc * 100:.1f} cm at x = {x_acc:.1f} m, '
-                    f'{x_acc - vehicle_x_m:.1f} m ahead of the vehicle'
-                    if has_vehicle else f'wave accumulation {acc * 100:.1f} cm at x = '
-                                        f'{x_acc:.1f} m')
-        return WaveAssessment(self.level, acc, x_acc, j, grade, stops,
-                              int(np.count_nonzero(emerged)), int(np.count_nonzero(awash)),
-                              float(vehicle_x_m), self.lookahead_m, text)
+               has_vehicle: bool, kin=None, t_s: float = 0.0,
+               speed_m_s: float = math.nan) -> WaveAssessment:
+        x = float(vehicle_x_m) if has_vehicle else math.nan
+        a = super().update(model, q, stop_side, x, t_s, kin)
+        if has_vehicle and math.isfinite(speed_m_s):
+            a.wave_speed_ratio = abs(speed_m_s) / self.wave_speed_m_s(model)
+        return a
 
 
 def _kv(key: str, value) -> KeyValue:
@@ -241,7 +175,8 @@ def _kv(key: str, value) -> KeyValue:
 
 
 def wave_warning_msg(a: WaveAssessment, t_ns: int, name: str = 'twin: wave accumulation',
-                     advised_speed_m_s: float | None = None) -> DiagnosticArray:
+                     advised_speed_m_s: float | None = None,
+                     extra: dict | None = None) -> DiagnosticArray:
     """DiagnosticArray with one status; key names carry their units (``_m``, ``_percent``)."""
     st = DiagnosticStatus(level=_LEVEL_BYTES[a.level], name=name, message=a.message,
                           hardware_id='floating_bridge')
@@ -255,20 +190,12 @@ def wave_warning_msg(a: WaveAssessment, t_ns: int, name: str = 'twin: wave accum
             _kv('pontoons_emerged', a.pontoons_emerged),
             _kv('pontoons_awash', a.pontoons_awash),
             _kv('vehicle_x_m', a.vehicle_x_m),
-            _kv('lookahead_m', a.lookahead_m)]
+            _kv('lookahead_m', a.lookahead_m),
+            _kv('max_grade_ahead_percent', a.max_grade_ahead_percent),
+            _kv('wave_speed_ratio', a.wave_speed_ratio)]
     if advised_speed_m_s is not None:
         vals.append(_kv('advised_speed_m_s', float(advised_speed_m_s)))
+    for key, value in (extra or {}).items():
+        vals.append(_kv(key, value))
     st.values = vals
     return DiagnosticArray(header=_header(t_ns), status=[st])
-
-
-def advised_speed(a: WaveAssessment, speed_m_s: float, warn_m: float) -> float:
-    """PROVISIONAL rule: the current speed when OK; otherwise the current speed times
-    ``warn_m / accumulation`` (ERROR: times half that). To be replaced by a prediction."""
-    v = max(float(speed_m_s), 0.0) if math.isfinite(speed_m_s) else 0.0
-    if a.level == OK or a.accumulation_m <= 0.0:
-        return v
-    f = min(1.0, warn_m / a.accumulation_m)
-    if a.level == ERROR:
-        f *= 0.5
-    return v * f

@@ -32,7 +32,8 @@ def _what_happens(model, state, speed, horizon_s, lookahead_m=30.0):
     for _ in range(int(round(horizon_s / model.dt))):
         step(model, st)
         kin = kinematics(st.q, st.dq, model.pontoon_length)
-        up, x, _ = deck_uplift_ahead(model, kin, st.vehicle_x, st.vehicle_x + lookahead_m)
+        up, x, _ = deck_uplift_ahead(model, kin.theta, kin.node_z, st.vehicle_x,
+                                     st.vehicle_x + lookahead_m)
         if up > best:
             best, where = up, x
     return best, where, st
