@@ -631,17 +631,41 @@ def replay(path: str | os.PathLike[str], *, rrd: str | os.PathLike[str] | None =
                 raise InputError(f'--rrd {str(out)!r}: cannot create its directory: {err}') \
                     from err
             sinks.append(rr.FileSink(str(out)))
-        if spawn:
-            rec.spawn(connect=False)
-        if connect is not None or spawn or rrd is None:
-            sinks.append(rr.GrpcSink(connect) if connect else rr.GrpcSink())
-        if len(sinks) == 1 and rrd is not None:
-            rec.save(str(rrd), default_blueprint=bp)
-        else:
-            rec.set_sinks(*sinks, default_blueprint=bp)
-        return replay_to_stream(p, rec, nodes=nodes, start_s=start_s, end_s=end_s,
-                                batch_frames=batch_frames, progress=progress,
-                                progress_stream=progress_stream)
-    finally:
+        try:
+            if spawn:
+                rec.spawn(connect=False)
+            if connect is not None or spawn or rrd is None:
+                sinks.append(rr.GrpcSink(connect) if connect else rr.GrpcSink())
+            if len(sinks) == 1 and rrd is not None:
+                rec.save(str(rrd), default_blueprint=bp)
+            else:
+                rec.set_sinks(*sinks, default_blueprint=bp)
+        except (RuntimeError, ValueError, OSError) as err:
+            what = (f'--connect {connect!r}' if connect else '--spawn' if spawn
+                    else f'--rrd {str(rrd)!r}')
+            raise InputError(f'{what}: {err}') from err
+        summary = replay_to_stream(p, rec, nodes=nodes, start_s=start_s, end_s=end_s,
+                                   batch_frames=batch_frames, progress=progress,
+                                   progress_stream=progress_stream)
+    except BaseException:
+        _close(rec)
+        raise
+    err = _close(rec)
+    if err is not None:
+        where = connect or ('the spawned viewer' if spawn else str(rrd))
+        raise InputError(f'could not deliver the replay to {where}: {err}') from err
+    return summary
+
+
+def _close(rec: rr.RecordingStream) -> Exception | None:
+    """Flush and disconnect; return the sink's error (viewer unreachable) instead of raising."""
+    err = None
+    try:
         rec.flush()
+    except RuntimeError as e:       # gRPC sink that never connected
+        err = e
+    try:
         rec.disconnect()
+    except RuntimeError as e:
+        err = err or e
+    return err

@@ -348,3 +348,13 @@ def test_hill_marked_ahead_of_the_vehicle(recording, rrd):
         else:
             assert rows['Arrows3D:origins'][i] is None and rows['Clear:is_recursive'][i]
     assert marked > 10
+
+
+def test_bad_viewer_url_is_one_error_line(recording, capsys):
+    """--connect with a URL that is not a rerun gRPC URL is one error line, exit 2; giving
+    no destination at all is an error too (nothing would be shown)."""
+    assert cli.main(['replay', str(recording), '--connect', 'localhost:9876']) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--connect 'localhost:9876'" in err[0]
+    assert cli.main(['replay', str(recording)]) == 2
+    assert '--rrd FILE, --spawn or --connect URL' in capsys.readouterr().err
