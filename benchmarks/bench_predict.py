@@ -1,0 +1,85 @@
+"""Cost of the prediction and the speed advice against the twin node's real-time budget.
+
+The reference bridge (15 pontoons), a 50 t moving mass at 15 m/s, 15 m onto the
+bridge (a hill ahead). Measured within this one run:
+
+- the core step (model dt 1 ms) and a prediction step (dt 4 ms, the node's
+  ADVICE_DT_S, including the uplift measurement after each step);
+- one 3 s prediction (ADVICE_HORIZON_S) and one full advice (all its predictions);
+- what that means for the node at 100 Hz: the share of a tick the core needs
+  (10 steps), and the latency of one advice when it gets ADVICE_BUDGET_FRACTION
+  of every period.
+
+Usage: python benchmarks/bench_predict.py [--repeat K]
+"""
+
+import argparse
+import platform
+import time
+
+import numpy as np
+
+from floating_bridge_twin import node as twin_node
+from floating_bridge_twin.integrator import step
+from floating_bridge_twin.model import BridgeModel
+from floating_bridge_twin.predict import advise, predict
+from floating_bridge_twin.simulate import simulate
+
+REF = 'msg_config/reference_50t.yaml'
+
+
+def best(fn, repeat):
+    out = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        r = fn()
+        out.append(time.perf_counter() - t0)
+    return min(out), r
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument('--repeat', type=int, default=5)
+    a = ap.parse_args()
+    print(f'machine: {platform.machine()} {platform.processor() or ""} '
+          f'python {platform.python_version()} numpy {np.__version__}')
+    m = BridgeModel.from_yaml(REF)
+    st = simulate(m, speed_m_s=15.0, duration_s=1.0, keep_history=False).final_state
+    hz, dt_p, hor = 100.0, twin_node.ADVICE_DT_S, twin_node.ADVICE_HORIZON_S
+    frac = twin_node.ADVICE_BUDGET_FRACTION
+
+    def core_steps():
+        s = st.copy()
+        for _ in range(2000):
+            step(m, s)
+    t_core, _ = best(core_steps, a.repeat)
+    us_core = t_core / 2000 * 1e6
+    t_pred, p = best(lambda: predict(m, st, horizon_s=hor, dt_s=dt_p), a.repeat)
+    us_pstep = t_pred / p.steps * 1e6
+    t_adv, adv = best(lambda: advise(m, st, threshold_m=0.05, floor_m_s=1.0, horizon_s=hor,
+                                     dt_s=dt_p), max(a.repeat // 2, 1))
+    period = 1.0 / hz
+    per_tick_core = 10 * us_core * 1e-6           # 1 ms steps per 10 ms tick
+    latency = t_adv / (frac * period) * period
+    rows = [
+        ('core step (dt 1 ms)', f'{us_core:.1f} us', f'{1e-3 / (us_core * 1e-6):.0f}x real time'),
+        (f'prediction step (dt {dt_p * 1e3:g} ms, with measurement)', f'{us_pstep:.1f} us',
+         f'{us_pstep / us_core:.1f}x a core step'),
+        (f'one prediction ({hor:g} s horizon, {p.steps} steps)', f'{t_pred * 1e3:.1f} ms',
+         f'{hor / t_pred:.0f}x faster than real time'),
+        (f'one advice ({adv.evaluations} predictions)', f'{t_adv * 1e3:.1f} ms',
+         f'{t_adv / t_pred:.1f}x one prediction'),
+        ('core share of a 100 Hz tick', f'{per_tick_core * 1e3:.2f} ms',
+         f'{per_tick_core / period * 100:.1f} % of the period'),
+        (f'advice latency at {frac * 100:g} % of each 100 Hz period', f'{latency:.2f} s',
+         f'{latency / hor:.2f} of the horizon'),
+    ]
+    w = max(len(r[0]) for r in rows)
+    for r in rows:
+        print(f'{r[0]:<{w}}  {r[1]:>10}  {r[2]}')
+    print(f'advice: {adv.advised_speed_m_s:.2f} m/s (current 15), predicted '
+          f'{adv.predicted_at_current_m:.3f} m at 15 m/s, feasible {adv.feasible}')
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,278 @@
+#!/usr/bin/env python3
+"""Regenerate every number of docs/validation.md.
+
+    .venv/bin/python scripts/validation.py [--out out/validation] [--workers 2] [--quick]
+
+Runs the twin (``simulate``, fixed step) on the source's cases and on the variants
+that isolate one effect each, in parallel, plus static solves and linear analyses,
+and writes ``results.json`` and ``tables.md`` (the Markdown tables of the page, in
+its order) to ``--out``. Every run starts from the unloaded equilibrium with the
+vehicle entering at x = 0 and lasts until the vehicle reaches the far end plus
+0.5 s (``sweep.crossing_duration``), so the per-node accumulation is complete.
+``--quick`` runs only the main table (a smoke test).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from floating_bridge_twin.linear import analyse  # noqa: E402
+from floating_bridge_twin.model import BridgeModel  # noqa: E402
+from floating_bridge_twin.simulate import simulate  # noqa: E402
+from floating_bridge_twin.statics import static_equilibrium  # noqa: E402
+from floating_bridge_twin.sweep import crossing_duration  # noqa: E402
+
+REF50 = ROOT / 'msg_config' / 'reference_50t.yaml'
+SPEEDS = (3.0, 6.0, 9.0, 10.0, 15.0)
+SOURCE_NODE6 = {3.0: '0.05', 6.0: '0.10', 9.0: '~0.15 (model test; HMM above it)',
+                10.0: '0.12', 15.0: '0.24'}
+A0 = 0.01 * math.pi
+
+
+def base(**changes) -> BridgeModel:
+    return BridgeModel.from_yaml(REF50).replace(**changes)
+
+
+def run(job):
+    """One crossing: returns the job's key and its numbers."""
+    key, changes, speed, mass, node = job
+    m = base(**changes)
+    t0 = time.perf_counter()
+    r = simulate(m, speed_m_s=speed, mass_kg=mass, duration_s=crossing_duration(m, speed),
+                 keep_history=True)
+    nd = r.summary['nodes']
+    d = r.disp[:, node]
+    # node time history before the vehicle reaches it: its oscillation, the largest
+    # deviation from its own 1 s running mean (1 s ~ the bridge's longest period)
+    before = r.vehicle_x < node * m.pontoon_length
+    win = max(int(round(1.0 / m.dt)), 1)
+    mean = np.convolve(d, np.ones(win) / win, mode='same')
+    core = before.copy()
+    core[:win // 2] = False
+    return key, {
+        'node': node, 'node_accumulation_m': nd[node]['accumulation_m'],
+        'node_min_m': nd[node]['min_m'],
+        'bridge_accumulation_m': r.summary['max_accumulation_m'],
+        'bridge_accumulation_node': r.summary['max_accumulation_node'],
+        'lowest_m': min(n['min_m'] for n in nd),
+        'max_hinges_at_stops': r.summary['run']['max_hinges_at_stops'],
+        'node_oscillation_m': float(np.max(np.abs(d - mean)[core])) if core.any() else 0.0,
+        'wall_s': time.perf_counter() - t0,
+    }
+
+
+def quasi_static(job):
+    """Largest static uplift of node 6 with the vehicle parked at x (m) behind it."""
+    x, changes = job
+    m = base(**changes)
+    s = static_equilibrium(m, vehicle_x=x)
+    z_eq = m.hinge_height - m.draft
+    return x, float(s.node_z[6] - z_eq), int(np.count_nonzero(s.side))
+
+
+def jobs(quick: bool):
+    J = []
+    for vm in ('moving_force', 'moving_mass'):
+        for dm in ('critical_fraction', 'per_unit_mass'):
+            for v in SPEEDS:
+                J.append((('main', vm, dm, v), {'vehicle_model': vm, 'damping_model': dm},
+                          v, 50000.0, 6))
+    if quick:
+        return J
+    for dt in (0.0005, 0.001, 0.002):
+        for v in (3.0, 15.0):
+            J.append((('dt', dt, v), {'dt': dt}, v, 50000.0, 6))
+    for fp in (2.0, 4.0, 8.0):
+        for v in SPEEDS:
+            J.append((('footprint', fp, v), {'vehicle_footprint': fp}, v, 50000.0, 6))
+    for ends in ('free', 'pinned'):
+        for v in SPEEDS:
+            J.append((('ends', ends, v), {'left_end': ends, 'right_end': ends}, v, 50000.0, 6))
+    for vm in ('moving_force', 'moving_mass'):
+        for dm in ('critical_fraction', 'per_unit_mass'):
+            J.append((('135t', vm, dm), {'vehicle_model': vm, 'damping_model': dm},
+                      1.87, 135000.0, 3))
+    for f in (None, 0.0, 0.5, 2.0, 4.0):
+        for v in (3.0, 9.0, 15.0):
+            J.append((('play', f, v), {'hinge_play': None if f is None else f * A0},
+                      v, 50000.0, 6))
+    for cm in (0.0, 3.6):
+        for v in (3.0, 9.0, 15.0):
+            J.append((('added_mass', cm, v), {'added_mass_coefficient': cm}, v, 50000.0, 6))
+    for mm in (4.0, 9.0):
+        for dm in ('critical_fraction', 'per_unit_mass'):
+            for v in SPEEDS:
+                J.append((('wave', mm, dm, v), {'pontoon_mass': 5440.0 * mm,
+                                                'damping_model': dm}, v, 50000.0, 6))
+    for mult in (0.25, 0.5):
+        for v in SPEEDS:
+            J.append((('damp', mult, v), {'heave_damping_ratio': 0.28 * mult,
+                                          'pitch_damping_ratio': 0.40 * mult}, v, 50000.0, 6))
+    return J
+
+
+def fmt(x, nd=3):
+    return '-' if x is None else f'{x:.{nd}f}'
+
+
+def tables(R, QS, W) -> str:
+    out = []
+    add = out.append
+    add('### Table 1: node 6, 50 t, the source beside the twin (accumulation, m)\n')
+    add('| speed (m/s) | source | moving force, critical | moving force, per mass | '
+        'moving mass, critical | moving mass, per mass | v / c |')
+    add('|---|---|---|---|---|---|---|')
+    c = W[('ref',)]['wave_speed_m_s']
+    for v in SPEEDS:
+        cells = [fmt(R[('main', vm, dm, v)]['node_accumulation_m'])
+                 for vm in ('moving_force', 'moving_mass')
+                 for dm in ('critical_fraction', 'per_unit_mass')]
+        add(f'| {v:g} | {SOURCE_NODE6[v]} | ' + ' | '.join(cells) + f' | {v / c:.2f} |')
+    add('\nBridge-wide (largest over nodes, at node) and lowest displacement, moving mass, '
+        'critical:\n')
+    add('| speed (m/s) | bridge-wide (m) | node | lowest (m) | hinges at stops (max) | '
+        'node 6 oscillation before arrival (m) |')
+    add('|---|---|---|---|---|---|')
+    for v in SPEEDS:
+        r = R[('main', 'moving_mass', 'critical_fraction', v)]
+        add(f"| {v:g} | {fmt(r['bridge_accumulation_m'])} | {r['bridge_accumulation_node']} | "
+            f"{fmt(r['lowest_m'])} | {r['max_hinges_at_stops']} | {fmt(r['node_oscillation_m'])} |")
+    if ('dt', 0.001, 3.0) not in R:
+        return '\n'.join(out) + '\n'
+    add('\n### Table 2: step convergence (moving mass, critical; node 6, m)\n')
+    add('| speed (m/s) | dt 0.5 ms | dt 1 ms | dt 2 ms | |1 ms - 0.5 ms| |')
+    add('|---|---|---|---|---|')
+    for v in (3.0, 15.0):
+        a = [R[('dt', dt, v)]['node_accumulation_m'] for dt in (0.0005, 0.001, 0.002)]
+        add(f'| {v:g} | {a[0]:.4f} | {a[1]:.4f} | {a[2]:.4f} | {abs(a[1] - a[0]) * 1000:.2f} mm |')
+    add('\n### Table 3: choices the source leaves open (moving mass, critical; node 6, m)\n')
+    add('| speed (m/s) | point load | footprint 2 m | 4 m | 8 m | ends free | ends pinned |')
+    add('|---|---|---|---|---|---|---|')
+    for v in SPEEDS:
+        cells = [R[('main', 'moving_mass', 'critical_fraction', v)]['node_accumulation_m']]
+        cells += [R[('footprint', fp, v)]['node_accumulation_m'] for fp in (2.0, 4.0, 8.0)]
+        cells += [R[('ends', e, v)]['node_accumulation_m'] for e in ('free', 'pinned')]
+        add(f'| {v:g} | ' + ' | '.join(fmt(x) for x in cells) + ' |')
+    add('\n### Table 4: 135 t at 1.87 m/s, node 3\n')
+    add('| vehicle model | damping | accumulation (m) | lowest at node 3 (m) | '
+        'oscillation before arrival (m) |')
+    add('|---|---|---|---|---|')
+    for vm in ('moving_force', 'moving_mass'):
+        for dm in ('critical_fraction', 'per_unit_mass'):
+            r = R[('135t', vm, dm)]
+            add(f"| {vm} | {dm} | {fmt(r['node_accumulation_m'])} | {fmt(r['node_min_m'])} | "
+                f"{fmt(r['node_oscillation_m'])} |")
+    add('\n### Table 5: what drives the accumulation (moving mass, critical unless noted; '
+        'node 6, m)\n')
+    add('| variant | 3 m/s | 9 m/s | 15 m/s |')
+    add('|---|---|---|---|')
+    ref = {v: R[('main', 'moving_mass', 'critical_fraction', v)]['node_accumulation_m']
+           for v in SPEEDS}
+    add('| reference (play 1.8 deg, c_m 1.8) | ' + ' | '.join(fmt(ref[v]) for v in (3.0, 9.0, 15.0))
+        + ' |')
+    for f in (0.0, 0.5, 2.0, 4.0, None):
+        name = 'no stops (free hinges)' if f is None else f'play x {f:g}'
+        add(f'| {name} | ' + ' | '.join(fmt(R[("play", f, v)]["node_accumulation_m"])
+                                        for v in (3.0, 9.0, 15.0)) + ' |')
+    for cm in (0.0, 3.6):
+        add(f'| added mass c_m = {cm:g} | ' + ' | '.join(
+            fmt(R[('added_mass', cm, v)]['node_accumulation_m']) for v in (3.0, 9.0, 15.0)) + ' |')
+    for mult in (0.25, 0.5):
+        add(f'| damping ratios x {mult:g} | ' + ' | '.join(
+            fmt(R[('damp', mult, v)]['node_accumulation_m']) for v in (3.0, 9.0, 15.0)) + ' |')
+    add('| moving force (no vehicle inertia) | ' + ' | '.join(
+        fmt(R[('main', 'moving_force', 'critical_fraction', v)]['node_accumulation_m'])
+        for v in (3.0, 9.0, 15.0)) + ' |')
+    add('| per-unit-mass damping | ' + ' | '.join(
+        fmt(R[('main', 'moving_mass', 'per_unit_mass', v)]['node_accumulation_m'])
+        for v in (3.0, 9.0, 15.0)) + ' |')
+    add('\n### Table 6: quasi-static uplift of node 6 (static solve, vehicle parked at x)\n')
+    add('| x (m) | ' + ' | '.join(f'{x:.1f}' for x, _, _ in QS) + ' |')
+    add('|---|' + '---|' * len(QS))
+    add('| node 6 (m) | ' + ' | '.join(f'{u:.3f}' for _, u, _ in QS) + ' |')
+    add('| hinges at stops | ' + ' | '.join(str(k) for _, _, k in QS) + ' |')
+    add(f'\nLargest quasi-static uplift of node 6: {max(u for _, u, _ in QS):.3f} m.')
+    add('\n### Table 7: wave speed (linear analysis) and the speed ratio (moving mass; node 6, m)\n')
+    add('| pontoon mass | draft (m) | wave speed c (m/s) | damping | ' +
+        ' | '.join(f'{v:g} m/s' for v in SPEEDS) + ' |')
+    add('|---|---|---|---|' + '---|' * len(SPEEDS))
+    for mm in (1.0, 4.0, 9.0):
+        w = W[('mass', mm)]
+        for dm in ('critical_fraction', 'per_unit_mass'):
+            if mm == 1.0:
+                acc = [R[('main', 'moving_mass', dm, v)]['node_accumulation_m'] for v in SPEEDS]
+            else:
+                acc = [R[('wave', mm, dm, v)]['node_accumulation_m'] for v in SPEEDS]
+            cells = [f'{a:.3f} ({v / w["wave_speed_m_s"]:.2f})' for a, v in zip(acc, SPEEDS)]
+            add(f"| {5440 * mm / 1000:g} t | {w['draft_m']:.3f} | {w['wave_speed_m_s']:.1f} | "
+                f"{dm} | " + ' | '.join(cells) + ' |')
+    add('\n(each cell: accumulation in m, and in brackets v / c)')
+    wr = W[('ref',)]
+    add('\n### Table 8: linear analysis of the reference bridge\n')
+    add(f"- free hinges: longest undamped period {wr['free_hinges']['periods_s'][0]:.3f} s, "
+        f"shortest chain period {wr['chain_shortest_s']:.3f} s; band "
+        f"{wr['band_rad_s'][0]:.3f} .. {wr['band_rad_s'][1]:.3f} rad/s")
+    add(f"- wave speed (eigen-solution) {wr['wave_speed_m_s']:.2f} m/s; dispersion formula "
+        f"zone edge {wr['wave_speed_dispersion_m_s']:.2f} m/s; largest group speed "
+        f"{wr['max_group_speed_dispersion_m_s']:.2f} m/s")
+    add(f"- locked hinges (rigid bridge): periods "
+        + ', '.join(f'{p:.3f}' for p in wr['locked_hinges']['periods_s']) + ' s')
+    return '\n'.join(out) + '\n'
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    ap.add_argument('--out', default=str(ROOT / 'out' / 'validation'))
+    ap.add_argument('--workers', type=int, default=2)
+    ap.add_argument('--quick', action='store_true')
+    a = ap.parse_args(argv)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    J = jobs(a.quick)
+    QS, R = [], {}
+    with ProcessPoolExecutor(max_workers=a.workers) as ex:
+        fut_qs = [] if a.quick else [ex.submit(quasi_static, (x, {}))
+                                     for x in np.arange(0.0, 40.2, 3.35)]
+        for key, res in ex.map(run, J):
+            R[key] = res
+        QS = [f.result() for f in fut_qs]
+    W = {}
+    for key, changes in ((('ref',), {}), (('mass', 1.0), {}),
+                         (('mass', 4.0), {'pontoon_mass': 5440.0 * 4}),
+                         (('mass', 9.0), {'pontoon_mass': 5440.0 * 9})):
+        m = base(**changes)
+        w = analyse(m)
+        w['draft_m'] = m.draft
+        p = np.array(w['free_hinges']['periods_s'])
+        band = 2 * math.pi / np.array(w['band_rad_s'])
+        w['chain_shortest_s'] = float(p[p >= band[1] * 0.999].min())
+        W[key] = w
+    text = tables(R, QS, W)
+    (out / 'tables.md').write_text(text)
+    ser = {'runs': [{'key': list(map(str, k)), **v} for k, v in R.items()],
+           'quasi_static': [{'x_m': x, 'node6_m': u, 'hinges_at_stops': k} for x, u, k in QS],
+           'wave': {str(k): {kk: vv for kk, vv in w.items() if kk not in ('free_hinges',
+                                                                            'locked_hinges')}
+                    for k, w in W.items()},
+           'wall_s': time.perf_counter() - t0}
+    (out / 'results.json').write_text(json.dumps(ser, indent=1))
+    print(text)
+    print(f'{len(J)} runs, {len(QS)} static solves, {time.perf_counter() - t0:.0f} s wall; '
+          f'written to {out}', file=sys.stderr)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
