@@ -5,7 +5,9 @@ bridge (a hill ahead). Measured within this one run:
 
 - the core step (model dt 1 ms) and a prediction step (dt 4 ms, the node's
   ADVICE_DT_S, including the uplift measurement after each step);
-- one 3 s prediction (ADVICE_HORIZON_S) and one full advice (all its predictions);
+- one 3 s prediction (ADVICE_HORIZON_S) and one full advice (all its predictions):
+  on the bridge with the hill already above the threshold (top and floor: 2
+  predictions) and 5 m before the bridge (a full bisection);
 - what that means for the node at 100 Hz: the share of a tick the core needs
   (10 steps), and the latency of one advice when it gets ADVICE_BUDGET_FRACTION
   of every period.
@@ -58,6 +60,10 @@ def main() -> None:
     us_pstep = t_pred / p.steps * 1e6
     t_adv, adv = best(lambda: advise(m, st, threshold_m=0.05, floor_m_s=1.0, horizon_s=hor,
                                      dt_s=dt_p), max(a.repeat // 2, 1))
+    from floating_bridge_twin.state import equilibrium_state
+    st_in = equilibrium_state(m, vehicle_x=-5.0, vehicle_speed=15.0)
+    t_bis, adv_b = best(lambda: advise(m, st_in, threshold_m=0.055, floor_m_s=3.0,
+                                       horizon_s=hor, dt_s=dt_p), max(a.repeat // 2, 1))
     period = 1.0 / hz
     per_tick_core = 10 * us_core * 1e-6           # 1 ms steps per 10 ms tick
     latency = t_adv / (frac * period) * period
@@ -69,6 +75,8 @@ def main() -> None:
          f'{hor / t_pred:.0f}x faster than real time'),
         (f'one advice ({adv.evaluations} predictions)', f'{t_adv * 1e3:.1f} ms',
          f'{t_adv / t_pred:.1f}x one prediction'),
+        (f'one advice, bisection ({adv_b.evaluations} predictions, entering)',
+         f'{t_bis * 1e3:.1f} ms', f'latency {t_bis / frac:.2f} s at {frac * 100:g} % of each period'),
         ('core share of a 100 Hz tick', f'{per_tick_core * 1e3:.2f} ms',
          f'{per_tick_core / period * 100:.1f} % of the period'),
         (f'advice latency at {frac * 100:g} % of each 100 Hz period', f'{latency:.2f} s',

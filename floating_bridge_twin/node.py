@@ -84,7 +84,7 @@ WALL_BUDGET_FRACTION = 0.7
 #: the speed advice: wall-time slice per tick, steps per tick under sim time (fixed, so
 #: lock-step replays are reproducible), prediction horizon (s), step (s), floor (m/s).
 DETECTOR_HOLD_S = 2.0
-ADVICE_BUDGET_FRACTION = 0.1
+ADVICE_BUDGET_FRACTION = 0.2
 ADVICE_SIM_STEPS = 20
 ADVICE_HORIZON_S, ADVICE_DT_S, ADVICE_FLOOR_M_S = 3.0, 0.004, 1.0
 #: Largest |speed| accepted on vehicle/speed (m/s), as the model's vehicle.speed.
