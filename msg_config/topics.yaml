@@ -40,7 +40,7 @@ outputs:
     qos: {reliability: reliable, durability: transient_local, depth: 1}
   bridge/advised_speed:
     type: std_msgs/msg/Float64
-    unit: m/s (PROVISIONAL rule: current speed if OK, reduced by warn/accumulation otherwise)
+    unit: m/s (highest speed, down to 1 m/s, predicted over 3 s to keep the uplift ahead below warn_accumulation_m; predict.SpeedAdvisor)
     rate: with bridge/wave_warning
     qos: {reliability: reliable, durability: volatile, depth: 10}
   diagnostics:
