@@ -50,7 +50,7 @@ def _cmd_replay(args) -> int:
         raise InputError('replay: give --rrd FILE, --spawn or --connect URL '
                          '(where the rerun data should go)')
     s = replay(path, rrd=args.rrd, spawn=args.spawn, connect=args.connect, nodes=args.nodes,
-               start_s=args.start, end_s=args.end, progress=progress)
+               start_s=args.start, end_s=args.end, progress=progress, config=args.config)
     where = ', '.join(w for w in (f'saved to {args.rrd}' if args.rrd else '',
                                   'viewer spawned' if args.spawn else '',
                                   f'sent to {args.connect}' if args.connect else '') if w)
@@ -78,7 +78,8 @@ def _add(sub) -> None:
     r = sub.add_parser('replay', help='replay a twin recording (MCAP) into rerun',
                        description='Log a twin recording to rerun on its own time line: '
                                    '3-D bridge, time series, warnings; default blueprint.')
-    r.add_argument('recording', help='MCAP file recorded by the twin (record_path)')
+    r.add_argument('recording', help='MCAP file recorded by the twin (record_path), or a '
+                                     '`simulate --csv` history')
     r.add_argument('--rrd', help='save to this .rrd file (headless; open with `rerun FILE`)')
     r.add_argument('--spawn', action='store_true', help='start a rerun viewer and stream to it')
     r.add_argument('--connect', metavar='URL',
@@ -89,6 +90,8 @@ def _add(sub) -> None:
                    help='replay up to this time, s since the first message')
     r.add_argument('--nodes', type=_nodes, default=(3, 6), metavar='J,K',
                    help='node displacement series shown by default (default 3,6)')
+    r.add_argument('--config', help='scenario YAML of a CSV history (default: the bundled '
+                                    'reference_50t.yaml); recordings carry their model')
     r.add_argument('--progress', choices=['auto', 'on', 'off'], default='auto',
                    help='progress bar on stderr (auto: on a terminal for files > 5 MB)')
     r.set_defaults(func=_cmd_replay)

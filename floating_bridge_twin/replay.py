@@ -129,6 +129,24 @@ def deck_points(model: BridgeModel, centroids_m: np.ndarray, theta_rad: np.ndarr
     return left[k] + _rot_y(th, s, model.deck_z_in_pontoon), th
 
 
+def poses_from_node_heights(model: BridgeModel, z_nodes_m: np.ndarray
+                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pose frames of the rigid chain through node heights (K, N+1) m (hinge line): the
+    centroids (K, N, 3) m, quaternions (K, N, 4) and pitches (K, N) rad, with
+    ``sin theta_k = -(z_k - z_k-1) / l`` and node 0 at x = 0 (physics.md section 2)."""
+    z = np.atleast_2d(np.asarray(z_nodes_m, float))
+    l = model.pontoon_length
+    th = -np.arcsin(np.clip(np.diff(z, axis=-1) / l, -1.0, 1.0))
+    x_left = np.concatenate([np.zeros(th.shape[:-1] + (1,)),
+                             np.cumsum(l * np.cos(th), axis=-1)[..., :-1]], axis=-1)
+    left = np.stack([x_left, np.zeros_like(x_left), z[..., :-1]], axis=-1)
+    g = model.centroid_in_pontoon
+    pos = left + _rot_y(th, g[0], g[2])
+    h = 0.5 * th
+    quat = np.stack([np.zeros_like(h), np.sin(h), np.zeros_like(h), np.cos(h)], axis=-1)
+    return pos, quat, th
+
+
 def stops_from_theta(model: BridgeModel, theta_rad: np.ndarray) -> np.ndarray:
     """(..., N-1) bool: hinge j (1..N-1) at its stop, from pontoon pitches (..., N)."""
     rel = np.diff(np.asarray(theta_rad, float), axis=-1)
@@ -251,6 +269,7 @@ class ReplaySummary:
     skipped_before_clock: int = 0           #: messages with log time 0 (before /clock)
     warnings: int = 0                       #: warning-level changes logged
     model_from_recording: bool = True       #: False: model defaults (no metadata)
+    geometry: str | None = None             #: where the bridge came from, if not the file
 
     def describe(self) -> str:
         span = ('' if self.first_s is None else
@@ -259,6 +278,8 @@ class ReplaySummary:
         if self.frames == 0:
             note = ('; no bridge/pontoon_poses (a vehicle bag?): only the vehicle series; run '
                     'it through the twin (input_bag, record_path) to see the bridge')
+        elif self.geometry:
+            note = f'; {self.geometry}'
         elif not self.model_from_recording:
             note = '; no model in the recording: default geometry'
         else:
@@ -323,8 +344,13 @@ def _check_window(start_s: float | None, end_s: float | None) -> None:
 def replay_to_stream(path: str | os.PathLike[str], rec: rr.RecordingStream, *,
                      nodes: Sequence[int] = DEFAULT_NODES, start_s: float | None = None,
                      end_s: float | None = None, batch_frames: int = 500,
-                     progress: bool = False, progress_stream=None) -> ReplaySummary:
+                     progress: bool = False, progress_stream=None,
+                     config: str | os.PathLike[str] | None = None) -> ReplaySummary:
     """Log the recording at ``path`` into ``rec`` (already connected to its sink).
+
+    ``path`` is a twin recording (MCAP) or a ``simulate --csv`` history (see
+    :func:`_replay_csv`; its bridge comes from ``config``, default the bundled
+    ``reference_50t.yaml``).
 
     :param nodes: node indices (0..N) whose displacement series are visible by default.
     :param start_s, end_s: time window, s on the ``t`` time line (since the first message).
@@ -336,6 +362,9 @@ def replay_to_stream(path: str | os.PathLike[str], rec: rr.RecordingStream, *,
     if isinstance(batch_frames, bool) or not isinstance(batch_frames, int) or batch_frames < 1:
         raise InputError(f'batch_frames must be a positive int, got {batch_frames!r}')
     p = Path(path)
+    if _is_csv(p):
+        return _replay_csv(p, rec, nodes, start_s, end_s, batch_frames, config,
+                           progress, progress_stream)
     meta = read_metadata(p)                  # BagError for a missing / non-MCAP file
     model = model_from_metadata(meta)
     summary = ReplaySummary(path=p, model_from_recording=model is not None)
@@ -385,6 +414,99 @@ def replay_to_stream(path: str | os.PathLike[str], rec: rr.RecordingStream, *,
         raise BagError(f'{str(p)!r} holds no replayable message'
                        + ('' if start_s is None and end_s is None else
                           ' in the window --start/--end'))
+    return summary
+
+
+def _is_csv(p: Path) -> bool:
+    try:
+        with p.open('rb') as f:
+            head = f.read(12)
+    except OSError:
+        return False                 # read_metadata gives the clear error
+    return head.startswith(b't,vehicle_x')
+
+
+#: Frame rate of a CSV history in the replay (simulate writes every 1 ms step), Hz.
+CSV_FRAME_HZ = 100.0
+
+
+def _replay_csv(p: Path, rec: rr.RecordingStream, nodes: Sequence[int],
+                start_s: float | None, end_s: float | None, batch_frames: int, config,
+                progress: bool, progress_stream) -> ReplaySummary:
+    """A ``simulate --csv`` history (t s, vehicle_x m, node_0..node_N m), streamed row by
+    row and thinned to ``CSV_FRAME_HZ``: pontoon poses rebuilt from the node heights
+    (:func:`poses_from_node_heights`, nodes at the unloaded equilibrium height plus their
+    displacement), the vehicle, node series, and the largest uplift within 30 m ahead of
+    the vehicle as the hill and accumulation series (no warning level: the CSV has none).
+    The ``time`` time line counts from 0 (the CSV has no absolute time)."""
+    import csv
+
+    from .config import config_dir
+    from .state import equilibrium_node_height
+    model = BridgeModel.from_yaml(config if config is not None
+                                  else config_dir() / 'reference_50t.yaml')
+    summary = ReplaySummary(path=p, model_from_recording=False, t0_ns=0,
+                            geometry=f'bridge of {config or "reference_50t.yaml"}')
+    state = _State(rec, model, nodes, batch_frames, summary)
+    state.start(0)
+    z_eq = equilibrium_node_height(model)
+    nx = np.arange(model.pontoons + 1) * model.pontoon_length
+    period = 1.0 / CSV_FRAME_HZ
+    next_t = -math.inf
+    bar = _Progress(None, progress_stream) if progress else None
+    try:
+        with p.open(newline='') as f:
+            reader = csv.reader(f)
+            header = next(reader)
+            if len(header) != model.pontoons + 3:
+                raise InputError(f'{str(p)!r} has {len(header) - 2} nodes but the bridge of '
+                                 f'{config or "reference_50t.yaml"} has {model.pontoons + 1}; '
+                                 'pass the scenario of the run (--config)')
+            for line, row in enumerate(reader, start=2):
+                try:
+                    t_s = float(row[0]) if row else math.nan
+                    if t_s < next_t - 1e-9 or (start_s is not None and t_s < start_s):
+                        continue                                  # thinned out
+                    vals = np.array(row, dtype=float)
+                except (ValueError, IndexError) as err:
+                    raise InputError(f'{str(p)!r} line {line}: not numbers: {err}') from err
+                if vals.shape != (len(header),):
+                    raise InputError(f'{str(p)!r} line {line}: {vals.size} values, expected '
+                                     f'{len(header)}')
+                x_v, disp = vals[1], vals[2:]
+                if end_s is not None and t_s > end_s:
+                    break
+                next_t = t_s + period
+                t_ns = int(round(t_s * 1e9))
+                pos, quat, th = poses_from_node_heights(model, z_eq + disp)
+                state.frame(t_ns, pos[0], quat[0], th[0])
+                state.cols['disp'].add(t_ns, disp)
+                state._vehicle(t_ns, float(x_v))
+                ahead = (nx > x_v + 0.5 * model.vehicle_footprint) & (nx <= x_v + 30.0)
+                state._at(t_ns)
+                if 0.0 <= x_v <= model.bridge_length and ahead.any():
+                    j = int(np.argmax(np.where(ahead, disp, -np.inf)))
+                    acc = max(float(disp[j]), 0.0)
+                    state._series('timeseries/accumulation/height', t_ns, acc)
+                    state.hill(acc, float(nx[j]), float(nx[j] - x_v), None)
+                else:
+                    state.hill(math.nan, math.nan, math.nan, None)
+                summary.messages += 1
+                summary.first_s = t_s if summary.first_s is None else summary.first_s
+                summary.last_s = t_s
+                if bar is not None:
+                    bar.update(t_s, summary.messages)
+    except StopIteration as err:
+        raise InputError(f'{str(p)!r} is empty') from err
+    except OSError as err:
+        raise BagError(f'cannot read {str(p)!r}: {err}') from err
+    finally:
+        state.flush()
+        if bar is not None:
+            bar.update(summary.last_s or 0.0, summary.messages, final=True)
+    if summary.frames == 0:
+        raise InputError(f'{str(p)!r} holds no row' + ('' if start_s is None and end_s is None
+                                                        else ' in the window --start/--end'))
     return summary
 
 
@@ -520,7 +642,12 @@ class _State:
         pos = np.array([(p.position.x, p.position.y, p.position.z) for p in poses])
         quat = np.array([(p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w)
                          for p in poses])
-        theta = theta_from_quaternions(quat)
+        self.frame(t_ns, pos, quat, theta_from_quaternions(quat))
+
+    def frame(self, t_ns: int, pos: np.ndarray, quat: np.ndarray, theta: np.ndarray) -> None:
+        """One pose frame: centroids (N, 3) m, quaternions (N, 4), pitch (N,) rad."""
+        if self.n is None:
+            self._static_bridge(len(pos))
         self.centroids, self.theta = pos, theta
         m = self.model
         self.cols['poses'].add(t_ns, (box_centers(m, pos, theta), quat))
@@ -569,13 +696,16 @@ class _State:
             if self.level is not None:
                 self.summary.warnings += 1
             self.level = level
+        self.hill(acc, x_acc, _float(v, 'accumulation_ahead_m'), level)
+
+    def hill(self, acc: float, x_acc: float, ahead: float, level: int | None) -> None:
+        """The hill arrow at the current time (x_acc m, acc m; Clear below HILL_MIN_M)."""
         if self.centroids is not None and math.isfinite(acc) and acc >= HILL_MIN_M \
                 and math.isfinite(x_acc):
             j = int(round(x_acc / self.model.pontoon_length))
             j = min(max(j, 0), self.n)
             top = hinge_points(self.model, self.centroids, self.theta)[j]
             top = np.array([x_acc, 0.0, top[2] + self.model.deck_z_in_pontoon])
-            ahead = _float(v, 'accumulation_ahead_m')
             label = f'hill {100 * acc:.1f} cm' + (
                 f', {ahead:.1f} m ahead' if math.isfinite(ahead) else '')
             self.rec.log('bridge/hill', rr.Arrows3D(
@@ -608,7 +738,8 @@ def replay(path: str | os.PathLike[str], *, rrd: str | os.PathLike[str] | None =
            spawn: bool = False, connect: str | None = None,
            nodes: Sequence[int] = DEFAULT_NODES, start_s: float | None = None,
            end_s: float | None = None, batch_frames: int = 500, progress: bool = False,
-           progress_stream=None) -> ReplaySummary:
+           progress_stream=None, config: str | os.PathLike[str] | None = None
+           ) -> ReplaySummary:
     """Replay a recording to a ``.rrd`` file, a spawned viewer and/or a running viewer.
 
     With none of ``rrd``, ``spawn``, ``connect`` the data go to the default viewer address
@@ -646,7 +777,7 @@ def replay(path: str | os.PathLike[str], *, rrd: str | os.PathLike[str] | None =
             raise InputError(f'{what}: {err}') from err
         summary = replay_to_stream(p, rec, nodes=nodes, start_s=start_s, end_s=end_s,
                                    batch_frames=batch_frames, progress=progress,
-                                   progress_stream=progress_stream)
+                                   progress_stream=progress_stream, config=config)
     except BaseException:
         _close(rec)
         raise

@@ -358,3 +358,58 @@ def test_bad_viewer_url_is_one_error_line(recording, capsys):
     assert len(err) == 1 and "--connect 'localhost:9876'" in err[0]
     assert cli.main(['replay', str(recording)]) == 2
     assert '--rrd FILE, --spawn or --connect URL' in capsys.readouterr().err
+
+
+def test_poses_from_node_heights_invert_the_core_kinematics():
+    """For random chains q (hinge angles within the play), the poses rebuilt from the node
+    heights alone (poses_from_node_heights) equal the core's kinematics: pitch theta_k and
+    centroid (point_world at (l/2, centroid_height - hinge_height)) to 1e-12."""
+    from floating_bridge_twin.kinematics import kinematics, node_heights, point_world
+    from floating_bridge_twin.model import BridgeModel
+    from floating_bridge_twin.replay import poses_from_node_heights, theta_from_quaternions
+    model = BridgeModel(centroid_height=0.45)          # centroid off the hull-box centre
+    rng = np.random.default_rng(4)
+    n = model.pontoons
+    for _ in range(20):
+        q = np.concatenate([[rng.uniform(-0.5, 1.5), rng.uniform(-0.05, 0.05)],
+                            rng.uniform(-model.hinge_play, model.hinge_play, n - 1)])
+        kin = kinematics(q, np.zeros_like(q), model.pontoon_length)
+        g = model.centroid_in_pontoon
+        cx, cz = point_world(kin, np.arange(n), g[0], g[2])
+        pos, quat, th = poses_from_node_heights(model, node_heights(q, model.pontoon_length))
+        np.testing.assert_allclose(th[0], kin.theta, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(theta_from_quaternions(quat[0]), kin.theta, atol=1e-12)
+        np.testing.assert_allclose(pos[0][:, 0], cx, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(pos[0][:, 2], cz, rtol=0, atol=1e-12)
+
+
+def test_replay_of_a_simulate_csv(tmp_path):
+    """A `simulate --csv` history (a 50 t crossing at 15 m/s) replays at 100 frames per
+    second: one box per pontoon per kept row, the node series equal the CSV's rows at
+    those times (to the CSV's 10 digits), the vehicle on the deck, the hill marked."""
+    import csv
+    from floating_bridge_twin.model import BridgeModel
+    from floating_bridge_twin.simulate import simulate, write_csv
+    model = BridgeModel.from_yaml(ROOT / 'msg_config' / 'reference_50t.yaml')
+    res = simulate(model, speed_m_s=15.0, duration_s=4.0)
+    path = tmp_path / 'run.csv'
+    write_csv(res, path)
+    out = tmp_path / 'csv.rrd'
+    assert cli.main(['replay', str(path), '--rrd', str(out)]) == 0
+    with path.open() as f:
+        rows = {int(round(float(r[0]) * 1e9)): [float(v) for v in r[2:]]
+                for r in list(csv.reader(f))[1:]}
+    boxes = _rrd_rows(out, '/bridge/pontoons')
+    frames = [t for t in boxes['t'] if t is not None]
+    assert 399 <= len(frames) <= 402
+    assert np.all(np.diff(frames) >= 9_999_000)
+    disp = _rrd_rows(out, '/timeseries/node_displacement')
+    for t, v in zip(disp['t'], disp['Scalars:scalars']):
+        if t is not None:
+            np.testing.assert_allclose(v, rows[t], rtol=0, atol=1e-15)
+    assert all(len(c) == 15 for c, t in zip(boxes['Boxes3D:centers'], boxes['t'])
+               if t is not None)
+    hill = _rrd_rows(out, '/bridge/hill')
+    assert any(o is not None for o in hill['Arrows3D:origins'])
+    veh = _rrd_rows(out, '/bridge/vehicle')
+    assert sum(t is not None for t in veh['t']) == len(frames)
