@@ -379,6 +379,43 @@ def sweep(Ilink, S, tau, presc, val, x, lam, IAs, pAs, U, D, u):
 
 
 @njit(cache=True)
+def inverse_diagonal(S, U, D, out):
+    """``out[i] = (Mq^-1)_ii`` (n,) in O(N) from a free :func:`sweep`'s U, D.
+
+    With the force propagator ``P_i = 1 - U_i s_i^T / D_i`` and the apparent inverse
+    inertia of link i, ``Omega_i = P_i^T Omega_(i-1) P_i + s_i s_i^T / D_i``
+    (``Omega_-1 = 0``, the world), a unit force on joint i gives
+    ``(Mq^-1)_ii = 1/D_i + U_i^T Omega_(i-1) U_i / D_i^2``.
+    """
+    n = S.shape[0]
+    O = np.zeros((3, 3))
+    T = np.empty((3, 3))
+    Pm = np.empty((3, 3))
+    for i in range(n):
+        r = 1.0 / D[i]
+        uOu = 0.0
+        for a in range(3):
+            for b in range(3):
+                uOu += U[i, a] * O[a, b] * U[i, b]
+        out[i] = r + uOu * r * r
+        for a in range(3):
+            for b in range(3):
+                Pm[a, b] = (1.0 if a == b else 0.0) - U[i, a] * S[i, b] * r
+        for a in range(3):
+            for b in range(3):
+                acc = 0.0
+                for c in range(3):
+                    acc += O[a, c] * Pm[c, b]
+                T[a, b] = acc
+        for a in range(3):
+            for b in range(3):
+                acc = 0.0
+                for c in range(3):
+                    acc += Pm[c, a] * T[c, b]
+                O[a, b] = acc + S[i, a] * S[i, b] * r
+
+
+@njit(cache=True)
 def _hybrid(Ilink, S, side, lo, hi, zero, presc, val, x, lam, IAs, pAs, U, D, u):
     """Velocity change x (n,) and stop impulses lam with hinges ``side != 0`` held at
     their bound (hi for +1, lo for -1) and no other impulse."""
@@ -390,12 +427,17 @@ def _hybrid(Ilink, S, side, lo, hi, zero, presc, val, x, lam, IAs, pAs, U, D, u)
 
 
 @njit(cache=True)
-def project(Ilink, S, vf, a, alpha0, dt, warm, invD, side, imp, vnext, tol, pdas_rounds):
+def project(Ilink, S, vf, a, alpha0, dt, warm, invD, side, imp, vnext, tol, pdas_rounds,
+            stats):
     """Moreau-Jean hinge projection of vf (n,) in the Mq metric (same QP and same
     active-set logic as :func:`hinges.project_velocity`): warm-started primal-dual
     active set (``pdas_rounds``, 12 in a step), then the exact primal active-set method
-    (started cold, as the reference's fallback). ``invD`` (h,)
-    weights the PDAS multiplier test (the reference uses diag(Mq^-1)).
+    (started cold, as the reference's fallback), optionally (``multi``, off) dropping
+    every wrong-signed multiplier at once, back to one drop at a time if
+    a dropped hinge blocks the very next step (off: it re-adds them one by one).
+    ``invD`` (h,): diag(Mq^-1) of the hinges, the weight of the reference's PDAS
+    multiplier test (:func:`inverse_diagonal`). Each round is one O(N) sweep;
+    ``stats[0]`` += PDAS sweeps, ``stats[1]`` += primal sweeps.
     Returns a status code; fills side (h,) int8, imp (h,) N m s, vnext (n,)."""
     n = vf.shape[0]
     h = n - 2
@@ -441,6 +483,7 @@ def project(Ilink, S, vf, a, alpha0, dt, warm, invD, side, imp, vnext, tol, pdas
             cur[k] = 1
     done = False
     for _ in range(pdas_rounds):
+        stats[0] += 1
         if not _hybrid(Ilink, S, cur, lo, hi, zero, presc, val, x, lam, IAs, pAs, U, D, u):
             return NOT_PD
         same = True
@@ -472,7 +515,10 @@ def project(Ilink, S, vf, a, alpha0, dt, warm, invD, side, imp, vnext, tol, pdas
             if hi[k] - lo[k] <= scale and cur[k] == 0:
                 cur[k] = 1
         max_iter = 4 * h + 20
+        multi = False
+        dropped = np.zeros(h, dtype=np.bool_)
         for _ in range(max_iter):
+            stats[1] += 1
             if not _hybrid(Ilink, S, cur, lo, hi, zero, presc, val, x, lam, IAs, pAs, U, D, u):
                 return NOT_PD
             jbest = -1
@@ -516,11 +562,26 @@ def project(Ilink, S, vf, a, alpha0, dt, warm, invD, side, imp, vnext, tol, pdas
                     if kw < 0 or wr > wbest:
                         wbest = wr
                         kw = k
-                if wbest <= 1e-14 * max(1.0, lmax):
+                thr = 1e-14 * max(1.0, lmax)
+                if wbest <= thr:
                     done = True
                     break
-                cur[kw] = 0
+                for k in range(h):
+                    dropped[k] = False
+                if multi:
+                    for k in range(h):
+                        if cur[k] != 0 and hi[k] - lo[k] > scale:
+                            wr = lam[k + 2] if cur[k] > 0 else -lam[k + 2]
+                            if wr > thr:
+                                cur[k] = 0
+                                dropped[k] = True
+                else:
+                    cur[kw] = 0
                 continue
+            if multi and dropped[jbest] and tbest <= 0.0:
+                multi = False
+            for k in range(h):
+                dropped[k] = False
             tc = min(max(tbest, 0.0), 1.0)
             for k in range(h):
                 y[k] = y[k] + tc * (x[k + 2] - y[k])
@@ -536,9 +597,10 @@ def project(Ilink, S, vf, a, alpha0, dt, warm, invD, side, imp, vnext, tol, pdas
 
 
 @njit(cache=True)
-def step_kernel(par, q, dq, warm, vx, vv, va, vm, dt, q_out, dq_out, side_out, imp_out):
+def step_kernel(par, q, dq, warm, vx, vv, va, vm, dt, q_out, dq_out, side_out, imp_out, stats):
     """One Moreau-Jean step (same physics as :func:`integrator.step`); writes q_out,
-    dq_out (n,), side_out (N-1,) int8, imp_out (N-1,) N m s. Returns a status code."""
+    dq_out (n,), side_out (N-1,) int8, imp_out (N-1,) N m s; adds the QP's sweeps to
+    stats (2,) int64 (PDAS, primal). Returns a status code."""
     n = q.shape[0]
     N = n - 1
     x_next = vx + vv * dt + 0.5 * va * dt * dt
@@ -571,11 +633,11 @@ def step_kernel(par, q, dq, warm, vx, vv, va, vm, dt, q_out, dq_out, side_out, i
         vf[i] = dq[i] + x[i]
     alpha0 = par[P_ALPHA0]
     if alpha0 >= 0.0 and N > 1:
-        invD = np.empty(N - 1)
-        for k in range(N - 1):
-            invD[k] = 1.0 / D[k + 2]
+        dg = np.empty(n)
+        inverse_diagonal(S, U, D, dg)
+        invD = dg[2:]
         st = project(Ilink, S, vf, q[2:], alpha0, dt, warm, invD, side_out, imp_out, dq_out,
-                     1e-12, 12)
+                     1e-12, 12, stats)
         if st != OK:
             return st
     else:

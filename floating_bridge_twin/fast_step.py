@@ -29,9 +29,13 @@ from .errors import InputError, NumericalError
 from .homogeneous import GRAVITY
 
 __all__ = ['params', 'step', 'rhs', 'solve_mass', 'accelerations', 'project_velocity',
-           'warm_up']
+           'inverse_mass_diagonal', 'warm_up']
 
 _CACHE: dict[int, tuple] = {}
+
+#: Hinge-QP sweeps taken so far in this process: [PDAS rounds, primal-fallback rounds]
+#: (each one O(N) hybrid-dynamics sweep); read by the benchmarks.
+QP_SWEEPS = np.zeros(2, dtype=np.int64)
 _CACHE_MAX = 64
 
 
@@ -104,7 +108,7 @@ def step(model, state, dt: float | None = None):
     imp = np.empty(h)
     st = fk.step_kernel(par, q, dq, warm, float(state.vehicle_x), float(state.vehicle_speed),
                         float(state.vehicle_accel), float(state.vehicle_mass), float(dt),
-                        q_out, dq_out, side, imp)
+                        q_out, dq_out, side, imp, QP_SWEEPS)
     if st:
         raise NumericalError(f'{_MESSAGES.get(st, "step failed")} at t = {state.t:.6f} s '
                              f'(fast engine)')
@@ -193,18 +197,37 @@ def project_velocity(model, q, v_free, *, vehicle: VehicleLoad | None = None, wa
     Ilink, S, _ = _assemble(model, q, np.zeros_like(q), vehicle)
     n = S.shape[0]
     D = np.empty(n)
+    U = np.empty((n, 3))
     zero = np.zeros(n)
     if not fk.sweep(Ilink, S, zero, np.zeros(n, dtype=np.bool_), zero, np.empty(n), np.empty(n),
-                    np.empty((n, 6)), np.empty((n, 3)), np.empty((n, 3)), D, np.empty(n)):
+                    np.empty((n, 6)), np.empty((n, 3)), U, D, np.empty(n)):
         raise NumericalError('mass matrix not positive definite or not finite (fast engine)')
+    dg = np.empty(n)
+    fk.inverse_diagonal(S, U, D, dg)
     side = np.empty(h, dtype=np.int8)
     imp = np.empty(h)
     v_next = np.empty(n)
     st = fk.project(Ilink, S, vf, np.ascontiguousarray(q[2:]), model.hinge_play, dt, warm,
-                    1.0 / D[2:], side, imp, v_next, 1e-12, int(pdas_rounds))
+                    dg[2:], side, imp, v_next, 1e-12, int(pdas_rounds), QP_SWEEPS)
     if st:
         raise NumericalError(_MESSAGES.get(st, 'projection failed') + ' (fast engine)')
     return v_next, side, imp
+
+
+def inverse_mass_diagonal(model, q, vehicle: VehicleLoad | None = None) -> np.ndarray:
+    """``diag(Mq^-1)`` (n,) at q in O(N) (the weights of the hinge QP's multiplier test)."""
+    q = check_q(model, q)
+    Ilink, S, _ = _assemble(model, q, np.zeros_like(q), vehicle)
+    n = S.shape[0]
+    D = np.empty(n)
+    U = np.empty((n, 3))
+    zero = np.zeros(n)
+    if not fk.sweep(Ilink, S, zero, np.zeros(n, dtype=np.bool_), zero, np.empty(n), np.empty(n),
+                    np.empty((n, 6)), np.empty((n, 3)), U, D, np.empty(n)):
+        raise NumericalError('mass matrix not positive definite or not finite (fast engine)')
+    out = np.empty(n)
+    fk.inverse_diagonal(S, U, D, out)
+    return out
 
 
 def warm_up() -> None:
@@ -218,3 +241,4 @@ def warm_up() -> None:
     rhs(m, s.q, s.dq)
     solve_mass(m, s.q, np.ones(m.n_coordinates))
     project_velocity(m, s.q, s.dq + 1.0, pdas_rounds=0)
+    inverse_mass_diagonal(m, s.q)

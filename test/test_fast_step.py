@@ -276,3 +276,17 @@ def test_errors_leave_state_untouched():
         fs.step(m, s2)
     with pytest.raises(InputError, match='b must have shape'):
         fs.solve_mass(m, s2.q, np.ones(3))
+
+
+@pytest.mark.parametrize('N', [1, 2, 15, 60])
+def test_inverse_mass_diagonal(N):
+    """The O(N) propagator recursion for diag(Mq^-1) (the weights of the QP's multiplier
+    test, as the reference's diag(P)) equals the diagonal of the dense inverse."""
+    rng = np.random.default_rng(11 + N)
+    m = BridgeModel(pontoons=N)
+    q, _ = _random_state(m, rng)
+    veh = VehicleLoad(0.4 * m.bridge_length, 5.0, 0.0, 50000.0)
+    Mq = assemble(m, kinematics(q, np.zeros_like(q), m.pontoon_length), veh).Mq
+    ref = np.diag(np.linalg.inv(Mq))
+    got = fs.inverse_mass_diagonal(m, q, veh)
+    assert np.all(np.abs(got - ref) <= 20.0 * np.linalg.cond(Mq) * EPS * ref)
