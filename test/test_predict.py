@@ -124,3 +124,33 @@ def test_bad_arguments_name_themselves():
         advise(m, st, threshold_m=float('nan'))
     with pytest.raises(InputError, match='margin_m'):
         advise(m, st, threshold_m=0.01, margin_m=0.02)
+
+
+def test_node_advisor_and_warning_keys():
+    """The node's path without spinning: the advisor returns the current speed until an
+    advice exists and with no vehicle, then the advice (never above the current speed);
+    the warning message carries the prediction keys and the speed / wave-speed ratio."""
+    from floating_bridge_twin import ros_convert as rc
+    m = BridgeModel.from_yaml(REF).replace(pontoons=6)
+    st = equilibrium_state(m, vehicle_x=-2.0, vehicle_speed=8.0)
+    adv = SpeedAdvisor(threshold_m=0.03, floor_m_s=2.0, horizon_s=0.6, dt_s=0.004)
+    assert adv.advised_speed(m, st, 8.0, False, 1.0) == 8.0 and adv.job is None
+    first = adv.advised_speed(m, st, 8.0, True, 1.0, max_steps=10)
+    assert first == 8.0 and adv.last is None and adv.keys(st.t) == {'advice_available': False}
+    want = advise(m, st, threshold_m=0.03, floor_m_s=2.0, horizon_s=0.6, dt_s=0.004)
+    v = first
+    for _ in range(1000):
+        v = adv.advised_speed(m, st, 8.0, True, 1.0, max_steps=50)
+        if adv.last is not None:
+            break
+    assert v == min(want.advised_speed_m_s, 8.0)
+    det = rc.WaveDetector(0.03, 0.1, 30.0, hold_s=2.0)
+    a = det.update(m, st.q, st.stop_side, st.vehicle_x, True, t_s=st.t, speed_m_s=8.0)
+    c = det.wave_speed_m_s(m)
+    assert 5.0 < c < 40.0 and a.wave_speed_ratio == pytest.approx(8.0 / c)
+    msg = rc.wave_warning_msg(a, 0, advised_speed_m_s=v, extra=adv.keys(st.t))
+    kv = {x.key: x.value for x in msg.status[0].values}
+    assert kv['advice_available'] == 'True' and float(kv['advised_speed_m_s']) == pytest.approx(v)
+    assert float(kv['predicted_accumulation_m']) == pytest.approx(want.predicted_at_current_m,
+                                                                  rel=1e-5)
+    assert 'wave_speed_ratio' in kv and 'max_grade_ahead_percent' in kv
