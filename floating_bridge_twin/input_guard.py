@@ -16,7 +16,8 @@ Rules (SI units):
   - ``point.x`` finite; within ``OFF_BRIDGE_MARGIN_M`` = 200 m of the bridge
     (``-200 m <= x <= L + 200 m``; ``out_of_range``);
   - stamp not later than the node clock + ``MAX_FUTURE_S`` = 0.5 s
-    (``future_stamp``);
+    (``future_stamp``; not checked while the node clock is 0, i.e. under
+    ``use_sim_time`` before the first ``/clock``);
   - stamp not earlier than the last accepted fix's (``out_of_order``; a stamp
     equal to it is accepted);
   - while the track is fresh (last accepted fix less than ``stale_after_s`` before
@@ -116,7 +117,7 @@ class InputGuard:
             return self._reject(topic, 'out_of_range',
                                 f'x {x_m:g} m outside [{lo:g}, {hi:g}] m', now_ns)
         ahead_s = (stamp_ns - now_ns) * 1e-9
-        if ahead_s > MAX_FUTURE_S:
+        if now_ns > 0 and ahead_s > MAX_FUTURE_S:
             return self._reject(topic, 'future_stamp',
                                 f'stamp {ahead_s:.3f} s ahead of the node clock '
                                 f'(limit {MAX_FUTURE_S:g} s)', now_ns)

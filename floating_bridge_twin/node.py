@@ -50,7 +50,10 @@ from . import __version__
 from . import ros_convert as rc
 from .bag_input import TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED, VehicleTracker, read_vehicle_bag
 from .config import config_dir
-from .errors import BridgeTwinError, InputError
+from .errors import BridgeTwinError, InputError, NumericalError
+from .input_guard import MAX_MASS_KG as _GUARD_MAX_MASS_KG
+from .input_guard import MAX_SPEED_M_S as _GUARD_MAX_SPEED_M_S
+from .input_guard import InputGuard
 from .integrator import step
 from .kinematics import kinematics
 from .model import BridgeModel
@@ -87,9 +90,16 @@ DETECTOR_HOLD_S = 2.0
 ADVICE_BUDGET_FRACTION = 0.2
 ADVICE_SIM_STEPS = 20
 ADVICE_HORIZON_S, ADVICE_DT_S, ADVICE_FLOOR_M_S = 3.0, 0.004, 1.0
-#: Largest |speed| accepted on vehicle/speed (m/s), as the model's vehicle.speed.
-MAX_SPEED_M_S = 100.0
-MAX_MASS_KG = 1.0e7
+#: Largest |speed| accepted on vehicle/speed (m/s) and mass (kg): see input_guard.
+MAX_SPEED_M_S = _GUARD_MAX_SPEED_M_S
+MAX_MASS_KG = _GUARD_MAX_MASS_KG
+#: diagnostic_msgs level of a wave warning whose inputs are stale.
+STALE = 3
+_LEVEL_TEXT = {0: 'OK', 1: 'WARN', 2: 'ERROR', STALE: 'STALE'}
+#: How long (s of node time) node health stays ERROR after a numerical error, and
+#: WARN after a rejected input.
+NUMERICAL_ERROR_HOLD_S = 5.0
+REJECTION_HOLD_S = 5.0
 
 
 def _desc(text: str, unit: str, *, read_only: bool = False) -> ParameterDescriptor:
@@ -146,6 +156,11 @@ class TwinNode(Node):
                                     floor_m_s=ADVICE_FLOOR_M_S, horizon_s=ADVICE_HORIZON_S,
                                     lookahead_m=self._p['lookahead_m'], dt_s=ADVICE_DT_S)
         self._reset_core()
+        self._warm_up()
+        self.guard = InputGuard(m.bridge_length, self._p['stale_after_s'])
+        self.clock_jumps_back = 0
+        self._first_tick_ns = None
+        self._last_numerical = None             # (node time ns, error text) of the last one
         self.rejected = {TOPIC_SPEED: 0, TOPIC_POSITION: 0, TOPIC_MASS: 0}
         self.received = {TOPIC_SPEED: 0, TOPIC_POSITION: 0, TOPIC_MASS: 0}
         self._last_input_ns = {TOPIC_SPEED: None, TOPIC_POSITION: None, TOPIC_MASS: None}
@@ -256,6 +271,7 @@ class TwinNode(Node):
         self.advisor.lookahead_m = new['lookahead_m']
         self.advisor.reset()
         self.tracker.default_mass_kg = new['vehicle_mass']
+        self.guard.stale_after_s = new['stale_after_s']
         if rate_changed:
             self._rate_change_pending = True
         return SetParametersResult(successful=True)
@@ -275,8 +291,22 @@ class TwinNode(Node):
         self._bag_offset_ns = None
         self._has_vehicle = False
         self._rate_change_pending = False
+        self._last_fix_ns = None
         self.detector.reset()
         self.advisor.reset()
+
+    def _warm_up(self):
+        """One core step with a vehicle on a scratch copy of the state, before any
+        publisher or timer exists: a compiled engine compiles (or loads its cache) here,
+        not in the first ticks (which would overrun), and the node's publishers appear
+        only once it is ready."""
+        scratch = self.state.copy()
+        scratch.vehicle_x, scratch.vehicle_speed = 0.5 * self.model.bridge_length, 1.0
+        scratch.vehicle_mass = self._p['vehicle_mass']
+        try:
+            step(self.model, scratch)
+        except BridgeTwinError as err:
+            self.get_logger().warning(f'core warm-up step failed: {err}')
 
     def _make_timer(self):
         if self._timer is not None:
@@ -311,10 +341,16 @@ class TwinNode(Node):
         if self._rate_change_pending:
             self._make_timer()
         if self._last_now_ns is not None and now_ns < self._last_now_ns:
+            # Rule: a clock that jumps back (a bag restarted) restarts the twin from its
+            # unloaded equilibrium with no vehicle; counted on diagnostics.
+            self.clock_jumps_back += 1
             self.get_logger().warning('node clock jumped back; resetting the twin to '
                                       'its unloaded equilibrium')
             self._reset_core()
+            self._first_tick_ns = now_ns
         self._last_now_ns = now_ns
+        if self._first_tick_ns is None:
+            self._first_tick_ns = now_ns
         if self._t0_ns is None:
             self._t0_ns = now_ns
             if self.input_bag:
@@ -348,8 +384,15 @@ class TwinNode(Node):
                 self._has_vehicle = e.has_position
                 step(m, st)
                 done += 1
+        except NumericalError as err:
+            self._on_numerical_error(err, now_ns)
+            self._publish(now_ns)           # the restarted state, so consumers see it
+            self.ticks += 1
+            self.tick_times_ns.append(now_ns)
+            return
         except BridgeTwinError as err:
             self.numerical_errors += 1
+            self._last_numerical = (now_ns, str(err))
             self.get_logger().error(f'core step failed ({err}); resetting the twin')
             self._reset_core()
             return
@@ -371,9 +414,68 @@ class TwinNode(Node):
         if overrun or (not self._sim_time and tick_us > self._period_s * 1e6):
             self.overruns += 1
 
+    def _on_numerical_error(self, err: NumericalError, now_ns: int):
+        """Numerical health guard: report and record the state that failed, then restart
+        from the unloaded equilibrium at the same time (the failing state is the last one
+        the core accepted, so restarting from it would fail again)."""
+        bad = self.state
+        self.numerical_errors += 1
+        self._last_numerical = (now_ns, str(err))
+        self.get_logger().error(f'numerical error ({err}); restarting from the unloaded '
+                                'equilibrium')
+        d = DiagnosticArray(header=rc._header(now_ns), status=[DiagnosticStatus(
+            level=DiagnosticStatus.ERROR, name='twin: numerical health', hardware_id='twin',
+            message=f'numerical error: {err}; restarted from the unloaded equilibrium',
+            values=[KeyValue(key='t_s', value=repr(float(bad.t))),
+                    KeyValue(key='steps', value=str(bad.steps)),
+                    KeyValue(key='vehicle_x_m', value=repr(float(bad.vehicle_x))),
+                    KeyValue(key='vehicle_speed_m_s', value=repr(float(bad.vehicle_speed))),
+                    KeyValue(key='vehicle_mass_kg', value=repr(float(bad.vehicle_mass))),
+                    KeyValue(key='q', value=','.join(repr(float(v)) for v in bad.q)),
+                    KeyValue(key='dq', value=','.join(repr(float(v)) for v in bad.dq))])])
+        self.pub_diag.publish(d)
+        self._record(self.pub_diag.topic_name, d, now_ns)
+        fresh = equilibrium_state(self.model, vehicle_x=-1.0e6, vehicle_speed=0.0,
+                                  vehicle_mass=0.0)
+        fresh.t, fresh.steps = bad.t, bad.steps
+        self.state = fresh
+
+    def _stale_inputs(self, now_ns: int) -> list[str]:
+        """Inputs (speed, position) with no accepted message for more than stale_after_s,
+        counted from the first tick when none has come yet."""
+        out = []
+        for t in (TOPIC_SPEED, TOPIC_POSITION):
+            since = self._last_input_ns[t]
+            if since is None:
+                since = self._first_tick_ns
+            if since is not None and (now_ns - since) * 1e-9 > self._p['stale_after_s']:
+                out.append(t)
+        return out
+
+    def _mark_stale(self, w: DiagnosticArray, stale: list[str], now_ns: int):
+        """Turn a wave warning into STALE: the twin cannot know what the vehicle meets."""
+        st = w.status[0]
+        assessed = st.level[0] if isinstance(st.level, (bytes, bytearray)) else int(st.level)
+        st.level = DiagnosticStatus.STALE
+        ages = []
+        for t in stale:
+            last = self._last_input_ns[t]
+            ages.append(f'{t} ' + ('never received' if last is None else
+                                   f'{(now_ns - last) * 1e-9:.1f} s old'))
+        st.message = (f"STALE inputs ({', '.join(ages)}; limit {self._p['stale_after_s']:g} s)"
+                      f'; simulating with the last known vehicle state; last assessment: '
+                      f'{st.message}')
+        for kv in st.values:
+            if kv.key == 'level':
+                kv.value = 'STALE'
+        st.values.append(KeyValue(key='stale_inputs', value=','.join(stale)))
+        st.values.append(KeyValue(key='assessed_level', value=_LEVEL_TEXT.get(assessed, '?')))
+
     # ------------------------------------------------------------------ outputs
     def _publish(self, now_ns: int):
         m, st = self.model, self.state
+        if not st.is_finite():          # never publish NaN (the core refuses such steps)
+            return
         kin = kinematics(st.q, st.dq, m.pontoon_length)
         poses = rc.pontoon_poses(m, st.q, now_ns, kin)
         self.pub_poses.publish(poses)
@@ -393,14 +495,19 @@ class TwinNode(Node):
             adv_wall, adv_steps = ADVICE_BUDGET_FRACTION * self._period_s, 1 << 30
         adv = self.advisor.advised_speed(m, st, speed, self._has_vehicle, adv_wall, adv_steps)
         periodic = self._due('_last_warning_ns', now_ns, 1.0 / self._p['markers_hz'])
-        if periodic or a.level != self._last_level:
+        stale = self._stale_inputs(now_ns)
+        level = STALE if stale else a.level
+        if periodic or level != self._last_level:
             w = rc.wave_warning_msg(a, now_ns, advised_speed_m_s=adv,
                                     extra=self.advisor.keys(st.t))
+            if stale:
+                self._mark_stale(w, stale, now_ns)
             self.pub_warning.publish(w)
             self._record(self.pub_warning.topic_name, w, now_ns)
-            if a.level != self._last_level and self._last_level is not None:
-                self.get_logger().info(f'wave warning {rc.LEVEL_NAMES[a.level]}: {a.message}')
-            self._last_level = a.level
+            if level != self._last_level and self._last_level is not None:
+                self.get_logger().info(f'wave warning {_LEVEL_TEXT[level]}: '
+                                       f'{w.status[0].message}')
+            self._last_level = level
             am = Float64(data=float(adv))
             self.pub_advised.publish(am)
             self._record(self.pub_advised.topic_name, am, now_ns)
@@ -442,7 +549,16 @@ class TwinNode(Node):
                KeyValue(key='steps', value=str(self.state.steps)),
                KeyValue(key='sim_time_s', value=f'{self.state.t:.3f}'),
                KeyValue(key='dropped_s', value=f'{self.dropped_steps * self.model.dt:.3f}'),
-               KeyValue(key='numerical_errors', value=str(self.numerical_errors))]
+               KeyValue(key='numerical_errors', value=str(self.numerical_errors)),
+               KeyValue(key='clock_jumps_back', value=str(self.clock_jumps_back))]
+        for (topic, reason), n in sorted(self.guard.counts.items()):
+            kv.append(KeyValue(key=f'{topic}_rejected_{reason}', value=str(n)))
+        rej = self.guard.last
+        if rej is not None:
+            kv.append(KeyValue(key='last_rejection',
+                               value=f'{rej.topic}: {rej.reason}: {rej.detail}'))
+        if self._last_numerical is not None:
+            kv.append(KeyValue(key='last_numerical_error', value=self._last_numerical[1]))
         if self.recorder is not None:
             kv.append(KeyValue(key='recording', value=str(self.recorder.path)))
             kv.append(KeyValue(key='recording_failed', value=str(self.recorder.failed or '')))
@@ -451,8 +567,17 @@ class TwinNode(Node):
         if stale:
             level = DiagnosticStatus.WARN
             msgs.append('stale input: ' + ', '.join(stale))
+        if rej is not None and 0 <= (now_ns - rej.t_ns) * 1e-9 <= REJECTION_HOLD_S:
+            level = max(level, DiagnosticStatus.WARN)
+            msgs.append(f'rejected {rej.topic} ({rej.reason}): {rej.detail}')
+        if self.clock_jumps_back:
+            msgs.append(f'clock jumped back {self.clock_jumps_back} times (twin restarted)')
         if self.overruns:
             msgs.append(f'{self.overruns} overruns')
+        if self._last_numerical is not None and \
+                0 <= (now_ns - self._last_numerical[0]) * 1e-9 <= NUMERICAL_ERROR_HOLD_S:
+            level = DiagnosticStatus.ERROR
+            msgs.append(f'numerical error ({self._last_numerical[1]}); restarted')
         if self.recorder is not None and self.recorder.failed:
             level = DiagnosticStatus.ERROR
             msgs.append('recording failed')
@@ -461,18 +586,30 @@ class TwinNode(Node):
         return DiagnosticArray(header=rc._header(now_ns), status=[st])
 
     # ------------------------------------------------------------------ inputs
-    def _apply_input(self, topic: str, t_ns: int, value: float, stamp_ns: int) -> bool:
+    def _apply_input(self, topic: str, t_ns: int, value: float, stamp_ns: int,
+                     frame_id: str = rc.FRAME_ID) -> bool:
+        """Check one input with :class:`InputGuard` (rules in input_guard.py) and feed
+        the tracker; a rejected input is dropped, counted and reported."""
         self.received[topic] += 1
-        ok = math.isfinite(value)
+        g = self.guard
         if topic == TOPIC_MASS:
-            ok = ok and 0.0 < value <= MAX_MASS_KG
+            reason = g.check_mass(topic, value, t_ns)
         elif topic == TOPIC_SPEED:
-            ok = ok and abs(value) <= MAX_SPEED_M_S
-        if not ok:
+            reason = g.check_speed(topic, value, t_ns)
+        else:
+            pred = math.nan
+            if self._last_fix_ns is not None and stamp_ns >= 0:
+                try:
+                    pred = self.tracker.estimate(stamp_ns).x_m
+                except InputError:
+                    pred = math.nan
+            reason = g.check_position(topic, value, frame_id, stamp_ns, t_ns,
+                                      last_fix_ns=self._last_fix_ns, predicted_x_m=pred)
+        if reason:
             self.rejected[topic] += 1
             self.get_logger().warning(
-                f'rejected {topic} value {value!r} ({self.rejected[topic]} so far)',
-                throttle_duration_sec=5.0)
+                f'rejected {topic} ({reason}): {g.last.detail} '
+                f'({self.rejected[topic]} so far)', throttle_duration_sec=5.0)
             return False
         try:
             if topic == TOPIC_SPEED:
@@ -486,6 +623,8 @@ class TwinNode(Node):
             self.get_logger().warning(f'rejected {topic}: {err}', throttle_duration_sec=5.0)
             return False
         self._last_input_ns[topic] = t_ns
+        if topic == TOPIC_POSITION:
+            self._last_fix_ns = stamp_ns
         return True
 
     def _on_speed(self, msg: Float64):
@@ -501,17 +640,11 @@ class TwinNode(Node):
     def _on_position(self, msg: PointStamped):
         now = self.get_clock().now().nanoseconds
         self._record(self._in_names[TOPIC_POSITION], msg, now)
-        if msg.header.frame_id not in ('', rc.FRAME_ID):
-            self.received[TOPIC_POSITION] += 1
-            self.rejected[TOPIC_POSITION] += 1
-            self.get_logger().warning(
-                f'rejected vehicle/position in frame {msg.header.frame_id!r} '
-                f'(expected {rc.FRAME_ID!r})', throttle_duration_sec=5.0)
-            return
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if stamp == 0:
             stamp = now
-        self._apply_input(TOPIC_POSITION, now, float(msg.point.x), stamp)
+        self._apply_input(TOPIC_POSITION, now, float(msg.point.x), stamp,
+                          msg.header.frame_id)
 
     # ------------------------------------------------------------------ recording
     def _open_recorder(self, record_path: str):

@@ -156,8 +156,9 @@ def test_installed_twin_fed_by_installed_play(workspace, tmp_path):
              'twin_params.yaml'), '-p', 'use_sim_time:=true', '-p', f'record_path:={rec}'],
             env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         procs.append(twin)
-        t_end = time.monotonic() + 1.5
-        while time.monotonic() < t_end:
+        t_end = time.monotonic() + 60.0         # the node warms its core up first
+        while node.count_publishers('/bridge/pontoon_poses') == 0:
+            assert time.monotonic() < t_end and twin.poll() is None, 'twin did not start'
             ex.spin_once(timeout_sec=0.05)
         play = subprocess.Popen(
             [str(play_exe), str(share / 'bags' / 'crossing_50t_15ms.mcap'), '--rate', '0.5'],

@@ -45,7 +45,7 @@ def test_speed_and_mass_rules_at_their_boundaries():
 
 def test_position_rules_at_their_boundaries():
     """Frame 'bridge' or '' only; x within 200 m of the deck; stamp at most 0.5 s in the
-    future; never before the last accepted fix; within 2 m + 5 m/s x dt of the prediction
+    future (unless the node clock is still 0); never before the last accepted fix; within 2 m + 5 m/s x dt of the prediction
     while the track is fresh, anything once it is older than stale_after_s."""
     g = _guard()
 
@@ -59,6 +59,7 @@ def test_position_rules_at_their_boundaries():
     assert chk(-200.01) == 'out_of_range' and chk(300.51) == 'out_of_range'
     assert chk(10.0, stamp=T0 + S // 2) == ''
     assert chk(10.0, stamp=T0 + S // 2 + 1_000_000) == 'future_stamp'
+    assert chk(10.0, stamp=T0, now=0) == ''      # sim time before the first /clock
     assert chk(10.0, stamp=T0 - 1, last=T0) == 'out_of_order'
     assert chk(10.0, stamp=T0, last=T0, pred=10.0) == ''          # same stamp: accepted
     # 0.1 s after the last fix the tolerance is 2 + 5 * 0.1 = 2.5 m
