@@ -25,7 +25,11 @@ from floating_bridge_twin.model import BridgeModel
 from floating_bridge_twin.state import equilibrium_state
 
 SIZES = (15, 100, 300, 1000, 3000)
-REF_STEPS = {15: 400, 100: 100, 300: 20, 1000: 4}     # reference affordable up to 1000
+# reference steps per timing block, where affordable (its all-stops QP falls back to a
+# dense primal active-set method: ~1 s per step at N = 300, ~18 s at N = 1000)
+REF_STEPS = {'50t': {15: 400, 100: 100, 300: 20, 1000: 4},
+             'stops': {15: 400, 100: 100, 300: 20, 1000: 4},
+             'all': {15: 200, 100: 10}}
 
 
 def scenario(name: str, N: int, engine: str):
@@ -56,14 +60,14 @@ class Reset:
         s.q, s.dq, s.stop_side = b.q, b.dq, b.stop_side
 
 
-def time_steps(m, s, steps: int, warm: int, reset=None) -> tuple[float, int]:
+def time_steps(m, s, steps: int, warm: int, reset=None, blocks: int = 5) -> tuple[float, int]:
     for _ in range(warm):
         if reset:
             reset(s)
         step(m, s)
     best = np.inf
     stops = 0
-    for _ in range(5):                       # best of 5 blocks: other jobs share the cores
+    for _ in range(blocks):                  # best of 5 blocks: other jobs share the cores
         t0 = time.perf_counter()
         if reset:
             for _ in range(steps):
@@ -89,26 +93,29 @@ def main() -> None:
     print(f'numba warm-up (compile or cache load): {time.perf_counter() - t0:.2f} s')
     for name in ('50t', 'stops', 'all'):
         print(f'\nscenario {name}')
-        print('| N | fast us/step | real-time factor | hinges at stops | reference us/step '
-              '| reference / fast |')
-        print('|---|---|---|---|---|---|')
+        print('| N | fast us/step | real-time factor | hinges at stops | QP sweeps/step '
+              '| reference us/step | reference / fast |')
+        print('|---|---|---|---|---|---|---|')
         fast = {}
         for N in SIZES:
             m, s = scenario(name, N, 'fast')
             steps = max(int(f * 400_000 / N), 20)
             reset = Reset(s) if name == 'all' else None
+            sw0 = fast_step.QP_SWEEPS.sum()
             sec, stops = time_steps(m, s, steps, warm=max(steps // 4, 200), reset=reset)
+            sweeps = (fast_step.QP_SWEEPS.sum() - sw0) / (5 * steps + max(steps // 4, 200))
             fast[N] = sec
             ref = ''
             ratio = ''
-            if N in REF_STEPS:
+            if N in REF_STEPS[name]:
                 mr, sr = scenario(name, N, 'reference')
-                k = max(int(REF_STEPS[N] * f), 2)
-                rsec, _ = time_steps(mr, sr, k, warm=min(k, 50),
+                k = max(int(REF_STEPS[name][N] * f), 2)
+                rsec, _ = time_steps(mr, sr, k, warm=min(k, 50), blocks=3,
                                      reset=Reset(sr) if name == 'all' else None)
                 ref = f'{rsec * 1e6:.0f}'
                 ratio = f'{rsec / sec:.0f}x'
-            print(f'| {N} | {sec * 1e6:.1f} | {1e-3 / sec:.0f} | {stops} | {ref} | {ratio} |',
+            print(f'| {N} | {sec * 1e6:.1f} | {1e-3 / sec:.0f} | {stops} | {sweeps:.1f} | {ref} '
+                  f'| {ratio} |',
                   flush=True)
         e = np.log(fast[3000] / fast[100]) / np.log(3000 / 100)
         e2 = np.log(fast[3000] / fast[1000]) / np.log(3)

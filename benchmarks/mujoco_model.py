@@ -4,7 +4,7 @@ Same chain and coordinates: pontoon 1 has a slide joint along z (z1) and a hinge
 about y at its left end (th1); pontoon k is a child of k-1 at (l, 0, 0) with a hinge
 about y (a_k), so ``qpos = q = (z1, th1, a2..aN)`` exactly (MuJoCo's positive
 rotation about +y tilts the +x end down, as Ry of physics.md). Angles are in
-radians (``<compiler angle="radian"/>``; MJCF defaults to degrees). Hinge stops are
+radians (``compiler.degree = False``; MuJoCo's builder defaults to degrees). Hinge stops are
 joint limits ``range = [-alpha0, alpha0]`` (MuJoCo's soft constraint, not the twin's
 plastic Moreau-Jean stop). No geoms: nothing collides.
 
@@ -29,8 +29,17 @@ from floating_bridge_twin.state import equilibrium_node_height
 _G = np.array([0.5 - 0.5 / np.sqrt(3.0), 0.5 + 0.5 / np.sqrt(3.0)])
 
 
-def mjcf(model, *, dense: bool = True) -> str:
-    """MJCF text of the bridge (semi-implicit Euler at the model's dt)."""
+def build(model, *, dense: bool = True) -> mujoco.MjModel:
+    """The compiled MuJoCo model (built with MjSpec: MJCF text cannot nest 1000 bodies),
+    semi-implicit Euler at the model's dt, radians, contacts off."""
+    spec = mujoco.MjSpec()
+    spec.compiler.degree = False                 # angles in radians (MJCF default: degrees)
+    spec.option.timestep = model.dt
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    spec.option.jacobian = (mujoco.mjtJacobian.mjJAC_DENSE if dense
+                            else mujoco.mjtJacobian.mjJAC_SPARSE)
+    spec.option.gravity = [0.0, 0.0, -GRAVITY]
+    spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     l = model.pontoon_length
     cx, _, cz = model.centroid_in_pontoon
     mass = model.pontoon_mass + model.added_mass
@@ -40,25 +49,23 @@ def mjcf(model, *, dense: bool = True) -> str:
     jxx, jzz = iy * l2 / (l2 + D2), iy * D2 / (l2 + D2)
     jyy = mass * model.pontoon_width ** 2 / 12.0
     a0 = model.hinge_play
-    lim = f'limited="true" range="{-a0:.17g} {a0:.17g}"' if a0 is not None else 'limited="false"'
-    inertial = (f'<inertial pos="{cx:.17g} 0 {cz:.17g}" mass="{mass:.17g}" '
-                f'diaginertia="{jyy + jzz:.17g} {jxx + jzz:.17g} {jxx + jyy:.17g}"/>')
-    parts = []
+    parent = spec.worldbody
     for k in range(model.pontoons):
+        b = parent.add_body(name=f'p{k}', pos=[0.0 if k == 0 else l, 0.0, 0.0])
+        b.explicitinertial = True
+        b.mass = mass
+        b.ipos = [cx, 0.0, cz]
+        b.inertia = [jyy + jzz, jxx + jzz, jxx + jyy]
         if k == 0:
-            parts.append('<body name="p0" pos="0 0 0">'
-                         '<joint name="z1" type="slide" axis="0 0 1"/>'
-                         '<joint name="th1" type="hinge" axis="0 1 0" limited="false"/>'
-                         + inertial)
+            b.add_joint(name='z1', type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1])
+            b.add_joint(name='th1', type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0])
         else:
-            parts.append(f'<body name="p{k}" pos="{l:.17g} 0 0">'
-                         f'<joint name="a{k + 1}" type="hinge" axis="0 1 0" {lim}/>' + inertial)
-    body = ''.join(parts) + '</body>' * model.pontoons
-    jac = 'dense' if dense else 'sparse'
-    return (f'<mujoco model="bridge"><compiler angle="radian"/>'
-            f'<option timestep="{model.dt:.17g}" integrator="Euler" jacobian="{jac}" '
-            f'gravity="0 0 {-GRAVITY:.17g}"><flag contact="disable"/></option>'
-            f'<worldbody>{body}</worldbody></mujoco>')
+            j = b.add_joint(name=f'a{k + 1}', type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0])
+            if a0 is not None:
+                j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+                j.range = [-a0, a0]
+        parent = b
+    return spec.compile()
 
 
 class MujocoBridge:
@@ -66,7 +73,7 @@ class MujocoBridge:
 
     def __init__(self, model, *, dense: bool = True):
         self.model = model
-        self.m = mujoco.MjModel.from_xml_string(mjcf(model, dense=dense))
+        self.m = build(model, dense=dense)
         self.d = mujoco.MjData(self.m)
         self.d.qpos[0] = equilibrium_node_height(model)
         mujoco.mj_forward(self.m, self.d)
