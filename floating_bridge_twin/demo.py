@@ -123,6 +123,9 @@ def run_twin_demo(bag: Path, out: Path, *, duration_s: float | None = None,
                   'dropped_steps': twin.dropped_steps,
                   'numerical_errors': twin.numerical_errors, 'clock_stalls': stalls,
                   'rejected_inputs': dict(twin.rejected), 'received_inputs': dict(twin.received),
+                  'rejected_by_reason': {f'{t}: {r}': n for (t, r), n in
+                                         sorted(twin.guard.counts.items())},
+                  'clock_jumps_back': twin.clock_jumps_back,
                   'pontoons': twin.model.pontoons, 'dt_s': twin.model.dt,
                   'rate_hz': twin.get_parameter('rate_hz').value,
                   'warn_accumulation_m': twin.get_parameter('warn_accumulation_m').value,
@@ -234,7 +237,13 @@ def _summary_md(health: dict, rec: dict) -> str:
               f"numerical errors {health['numerical_errors']}, clock stalls "
               f"{health['clock_stalls']}",
               f"- inputs received {health['received_inputs']}, rejected "
-              f"{health['rejected_inputs']}", '']
+              f"{health['rejected_inputs']} (by reason: "
+              f"{health['rejected_by_reason'] or 'none'}), clock jumps back "
+              f"{health['clock_jumps_back']}"]
+    if rec['warning_levels'].get('STALE'):
+        lines.append('- STALE warnings at the end are expected: the bag is over and no input '
+                     'has come for longer than stale_after_s.')
+    lines.append('')
     return '\n'.join(lines)
 
 
