@@ -260,6 +260,15 @@ def main(argv=None) -> int:
         w['chain_shortest_s'] = float(p[p >= band[1] * 0.999].min())
         W[key] = w
     text = tables(R, QS, W)
+    if not a.quick:
+        from floating_bridge_twin.sweep import sweep, write_markdown, write_plot
+        rows = sweep(base(), (1.87, 3.0, 6.0, 9.0, 10.0, 15.0), (50000.0, 135000.0), node=6,
+                     workers=a.workers)
+        write_markdown(rows, out / 'sweep.md')
+        write_plot(rows, out / 'sweep.png')
+        text += ('\n### Table 9: speed x mass sweep (moving mass, critical; '
+                 '`floating-bridge-twin sweep`, plot in sweep.png)\n\n'
+                 + (out / 'sweep.md').read_text())
     (out / 'tables.md').write_text(text)
     ser = {'runs': [{'key': list(map(str, k)), **v} for k, v in R.items()],
            'quasi_static': [{'x_m': x, 'node6_m': u, 'hinges_at_stops': k} for x, u, k in QS],
@@ -269,7 +278,8 @@ def main(argv=None) -> int:
            'wall_s': time.perf_counter() - t0}
     (out / 'results.json').write_text(json.dumps(ser, indent=1))
     print(text)
-    print(f'{len(J)} runs, {len(QS)} static solves, {time.perf_counter() - t0:.0f} s wall; '
+    print(f'{len(J)} runs (+ 12 sweep points unless --quick), {len(QS)} static solves, '
+          f'{time.perf_counter() - t0:.0f} s wall; '
           f'written to {out}', file=sys.stderr)
     return 0
 
