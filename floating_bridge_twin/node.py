@@ -50,7 +50,7 @@ from . import __version__
 from . import ros_convert as rc
 from .bag_input import TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED, VehicleTracker, read_vehicle_bag
 from .config import config_dir
-from .errors import BridgeTwinError, InputError, NumericalError
+from .errors import BridgeTwinError, InputError, NumericalError, RecordingError
 from .input_guard import MAX_MASS_KG as _GUARD_MAX_MASS_KG
 from .input_guard import MAX_SPEED_M_S as _GUARD_MAX_SPEED_M_S
 from .input_guard import InputGuard
@@ -650,6 +650,9 @@ class TwinNode(Node):
     def _open_recorder(self, record_path: str):
         from .recording import McapRecorder
         p = Path(record_path).expanduser().resolve()
+        if p.exists() and not self.get_parameter('record_overwrite').value:
+            raise RecordingError(f'record_path {str(p)!r} already exists; choose a new name '
+                                 'or set record_overwrite:=true to replace it')
         params = {k: str(v) for k, v in self.parameter_snapshot().items()}
         model_meta = {}
         for section, body in self.model.to_dict().items():

@@ -45,8 +45,9 @@ def test_speed_and_mass_rules_at_their_boundaries():
 
 def test_position_rules_at_their_boundaries():
     """Frame 'bridge' or '' only; x within 200 m of the deck; stamp at most 0.5 s in the
-    future (unless the node clock is still 0); never before the last accepted fix; within 2 m + 5 m/s x dt of the prediction
-    while the track is fresh, anything once it is older than stale_after_s."""
+    future (unless the node clock is still 0); never before the last accepted fix; within
+    2 m + 5 m/s x dt of the prediction while the track is fresh, anything once it is older
+    than stale_after_s."""
     g = _guard()
 
     def chk(x, frame='bridge', stamp=T0, now=T0, last=None, pred=math.nan):

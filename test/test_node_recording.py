@@ -205,3 +205,32 @@ def test_demo_runs_the_twin_on_a_bag_and_summarizes_its_recording(tmp_path):
     s2 = json.loads((out / 'summary.json').read_text())
     assert s2['recording']['counts']['/bridge/pontoon_poses'] == 101
     assert (out / 'twin.mcap').stat().st_size < first
+
+
+def test_existing_record_path_is_refused_unless_overwrite(tmp_path):
+    """A record_path that exists makes the node refuse to start (RecordingError naming
+    record_overwrite) and leaves the file's bytes untouched; with record_overwrite true
+    the node replaces it with a finished MCAP (rosbags reads it)."""
+    import rclpy
+    from rclpy.parameter import Parameter
+    from rosbags.highlevel import AnyReader
+
+    from floating_bridge_twin.errors import RecordingError
+    from floating_bridge_twin.node import TwinNode
+    path = tmp_path / 'old.mcap'
+    path.write_bytes(b'precious')
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=random.randint(1, 101))
+    try:
+        with pytest.raises(RecordingError, match='record_overwrite'):
+            TwinNode(context=ctx, parameter_overrides=[
+                Parameter('record_path', value=str(path))])
+        assert path.read_bytes() == b'precious'
+        node = TwinNode(context=ctx, parameter_overrides=[
+            Parameter('record_path', value=str(path)),
+            Parameter('record_overwrite', value=True)])
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+    with AnyReader([path]) as reader:
+        assert '/bridge/pontoon_poses' in {c.topic for c in reader.connections}
