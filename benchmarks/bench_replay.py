@@ -97,10 +97,12 @@ def main(argv: list[str] | None = None) -> int:
               f"| {rd['wall_s'] / rep['wall_s']:.2f} | {rep['peak_rss_mb']:.0f} MB "
               f"| {r['rrd_mb']:.0f} MB |")
     s, l_ = rows['short']['replay'], rows['long']['replay']
+    b = base['peak_rss_mb']
+    above = (l_['peak_rss_mb'] - b) / max(s['peak_rss_mb'] - b, 1.0)
     print(f"long / short: messages {l_['messages'] / s['messages']:.1f}x, replay wall "
-          f"{l_['wall_s'] / s['wall_s']:.1f}x, peak RSS {l_['peak_rss_mb'] / s['peak_rss_mb']:.2f}x "
-          f"(above the import baseline: "
-          f"{(l_['peak_rss_mb'] - base['peak_rss_mb']) / max(s['peak_rss_mb'] - base['peak_rss_mb'], 1):.2f}x)")
+          f"{l_['wall_s'] / s['wall_s']:.1f}x, peak RSS "
+          f"{l_['peak_rss_mb'] / s['peak_rss_mb']:.2f}x (above the import baseline: "
+          f"{above:.2f}x)")
     print(f"replay of the long recording: {l_['wall_s']:.0f} s for "
           f"{rows['long']['hours'] * 3600:.0f} s of data "
           f"({rows['long']['hours'] * 3600 / l_['wall_s']:.1f}x faster than real time)")
