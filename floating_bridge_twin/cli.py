@@ -100,4 +100,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == '__main__':  # pragma: no cover
-    sys.exit(main())
+    # run the package's module, not this __main__ copy, so cmd_* registrations apply
+    from floating_bridge_twin.cli import main as _main
+    sys.exit(_main())
