@@ -61,6 +61,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument('--vehicle-model', choices=['moving_mass', 'moving_force'],
                    help='override vehicle.model')
     s.set_defaults(func=_cmd_simulate)
+    sub.add_parser('twin', help='run the ROS 2 twin node: floating-bridge-twin twin '
+                                '[--ros-args --params-file msg_config/twin_params.yaml ...]')
     _load_extras()
     for adder in _EXTRA:
         adder(sub)
