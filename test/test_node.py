@@ -348,7 +348,7 @@ def test_separate_processes_play_then_sigterm(tmp_path):
              'sys.exit(main(sys.argv))', str(root / 'bags' / 'crossing_50t_15ms.mcap'),
              '--rate', '0.5'], env=env, cwd=tmp_path,
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-        time.sleep(6.0)
+        time.sleep(8.0)
         assert twin.poll() is None, twin.communicate()[0].decode()
         twin.send_signal(signal.SIGTERM)
         out = twin.communicate(timeout=15)[0].decode()
@@ -361,14 +361,21 @@ def test_separate_processes_play_then_sigterm(tmp_path):
     assert 'recording finished' in out, out
     with AnyReader([rec]) as reader:
         counts = {}
+        t_poses = []
         for conn, _t, _raw in reader.messages():
             counts[conn.topic] = counts.get(conn.topic, 0) + 1
+            if conn.topic == '/bridge/pontoon_poses':
+                t_poses.append(_t)
     for t in ('/vehicle/speed', '/vehicle/position', '/vehicle/mass', '/bridge/pontoon_poses',
               '/bridge/node_displacements', '/bridge/markers', '/bridge/wave_warning',
               '/bridge/advised_speed', '/diagnostics'):
         assert counts.get(t, 0) > 0, (t, counts, out)
-    # about 100 Hz of sim time over ~3 s of bag time at rate 0.5
-    assert counts['/bridge/pontoon_poses'] > 150, counts
+    # 100 Hz of sim time (within 10 %) over the recorded span after its first 0.5 s (how
+    # much of the bag is played depends on discovery, up to ~3 s on a loaded machine)
+    t_poses = [t for t in t_poses if t >= t_poses[0] + 500_000_000]
+    span_s = (t_poses[-1] - t_poses[0]) * 1e-9
+    rate = (len(t_poses) - 1) / span_s
+    assert span_s > 1.0 and 90.0 <= rate <= 110.0, (span_s, rate, counts)
 
 
 def test_conversions_match_kinematics():
