@@ -1,6 +1,6 @@
 """Sub-commands ``modes`` (linear analysis) and ``sweep`` (speed x mass grid).
 
-``floating-bridge-twin modes CONFIG.yaml [--json]``: natural periods (undamped,
+``floating-bridge-twin modes CONFIG.yaml [--json] [--speed M_PER_S]``: natural periods (undamped,
 descending; damped beside them), mode shapes and deflection-wave speed about the
 unloaded equilibrium, hinges free and all locked (see :mod:`linear`).
 
@@ -35,6 +35,10 @@ def _cmd_modes(args) -> int:
     from .linear import analyse
     out = analyse(_model(args))
     out['config'] = str(args.config)
+    if args.speed is not None:
+        from .linear import speed_ratio
+        out['vehicle_speed_m_s'] = args.speed
+        out['speed_ratio'] = speed_ratio(args.speed, out['wave_speed_m_s'])
     if args.json:
         json.dump(out, sys.stdout, indent=1)
         sys.stdout.write('\n')
@@ -51,7 +55,10 @@ def _cmd_modes(args) -> int:
     w(f'free-hinge band (physics.md 7): {lo:.3f} .. {hi:.3f} rad/s\n')
     w(f'wave speed (least phase speed of the modes): {out["wave_speed_m_s"]:.2f} m/s '
       f'(dispersion formula at the zone edge: {out["wave_speed_dispersion_m_s"]:.2f} m/s; '
-      f'largest group speed {out["max_group_speed_dispersion_m_s"]:.2f} m/s)\n')
+      f'largest group speed {out["max_group_speed_m_s"]:.2f} m/s, formula '
+      f'{out["max_group_speed_dispersion_m_s"]:.2f} m/s)\n')
+    if args.speed is not None:
+        w(f'vehicle speed {args.speed:g} m/s / wave speed = {out["speed_ratio"]:.2f}\n')
     return 0
 
 
@@ -82,6 +89,8 @@ def _add(sub) -> None:
     m = sub.add_parser('modes', help='natural periods, mode shapes and wave speed')
     m.add_argument('config', help='scenario YAML')
     m.add_argument('--json', action='store_true', help='print JSON')
+    m.add_argument('--speed', type=float, help='vehicle speed, m/s: also print its ratio to '
+                   'the wave speed')
     m.add_argument('--damping-model', choices=['critical_fraction', 'per_unit_mass'],
                    help='override hydro.damping_model')
     m.set_defaults(func=_cmd_modes)

@@ -34,7 +34,9 @@ Deflection waves of the free-hinge chain: the dispersion formula of section 7
 is least at the zone edge ``kappa = pi/l``; that least phase speed is the speed a
 moving load must reach to run with a free deflection wave (the "critical" speed
 of the source's wave accumulation) and is the reported ``wave_speed_m_s``
-(eigen-solution; the formula's value beside it).
+(eigen-solution; the formula's value beside it). Group speeds ``d omega / d kappa``
+come from both too (between eigen-modes of consecutive wave numbers, and by
+differentiating the formula).
 """
 
 from __future__ import annotations
@@ -202,6 +204,15 @@ def analyse(model) -> dict:
     k = free.wave_numbers_rad_m
     wave = k > 0
     c_eig = free.omega_rad_s[wave] / k[wave]
+    # group speed from the eigen-solution: d omega / d kappa between chain modes of
+    # consecutive wave numbers. The chain branch is the spectrum below its first gap
+    # of more than 1.5x (stiff end supports add modes far above it); one mode per kappa.
+    w_all = free.omega_rad_s
+    gap = np.flatnonzero(w_all[1:] / w_all[:-1] > 1.5)
+    chain = np.arange(w_all.size) <= (gap[0] if gap.size else w_all.size)
+    kk_u = np.unique(k[chain])
+    w_u = np.array([w_all[chain & (k == x)].min() for x in kk_u])
+    cg_eig = np.diff(w_u) / np.diff(kk_u) if kk_u.size > 1 else np.zeros(0)
     kk = np.linspace(1e-3, math.pi / l, 2001)
     cg = group_speed(model, kk)
     edge = math.pi / l
@@ -211,6 +222,7 @@ def analyse(model) -> dict:
         'wave_speed_m_s': float(np.min(c_eig)) if c_eig.size else None,
         'wave_speed_dispersion_m_s': float(phase_speed(model, edge)),
         'max_group_speed_dispersion_m_s': float(np.max(cg)),
+        'max_group_speed_m_s': float(np.max(cg_eig)) if cg_eig.size else None,
         'band_rad_s': [float(dispersion_omega(model, 0.0)), float(dispersion_omega(model, edge))],
         'locked_wave_speed_m_s': None,
         'notes': {

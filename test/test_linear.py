@@ -56,6 +56,11 @@ def test_free_chain_matches_dispersion_formula(N):
     kappa = np.arange(N + 1) * math.pi / (N * m.pontoon_length)
     np.testing.assert_allclose(w, linear.dispersion_omega(m, kappa), rtol=1e-6)
     np.testing.assert_allclose(r.wave_numbers_rad_m, kappa, rtol=1e-12)
+    # group speed d omega / d kappa between consecutive modes vs the formula's largest
+    if N == 60:
+        out = linear.analyse(m)
+        assert out['max_group_speed_m_s'] == pytest.approx(
+            out['max_group_speed_dispersion_m_s'], rel=0.01)
     # periods descending, and the undamped period is shorter than the damped one
     assert np.all(np.diff(r.periods_s) <= 0)
     assert r.damped_periods_s[0] > r.periods_s[0]
@@ -88,6 +93,9 @@ def test_modes_cli_json(capsys):
     assert p == sorted(p, reverse=True) and len(p) == 16
     assert len(d['free_hinges']['mode_shapes']) == 16 and len(d['free_hinges']['mode_shapes'][0]) == 16
     assert 'damped_periods_s' in d['free_hinges']
-    assert main(['modes', 'msg_config/reference_50t.yaml']) == 0
-    assert 'wave speed' in capsys.readouterr().out
+    assert main(['modes', 'msg_config/reference_50t.yaml', '--speed', '15']) == 0
+    text = capsys.readouterr().out
+    assert 'wave speed' in text
+    ratio = 15.0 / d['wave_speed_m_s']
+    assert f'wave speed = {ratio:.2f}' in text
     assert main(['modes', 'no_such.yaml']) == 2
