@@ -148,19 +148,23 @@ def deck_uplift_ahead(model, theta: np.ndarray, node_z: np.ndarray, lo_m: float,
         return -math.inf, math.nan, -1
     k0 = min(int(lo // l), N - 1)
     k1 = min(int(hi // l), N - 1)
-    ks = np.arange(k0, k1 + 1)
-    # candidates: each pontoon's deck ends clipped to the window; the window's lower
-    # bound (a limit point of the open interval) last, so ties go to points inside
-    s_end = np.clip(hi - ks * l, 0.0, l)
-    s_start = np.clip(lo - ks * l, 0.0, l)
-    s = np.concatenate([s_end, s_start[1:], s_start[:1]])
-    kk = np.concatenate([ks, ks[1:], ks[:1]])
-    th = theta[kk]
     e = model.deck_z_in_pontoon
-    z = node_z[kk] - np.sin(th) * s + e * np.cos(th)
-    i = int(np.argmax(z))
     z_eq = equilibrium_node_height(model) + e
-    return float(z[i] - z_eq), float(kk[i] * l + s[i]), int(kk[i])
+    best, best_x, best_k = -math.inf, math.nan, -1
+    if k1 > k0:                 # nodes k0+1..k1 inside (lo, hi]: two deck ends each
+        c = e * np.cos(theta[k0:k1 + 1])
+        z = node_z[k0 + 1:k1 + 1] + np.maximum(c[:-1], c[1:])
+        i = int(np.argmax(z))
+        best, best_x = float(z[i]), (k0 + 1 + i) * l
+        best_k = k0 + i if c[i] >= c[i + 1] else k0 + 1 + i
+    # the window's ends, on their pontoons: the upper one, then the lower one (a limit
+    # point of the open interval) last, so ties go to points inside
+    for x, k in ((hi, k1), (lo, k0)):
+        th = float(theta[k])
+        z = float(node_z[k]) - math.sin(th) * (x - k * l) + e * math.cos(th)
+        if z > best:
+            best, best_x, best_k = z, x, k
+    return best - z_eq, float(best_x), int(best_k)
 
 
 def measure_deck(model, q: np.ndarray, stop_side: np.ndarray, vehicle_x_m: float,
