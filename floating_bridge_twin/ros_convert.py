@@ -153,8 +153,12 @@ class WaveDetector(_detector.WaveDetector):
 
     def wave_speed_m_s(self, model) -> float:
         if self._wave[0] is not model:
+            from .errors import BridgeTwinError
             from .linear import analyse
-            c = analyse(model)['wave_speed_m_s']
+            try:
+                c = analyse(model)['wave_speed_m_s']
+            except BridgeTwinError:          # no stable linear model: ratio unknown
+                c = None
             self._wave = (model, math.nan if c is None else float(c))
         return self._wave[1]
 
