@@ -290,3 +290,48 @@ def test_inverse_mass_diagonal(N):
     ref = np.diag(np.linalg.inv(Mq))
     got = fs.inverse_mass_diagonal(m, q, veh)
     assert np.all(np.abs(got - ref) <= 20.0 * np.linalg.cond(Mq) * EPS * ref)
+
+
+def test_random_models_and_states_same_step():
+    """80 seeded random models and states (depths, heights, play 0 / small / none, both
+    buoyancy and damping options, vehicle models, footprints, end supports, vehicle at a
+    node, at an end, reversing, parked, braking, several dt; warm stop sides at random):
+    three steps of the fast engine equal the reference's (stop sides identical)."""
+    rng = np.random.default_rng(42)
+    for _ in range(80):
+        N = int(rng.choice([1, 2, 3, 7, 15, 30]))
+        D = float(rng.uniform(0.8, 2.0))
+        m = BridgeModel(
+            pontoons=N, pontoon_depth=D, centroid_height=float(rng.uniform(0, D)),
+            hinge_height=float(rng.uniform(0, D)),
+            hinge_play=[None, 0.0, 0.002, 0.01 * np.pi][rng.integers(4)],
+            buoyancy=['linear', 'nonlinear'][rng.integers(2)],
+            damping_model=['critical_fraction', 'per_unit_mass'][rng.integers(2)],
+            vehicle_model=['moving_mass', 'moving_force'][rng.integers(2)],
+            vehicle_footprint=float(rng.choice([0.0, 0.0, 3.0, 15.0])),
+            left_end=['free', 'pinned', {'stiffness': 1e6, 'damping': 1e3}][rng.integers(3)],
+            right_end=['free', 'pinned'][rng.integers(2)],
+            added_mass_coefficient=float(rng.uniform(0, 2)), engine='reference')
+        L, l = m.bridge_length, m.pontoon_length
+        xv = float(rng.choice([-0.005, 0.0, l, l * min(2, N), L, L - 0.003, rng.uniform(-5, L + 5)]))
+        s = equilibrium_state(m, vehicle_x=xv, vehicle_speed=float(rng.choice([0.0, 10.0, -7.0])),
+                              vehicle_mass=float(rng.choice([0.0, 50000.0, 135000.0])))
+        s.vehicle_accel = float(rng.choice([0.0, 2.0, -3.0]))
+        s.q[0] += 0.2 * rng.standard_normal()
+        a0 = m.hinge_play if m.hinge_play is not None else 0.02
+        if N > 1:
+            s.q[1] = 0.02 * rng.standard_normal()
+            s.q[2:] = rng.uniform(-a0, a0, N - 1)
+            s.stop_side = rng.integers(-1, 2, N - 1).astype(np.int8)
+        s.dq[:] = 0.3 * rng.standard_normal(N + 1)
+        dt = float(rng.choice([1e-3, 5e-3, 2e-4]))
+        a, b = s.copy(), s.copy()
+        fast = m.replace(engine='fast')
+        for _ in range(3):
+            integrator.step(m, a, dt)
+            integrator.step(fast, b, dt)
+            assert np.array_equal(a.stop_side, b.stop_side)
+        assert np.max(np.abs(a.q - b.q)) <= 1e-9 * max(np.max(np.abs(a.q)), 1e-12)
+        assert np.max(np.abs(a.dq - b.dq)) <= 1e-8 * max(np.max(np.abs(a.dq)), 1e-12)
+        assert np.max(np.abs(a.stop_impulse - b.stop_impulse), initial=0.0) <= \
+            1e-8 * max(np.max(np.abs(a.stop_impulse), initial=0.0), 1e-9)
