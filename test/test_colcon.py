@@ -165,11 +165,17 @@ def test_installed_twin_fed_by_installed_play(workspace, tmp_path):
             env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         procs.append(play)
         warn = _level(DiagnosticStatus(level=DiagnosticStatus.WARN))
-        t_end = time.monotonic() + 20.0          # the bag lasts 18 s at rate 0.5
+        def sim_span_s():
+            if len(poses) < 2:
+                return 0.0
+            a, b = poses[0].header.stamp, poses[-1].header.stamp
+            return (b.sec - a.sec) + (b.nanosec - a.nanosec) * 1e-9
+        # Until 4 s of sim time were received and WARN was seen (the bag lasts 18 s at
+        # rate 0.5; discovery between the processes can take a few seconds).
+        t_end = time.monotonic() + 30.0
         while time.monotonic() < t_end:
             ex.spin_once(timeout_sec=0.05)
-            if poses and any(_level(s) >= warn for s in warnings) and \
-                    time.monotonic() > t_end - 12.0:
+            if sim_span_s() >= 4.0 and any(_level(s) >= warn for s in warnings):
                 break
         assert twin.poll() is None, twin.communicate()[0].decode()
         twin.send_signal(signal.SIGINT)
