@@ -223,9 +223,10 @@ def tables(R, QS, W) -> str:
     add(f"- free hinges: longest undamped period {wr['free_hinges']['periods_s'][0]:.3f} s, "
         f"shortest chain period {wr['chain_shortest_s']:.3f} s; band "
         f"{wr['band_rad_s'][0]:.3f} .. {wr['band_rad_s'][1]:.3f} rad/s")
-    add(f"- wave speed (eigen-solution) {wr['wave_speed_m_s']:.2f} m/s; dispersion formula "
-        f"zone edge {wr['wave_speed_dispersion_m_s']:.2f} m/s; largest group speed "
-        f"{wr['max_group_speed_dispersion_m_s']:.2f} m/s")
+    add(f"- wave speed (least phase speed, eigen-solution) {wr['wave_speed_m_s']:.2f} m/s; "
+        f"dispersion formula zone edge {wr['wave_speed_dispersion_m_s']:.2f} m/s")
+    add(f"- largest group speed: eigen-solution {wr['max_group_speed_m_s']:.2f} m/s, "
+        f"dispersion formula {wr['max_group_speed_dispersion_m_s']:.2f} m/s")
     add(f"- locked hinges (rigid bridge): periods "
         + ', '.join(f'{p:.3f}' for p in wr['locked_hinges']['periods_s']) + ' s')
     return '\n'.join(out) + '\n'
