@@ -432,11 +432,11 @@ def project(Ilink, S, vf, a, alpha0, dt, warm, invD, side, imp, vnext, tol, pdas
     """Moreau-Jean hinge projection of vf (n,) in the Mq metric (same QP and same
     active-set logic as :func:`hinges.project_velocity`): warm-started primal-dual
     active set (``pdas_rounds``, 12 in a step), then the exact primal active-set method
-    (started cold, as the reference's fallback), optionally (``multi``, off) dropping
-    every wrong-signed multiplier at once, back to one drop at a time if
-    a dropped hinge blocks the very next step (off: it re-adds them one by one).
-    ``invD`` (h,): diag(Mq^-1) of the hinges, the weight of the reference's PDAS
-    multiplier test (:func:`inverse_diagonal`). Each round is one O(N) sweep;
+    (started cold, one change of the working set per round, as the reference's
+    fallback; dropping all wrong-signed multipliers at once was tried and took 5x more
+    rounds, re-adding them one by one). ``invD`` (h,): diag(Mq^-1) of the hinges, the
+    weight of the reference's PDAS multiplier test (:func:`inverse_diagonal`). Each
+    round is one O(N) sweep;
     ``stats[0]`` += PDAS sweeps, ``stats[1]`` += primal sweeps.
     Returns a status code; fills side (h,) int8, imp (h,) N m s, vnext (n,)."""
     n = vf.shape[0]
@@ -515,8 +515,6 @@ def project(Ilink, S, vf, a, alpha0, dt, warm, invD, side, imp, vnext, tol, pdas
             if hi[k] - lo[k] <= scale and cur[k] == 0:
                 cur[k] = 1
         max_iter = 4 * h + 20
-        multi = False
-        dropped = np.zeros(h, dtype=np.bool_)
         for _ in range(max_iter):
             stats[1] += 1
             if not _hybrid(Ilink, S, cur, lo, hi, zero, presc, val, x, lam, IAs, pAs, U, D, u):
@@ -566,22 +564,8 @@ def project(Ilink, S, vf, a, alpha0, dt, warm, invD, side, imp, vnext, tol, pdas
                 if wbest <= thr:
                     done = True
                     break
-                for k in range(h):
-                    dropped[k] = False
-                if multi:
-                    for k in range(h):
-                        if cur[k] != 0 and hi[k] - lo[k] > scale:
-                            wr = lam[k + 2] if cur[k] > 0 else -lam[k + 2]
-                            if wr > thr:
-                                cur[k] = 0
-                                dropped[k] = True
-                else:
-                    cur[kw] = 0
+                cur[kw] = 0
                 continue
-            if multi and dropped[jbest] and tbest <= 0.0:
-                multi = False
-            for k in range(h):
-                dropped[k] = False
             tc = min(max(tbest, 0.0), 1.0)
             for k in range(h):
                 y[k] = y[k] + tc * (x[k + 2] - y[k])
