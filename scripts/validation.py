@@ -119,7 +119,40 @@ def jobs(quick: bool):
         for v in SPEEDS:
             J.append((('damp', mult, v), {'heave_damping_ratio': 0.28 * mult,
                                           'pitch_damping_ratio': 0.40 * mult}, v, 50000.0, 6))
+    for f, mm in CAL_GRID:
+        if (f, mm) in ((1.0, 1.0),):
+            continue
+        for v in SPEEDS:
+            J.append((('cal', f, mm, v), {'hinge_play': f * A0, 'pontoon_mass': 5440.0 * mm,
+                                         'damping_model': 'per_unit_mass'}, v, 50000.0, 6))
     return J
+
+
+#: calibration search: (hinge play multiple, pontoon mass multiple), per-unit-mass damping
+CAL_GRID = [(f, mm) for f in (1.0, 2.0, 3.0) for mm in (1.0, 4.0, 9.0)]
+SOURCE_VALUES = {3.0: 0.05, 6.0: 0.10, 9.0: 0.15, 10.0: 0.12, 15.0: 0.24}
+
+
+def calibration_table(R) -> str:
+    rows = []
+    for f, mm in CAL_GRID:
+        if (f, mm) == (1.0, 1.0):
+            acc = [R[('main', 'moving_mass', 'per_unit_mass', v)]['node_accumulation_m']
+                   for v in SPEEDS]
+        else:
+            acc = [R[('cal', f, mm, v)]['node_accumulation_m'] for v in SPEEDS]
+        rms = math.sqrt(sum((a - SOURCE_VALUES[v]) ** 2 for a, v in zip(acc, SPEEDS)) / len(SPEEDS))
+        rows.append((rms, f, mm, acc))
+    rows.sort()
+    out = ['| play x | pontoon mass x | draft (m) | ' + ' | '.join(f'{v:g} m/s' for v in SPEEDS)
+           + ' | rms vs source (m) |', '|---|---|---|' + '---|' * len(SPEEDS) + '---|']
+    src = '| source | | | ' + ' | '.join(f'{SOURCE_VALUES[v]:.2f}' for v in SPEEDS) + ' | |'
+    out.append(src)
+    for rms, f, mm, acc in rows:
+        draft = base(pontoon_mass=5440.0 * mm).draft
+        out.append(f'| {f:g} | {mm:g} | {draft:.2f} | ' + ' | '.join(f'{a:.3f}' for a in acc)
+                   + f' | {rms:.3f} |')
+    return '\n'.join(out) + '\n'
 
 
 def fmt(x, nd=3):
@@ -219,6 +252,9 @@ def tables(R, QS, W) -> str:
                 f"{dm} | " + ' | '.join(cells) + ' |')
     add('\n(each cell: accumulation in m, and in brackets v / c)')
     wr = W[('ref',)]
+    add('\n### Table 10: calibration search (moving mass, per-unit-mass damping; node 6, m; '
+        'best fit first)\n')
+    add(calibration_table(R))
     add('\n### Table 8: linear analysis of the reference bridge\n')
     add(f"- free hinges: longest undamped period {wr['free_hinges']['periods_s'][0]:.3f} s, "
         f"shortest chain period {wr['chain_shortest_s']:.3f} s; band "
