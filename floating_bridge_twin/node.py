@@ -129,6 +129,16 @@ class TwinNode(Node):
         self.declare_parameter('record_overwrite', False, _desc(
             'replace an existing record_path file; read-only after start', '',
             read_only=True))
+        self.declare_parameter('record_dir', '', _desc(
+            "directory the node may write recordings under ('' = the directory of "
+            'record_path); a record_path resolving outside it (.., absolute, symlink) is '
+            'refused with an ERROR diagnostic; read-only after start', 'path', read_only=True))
+        self.declare_parameter('record_max_bytes', 0, _desc(
+            'rotate the recording to <stem>_001.mcap ... before a file exceeds this size '
+            '(0 = no limit); read-only after start', 'bytes', read_only=True))
+        self.declare_parameter('record_max_duration_s', 0.0, _desc(
+            'rotate the recording when a file spans this much log time (0 = no limit); '
+            'read-only after start', 's', read_only=True))
         self.declare_parameter('input_bag', '', _desc(
             "'' = vehicle inputs from topics; a path = read them from this MCAP bag and "
             'feed them by node-clock time; read-only after start', 'path', read_only=True))
@@ -211,6 +221,8 @@ class TwinNode(Node):
 
         # ---- recording
         self.recorder = None
+        #: Why recording is off although record_path is set (refused path, open failed).
+        self.recording_error: str | None = None
         record_path = self.get_parameter('record_path').value
         if record_path:
             self._open_recorder(record_path)
@@ -277,7 +289,8 @@ class TwinNode(Node):
         return SetParametersResult(successful=True)
 
     def parameter_snapshot(self) -> dict:
-        names = ['config', 'record_path', 'record_overwrite', 'input_bag', *self._MUTABLE,
+        names = ['config', 'record_path', 'record_overwrite', 'record_dir', 'record_max_bytes',
+                 'record_max_duration_s', 'input_bag', *self._MUTABLE,
                  'use_sim_time']
         return {n: self.get_parameter(n).value for n in names}
 
@@ -561,7 +574,11 @@ class TwinNode(Node):
             kv.append(KeyValue(key='last_numerical_error', value=self._last_numerical[1]))
         if self.recorder is not None:
             kv.append(KeyValue(key='recording', value=str(self.recorder.path)))
-            kv.append(KeyValue(key='recording_failed', value=str(self.recorder.failed or '')))
+            kv.append(KeyValue(key='recording_files', value=str(len(self.recorder.paths))))
+        rec_failed = self.recording_error or (
+            self.recorder.failed if self.recorder is not None else None)
+        if self.recorder is not None or self.recording_error:
+            kv.append(KeyValue(key='recording_failed', value=str(rec_failed or '')))
         level = DiagnosticStatus.OK
         msgs = []
         if stale:
@@ -578,9 +595,9 @@ class TwinNode(Node):
                 0 <= (now_ns - self._last_numerical[0]) * 1e-9 <= NUMERICAL_ERROR_HOLD_S:
             level = DiagnosticStatus.ERROR
             msgs.append(f'numerical error ({self._last_numerical[1]}); restarted')
-        if self.recorder is not None and self.recorder.failed:
+        if rec_failed:
             level = DiagnosticStatus.ERROR
-            msgs.append('recording failed')
+            msgs.append(f'recording failed: {rec_failed}; twin keeps running unrecorded')
         st = DiagnosticStatus(level=level, name='twin: node health', hardware_id='twin',
                               message='; '.join(msgs) or 'running', values=kv)
         return DiagnosticArray(header=rc._header(now_ns), status=[st])
@@ -648,9 +665,30 @@ class TwinNode(Node):
 
     # ------------------------------------------------------------------ recording
     def _open_recorder(self, record_path: str):
+        """Open the recorder under ``record_dir``.  An existing file (without
+        record_overwrite) or bad rotation limits stop the start (a configuration error);
+        a path outside record_dir or a file that cannot be created leaves the twin running
+        unrecorded, with ``recording_error`` reported as ERROR on diagnostics."""
         from .recording import McapRecorder
-        p = Path(record_path).expanduser().resolve()
-        if p.exists() and not self.get_parameter('record_overwrite').value:
+        max_bytes = self.get_parameter('record_max_bytes').value
+        max_dur_s = self.get_parameter('record_max_duration_s').value
+        if isinstance(max_bytes, bool) or not isinstance(max_bytes, int) or max_bytes < 0:
+            raise InputError(f'record_max_bytes must be an int >= 0 bytes (0 = no limit), '
+                             f'got {max_bytes!r}')
+        if isinstance(max_dur_s, bool) or not isinstance(max_dur_s, (int, float)) or not (
+                math.isfinite(max_dur_s) and max_dur_s >= 0.0):
+            raise InputError(f'record_max_duration_s must be a finite number >= 0 s '
+                             f'(0 = no limit), got {max_dur_s!r}')
+        record_dir = self.get_parameter('record_dir').value
+        raw = Path(record_path).expanduser()
+        if record_dir:
+            root = Path(record_dir).expanduser().resolve()
+            p = (raw if raw.is_absolute() else root / raw).resolve()
+        else:
+            p = raw.resolve()
+            root = p.parent
+        if root != p and p.is_relative_to(root) and p.exists() and \
+                not self.get_parameter('record_overwrite').value:
             raise RecordingError(f'record_path {str(p)!r} already exists; choose a new name '
                                  'or set record_overwrite:=true to replace it')
         params = {k: str(v) for k, v in self.parameter_snapshot().items()}
@@ -658,11 +696,20 @@ class TwinNode(Node):
         for section, body in self.model.to_dict().items():
             for k, v in body.items():
                 model_meta[f'{section}.{k}'] = str(v)
-        self.recorder = McapRecorder(
-            p, root_dir=p.parent, overwrite=bool(self.get_parameter('record_overwrite').value),
-            metadata={'floating_bridge_twin.parameters': params,
-                      'floating_bridge_twin.model': model_meta,
-                      'floating_bridge_twin.version': {'version': __version__}})
+        try:
+            recorder = McapRecorder(
+                raw if record_dir else p, root_dir=root,
+                overwrite=bool(self.get_parameter('record_overwrite').value),
+                max_bytes=max_bytes or None,
+                max_duration_ns=int(round(max_dur_s * 1e9)) or None,
+                metadata={'floating_bridge_twin.parameters': params,
+                          'floating_bridge_twin.model': model_meta,
+                          'floating_bridge_twin.version': {'version': __version__}})
+        except RecordingError as err:       # outside record_dir, a directory ...
+            self.recording_error = f'record_path refused: {err}'
+            self.get_logger().error(f'{self.recording_error}; the twin runs unrecorded')
+            return
+        self.recorder = recorder
         topics = {self._in_names[TOPIC_SPEED]: 'std_msgs/msg/Float64',
                   self._in_names[TOPIC_POSITION]: 'geometry_msgs/msg/PointStamped',
                   self._in_names[TOPIC_MASS]: 'std_msgs/msg/Float64',
@@ -674,7 +721,10 @@ class TwinNode(Node):
                   self.pub_diag.topic_name: 'diagnostic_msgs/msg/DiagnosticArray'}
         for t, typ in topics.items():
             self.recorder.register(t, typ)
-        self.recorder.open()
+        try:
+            self.recorder.open()
+        except RecordingError as err:       # unwritable directory, disk full
+            self.get_logger().error(f'recording failed: {err}; the twin runs unrecorded')
 
     def _record(self, topic: str, msg, t_ns: int):
         rec = self.recorder
@@ -683,10 +733,14 @@ class TwinNode(Node):
         try:
             rec.write(topic, serialize_message(msg), log_time_ns=max(int(t_ns), 0))
         except BridgeTwinError as err:
-            self.get_logger().error(f'recording failed: {err}', once=True)
+            self.get_logger().error(f'recording failed: {err}; the twin keeps running '
+                                    'unrecorded', once=True)
+            self._last_diag_ns = None       # report the ERROR on the next tick
 
     def finish_recording(self):
-        if self.recorder is not None and not self.recorder.closed:
+        # getattr: a constructor that failed part-way (bad input_bag, config) has no
+        # recorder yet, and the context still destroys the node on shutdown.
+        if getattr(self, 'recorder', None) is not None and not self.recorder.closed:
             try:
                 self.recorder.finish()
                 self._say(f'recording finished: {self.recorder.path} '

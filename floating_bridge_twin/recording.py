@@ -117,7 +117,8 @@ class _OpenFile:
     channel_ids: dict[str, int]
     schema_ids: dict[str, int] = dataclasses.field(default_factory=dict)
     messages: int = 0
-    first_log_ns: int | None = None
+    first_log_ns: int | None = None     # smallest log time in the file (ns)
+    last_log_ns: int | None = None      # largest log time in the file (ns)
     pending_bytes: int = 0          # uncompressed bytes in the chunk in progress
     summary_bytes: int = _SUMMARY_FIXED   # estimate of what finish() will add
     last_flush_log_ns: int | None = None
@@ -535,7 +536,10 @@ class McapRecorder:
         if current is None or current.messages == 0:
             return False
         if self._max_duration_ns is not None and current.first_log_ns is not None:
-            if log_time - current.first_log_ns >= self._max_duration_ns:
+            # The span of log times, not the distance from the first message: a message
+            # may be older than the first one (inputs logged at their receive time).
+            span = max(log_time, current.last_log_ns) - min(log_time, current.first_log_ns)
+            if span >= self._max_duration_ns:
                 return True
         if self._max_bytes is not None:
             estimate = (current.sink.bytes_written + current.pending_bytes
@@ -565,8 +569,10 @@ class McapRecorder:
         opened.writer.add_message(channel_id=opened.channel_ids[topic], log_time=log_time,
                                   data=data, publish_time=publish_time, sequence=sequence)
         opened.messages += 1
-        if opened.first_log_ns is None:
+        if opened.first_log_ns is None or log_time < opened.first_log_ns:
             opened.first_log_ns = log_time
+        if opened.last_log_ns is None or log_time > opened.last_log_ns:
+            opened.last_log_ns = log_time
         if opened.last_flush_log_ns is None:
             opened.last_flush_log_ns = log_time
         if opened.sink.bytes_written != opened.bytes_at_last_write:
