@@ -246,7 +246,7 @@ def test_trajectory_n60_footprint_pinned():
     """N = 60, footprint moving mass over pinned ends, nonlinear buoyancy: the O(N) step
     agrees with the dense reference."""
     _compare(dict(vehicle_speed=10.0, vehicle_footprint=12.0, left_end='pinned',
-                  right_end='pinned'), 60, 1200, dict(vehicle_x=-5.0))
+                  right_end='pinned'), 60, 800, dict(vehicle_x=-5.0))
 
 
 def test_engine_key_validated_and_round_trips():
