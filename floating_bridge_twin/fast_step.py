@@ -13,10 +13,14 @@ dense Cholesky + ``hinges.project_velocity``), computed without ever forming Mq:
 
 The kernels are compiled by numba with ``cache=True``: the first call in a fresh
 environment compiles them (a few seconds) and writes the cache next to the
-module; later processes load it in well under a second. :func:`warm_up` does this
-explicitly (tests, benchmarks and the node's start-up call it so the first tick
-does not pay it). The pure-numpy reference (``engine: reference``) stays the
-independent check.
+module (``__pycache__``, or numba's user cache if that is read-only); later
+processes load it in about 0.6 s on their first call. :func:`warm_up` does this
+explicitly (tests and benchmarks call it; the node's start-up warm-up step does the
+same) so that no real-time tick pays it. The pure-numpy reference
+(``engine: reference``) stays the independent check. Precision: both engines are
+backward stable; their results differ by round-off times cond(Mq), which the long
+lever arms of the relative-angle coordinates make large (~1e6 at N = 15, ~1e13 at
+N = 1000).
 """
 
 from __future__ import annotations
