@@ -190,8 +190,9 @@ def _scan(path: Path) -> tuple[dict[int, object], dict[int, object], dict[int, l
                                dict[str, dict[str, str]], bool]:
     """One linear pass: schemas, channels, raw messages per channel, metadata, truncated."""
     from mcap.exceptions import EndOfFile, InvalidMagic, McapError
-    from mcap.records import Channel, Footer, Message, Metadata, Schema
-    from mcap.stream_reader import StreamReader
+    from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader, breakup_chunk
+    from zstandard import ZstdError
 
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
@@ -202,7 +203,14 @@ def _scan(path: Path) -> tuple[dict[int, object], dict[int, object], dict[int, l
     try:
         with open(path, 'rb') as f:
             try:
-                for record in StreamReader(f, validate_crcs=True).records:
+                # No read past the end of the file (a record claiming more is truncation,
+                # never an allocation of the claimed size); chunks are opened here so
+                # their claimed uncompressed size can be checked before decompressing.
+                stream = _BoundedStream(f, os.fstat(f.fileno()).st_size)
+                for record in _records(StreamReader(stream, validate_crcs=True,
+                                                    emit_chunks=True,
+                                                    record_size_limit=None).records,
+                                       path, Chunk, breakup_chunk):
                     if isinstance(record, Message):
                         if record.log_time > _INT64_MAX:
                             raise BagError(
@@ -231,7 +239,8 @@ def _scan(path: Path) -> tuple[dict[int, object], dict[int, object], dict[int, l
                                    f'the 8-byte magic)') from err
                 truncated = not saw_footer
             except (McapError, ValueError, struct.error, OSError, MemoryError, OverflowError,
-                    IndexError, KeyError, EOFError) as err:
+                    IndexError, KeyError, EOFError, ZstdError, RuntimeError) as err:
+                # (ZstdError: a damaged zstd chunk; RuntimeError: a damaged lz4 one.)
                 # What a parser meets in a damaged file (lengths, strings, compression).
                 raise BagError(
                     f'{path} is corrupt: {type(err).__name__}: {err} (after '
@@ -247,6 +256,45 @@ def _scan(path: Path) -> tuple[dict[int, object], dict[int, object], dict[int, l
             f'{path} is truncated (no MCAP footer) and holds no complete chunk or message '
             f'to recover')
     return schemas, channels, messages, metadata, truncated
+
+
+#: Largest uncompressed chunk a vehicle bag may have (bytes); bounds memory on a
+#: corrupt or hostile file (rosbag2 writes chunks of under 1 MiB by default).
+MAX_CHUNK_BYTES = 256 * 1024 * 1024
+
+
+class _BoundedStream:
+    """File reader that never reads (or allocates) past the end of the file: a read
+    beyond what is left raises mcap's EndOfFile, as a truncated file does."""
+
+    def __init__(self, f, size: int) -> None:
+        self._f = f
+        self._left = size
+
+    def read(self, n: int = -1) -> bytes:
+        from mcap.exceptions import EndOfFile
+        if n is None or n < 0:
+            n = self._left
+        if n > self._left:
+            raise EndOfFile()
+        data = self._f.read(n)
+        self._left -= len(data)
+        if len(data) < n:
+            raise EndOfFile()
+        return data
+
+
+def _records(outer, path: Path, chunk_type, breakup):
+    """Records of a stream with chunks opened in place, refusing oversized chunks."""
+    for record in outer:
+        if isinstance(record, chunk_type):
+            if record.uncompressed_size > MAX_CHUNK_BYTES:
+                raise BagError(
+                    f'{path} is corrupt: a chunk claims {record.uncompressed_size} '
+                    f'uncompressed bytes, over the {MAX_CHUNK_BYTES}-byte limit')
+            yield from breakup(record, validate_crc=True)
+        else:
+            yield record
 
 
 def _resolve_path(path: str | os.PathLike) -> Path:
