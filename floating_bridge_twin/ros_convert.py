@@ -151,14 +151,24 @@ class WaveDetector(_detector.WaveDetector):
         super().__init__(DetectorConfig(warn_m, error_m, lookahead_m, hold_s, 1.0 - hysteresis))
         self._wave = (None, math.nan)
 
+    #: largest bridge (pontoons) whose wave speed comes from the eigen-analysis
+    EIGEN_MAX_PONTOONS = 60
+
     def wave_speed_m_s(self, model) -> float:
         if self._wave[0] is not model:
             from .errors import BridgeTwinError
-            from .linear import analyse
-            try:
-                c = analyse(model)['wave_speed_m_s']
-            except BridgeTwinError:          # no stable linear model: ratio unknown
-                c = None
+            from .linear import analyse, phase_speed
+            if model.pontoons > self.EIGEN_MAX_PONTOONS:
+                # the eigen-analysis is O(N^3) (seconds at N = 300); for a long bridge use the
+                # least phase speed of the infinite chain's dispersion formula (band edge
+                # kappa = pi/l): 18.58 m/s against 17.80 from the eigen-analysis at N = 60
+                # for the reference pontoons (4 % higher: finite-bridge end modes)
+                c = float(phase_speed(model, math.pi / model.pontoon_length))
+            else:
+                try:
+                    c = analyse(model)['wave_speed_m_s']
+                except BridgeTwinError:          # no stable linear model: ratio unknown
+                    c = None
             self._wave = (model, math.nan if c is None else float(c))
         return self._wave[1]
 
