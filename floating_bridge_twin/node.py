@@ -787,6 +787,13 @@ def main(argv=None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         if node is not None:
             node.finish_recording()
+    except RCLError as err:
+        if node is not None:
+            raise
+        # rcl refused to start (e.g. ROS_SECURITY_STRATEGY=Enforce without the enclave's
+        # keys, a bad --ros-args): one line, no traceback.
+        print(f'twin: error: ROS 2 could not start: {err}', file=sys.stderr)
+        return 2
     return 0
 
 

@@ -352,3 +352,16 @@ def test_yaml_asking_for_python_objects_is_refused_not_evaluated(tmp_path):
     _one_line_error(_cli(['twin', '--ros-args', '-p', f'config:={cfg}'], tmp_path), 'evil.yaml')
     _one_line_error(_cli(['simulate', str(cfg)], tmp_path), 'evil.yaml')
     assert not marker.exists()
+
+
+def test_security_enforce_without_keys_refuses_to_start(tmp_path):
+    """ROS_SECURITY_ENABLE=true with ROS_SECURITY_STRATEGY=Enforce and a keystore that
+    has no enclave for the node: rcl refuses to initialise and the twin exits 2 with
+    one line naming the missing enclave directory (no traceback, no unsecured start)."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT), ROS_DOMAIN_ID=str(random.randint(1, 101)),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_SECURITY_ENABLE='true',
+               ROS_SECURITY_STRATEGY='Enforce', ROS_SECURITY_KEYSTORE=str(tmp_path / 'keys'))
+    res = subprocess.run([sys.executable, '-m', 'floating_bridge_twin.cli', 'twin',
+                          '--ros-args', '--enclave', '/floating_bridge_twin/twin'],
+                         env=env, cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    _one_line_error(res, 'SECURITY ERROR', 'enclaves/floating_bridge_twin/twin')
