@@ -21,6 +21,7 @@ keeps running.  Reading problems raise :class:`~floating_bridge_twin.errors.BagE
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import io
 import numbers
@@ -744,7 +745,10 @@ class _Decoders:
                 raise BagError(f'{str(self._path)!r}: topic {channel.topic!r} has no schema; '
                                'cannot decode it')
             try:
-                decoder = self._factory.decoder_for(channel.message_encoding, schema)
+                # The vendored rosidl parser also prints its complaints to stderr; the
+                # BagError below says it in one line.
+                with contextlib.redirect_stderr(io.StringIO()):
+                    decoder = self._factory.decoder_for(channel.message_encoding, schema)
             except Exception as err:  # vendored rosidl parser raises several types
                 raise BagError(
                     f'{str(self._path)!r}: schema {schema.name!r} of topic {channel.topic!r} '
