@@ -241,3 +241,20 @@ def test_oversized_yaml_is_refused_before_parsing():
     parsed."""
     with pytest.raises(ConfigError, match='limit'):
         BridgeModel.from_yaml(_write(b'# ' + b'x' * (2 << 20) + b'\n', 'big.yaml'))
+
+
+def test_reference_scenario_with_huge_n_is_refused_by_the_stated_limit():
+    """The reference scenario with pontoons = MAX_PONTOONS + 1 (and 10**9): ConfigError
+    naming 'pontoons' and the limit, before anything of size N is allocated; with
+    pontoons = MAX_PONTOONS it is accepted (so the limit, not the data, refused it)."""
+    from floating_bridge_twin.model import MAX_PONTOONS
+    for n in (MAX_PONTOONS + 1, 10**9):
+        data = {s: dict(body) for s, body in _REF.items()}
+        data['bridge']['pontoons'] = n
+        with pytest.raises(ConfigError, match='pontoons') as info:
+            BridgeModel.from_yaml(_write(yaml.safe_dump(data).encode(), 'huge_n.yaml'))
+        assert str(MAX_PONTOONS) in str(info.value)
+    data = {s: dict(body) for s, body in _REF.items()}
+    data['bridge']['pontoons'] = MAX_PONTOONS
+    assert BridgeModel.from_yaml(_write(yaml.safe_dump(data).encode(),
+                                        'max_n.yaml')).pontoons == MAX_PONTOONS
