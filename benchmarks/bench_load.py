@@ -8,15 +8,16 @@ Three processes on a random ROS_DOMAIN_ID with localhost discovery:
    a temporary MCAP with ``record_path``);
 2. a publisher (this file with ``--publisher``) sending ``vehicle/position``
    (PointStamped, stamp = send time, a vehicle at 1.5 m/s) and ``vehicle/speed`` at
-   ``--rate`` Hz each and ``vehicle/mass`` at 10 Hz, with the node's input QoS
-   (reliable, keep-last 50), counting what it sent;
+   ``--rate`` Hz each and ``vehicle/mass`` at 10 Hz, reliable, keep-last ``--depth``
+   (also the twin's ``input_depth``), counting what it sent;
 3. this process, a monitor subscribed to ``bridge/pontoon_poses`` (latency of the
    output: receive time - header.stamp) that samples the twin's resident memory
    (VmRSS from /proc) every second.
 
 At the end the twin gets SIGINT (it finishes its recording) and the recording is read
-back: per input topic, published vs recorded (reliable QoS with depth 50 promises no
-loss while the node keeps up); input latency (the recorded log time, i.e. the node's
+back: per input topic, published vs recorded (reliable keep-last QoS promises no loss
+while the node's backlog stays under the depth; the lost messages are located by their
+index, from point.x); input latency (the recorded log time, i.e. the node's
 receive time, minus the position's stamp); output latency; ticks, overruns and the
 longest tick from the twin's last diagnostics; and RSS.  Latency and RSS are printed
 per tenth of the run, so growth shows as a trend; the ratios last/first tenth are from
@@ -41,17 +42,20 @@ ROOT = Path(__file__).resolve().parent.parent
 SPEED_M_S = 1.5
 
 
-def _publisher(duration_s: float, rate_hz: float, out: Path) -> None:
+def _publisher(duration_s: float, rate_hz: float, depth: int, out: Path) -> None:
     import rclpy
     from geometry_msgs.msg import PointStamped
+    from rclpy.qos import QoSProfile
     from std_msgs.msg import Float64
 
     from floating_bridge_twin.node import INPUT_QOS
     rclpy.init()
     node = rclpy.create_node('load_publisher')
-    p_pos = node.create_publisher(PointStamped, 'vehicle/position', INPUT_QOS)
-    p_speed = node.create_publisher(Float64, 'vehicle/speed', INPUT_QOS)
-    p_mass = node.create_publisher(Float64, 'vehicle/mass', INPUT_QOS)
+    qos = QoSProfile(history=INPUT_QOS.history, depth=depth,
+                     reliability=INPUT_QOS.reliability, durability=INPUT_QOS.durability)
+    p_pos = node.create_publisher(PointStamped, 'vehicle/position', qos)
+    p_speed = node.create_publisher(Float64, 'vehicle/speed', qos)
+    p_mass = node.create_publisher(Float64, 'vehicle/mass', qos)
     end = time.monotonic() + 120.0
     while min(p.get_subscription_count() for p in (p_pos, p_speed, p_mass)) == 0:
         if time.monotonic() > end:
@@ -126,11 +130,14 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--duration', type=float, default=60.0, help='publishing time, s')
     ap.add_argument('--rate', type=float, default=1000.0, help='input rate per topic, Hz')
+    ap.add_argument('--depth', type=int, default=1000,
+                    help="the twin's input_depth and the publisher's history depth "
+                         '(default 1000, the node default)')
     ap.add_argument('--keep', action='store_true', help='keep the recording')
     ap.add_argument('--publisher', metavar='OUT_JSON', help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.publisher:
-        _publisher(args.duration, args.rate, Path(args.publisher))
+        _publisher(args.duration, args.rate, args.depth, Path(args.publisher))
         return 0
 
     tmp = Path(tempfile.mkdtemp(prefix='bench_load_'))
@@ -141,11 +148,13 @@ def main(argv=None) -> int:
                       ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     twin = subprocess.Popen(
         [sys.executable, '-m', 'floating_bridge_twin.cli', 'twin', '--ros-args',
-         '-p', 'rate_hz:=100.0', '-p', f'record_path:={rec}'],
+         '-p', 'rate_hz:=100.0', '-p', f'record_path:={rec}',
+         '-p', f'input_depth:={args.depth}'],
         env=env, cwd=tmp, stdout=subprocess.DEVNULL, stderr=open(tmp / 'twin.log', 'w'))
     pub_json = tmp / 'published.json'
     pub = subprocess.Popen([sys.executable, __file__, '--publisher', str(pub_json),
-                            '--duration', str(args.duration), '--rate', str(args.rate)],
+                            '--duration', str(args.duration), '--rate', str(args.rate),
+                            '--depth', str(args.depth)],
                            env=env, cwd=tmp)
 
     import rclpy
@@ -201,7 +210,8 @@ def main(argv=None) -> int:
     t1 = in_lat[-1][0] if in_lat else time.time()
 
     print(f'twin at 100 Hz, inputs at {args.rate:g} Hz per topic for {published["wall_s"]:.1f} '
-          f's (publisher late by > 10 ms: {published["late_10ms"]} times), recording on')
+          f's (publisher late by > 10 ms: {published["late_10ms"]} times), recording on, '
+          f'input depth {args.depth}')
     print(f'\n{"topic":<22} {"published":>10} {"recorded":>10} {"lost":>6}')
     for topic, n in published['sent'].items():
         r = counts.get(topic, 0)

@@ -65,6 +65,10 @@ __all__ = ['TwinNode', 'main', 'INPUT_QOS', 'WARNING_QOS']
 INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
+#: Default input_depth: the vehicle input subscriptions keep up to this many messages
+#: per topic, 1 s at 1 kHz (with depth 50, 1 kHz inputs lost 9 % on a loaded machine:
+#: benchmarks/bench_load.py).
+INPUT_DEPTH = 1000
 OUTPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
@@ -139,6 +143,10 @@ class TwinNode(Node):
         self.declare_parameter('record_max_duration_s', 0.0, _desc(
             'rotate the recording when a file spans this much log time (0 = no limit); '
             'read-only after start', 's', read_only=True))
+        self.declare_parameter('input_depth', INPUT_DEPTH, _desc(
+            'queue depth (keep-last, reliable) of the vehicle input subscriptions: at '
+            'R Hz a stall longer than depth/R s drops the oldest inputs; in [1, 100000]; '
+            'read-only after start', 'messages', read_only=True))
         self.declare_parameter('input_bag', '', _desc(
             "'' = vehicle inputs from topics; a path = read them from this MCAP bag and "
             'feed them by node-clock time; read-only after start', 'path', read_only=True))
@@ -211,10 +219,18 @@ class TwinNode(Node):
             self.get_logger().info(
                 f'reading vehicle inputs from {self.input_bag} ({len(self._bag_events)} events)')
         else:
-            s1 = self.create_subscription(Float64, TOPIC_SPEED, self._on_speed, INPUT_QOS)
+            depth = self.get_parameter('input_depth').value
+            if isinstance(depth, bool) or not isinstance(depth, int) or not (
+                    1 <= depth <= 100_000):
+                raise InputError(f'input_depth must be an int in [1, 100000] messages, '
+                                 f'got {depth!r}')
+            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                             reliability=INPUT_QOS.reliability,
+                             durability=INPUT_QOS.durability)
+            s1 = self.create_subscription(Float64, TOPIC_SPEED, self._on_speed, qos)
             s2 = self.create_subscription(PointStamped, TOPIC_POSITION, self._on_position,
-                                          INPUT_QOS)
-            s3 = self.create_subscription(Float64, TOPIC_MASS, self._on_mass, INPUT_QOS)
+                                          qos)
+            s3 = self.create_subscription(Float64, TOPIC_MASS, self._on_mass, qos)
             for t, s in ((TOPIC_SPEED, s1), (TOPIC_POSITION, s2), (TOPIC_MASS, s3)):
                 in_names[t] = s.topic_name
         self._in_names = in_names
@@ -290,7 +306,7 @@ class TwinNode(Node):
 
     def parameter_snapshot(self) -> dict:
         names = ['config', 'record_path', 'record_overwrite', 'record_dir', 'record_max_bytes',
-                 'record_max_duration_s', 'input_bag', *self._MUTABLE,
+                 'record_max_duration_s', 'input_depth', 'input_bag', *self._MUTABLE,
                  'use_sim_time']
         return {n: self.get_parameter(n).value for n in names}
 

@@ -207,10 +207,12 @@ def test_rotation_by_duration_bounds_each_files_span(tmp_path):
 
 @pytest.mark.parametrize('name,value', [('record_max_bytes', -1),
                                         ('record_max_duration_s', -0.5),
-                                        ('record_max_duration_s', math.inf)])
-def test_bad_rotation_limits_stop_the_start(tmp_path, name, value):
-    """A negative or infinite rotation limit is a configuration error at start
-    (InputError naming the parameter and unit) and no file is created."""
+                                        ('record_max_duration_s', math.inf),
+                                        ('input_depth', 0), ('input_depth', 10**6)])
+def test_bad_rotation_limits_and_depth_stop_the_start(tmp_path, name, value):
+    """A negative or infinite rotation limit, or an input queue depth outside
+    [1, 100000], is a configuration error at start (InputError naming the parameter)
+    and no file is created."""
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=random.randint(1, 101))
     try:
