@@ -31,6 +31,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from . import detector as _detector
 from .detector import ERROR, LEVEL_NAMES, OK, WARN, DetectorConfig, assess_pontoons
 from .detector import Assessment as WaveAssessment
+from .cdr import float64_multiarray_cdr, pose_array_cdr
 from .kinematics import kinematics, point_world
 from .state import node_displacements
 
@@ -50,6 +51,10 @@ def stamp_from_ns(t_ns: int) -> TimeMsg:
 
 def _header(t_ns: int) -> Header:
     return Header(stamp=stamp_from_ns(t_ns), frame_id=FRAME_ID)
+
+
+#: Above this many pontoons the markers draw the pontoons as one CUBE_LIST.
+MARKER_CUBES_MAX = 100
 
 
 def _quat_y(theta: float):
@@ -73,6 +78,24 @@ def pontoon_poses(model, q: np.ndarray, t_ns: int, kin=None) -> PoseArray:
         poses.append(p)
     msg.poses = poses
     return msg
+
+
+def pontoon_poses_cdr(model, q: np.ndarray, t_ns: int, kin=None) -> bytes:
+    """The same PoseArray as :func:`pontoon_poses`, as CDR bytes built from numpy (fast at
+    N = 1000: microseconds instead of tens of milliseconds of message objects)."""
+    kin = kinematics(q, np.zeros_like(q), model.pontoon_length) if kin is None else kin
+    c = model.centroid_in_pontoon
+    x, z = point_world(kin, np.arange(model.pontoons), c[0], c[2])
+    zeros = np.zeros(model.pontoons)
+    h = 0.5 * kin.theta
+    pos = np.stack([x, zeros, z], axis=1)
+    quat = np.stack([zeros, np.sin(h), zeros, np.cos(h)], axis=1)
+    return pose_array_cdr(t_ns, FRAME_ID, pos, quat)
+
+
+def displacements_cdr(model, q: np.ndarray) -> bytes:
+    """The same Float64MultiArray as :func:`displacements_msg`, as CDR bytes."""
+    return float64_multiarray_cdr(node_displacements(model, q), 'node')
 
 
 def displacements_msg(model, q: np.ndarray) -> Float64MultiArray:
@@ -99,7 +122,18 @@ def markers_msg(model, q: np.ndarray, vehicle_x_m: float, has_vehicle: bool, t_n
              WARN: ColorRGBA(r=0.95, g=0.7, b=0.1, a=1.0),
              ERROR: ColorRGBA(r=0.9, g=0.15, b=0.1, a=1.0)}[level]
     out = []
-    for k in range(model.pontoons):
+    if model.pontoons > MARKER_CUBES_MAX:
+        # one CUBE_LIST (ns 'pontoons', id 0): boxes at the pontoon centres, all level
+        # (pitches of a few degrees are not drawn); per-pontoon CUBEs would cost ~85 ms
+        # of message objects per publish at N = 1000
+        m = Marker(header=header, ns='pontoons', id=0, type=Marker.CUBE_LIST,
+                   action=Marker.ADD)
+        m.pose.orientation.w = 1.0
+        m.scale.x, m.scale.y, m.scale.z = l, B, D
+        m.color = color
+        m.points = [Point(x=float(a), y=0.0, z=float(b)) for a, b in zip(x, z)]
+        out.append(m)
+    for k in range(model.pontoons if model.pontoons <= MARKER_CUBES_MAX else 0):
         m = Marker(header=header, ns='pontoons', id=k, type=Marker.CUBE, action=Marker.ADD)
         m.pose.position.x, m.pose.position.z = float(x[k]), float(z[k])
         qx, qy, qz, qw = _quat_y(kin.theta[k])
