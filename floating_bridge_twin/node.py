@@ -506,10 +506,12 @@ class TwinNode(Node):
         if not st.is_finite():          # never publish NaN (the core refuses such steps)
             return
         kin = kinematics(st.q, st.dq, m.pontoon_length)
-        poses = rc.pontoon_poses(m, st.q, now_ns, kin)
+        # the two per-tick messages go out as CDR built from numpy (cdr.py): message
+        # objects for 1000 pontoons cost more than a tick
+        poses = rc.pontoon_poses_cdr(m, st.q, now_ns, kin)
         self.pub_poses.publish(poses)
         self._record(self.pub_poses.topic_name, poses, now_ns)
-        disp = rc.displacements_msg(m, st.q)
+        disp = rc.displacements_cdr(m, st.q)
         self.pub_disp.publish(disp)
         self._record(self.pub_disp.topic_name, disp, now_ns)
 
@@ -747,7 +749,8 @@ class TwinNode(Node):
         if rec is None or rec.failed is not None or rec.closed:
             return
         try:
-            rec.write(topic, serialize_message(msg), log_time_ns=max(int(t_ns), 0))
+            raw = msg if isinstance(msg, bytes) else serialize_message(msg)
+            rec.write(topic, raw, log_time_ns=max(int(t_ns), 0))
         except BridgeTwinError as err:
             self.get_logger().error(f'recording failed: {err}; the twin keeps running '
                                     'unrecorded', once=True)
