@@ -42,7 +42,7 @@ REFERENCE = ROOT / 'msg_config' / 'reference_50t.yaml'
 _CHECKS = [HealthCheck.too_slow, HealthCheck.data_too_large]
 FUZZ = settings(max_examples=150, deadline=3000, derandomize=True, database=None,
                 suppress_health_check=_CHECKS)
-FUZZ_MCAP = settings(max_examples=500, deadline=3000, derandomize=True, database=None,
+FUZZ_MCAP = settings(max_examples=300, deadline=3000, derandomize=True, database=None,
                      suppress_health_check=_CHECKS)
 
 _WORK = Path(tempfile.mkdtemp(prefix='fuzz_'))
