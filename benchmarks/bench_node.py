@@ -7,7 +7,7 @@ Prints the node's own diagnostics (mean core step time, largest tick time,
 overruns, dropped steps) and the process CPU used per second of wall time. The
 largest tick includes the first one, where the node computes the bridge's wave
 speed (linear.analyse, once).
-Usage: python benchmarks/bench_node.py [--seconds S]
+Usage: python benchmarks/bench_node.py [--seconds S] [--cases fast:15,fast:1000] [--no-record]
 """
 
 import argparse
@@ -30,12 +30,12 @@ from std_msgs.msg import Float64  # noqa: E402
 from floating_bridge_twin.model import BridgeModel  # noqa: E402
 from floating_bridge_twin.node import INPUT_QOS, TwinNode  # noqa: E402
 
-# N = 300, 1000 left out: the node's first tick runs linear.analyse (finite differences of
-# the dense dynamics.assemble, O(N^3)): 12 s at N = 300, ~200 s at N = 1000.
-CASES = (('fast', 15), ('reference', 15), ('fast', 100), ('reference', 100))
+# Above 60 pontoons the node takes the wave speed from the dispersion formula, so long
+# bridges start at once; the reference engine is left out above N = 100 (it cannot keep up).
+CASES = (('fast', 15), ('reference', 15), ('fast', 100), ('reference', 100), ('fast', 1000))
 
 
-def run(engine: str, N: int, seconds: float, tmp: Path) -> dict:
+def run(engine: str, N: int, seconds: float, tmp: Path, record: bool = True) -> dict:
     cfg = tmp / f'bridge_{engine}_{N}.yaml'
     model = BridgeModel(pontoons=N, engine=engine, vehicle_speed=10.0)
     cfg.write_text(yaml.safe_dump(model.to_dict()))
@@ -46,7 +46,9 @@ def run(engine: str, N: int, seconds: float, tmp: Path) -> dict:
     try:
         t_init = time.perf_counter()
         twin = TwinNode(context=ctx, parameter_overrides=[
-            Parameter('config', value=str(cfg)), Parameter('rate_hz', value=100.0)])
+            Parameter('config', value=str(cfg)), Parameter('rate_hz', value=100.0)]
+            + ([Parameter('record_path', value=str(tmp / f'rec_{engine}_{N}.mcap'))]
+               if record else []))
         t_init = time.perf_counter() - t_init
         feeder = rclpy.create_node('bench_feeder', context=ctx)
         ex.add_node(twin)
@@ -85,13 +87,19 @@ def run(engine: str, N: int, seconds: float, tmp: Path) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument('--seconds', type=float, default=8.0)
+    ap.add_argument('--cases', default=None,
+                    help="comma list of engine:N, e.g. 'fast:15,fast:1000' (default: all)")
+    ap.add_argument('--no-record', action='store_true', help='run without MCAP recording')
     args = ap.parse_args()
+    cases = CASES if not args.cases else [
+        (c.split(':')[0], int(c.split(':')[1])) for c in args.cases.split(',')]
+    print(f'recording: {"off" if args.no_record else "on"}; {args.seconds:g} s per case')
     print('| engine | N | start-up s | core us/step | max tick us (10 steps) | ticks | overruns '
           '| dropped steps | CPU s per s |')
     print('|---|---|---|---|---|---|---|---|---|')
     with tempfile.TemporaryDirectory() as d:
-        for engine, N in CASES:
-            r = run(engine, N, args.seconds, Path(d))
+        for engine, N in cases:
+            r = run(engine, N, args.seconds, Path(d), record=not args.no_record)
             print(f"| {engine} | {N} | {r['init_s']:.2f} | {r['step_us']:.1f} | "
                   f"{r['tick_max_us']:.0f} | {r['ticks']} | {r['overruns']} | {r['dropped']} | "
                   f"{r['cpu']:.2f} |", flush=True)
