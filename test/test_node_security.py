@@ -118,6 +118,21 @@ def test_record_path_outside_record_dir_is_refused_twin_keeps_publishing(tmp_pat
     assert _files(tmp_path) == [], _files(tmp_path)
 
 
+def test_unwritable_record_path_stops_recording_not_the_twin():
+    """A record_path whose directory cannot be created (under /proc, refused even to
+    root): the recorder is failed from the start ('cannot create'), node health is
+    ERROR 'recording failed', and the twin publishes poses (>= 30, finite)."""
+    h = Harness([Parameter('record_path', value='/proc/twin_no_such_dir/run.mcap')])
+    try:
+        assert h.twin.recorder is not None and 'cannot create' in h.twin.recorder.failed
+        h.spin_until(lambda: len(h.poses) >= 30 and any(
+            _lvl(s) == 2 and 'recording failed' in s.message for s in h.health))
+    finally:
+        h.close()
+    assert all(math.isfinite(p.position.z) for m in h.poses for p in m.poses)
+    assert not Path('/proc/twin_no_such_dir').exists()
+
+
 def test_relative_record_path_is_written_under_record_dir(tmp_path):
     """A relative record_path is taken relative to record_dir: the file appears there
     (and nowhere else) and is a finished MCAP that rosbags reads, with one pose per
