@@ -10,6 +10,10 @@ twin:
     markers_hz: 10.0             # Hz, bridge/markers and periodic bridge/wave_warning, (0, 100]
     record_path: ''              # MCAP file to record to; '' = no recording (read-only)
     record_overwrite: false      # replace an existing record_path (read-only)
+    record_dir: ''               # directory recordings must stay under; '' = record_path's own (read-only)
+    record_max_bytes: 0          # bytes, rotate to <stem>_001.mcap ... past this size; 0 = no limit (read-only)
+    record_max_duration_s: 0.0   # s, rotate when a file spans this much log time; 0 = no limit (read-only)
+    input_depth: 1000            # messages, keep-last depth of the vehicle input subscriptions (read-only)
     input_bag: ''                # '' = inputs from topics; a path = inputs from this bag (read-only)
     vehicle_mass: 50000.0        # kg, used until a vehicle/mass message arrives
     warn_accumulation_m: 0.05    # m, accumulation ahead of the vehicle raising WARN
