@@ -58,6 +58,7 @@ from .integrator import step
 from .kinematics import kinematics
 from .model import BridgeModel
 from .predict import SpeedAdvisor
+from .record_writer import RecordWriter
 from .state import equilibrium_state
 
 __all__ = ['TwinNode', 'main', 'INPUT_QOS', 'WARNING_QOS']
@@ -593,6 +594,10 @@ class TwinNode(Node):
         if self.recorder is not None:
             kv.append(KeyValue(key='recording', value=str(self.recorder.path)))
             kv.append(KeyValue(key='recording_files', value=str(len(self.recorder.paths))))
+            w = getattr(self, '_writer', None)
+            if w is not None:
+                kv.append(KeyValue(key='recording_queue', value=str(w.pending)))
+                kv.append(KeyValue(key='recording_dropped', value=str(w.dropped)))
         rec_failed = self.recording_error or (
             self.recorder.failed if self.recorder is not None else None)
         if self.recorder is not None or self.recording_error:
@@ -743,22 +748,34 @@ class TwinNode(Node):
             self.recorder.open()
         except RecordingError as err:       # unwritable directory, disk full
             self.get_logger().error(f'recording failed: {err}; the twin runs unrecorded')
+            return
+        self._writer = RecordWriter(self.recorder, on_error=self._on_record_error)
 
     def _record(self, topic: str, msg, t_ns: int):
         rec = self.recorder
         if rec is None or rec.failed is not None or rec.closed:
             return
+        raw = msg if isinstance(msg, bytes) else serialize_message(msg)
+        writer = getattr(self, '_writer', None)
+        if writer is not None:          # written by the recorder thread (record_writer.py)
+            writer.put(topic, raw, max(int(t_ns), 0))
+            return
         try:
-            raw = msg if isinstance(msg, bytes) else serialize_message(msg)
             rec.write(topic, raw, log_time_ns=max(int(t_ns), 0))
         except BridgeTwinError as err:
-            self.get_logger().error(f'recording failed: {err}; the twin keeps running '
-                                    'unrecorded', once=True)
-            self._last_diag_ns = None       # report the ERROR on the next tick
+            self._on_record_error(err)
+
+    def _on_record_error(self, err):
+        self.get_logger().error(f'recording failed: {err}; the twin keeps running '
+                                'unrecorded', once=True)
+        self._last_diag_ns = None       # report the ERROR on the next tick
 
     def finish_recording(self):
         # getattr: a constructor that failed part-way (bad input_bag, config) has no
         # recorder yet, and the context still destroys the node on shutdown.
+        writer = getattr(self, '_writer', None)
+        if writer is not None and not writer.close():
+            self._say('recording: the writer thread did not drain in time', error=True)
         if getattr(self, 'recorder', None) is not None and not self.recorder.closed:
             try:
                 self.recorder.finish()
