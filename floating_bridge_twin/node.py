@@ -29,6 +29,7 @@ All physics is in the core; this module converts and wires.
 
 from __future__ import annotations
 
+import gc
 import math
 import sys
 import time
@@ -245,6 +246,13 @@ class TwinNode(Node):
             self._open_recorder(record_path)
 
         self._sim_time = bool(self.get_parameter('use_sim_time').value)
+        # real-time hygiene before the first tick: the wave speed (an eigen-analysis,
+        # ~45 ms at N = 15) is computed now, and everything alive after start-up is moved
+        # out of the garbage collector's generations (gc.freeze), so a full collection
+        # no longer walks the whole heap inside a tick (tens of ms in a large process)
+        self.detector.wave_speed_m_s(m)
+        gc.collect()
+        gc.freeze()
         self._timer = None
         self._make_timer()
         self.get_logger().info(
