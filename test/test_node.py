@@ -262,8 +262,10 @@ def test_input_bag_matches_offline_simulate_to_the_step():
     bag = Path(__file__).resolve().parent.parent / 'bags' / 'crossing_50t_15ms.mcap'
     rig = Rig([Parameter('use_sim_time', value=True), Parameter('input_bag', value=str(bag))])
     try:
-        tick = _sim_clock_feeder(rig, 0.4)
-        rig.spin_for(1.0 + 3.5 / 0.4, tick, period=0.005)
+        # /clock at 0.25x real time: a stall of the test process must last 0.2 s before
+        # the node (5 periods of catch-up) would drop a step
+        tick = _sim_clock_feeder(rig, 0.25)
+        rig.spin_for(1.0 + 3.5 / 0.25, tick, period=0.005)
         tw = rig.twin
         assert tw.dropped_steps == 0
         steps, t0, offset = tw.state.steps, tw._t0_ns, tw._bag_offset_ns
