@@ -31,6 +31,7 @@ from typing import Iterable, Iterator, Mapping, NamedTuple, Sequence
 import numpy as np
 
 from .errors import BagError, InputError
+from .recording import BoundedStream
 from .vehicle_profiles import (POSITION_FRAME_ID, TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED,
                                TOPIC_TYPES)
 
@@ -206,7 +207,7 @@ def _scan(path: Path) -> tuple[dict[int, object], dict[int, object], dict[int, l
                 # No read past the end of the file (a record claiming more is truncation,
                 # never an allocation of the claimed size); chunks are opened here so
                 # their claimed uncompressed size can be checked before decompressing.
-                stream = _BoundedStream(f, os.fstat(f.fileno()).st_size)
+                stream = BoundedStream(f, os.fstat(f.fileno()).st_size)
                 for record in _records(StreamReader(stream, validate_crcs=True,
                                                     emit_chunks=True,
                                                     record_size_limit=None).records,
@@ -261,27 +262,6 @@ def _scan(path: Path) -> tuple[dict[int, object], dict[int, object], dict[int, l
 #: Largest uncompressed chunk a vehicle bag may have (bytes); bounds memory on a
 #: corrupt or hostile file (rosbag2 writes chunks of under 1 MiB by default).
 MAX_CHUNK_BYTES = 256 * 1024 * 1024
-
-
-class _BoundedStream:
-    """File reader that never reads (or allocates) past the end of the file: a read
-    beyond what is left raises mcap's EndOfFile, as a truncated file does."""
-
-    def __init__(self, f, size: int) -> None:
-        self._f = f
-        self._left = size
-
-    def read(self, n: int = -1) -> bytes:
-        from mcap.exceptions import EndOfFile
-        if n is None or n < 0:
-            n = self._left
-        if n > self._left:
-            raise EndOfFile()
-        data = self._f.read(n)
-        self._left -= len(data)
-        if len(data) < n:
-            raise EndOfFile()
-        return data
 
 
 def _records(outer, path: Path, chunk_type, breakup):

@@ -54,6 +54,7 @@ from .errors import BagError, ConfigError, InputError, RecordingError
 from .msgdefs import MSGDEFS, normalize_type
 
 __all__ = [
+    'BoundedStream',
     'DEFAULT_CHUNK_SIZE', 'DEFAULT_FLUSH_INTERVAL_NS', 'McapRecorder', 'RecordedMessage',
     'RecoverySummary', 'read_messages', 'read_metadata', 'recover',
 ]
@@ -684,8 +685,9 @@ class RecoverySummary:
     out_path: Path | None = None            #: the rewritten, finished file, if requested
 
 
-class _StrictStream:
-    """Reader that never allocates beyond the file and signals truncation as EndOfFile."""
+class BoundedStream:
+    """Reader that never reads (or allocates) beyond the file's end and signals
+    truncation as mcap's EndOfFile; shared by the recording and vehicle-bag readers."""
 
     def __init__(self, fileobj: io.BufferedReader, size: int) -> None:
         self._f = fileobj
@@ -775,8 +777,8 @@ def _scan(path: Path, fileobj: io.BufferedReader, size: int, state: dict[str, An
     ``state`` gets: complete, error, skipped_chunks, metadata (list), schemas, channels.
     With ``chunks=False`` chunk contents are not decompressed (metadata-only scan).
     """
-    stream = _StrictStream(fileobj, size)
-    # No record_size_limit: _StrictStream refuses any read past the end of the file, so a
+    stream = BoundedStream(fileobj, size)
+    # No record_size_limit: BoundedStream refuses any read past the end of the file, so a
     # record longer than what is left reads as truncation and memory stays bounded.
     reader = StreamReader(stream, skip_magic=False, emit_chunks=True, validate_crcs=False,
                           record_size_limit=None)
