@@ -198,16 +198,8 @@ def project_velocity(model, q, v_free, *, vehicle: VehicleLoad | None = None, wa
     vf = check_q(model, v_free, 'v_free')
     h = model.pontoons - 1
     warm = np.zeros(h, np.int8) if warm is None else np.ascontiguousarray(warm, dtype=np.int8)
-    Ilink, S, _ = _assemble(model, q, np.zeros_like(q), vehicle)
+    Ilink, S, dg = _inverse_diagonal(model, q, vehicle)
     n = S.shape[0]
-    D = np.empty(n)
-    U = np.empty((n, 3))
-    zero = np.zeros(n)
-    if not fk.sweep(Ilink, S, zero, np.zeros(n, dtype=np.bool_), zero, np.empty(n), np.empty(n),
-                    np.empty((n, 6)), np.empty((n, 3)), U, D, np.empty(n)):
-        raise NumericalError('mass matrix not positive definite or not finite (fast engine)')
-    dg = np.empty(n)
-    fk.inverse_diagonal(S, U, D, dg)
     side = np.empty(h, dtype=np.int8)
     imp = np.empty(h)
     v_next = np.empty(n)
@@ -220,7 +212,11 @@ def project_velocity(model, q, v_free, *, vehicle: VehicleLoad | None = None, wa
 
 def inverse_mass_diagonal(model, q, vehicle: VehicleLoad | None = None) -> np.ndarray:
     """``diag(Mq^-1)`` (n,) at q in O(N) (the weights of the hinge QP's multiplier test)."""
-    q = check_q(model, q)
+    return _inverse_diagonal(model, check_q(model, q), vehicle)[2]
+
+
+def _inverse_diagonal(model, q, vehicle):
+    """(Ilink, S, diag(Mq^-1) (n,)) at a checked q: one articulated-body sweep."""
     Ilink, S, _ = _assemble(model, q, np.zeros_like(q), vehicle)
     n = S.shape[0]
     D = np.empty(n)
@@ -231,7 +227,7 @@ def inverse_mass_diagonal(model, q, vehicle: VehicleLoad | None = None) -> np.nd
         raise NumericalError('mass matrix not positive definite or not finite (fast engine)')
     out = np.empty(n)
     fk.inverse_diagonal(S, U, D, out)
-    return out
+    return Ilink, S, out
 
 
 def warm_up() -> None:
