@@ -1,21 +1,37 @@
-"""The twin node live, fast vs reference engine: step cost, tick time, overruns, CPU.
+"""The twin node live, fast vs reference engine: step cost, tick time, overruns, CPU,
+and the machine's own stalls in the same run.
 
 Runs ``TwinNode`` in this process (real rclpy, private context, random domain, wall
 clock) at ``rate_hz`` 100 (10 core steps of 1 ms per tick) for a few seconds per
 case, with a 50 t vehicle fed at 10 Hz on vehicle/speed and vehicle/position.
-Prints the node's own diagnostics (mean core step time, largest tick time,
-overruns, dropped steps) and the process CPU used per second of wall time. The
-largest tick includes the first one, where the node computes the bridge's wave
-speed (linear.analyse, once).
+Prints the node's own diagnostics (mean core step time, tick time p50/p99/max,
+overruns, dropped steps, late ticks, largest lag of simulated time behind the clock)
+and the process CPU used per second of wall time.
+
+**Stall probe.** For the duration of each case a separate, nearly idle process
+(``STALL_PROBE``, ~1 % of a core) sleeps 1 ms in a loop and records every wake-up
+that comes more than 2 ms late (CLOCK_MONOTONIC, shared with this process). A late
+wake-up of an idle process on an idle core is the machine stalling (host preemption of
+the vCPU, no steal time reported in this VM), not the twin. Each row prints how many
+wake-ups were late by > 5 ms and > 10 ms and the largest, and how many of the node's
+overrun ticks overlap a probe stall of > 5 ms (``overruns in stalls``), so every ratio
+comes from one run.
 Usage: python benchmarks/bench_node.py [--seconds S] [--cases fast:15,fast:1000] [--no-record]
+       [--switch-interval S]
 """
 
 import argparse
+import json
 import os
 import random
+import signal
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(1, 101)))
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -27,8 +43,52 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
+from floating_bridge_twin import node as node_mod  # noqa: E402
 from floating_bridge_twin.model import BridgeModel  # noqa: E402
 from floating_bridge_twin.node import INPUT_QOS, TwinNode  # noqa: E402
+
+#: The stall probe (run with ``python -c``): sleep 1 ms, note every wake-up more than
+#: 2 ms late as (expected wake-up ns, lateness ns) on CLOCK_MONOTONIC; on SIGTERM print
+#: them as JSON with the number of wake-ups. Nearly idle, so its lateness is the machine's.
+STALL_PROBE = r"""
+import json, signal, sys, time
+stop = []
+signal.signal(signal.SIGTERM, lambda *a: stop.append(1))
+late, n, mono, sleep = [], 0, time.monotonic_ns, time.sleep
+print('ready', flush=True)
+while not stop:
+    t = mono()
+    sleep(0.001)
+    d = mono() - t - 1_000_000
+    n += 1
+    if d > 2_000_000:
+        late.append((t + 1_000_000, d))
+json.dump({'wakeups': n, 'late': late}, sys.stdout)
+"""
+
+
+def start_probe() -> subprocess.Popen:
+    p = subprocess.Popen([sys.executable, '-c', STALL_PROBE], stdout=subprocess.PIPE,
+                         text=True)
+    p.stdout.readline()                     # 'ready': the probe is sleeping
+    return p
+
+
+def stop_probe(p: subprocess.Popen) -> dict:
+    p.send_signal(signal.SIGTERM)
+    out, _ = p.communicate(timeout=10)
+    return json.loads(out)
+
+
+def stall_overlap(late_ticks: np.ndarray, stalls: list, min_stall_ns: int) -> int:
+    """How many ticks (rows: start ns, wall ns, monotonic) overlap a probe stall longer
+    than min_stall_ns (the stalled interval is [expected wake-up, actual wake-up])."""
+    st = np.array([(t0, t0 + d) for t0, d in stalls if d > min_stall_ns], dtype=np.int64)
+    if len(late_ticks) == 0 or len(st) == 0:
+        return 0
+    a0, a1 = late_ticks[:, 0], late_ticks[:, 0] + late_ticks[:, 1]
+    hit = (a0[:, None] < st[None, :, 1]) & (st[None, :, 0] < a1[:, None])
+    return int(hit.any(axis=1).sum())
 
 # Above 60 pontoons the node takes the wave speed from the dispersion formula, so long
 # bridges start at once; the reference engine is left out above N = 100 (it cannot keep up).
@@ -42,7 +102,7 @@ def run(engine: str, N: int, seconds: float, tmp: Path, record: bool = True) -> 
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
-    twin = feeder = None
+    twin = feeder = probe = None
     try:
         t_init = time.perf_counter()
         twin = TwinNode(context=ctx, parameter_overrides=[
@@ -57,6 +117,7 @@ def run(engine: str, N: int, seconds: float, tmp: Path, record: bool = True) -> 
         p_pos = feeder.create_publisher(PointStamped, 'vehicle/position', INPUT_QOS)
         p_mass = feeder.create_publisher(Float64, 'vehicle/mass', INPUT_QOS)
         clock = feeder.get_clock()
+        probe = start_probe()
         t0 = time.monotonic()
         nxt = t0
         cpu0 = time.process_time()
@@ -72,10 +133,26 @@ def run(engine: str, N: int, seconds: float, tmp: Path, record: bool = True) -> 
                 nxt += 0.1
             ex.spin_once(timeout_sec=0.005)
         cpu = (time.process_time() - cpu0) / (time.monotonic() - t0)
+        probe_out = stop_probe(probe)
+        stalls = probe_out['late']
+        late_ms = np.array([d for _, d in stalls], dtype=float) * 1e-6
+        p = twin.tick_time_percentiles_us() if hasattr(twin, 'tick_time_percentiles_us') \
+            else {}
+        overrun_ticks = twin.overrun_ticks_ns() if hasattr(twin, 'overrun_ticks_ns') \
+            else np.zeros((0, 2), np.int64)
         return dict(init_s=t_init, step_us=twin.mean_step_us, tick_max_us=twin._tick_us_max,
                     overruns=twin.overruns, dropped=twin.dropped_steps, ticks=twin.ticks,
-                    cpu=cpu)
+                    cpu=cpu, p50=p.get(50, float('nan')), p99=p.get(99, float('nan')),
+                    late_ticks=getattr(twin, 'late_ticks', -1),
+                    max_lag_ms=getattr(twin, 'max_lag_ms', float('nan')),
+                    stalls5=int((late_ms > 5).sum()), stalls10=int((late_ms > 10).sum()),
+                    stall_max_ms=float(late_ms.max()) if len(late_ms) else 0.0,
+                    probe_wakeups=probe_out['wakeups'], overruns_logged=len(overrun_ticks),
+                    overruns_in_stalls=stall_overlap(overrun_ticks, stalls, 5_000_000))
     finally:
+        if probe is not None and probe.poll() is None:
+            probe.kill()
+            probe.wait()
         for node in (twin, feeder):
             if node is not None:
                 node.destroy_node()
@@ -90,19 +167,29 @@ def main() -> None:
     ap.add_argument('--cases', default=None,
                     help="comma list of engine:N, e.g. 'fast:15,fast:1000' (default: all)")
     ap.add_argument('--no-record', action='store_true', help='run without MCAP recording')
+    ap.add_argument('--switch-interval', type=float, default=None,
+                    help='override node.SWITCH_INTERVAL_S (s; 0 = leave Python\'s default)')
     args = ap.parse_args()
+    if args.switch_interval is not None:
+        node_mod.SWITCH_INTERVAL_S = args.switch_interval or None
     cases = CASES if not args.cases else [
         (c.split(':')[0], int(c.split(':')[1])) for c in args.cases.split(',')]
-    print(f'recording: {"off" if args.no_record else "on"}; {args.seconds:g} s per case')
-    print('| engine | N | start-up s | core us/step | max tick us (10 steps) | ticks | overruns '
-          '| dropped steps | CPU s per s |')
-    print('|---|---|---|---|---|---|---|---|---|')
+    print(f'recording: {"off" if args.no_record else "on"}; {args.seconds:g} s per case; '
+          f'node.SWITCH_INTERVAL_S {getattr(node_mod, "SWITCH_INTERVAL_S", None)}; '
+          f'load average {os.getloadavg()[0]:.2f}')
+    print('| engine | N | start-up s | core us/step | tick p50 / p99 / max ms | ticks '
+          '| overruns (in stalls) | dropped steps | late ticks | max lag ms '
+          '| probe stalls > 5 / > 10 ms, max ms | CPU s per s |')
+    print('|---|---|---|---|---|---|---|---|---|---|---|---|')
     with tempfile.TemporaryDirectory() as d:
         for engine, N in cases:
             r = run(engine, N, args.seconds, Path(d), record=not args.no_record)
             print(f"| {engine} | {N} | {r['init_s']:.2f} | {r['step_us']:.1f} | "
-                  f"{r['tick_max_us']:.0f} | {r['ticks']} | {r['overruns']} | {r['dropped']} | "
-                  f"{r['cpu']:.2f} |", flush=True)
+                  f"{r['p50'] / 1e3:.2f} / {r['p99'] / 1e3:.2f} / {r['tick_max_us'] / 1e3:.1f} | "
+                  f"{r['ticks']} | {r['overruns']} ({r['overruns_in_stalls']} of "
+                  f"{r['overruns_logged']} logged) | {r['dropped']} | {r['late_ticks']} | "
+                  f"{r['max_lag_ms']:.1f} | {r['stalls5']} / {r['stalls10']}, "
+                  f"{r['stall_max_ms']:.1f} | {r['cpu']:.2f} |", flush=True)
 
 
 if __name__ == '__main__':
