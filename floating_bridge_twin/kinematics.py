@@ -16,7 +16,8 @@ import numpy as np
 
 from .homogeneous import HEAVE_JOINT, hinge_y_joint
 
-__all__ = ['Kinematics', 'first_moved', 'kinematics', 'node_heights', 'point_world']
+__all__ = ['ChainGeometry', 'Kinematics', 'chain_geometry', 'first_moved', 'kinematics',
+           'node_heights', 'point_world']
 
 
 def first_moved(n_pontoons: int) -> np.ndarray:
@@ -104,7 +105,35 @@ def kinematics(q: np.ndarray, dq: np.ndarray, pontoon_length_m: float) -> Kinema
     return Kinematics(theta, omega, node_x, node_z, M, L, W_0k, Ht_0k, first)
 
 
-def point_world(kin: Kinematics, pontoon: np.ndarray, s_m: np.ndarray, z_local_m) -> tuple:
+@dataclass(frozen=True)
+class ChainGeometry:
+    """The positions-only part of :class:`Kinematics`: theta (N,) rad, node_x and node_z
+    (N+1,) m, the same values to the bit. Enough for :func:`point_world`, the detector
+    and the node's messages, at a fraction of the cost (no 4x4 matrices: 0.26 ms of
+    kinematics() per tick at N = 1000)."""
+
+    theta: np.ndarray
+    node_x: np.ndarray
+    node_z: np.ndarray
+
+
+def chain_geometry(q: np.ndarray, pontoon_length_m: float) -> ChainGeometry:
+    """Pitches and node positions for coordinates q (n,), computed as in kinematics()."""
+    q = np.asarray(q, dtype=float)
+    N = q.shape[0] - 1
+    l = pontoon_length_m
+    theta = np.cumsum(q[1:])
+    node_x = np.empty(N + 1)
+    node_z = np.empty(N + 1)
+    node_x[0] = 0.0
+    node_z[0] = q[0]
+    np.cumsum(l * np.cos(theta), out=node_x[1:])
+    np.cumsum(-l * np.sin(theta), out=node_z[1:])
+    node_z[1:] += q[0]
+    return ChainGeometry(theta, node_x, node_z)
+
+
+def point_world(kin: Kinematics | ChainGeometry, pontoon: np.ndarray, s_m: np.ndarray, z_local_m) -> tuple:
     """World (x, z) (m) of material points (s, 0, z_local) of pontoons ``pontoon`` (frame k)."""
     th = kin.theta[pontoon]
     c, s = np.cos(th), np.sin(th)

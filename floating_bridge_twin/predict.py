@@ -208,7 +208,12 @@ def advise(model, state: State, *, threshold_m: float, floor_m_s: float = 1.0,
 
 
 class AdviceJob:
-    """An :func:`advise` computation that can be run a few core steps at a time."""
+    """An :func:`advise` computation that can be run a few core steps at a time.
+
+    ``step_s_sum`` / ``step_s_n``: wall time (s) and count of the steps timed so far
+    (their mean is :attr:`mean_step_s`); a :class:`SpeedAdvisor` carries them from one
+    job to the next, so a new job knows the step cost from its first step on.
+    """
 
     def __init__(self, model, state: State, **kw):
         args = _advice_args(model, state, kw.pop('threshold_m'), kw.pop('floor_m_s', 1.0),
@@ -220,20 +225,39 @@ class AdviceJob:
         self._gen = _advise_gen(*args)
         self.result: Advice | None = None
         self.steps = 0
+        self.step_s_sum = 0.0
+        self.step_s_n = 0
+
+    @property
+    def mean_step_s(self) -> float:
+        """Running mean wall time of one step (s); nan before the first."""
+        return self.step_s_sum / self.step_s_n if self.step_s_n else math.nan
 
     def run(self, max_steps: int, wall_budget_s: float | None = None) -> Advice | None:
-        """Advance by at most max_steps core steps (and about wall_budget_s of wall time)."""
+        """Advance by at most max_steps core steps within wall_budget_s (s) of wall time.
+
+        A step is not started when the running mean step time says it would end past
+        the budget (so a budget below one mean step runs none; before any step has been
+        timed one step is taken); the budget is also checked after each step."""
         if self.result is not None:
             return self.result
-        t_end = None if wall_budget_s is None else time.perf_counter() + wall_budget_s
+        perf = time.perf_counter
+        t_end = None if wall_budget_s is None else perf() + wall_budget_s
         for _ in range(max(int(max_steps), 1)):
+            t = perf()
+            if t_end is not None and self.step_s_n and \
+                    t + self.step_s_sum / self.step_s_n > t_end:
+                break
             try:
                 next(self._gen)
             except StopIteration as done:
                 self.result = done.value
                 return self.result
+            t1 = perf()
+            self.step_s_sum += t1 - t
+            self.step_s_n += 1
             self.steps += 1
-            if t_end is not None and time.perf_counter() >= t_end:
+            if t_end is not None and t1 >= t_end:
                 break
         return None
 
@@ -242,7 +266,9 @@ class SpeedAdvisor:
     """Keeps one advice job running on the live state, a time slice per call.
 
     ``tick(model, state, wall_budget_s)`` advances the running job (starting a new
-    one from a copy of ``state`` when none is running) and returns the latest
+    one from a copy of ``state`` when none is running; the job starts no step that its
+    mean step time, carried across jobs, says would end past ``wall_budget_s``;
+    ``wall_budget_s <= 0`` runs none) and returns the latest
     finished :class:`Advice` (or None before the first). ``age_s(t)`` is how old the
     state that advice was computed from is.
     """
@@ -256,6 +282,7 @@ class SpeedAdvisor:
         self.job: AdviceJob | None = None
         self.last: Advice | None = None
         self.completed = 0
+        self._step_s = (0.0, 0)       # (sum s, count) of advice step times, across jobs
 
     def reset(self) -> None:
         self.job, self.last = None, None
@@ -266,8 +293,11 @@ class SpeedAdvisor:
                                  floor_m_s=self.floor_m_s, horizon_s=self.horizon_s,
                                  lookahead_m=self.lookahead_m, dt_s=self.dt_s,
                                  tol_m_s=self.tol_m_s, margin_m=self.margin_m)
+            self.job.step_s_sum, self.job.step_s_n = self._step_s
         if wall_budget_s > 0.0:
-            res = self.job.run(max_steps, wall_budget_s)
+            job = self.job
+            res = job.run(max_steps, wall_budget_s)
+            self._step_s = (job.step_s_sum, job.step_s_n)
             if res is not None:
                 self.last, self.job = res, None
                 self.completed += 1

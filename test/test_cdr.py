@@ -83,3 +83,28 @@ def test_long_bridge_markers_are_one_cube_list():
         assert len(pont) == count
         if count == 1:
             assert pont[0].type == Marker.CUBE_LIST and len(pont[0].points) == n
+
+
+def test_markers_cdr_decodes_to_markers_msg():
+    """ros_convert.markers_cdr (numpy points spliced into the CUBE_LIST above
+    MARKER_CUBES_MAX pontoons, plain rclpy serialisation below) decodes to the message
+    markers_msg builds: N = 15, 101 and 1000, bent bridges, vehicle on and off, every
+    warning level, and with ChainGeometry in place of Kinematics."""
+    from floating_bridge_twin import ros_convert as rc
+    from floating_bridge_twin.kinematics import chain_geometry
+    from floating_bridge_twin.model import BridgeModel
+    from floating_bridge_twin.state import equilibrium_state
+    from visualization_msgs.msg import MarkerArray
+    for n in (15, rc.MARKER_CUBES_MAX + 1, 1000):
+        m = BridgeModel(pontoons=n)
+        q = equilibrium_state(m).q
+        q[1:] = np.random.default_rng(n).uniform(-0.02, 0.02, n)
+        for vx, has, level in ((10.0, True, rc.OK), (float('nan'), False, rc.WARN),
+                               (0.5 * m.bridge_length, True, rc.ERROR)):
+            t = 987_000_000_123
+            want = rclpy_ser.deserialize_message(rclpy_ser.serialize_message(
+                rc.markers_msg(m, q, vx, has, t, level)), MarkerArray)
+            for kin in (None, chain_geometry(q, m.pontoon_length)):
+                got = rclpy_ser.deserialize_message(
+                    rc.markers_cdr(m, q, vx, has, t, level, kin), MarkerArray)
+                assert got == want, (n, vx, level)

@@ -187,3 +187,17 @@ def test_acceleration_follows_the_chain_formula(seed):
         assert rel_err(kin.Ht_0k[k], H) < 1e-12, k
         W = sum(kin.L[j] * dq[j] for j in js)
         assert rel_err(kin.W_0k[k], W) < 1e-13, k
+
+
+@pytest.mark.parametrize('seed', [0, 1])
+def test_chain_geometry_equals_kinematics_to_the_bit(seed):
+    """chain_geometry (the node's per-tick positions) gives theta, node_x and node_z
+    identical to kinematics()'s, bit for bit, for a random bent chain."""
+    from floating_bridge_twin.kinematics import chain_geometry
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(-0.05, 0.05, 40)
+    q[0] = 0.7
+    g = chain_geometry(q, 6.0)
+    k = kinematics(q, rng.normal(size=40), 6.0)
+    for f in ('theta', 'node_x', 'node_z'):
+        np.testing.assert_array_equal(getattr(g, f), getattr(k, f))

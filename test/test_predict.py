@@ -115,6 +115,33 @@ def test_time_sliced_job_equals_one_shot_and_advisor_ticks():
     assert adv.age_s(st.t + 1.0) == pytest.approx(1.0)
 
 
+def test_job_never_starts_a_step_past_its_budget():
+    """AdviceJob.run starts no step that its running mean step time says would end past
+    the budget: with a budget of half a mean step (or 0) it takes no step, with a huge
+    one exactly max_steps; SpeedAdvisor carries the mean into its next job, so a fresh
+    job given less than one mean step takes none either (the old check after the step
+    took one)."""
+    m = BridgeModel.from_yaml(REF).replace(pontoons=6)
+    st = equilibrium_state(m, vehicle_x=-2.0, vehicle_speed=8.0)
+    kw = dict(threshold_m=0.03, floor_m_s=2.0, horizon_s=0.6, dt_s=0.004)
+    job = AdviceJob(m, st, **kw)
+    assert math.isnan(job.mean_step_s)
+    assert job.run(5) is None and job.steps == 5 and job.mean_step_s > 0.0
+    for budget in (0.0, 0.5 * job.mean_step_s, 1e-12):
+        job.run(1000, wall_budget_s=budget)
+        assert job.steps == 5, budget
+    job.run(50, wall_budget_s=1e6)
+    assert job.steps == 55 and job.step_s_n == 55
+    adv = SpeedAdvisor(**kw)
+    adv.tick(m, st, wall_budget_s=1e6, max_steps=20)
+    assert adv.job.steps == 20
+    adv.reset()
+    adv.tick(m, st, wall_budget_s=0.5 * adv._step_s[0] / adv._step_s[1])
+    assert adv.job is not None and adv.job.steps == 0
+    adv.tick(m, st, wall_budget_s=0.0)
+    assert adv.job.steps == 0
+
+
 def test_bad_arguments_name_themselves():
     m = BridgeModel(pontoons=3)
     st = equilibrium_state(m)
