@@ -1,19 +1,32 @@
 """The ``twin`` node: a thin rclpy adapter over the simulation core.
 
-Inputs (relative names, reliable, keep-last 50): ``vehicle/speed``
+Inputs (relative names, reliable, keep-last ``input_depth``): ``vehicle/speed``
 (std_msgs/Float64, m/s), ``vehicle/position`` (geometry_msgs/PointStamped, frame
 ``bridge``, x m along the deck), ``vehicle/mass`` (std_msgs/Float64, kg), fed into
 :class:`~floating_bridge_twin.bag_input.VehicleTracker`; or, with ``input_bag``
 set, the same inputs read straight from a bag and fed by node-clock time.
 
-A fixed-rate timer (``rate_hz``) advances the core (:func:`integrator.step`) by
-sub-steps of ``model.dt`` until the core's time catches up with the node clock
-(``use_sim_time`` works: the clock is ``self.get_clock()``); a tick that needs
-more than ``WALL_BUDGET_FRACTION`` of the period in core steps (wall clock), or
-more than ``MAX_CATCHUP_PERIODS`` periods' worth of steps, drops the backlog (the
-twin stays live, ``dropped_steps`` counts what it skipped) and counts an overrun,
-as does a tick whose wall time exceeds the period. Under ``use_sim_time`` only the
-step-count cap applies: the ``/clock`` publisher sets the pace.
+**Keeping up with the clock.** A fixed-rate timer (``rate_hz``) advances the core
+(:func:`integrator.step`) by sub-steps of ``model.dt`` until the core's time catches up
+with the node clock (``use_sim_time`` works: the clock is ``self.get_clock()``). The
+core steps of one tick end ``WALL_BUDGET_FRACTION`` of the period after the tick
+started (wall clock; a step whose mean cost would cross that point is not started) and
+are at most ``MAX_CATCHUP_PERIODS`` periods' worth. Steps that do not fit are **carried
+to the next ticks** (catch-up), so a stall of the process or the machine delays the
+simulation but never shifts it against the clock. Only when the lag exceeds
+``MAX_LAG_S`` (s) is the backlog dropped (``dropped_steps``; the vehicle inputs are then
+applied to a simulation that skipped that time). Under ``use_sim_time`` there is no
+wall budget: the ``/clock`` publisher sets the pace.
+
+Counters (attributes and ``diagnostics``): ``overruns`` = ticks whose wall time exceeded
+the period (not under sim time) plus ticks that dropped steps; ``dropped_steps``;
+``late_ticks`` = ticks that ended more than one period behind the clock; ``lag_ms`` /
+``max_lag_ms`` = the last / largest lag of the simulated time behind the node clock at
+the end of a tick (ms); tick wall time p50 / p99 over the last ``TICK_WINDOW`` ticks
+(a fixed numpy ring, no per-tick allocation) and the largest; the last
+``OVERRUN_LOG`` overrun ticks' monotonic start and wall time
+(:meth:`TwinNode.overrun_ticks_ns`, for benchmarks that line them up with machine
+stalls).
 
 Outputs: ``bridge/pontoon_poses`` (PoseArray, every tick),
 ``bridge/node_displacements`` (Float64MultiArray, m, every tick),
@@ -21,8 +34,10 @@ Outputs: ``bridge/pontoon_poses`` (PoseArray, every tick),
 (DiagnosticArray, transient-local, 10 Hz and on every level change),
 ``bridge/advised_speed`` (Float64, m/s: the highest speed, down to a floor, predicted
 to keep the accumulation ahead below ``warn_accumulation_m``; computed by
-:class:`predict.SpeedAdvisor` in time slices of ``ADVICE_BUDGET_FRACTION`` of each
-period) and ``diagnostics`` (node health, 1 Hz).
+:class:`predict.SpeedAdvisor` in time slices taken from the tick's slack: at most
+``ADVICE_BUDGET_FRACTION`` of the period and only until ``ADVICE_DEADLINE_FRACTION`` of
+the period after the tick started; under sim time a fixed ``ADVICE_SIM_STEPS`` steps per
+tick, so lock-step replays are reproducible) and ``diagnostics`` (node health, 1 Hz).
 
 All physics is in the core; this module converts and wires.
 """
@@ -35,6 +50,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseArray
@@ -56,7 +72,7 @@ from .input_guard import MAX_MASS_KG as _GUARD_MAX_MASS_KG
 from .input_guard import MAX_SPEED_M_S as _GUARD_MAX_SPEED_M_S
 from .input_guard import InputGuard
 from .integrator import step
-from .kinematics import kinematics
+from .kinematics import chain_geometry
 from .model import BridgeModel
 from .predict import SpeedAdvisor
 from .record_writer import RecordWriter
@@ -85,15 +101,29 @@ TOPIC_WARNING = 'bridge/wave_warning'
 TOPIC_ADVISED = 'bridge/advised_speed'
 TOPIC_DIAG = 'diagnostics'
 
-#: A tick may take at most this many periods' worth of steps; beyond, the backlog is dropped.
+#: A tick does at most this many periods' worth of core steps; the rest is carried.
 MAX_CATCHUP_PERIODS = 5
-#: Wall-clock share of a timer period the core may use per tick (not under use_sim_time).
-WALL_BUDGET_FRACTION = 0.7
+#: The core steps of a tick end this fraction of the period (wall clock) after the tick
+#: started (not under use_sim_time); the rest of the period is for publishing.
+WALL_BUDGET_FRACTION = 0.5
+#: Largest lag (s) of the simulated time behind the node clock that is caught up over the
+#: next ticks; a larger backlog is dropped (dropped_steps) and counts an overrun.
+MAX_LAG_S = 0.5
+#: Tick wall times kept for the p50 / p99 on diagnostics (ticks, a fixed ring), and
+#: overrun ticks kept for overrun_ticks_ns() (a fixed ring).
+TICK_WINDOW = 1000
+OVERRUN_LOG = 4096
+#: sys.setswitchinterval at start-up (s; None = Python's default 5 ms): how long the
+#: recorder's writer thread may hold the GIL before the timer thread gets it back.
+SWITCH_INTERVAL_S = None
 #: Wave warning: a level falls only after this long below its release level (s), and
-#: the speed advice: wall-time slice per tick, steps per tick under sim time (fixed, so
-#: lock-step replays are reproducible), prediction horizon (s), step (s), floor (m/s).
+#: the speed advice: wall-time slice per tick (fraction of the period, and no later than
+#: ADVICE_DEADLINE_FRACTION of the period after the tick started), steps per tick under
+#: sim time (fixed, so lock-step replays are reproducible), prediction horizon (s),
+#: step (s), floor (m/s).
 DETECTOR_HOLD_S = 2.0
 ADVICE_BUDGET_FRACTION = 0.2
+ADVICE_DEADLINE_FRACTION = 0.6
 ADVICE_SIM_STEPS = 20
 ADVICE_HORIZON_S, ADVICE_DT_S, ADVICE_FLOOR_M_S = 3.0, 0.004, 1.0
 #: Largest |speed| accepted on vehicle/speed (m/s) and mass (kg): see input_guard.
@@ -187,10 +217,17 @@ class TwinNode(Node):
         self.ticks = 0
         self.overruns = 0
         self.dropped_steps = 0
+        self.late_ticks = 0
+        self.lag_ms = 0.0               # simulated time behind the clock at the last tick's end
+        self.max_lag_ms = 0.0
         self.numerical_errors = 0
         self._step_us_sum = 0.0
         self._step_us_n = 0
         self._tick_us_max = 0.0
+        self._tick_us = np.zeros(TICK_WINDOW)           # ring of tick wall times (us)
+        self._tick_i = 0
+        self._overrun_log = np.zeros((OVERRUN_LOG, 2), dtype=np.int64)   # start ns, wall ns
+        self._overrun_i = 0
         self.tick_times_ns: list[int] = []     # node-clock time of each tick (for tests)
         self._last_markers_ns = None
         self._last_warning_ns = None
@@ -253,6 +290,8 @@ class TwinNode(Node):
         self.detector.wave_speed_m_s(m)
         gc.collect()
         gc.freeze()
+        if SWITCH_INTERVAL_S is not None:
+            sys.setswitchinterval(SWITCH_INTERVAL_S)
         self._timer = None
         self._make_timer()
         self.get_logger().info(
@@ -373,6 +412,7 @@ class TwinNode(Node):
 
     def _on_tick(self):
         wall0 = time.perf_counter()
+        mono0_ns = time.monotonic_ns()
         now_ns = self.get_clock().now().nanoseconds
         if now_ns <= 0:
             return                      # sim time without /clock yet
@@ -396,20 +436,29 @@ class TwinNode(Node):
         m = self.model
         dt = m.dt
         dt_ns = int(round(dt * 1e9))
-        target = now_ns - self._t0_ns
-        n = int((target - self.state.steps * dt_ns) // dt_ns)
+        st = self.state
+        # due steps: everything up to the clock, the backlog of earlier ticks included
+        n = max(int((now_ns - self._t0_ns - st.steps * dt_ns) // dt_ns), 0)
+        dropped = 0
+        if n * dt > MAX_LAG_S:
+            # too far behind to catch up: keep one period's steps, drop the rest (the
+            # simulation skips that time; counted, and an overrun)
+            dropped = n - max(int(round(self._period_s / dt)), 1)
+            self.dropped_steps += dropped
+            self._t0_ns += dropped * dt_ns
+            n -= dropped
         max_n = int(math.ceil(MAX_CATCHUP_PERIODS * self._period_s / dt))
         if self._sim_time:
-            budget_s = math.inf            # the /clock publisher sets the pace
+            t_stop = math.inf               # the /clock publisher sets the pace
         else:
-            budget_s = WALL_BUDGET_FRACTION * self._period_s
-        n = max(n, 0)
-        st = self.state
+            t_stop = wall0 + WALL_BUDGET_FRACTION * self._period_s
+        mean_step_s = self.mean_step_us * 1e-6 if self._step_us_n else 0.0
         t_step0 = time.perf_counter()
         done = 0
         try:
             while done < n and done < max_n:
-                if done and time.perf_counter() - wall0 > budget_s:
+                # never start a step that its mean cost says would end past t_stop
+                if done and time.perf_counter() + mean_step_s > t_stop:
                     break
                 t_ns = self._t0_ns + st.steps * dt_ns
                 if self.input_bag:
@@ -424,7 +473,7 @@ class TwinNode(Node):
                 done += 1
         except NumericalError as err:
             self._on_numerical_error(err, now_ns)
-            self._publish(now_ns)           # the restarted state, so consumers see it
+            self._publish(now_ns, wall0)    # the restarted state, so consumers see it
             self.ticks += 1
             self.tick_times_ns.append(now_ns)
             return
@@ -434,23 +483,50 @@ class TwinNode(Node):
             self.get_logger().error(f'core step failed ({err}); resetting the twin')
             self._reset_core()
             return
-        overrun = done < n
-        if overrun:                        # cannot keep up: drop the backlog, stay live
-            self.dropped_steps += n - done
-            self._t0_ns += (n - done) * dt_ns
-        n = done
-        if n > 0:
+        if done > 0:
             self._step_us_sum += (time.perf_counter() - t_step0) * 1e6
-            self._step_us_n += n
-        self._publish(now_ns)
+            self._step_us_n += done
+        self._publish(now_ns, wall0)
         self.ticks += 1
         self.tick_times_ns.append(now_ns)
         if len(self.tick_times_ns) > 100000:
             del self.tick_times_ns[:50000]
-        tick_us = (time.perf_counter() - wall0) * 1e6
-        self._tick_us_max = max(self._tick_us_max, tick_us)
-        if overrun or (not self._sim_time and tick_us > self._period_s * 1e6):
+        # lag of the simulated time behind the node clock, now that the tick is done
+        lag_ns = self.get_clock().now().nanoseconds - (self._t0_ns + st.steps * dt_ns)
+        self.lag_ms = max(lag_ns, 0) * 1e-6
+        if self.lag_ms > self.max_lag_ms:
+            self.max_lag_ms = self.lag_ms
+        if self.lag_ms > self._period_s * 1e3:
+            self.late_ticks += 1
+        tick_s = time.perf_counter() - wall0
+        tick_us = tick_s * 1e6
+        self._tick_us[self._tick_i % TICK_WINDOW] = tick_us
+        self._tick_i += 1
+        if tick_us > self._tick_us_max:
+            self._tick_us_max = tick_us
+        if dropped or (not self._sim_time and tick_s > self._period_s):
             self.overruns += 1
+            row = self._overrun_log[self._overrun_i % OVERRUN_LOG]
+            row[0], row[1] = mono0_ns, int(tick_s * 1e9)
+            self._overrun_i += 1
+
+    def tick_time_percentiles_us(self) -> dict:
+        """Tick wall time (us) {50: p50, 99: p99} over the last TICK_WINDOW ticks (nan
+        before the first)."""
+        k = min(self._tick_i, TICK_WINDOW)
+        if k == 0:
+            return {50: math.nan, 99: math.nan}
+        p50, p99 = np.percentile(self._tick_us[:k], (50.0, 99.0))
+        return {50: float(p50), 99: float(p99)}
+
+    def overrun_ticks_ns(self) -> np.ndarray:
+        """(K, 2) int64: time.monotonic_ns() at the start and wall time (ns) of the last
+        (up to OVERRUN_LOG) overrun ticks, oldest first."""
+        k = min(self._overrun_i, OVERRUN_LOG)
+        if self._overrun_i <= OVERRUN_LOG:
+            return self._overrun_log[:k].copy()
+        i = self._overrun_i % OVERRUN_LOG
+        return np.concatenate([self._overrun_log[i:], self._overrun_log[:i]])
 
     def _on_numerical_error(self, err: NumericalError, now_ns: int):
         """Numerical health guard: report and record the state that failed, then restart
@@ -510,11 +586,16 @@ class TwinNode(Node):
         st.values.append(KeyValue(key='assessed_level', value=_LEVEL_TEXT.get(assessed, '?')))
 
     # ------------------------------------------------------------------ outputs
-    def _publish(self, now_ns: int):
+    def _publish(self, now_ns: int, tick_start_s: float | None = None):
+        """Publish (and record) the outputs of one tick; ``tick_start_s`` is the tick's
+        start (time.perf_counter, s): the advisor gets only the slack before
+        ADVICE_DEADLINE_FRACTION of the period after it."""
         m, st = self.model, self.state
         if not st.is_finite():          # never publish NaN (the core refuses such steps)
             return
-        kin = kinematics(st.q, st.dq, m.pontoon_length)
+        # positions only (theta, node x/z), bit-equal to kinematics() without its 4x4
+        # matrices (0.26 ms per tick at N = 1000)
+        kin = chain_geometry(st.q, m.pontoon_length)
         # the two per-tick messages go out as CDR built from numpy (cdr.py): message
         # objects for 1000 pontoons cost more than a tick
         poses = rc.pontoon_poses_cdr(m, st.q, now_ns, kin)
@@ -533,6 +614,10 @@ class TwinNode(Node):
             adv_wall, adv_steps = math.inf, ADVICE_SIM_STEPS
         else:
             adv_wall, adv_steps = ADVICE_BUDGET_FRACTION * self._period_s, 1 << 30
+            if tick_start_s is not None:
+                slack = ADVICE_DEADLINE_FRACTION * self._period_s - (
+                    time.perf_counter() - tick_start_s)
+                adv_wall = min(adv_wall, slack)        # <= 0: no advice step this tick
         adv = self.advisor.advised_speed(m, st, speed, self._has_vehicle, adv_wall, adv_steps)
         periodic = self._due('_last_warning_ns', now_ns, 1.0 / self._p['markers_hz'])
         stale = self._stale_inputs(now_ns)
@@ -552,7 +637,8 @@ class TwinNode(Node):
             self.pub_advised.publish(am)
             self._record(self.pub_advised.topic_name, am, now_ns)
         if self._due('_last_markers_ns', now_ns, 1.0 / self._p['markers_hz']):
-            mk = rc.markers_msg(m, st.q, vx, self._has_vehicle, now_ns, a.level, kin)
+            # CDR with the CUBE_LIST's points from numpy (ros_convert.markers_cdr)
+            mk = rc.markers_cdr(m, st.q, vx, self._has_vehicle, now_ns, a.level, kin)
             self.pub_markers.publish(mk)
             self._record(self.pub_markers.topic_name, mk, now_ns)
         if self._due('_last_diag_ns', now_ns, 1.0):
@@ -581,11 +667,17 @@ class TwinNode(Node):
             kv.append(KeyValue(key=f'{t}_rejected', value=str(self.rejected[t])))
             if t != TOPIC_MASS and (last is None or age > self._p['stale_after_s']):
                 stale.append(t)
+        pct = self.tick_time_percentiles_us()
         kv += [KeyValue(key='step_time_us', value=f'{self.mean_step_us:.1f}'),
                KeyValue(key='tick_time_max_us', value=f'{self._tick_us_max:.1f}'),
+               KeyValue(key='tick_time_p50_us', value=f'{pct[50]:.1f}'),
+               KeyValue(key='tick_time_p99_us', value=f'{pct[99]:.1f}'),
                KeyValue(key='ticks', value=str(self.ticks)),
                KeyValue(key='overruns', value=str(self.overruns)),
                KeyValue(key='dropped_steps', value=str(self.dropped_steps)),
+               KeyValue(key='late_ticks', value=str(self.late_ticks)),
+               KeyValue(key='lag_ms', value=f'{self.lag_ms:.3f}'),
+               KeyValue(key='max_lag_ms', value=f'{self.max_lag_ms:.3f}'),
                KeyValue(key='steps', value=str(self.state.steps)),
                KeyValue(key='sim_time_s', value=f'{self.state.t:.3f}'),
                KeyValue(key='dropped_s', value=f'{self.dropped_steps * self.model.dt:.3f}'),

@@ -251,30 +251,11 @@ def _sim_clock_feeder(rig, factor, t_start_ns=1_000_000_000_000, warmup_s=1.0):
     return tick
 
 
-def test_input_bag_matches_offline_simulate_to_the_step():
-    """With input_bag = bags/crossing_50t_15ms.mcap (under use_sim_time), the node's
-    coordinates after K steps equal an offline simulate() of the same inputs (the same
-    VehicleTracker rule queried at the same step times) to the last bit."""
-    import numpy as np
-    from pathlib import Path
+def _offline_q(bag, model, vmass, steps, t0, offset):
+    """q after ``steps`` steps of an offline simulate() fed the bag's inputs by the node's
+    rule (events at log time + offset, queried at t0 + k dt)."""
     from floating_bridge_twin.bag_input import VehicleTracker, read_vehicle_bag
     from floating_bridge_twin.simulate import simulate
-    bag = Path(__file__).resolve().parent.parent / 'bags' / 'crossing_50t_15ms.mcap'
-    rig = Rig([Parameter('use_sim_time', value=True), Parameter('input_bag', value=str(bag))])
-    try:
-        # /clock at 0.25x real time: a stall of the test process must last 0.2 s before
-        # the node (5 periods of catch-up) would drop a step
-        tick = _sim_clock_feeder(rig, 0.25)
-        rig.spin_for(1.0 + 3.5 / 0.25, tick, period=0.005)
-        tw = rig.twin
-        assert tw.dropped_steps == 0
-        steps, t0, offset = tw.state.steps, tw._t0_ns, tw._bag_offset_ns
-        q_node = tw.state.q.copy()
-        vmass = tw.get_parameter('vehicle_mass').value
-        model = tw.model
-    finally:
-        rig.close()
-    assert steps > 3000 and offset is not None
     events = read_vehicle_bag(bag).schedule()
     tracker = VehicleTracker(default_mass_kg=vmass)
     dt_ns = int(round(model.dt * 1e9))
@@ -292,7 +273,114 @@ def test_input_bag_matches_offline_simulate_to_the_step():
     res = simulate(model, speed_m_s=0.0, mass_kg=0.0, start_x_m=-1.0e6,
                    duration_s=steps * model.dt, schedule=schedule, keep_history=False)
     assert res.final_state.steps == steps
-    np.testing.assert_array_equal(res.final_state.q, q_node)
+    return res.final_state.q
+
+
+def test_input_bag_matches_offline_simulate_to_the_step():
+    """With input_bag = bags/crossing_50t_15ms.mcap (under use_sim_time), the node's
+    coordinates after K steps equal an offline simulate() of the same inputs (the same
+    VehicleTracker rule queried at the same step times) to the last bit."""
+    import numpy as np
+    from pathlib import Path
+    bag = Path(__file__).resolve().parent.parent / 'bags' / 'crossing_50t_15ms.mcap'
+    rig = Rig([Parameter('use_sim_time', value=True), Parameter('input_bag', value=str(bag))])
+    try:
+        # /clock at 0.25x real time: a stall of the test process would have to last 2 s
+        # before the node (backlog above MAX_LAG_S) drops a step
+        tick = _sim_clock_feeder(rig, 0.25)
+        rig.spin_for(1.0 + 3.5 / 0.25, tick, period=0.005)
+        tw = rig.twin
+        assert tw.dropped_steps == 0
+        steps, t0, offset = tw.state.steps, tw._t0_ns, tw._bag_offset_ns
+        q_node = tw.state.q.copy()
+        vmass = tw.get_parameter('vehicle_mass').value
+        model = tw.model
+    finally:
+        rig.close()
+    assert steps > 3000 and offset is not None
+    np.testing.assert_array_equal(_offline_q(bag, model, vmass, steps, t0, offset), q_node)
+
+
+def _stall_once(rig, at_s, stall_s):
+    """A timer on the test node (same executor as the twin) that sleeps ``stall_s`` once,
+    ``at_s`` after it is made: the twin's timer cannot run meanwhile."""
+    state = {'done': False, 'ticks_before': None}
+
+    def cb():
+        if not state['done']:
+            state['done'] = True
+            state['ticks_before'] = rig.twin.ticks
+            time.sleep(stall_s)
+    rig.test.create_timer(at_s, cb)
+    return state
+
+
+def test_stall_is_caught_up_not_dropped_and_bag_run_stays_exact():
+    """A 60 ms stall of the executor (a callback that sleeps once) on a wall-clock twin
+    reading bags/crossing_50t_15ms.mcap: no step is dropped, the backlog is carried and
+    caught up (the lag after the stall falls back below one period within 20 ticks, and
+    the simulation ends where the clock is), and the coordinates still equal the
+    offline simulate() of the same inputs to the bit (no time shift)."""
+    import numpy as np
+    from pathlib import Path
+    bag = Path(__file__).resolve().parent.parent / 'bags' / 'crossing_50t_15ms.mcap'
+    rig = Rig([Parameter('input_bag', value=str(bag))])
+    try:
+        tw = rig.twin
+        period_ms = 1e3 / tw.get_parameter('rate_hz').value
+        stall = _stall_once(rig, 1.5, 0.060)
+        lags = []                       # (tick count, lag at its end, ms), once per tick
+
+        def watch(_elapsed):
+            if not lags or lags[-1][0] != tw.ticks:
+                lags.append((tw.ticks, tw.lag_ms))
+        rig.spin_for(3.0, watch, period=0.001)
+        assert stall['done']
+        assert tw.dropped_steps == 0
+        after = [lag for k, lag in lags if k > stall['ticks_before']]
+        assert after and max(after) > period_ms, 'the stall left no lag to catch up'
+        i = int(np.argmax(after))
+        assert min(after[i:i + 20]) < period_ms, after[i:i + 20]
+        assert tw.late_ticks >= 1 and tw.max_lag_ms >= max(after)
+        steps, t0, offset = tw.state.steps, tw._t0_ns, tw._bag_offset_ns
+        q_node = tw.state.q.copy()
+        vmass = tw.get_parameter('vehicle_mass').value
+        model = tw.model
+        kv = {x.key: x.value for x in tw.health(tw.get_clock().now().nanoseconds)
+              .status[0].values}
+        assert int(kv['late_ticks']) == tw.late_ticks and int(kv['dropped_steps']) == 0
+        assert float(kv['tick_time_p99_us']) >= float(kv['tick_time_p50_us']) > 0.0
+    finally:
+        rig.close()
+    assert steps > 2000
+    np.testing.assert_array_equal(_offline_q(bag, model, vmass, steps, t0, offset), q_node)
+
+
+def test_stall_longer_than_max_lag_drops_and_counts_an_overrun():
+    """A stall longer than node.MAX_LAG_S (0.7 s against 0.5 s) is not caught up: the
+    backlog beyond one period is dropped once (dropped_steps, an overrun, logged in
+    overrun_ticks_ns), and the twin is live again afterwards (lag below one period)."""
+    from floating_bridge_twin import node as node_mod
+    rig = Rig()
+    try:
+        tw = rig.twin
+        period_ms = 1e3 / tw.get_parameter('rate_hz').value
+        assert node_mod.MAX_LAG_S < 0.7
+        stall = _stall_once(rig, 1.0, 0.7)
+        lags = []
+
+        def watch(_elapsed):
+            if not lags or lags[-1][0] != tw.ticks:
+                lags.append((tw.ticks, tw.lag_ms))
+        rig.spin_for(2.5, watch, period=0.001)
+        assert stall['done']
+        dt_s = tw.model.dt
+        assert tw.dropped_steps * dt_s >= 0.7 - node_mod.MAX_LAG_S - 0.05
+        assert tw.overruns >= 1 and len(tw.overrun_ticks_ns()) == min(tw.overruns,
+                                                                      node_mod.OVERRUN_LOG)
+        assert min(lag for k, lag in lags[-20:]) < period_ms
+    finally:
+        rig.close()
 
 
 def test_player_drives_twin_with_clock():
