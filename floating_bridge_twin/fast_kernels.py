@@ -298,8 +298,9 @@ def sweep(Ilink, S, tau, presc, val, x, lam, IAs, pAs, U, D, u):
     Joints with ``presc[i]`` have prescribed ``x[i] = val[i]`` and unknown generalised
     force ``lam[i]``; the others have force ``tau[i]`` (lam 0). A prescribed joint passes
     its child's articulated inertia through rigidly. Work arrays IAs (n, 6), pAs (n, 3),
-    U (n, 3), D (n,), u (n,). Returns False when an articulated pivot D is not
-    positive and finite (Mq not positive definite).
+    U (n, 3), D (n,) (the reciprocal pivots 1/D_i, so that the forward pass multiplies:
+    it ran 1.7x faster than dividing), u (n,). Returns False when an articulated pivot
+    is not positive and finite (Mq not positive definite).
     """
     n = S.shape[0]
     c0 = c1 = c2 = c3 = c4 = c5 = 0.0
@@ -340,9 +341,9 @@ def sweep(Ilink, S, tau, presc, val, x, lam, IAs, pAs, U, D, u):
             U[i, 0] = U0
             U[i, 1] = U1
             U[i, 2] = U2
-            D[i] = Dd
-            u[i] = uu
             r = 1.0 / Dd
+            D[i] = r
+            u[i] = uu
             c0 = A0 - U0 * U0 * r
             c1 = A1 - U0 * U1 * r
             c2 = A2 - U0 * U2 * r
@@ -369,7 +370,7 @@ def sweep(Ilink, S, tau, presc, val, x, lam, IAs, pAs, U, D, u):
             lam[i] = s0 * f0 + s1 * f1 + s2 * f2
             x[i] = qd
         else:
-            qd = (u[i] - (U[i, 0] * a0 + U[i, 1] * a1 + U[i, 2] * a2)) / D[i]
+            qd = (u[i] - (U[i, 0] * a0 + U[i, 1] * a1 + U[i, 2] * a2)) * D[i]
             lam[i] = 0.0
             x[i] = qd
             a0 += s0 * qd
@@ -380,7 +381,7 @@ def sweep(Ilink, S, tau, presc, val, x, lam, IAs, pAs, U, D, u):
 
 @njit(cache=True)
 def inverse_diagonal(S, U, D, out):
-    """``out[i] = (Mq^-1)_ii`` (n,) in O(N) from a free :func:`sweep`'s U, D.
+    """``out[i] = (Mq^-1)_ii`` (n,) in O(N) from a free :func:`sweep`'s U and D (1/D_i).
 
     With the force propagator ``P_i = 1 - U_i s_i^T / D_i`` and the apparent inverse
     inertia of link i, ``Omega_i = P_i^T Omega_(i-1) P_i + s_i s_i^T / D_i``
@@ -392,7 +393,7 @@ def inverse_diagonal(S, U, D, out):
     T = np.empty((3, 3))
     Pm = np.empty((3, 3))
     for i in range(n):
-        r = 1.0 / D[i]
+        r = D[i]
         uOu = 0.0
         for a in range(3):
             for b in range(3):
@@ -427,17 +428,133 @@ def _hybrid(Ilink, S, side, lo, hi, zero, presc, val, x, lam, IAs, pAs, U, D, u)
 
 
 @njit(cache=True)
+def _pdas_test(cur, new, x, lam, lo, hi, point, invD, scale):
+    """The PDAS multiplier test on a hybrid solve (x, lam) (n,) with sides ``cur``:
+    writes the next sides into new (h,) int8; True when they equal ``cur`` (then x, lam
+    satisfy the QP's optimality conditions: the set is the solution's)."""
+    h = cur.shape[0]
+    same = True
+    for k in range(h):
+        test = x[k + 2] - invD[k] * lam[k + 2]
+        nk = 0
+        if test > hi[k] + scale:
+            nk = 1
+        elif test < lo[k] - scale:
+            nk = -1
+        if point[k]:
+            nk = cur[k] if cur[k] != 0 else 1
+        new[k] = nk
+        if nk != cur[k]:
+            same = False
+    return same
+
+
+@njit(cache=True)
+def _pdas(Ilink, S, cur, new, lo, hi, point, invD, scale, rounds, zero, presc, val, x, lam,
+          IAs, pAs, U, D, u, stats):
+    """Primal-dual active set from the sides ``cur`` (h,) int8, at most ``rounds`` O(N)
+    sweeps. Returns 1 when the set is a fixed point (x, lam then solve the QP), 0 when
+    the rounds ran out, -1 when Mq is not positive definite."""
+    h = cur.shape[0]
+    for _ in range(rounds):
+        stats[0] += 1
+        if not _hybrid(Ilink, S, cur, lo, hi, zero, presc, val, x, lam, IAs, pAs, U, D, u):
+            return -1
+        if _pdas_test(cur, new, x, lam, lo, hi, point, invD, scale):
+            return 1
+        for k in range(h):
+            cur[k] = new[k]
+    return 0
+
+
+@njit(cache=True)
+def _primal(Ilink, S, cur, y, lo, hi, scale, zero, presc, val, x, lam, IAs, pAs, U, D, u,
+            stats):
+    """Exact primal active-set method (monotone, as hinges._primal) from a feasible
+    start: y (h,) inside [lo, hi] with every hinge of the working set ``cur`` (h,) int8
+    at its bound. One change of the working set per O(N) sweep. Returns 1 when solved
+    (x, lam, cur then hold the solution), 0 when the rounds ran out, -1 when Mq is not
+    positive definite."""
+    h = cur.shape[0]
+    max_iter = 4 * h + 20
+    for _ in range(max_iter):
+        stats[1] += 1
+        if not _hybrid(Ilink, S, cur, lo, hi, zero, presc, val, x, lam, IAs, pAs, U, D, u):
+            return -1
+        jbest = -1
+        tbest = np.inf
+        upper_best = True
+        for k in range(h):
+            if cur[k] != 0:
+                continue
+            ys = x[k + 2]
+            dv = ys - y[k]
+            t_lo = np.inf
+            t_hi = np.inf
+            if ys < lo[k] - scale and dv < 0:
+                t_lo = (lo[k] - y[k]) / dv
+            if ys > hi[k] + scale and dv > 0:
+                t_hi = (hi[k] - y[k]) / dv
+            t = min(t_lo, t_hi)
+            if t < tbest:
+                tbest = t
+                jbest = k
+                upper_best = t_hi <= t_lo
+        if jbest < 0:
+            any_active = False
+            lmax = 0.0
+            for k in range(h):
+                y[k] = x[k + 2]
+                if cur[k] != 0:
+                    any_active = True
+                    lmax = max(lmax, abs(lam[k + 2]))
+            if not any_active:
+                return 1
+            kw = -1
+            wbest = -np.inf
+            for k in range(h):
+                if cur[k] == 0:
+                    continue
+                wr = lam[k + 2] if cur[k] > 0 else -lam[k + 2]
+                if hi[k] - lo[k] <= scale:
+                    wr = -np.inf
+                if kw < 0 or wr > wbest:
+                    wbest = wr
+                    kw = k
+            thr = 1e-14 * max(1.0, lmax)
+            if wbest <= thr:
+                return 1
+            cur[kw] = 0
+            continue
+        tc = min(max(tbest, 0.0), 1.0)
+        for k in range(h):
+            y[k] = y[k] + tc * (x[k + 2] - y[k])
+        cur[jbest] = 1 if upper_best else -1
+    return 0
+
+
+@njit(cache=True)
 def project(Ilink, S, vf, a, alpha0, dt, warm, invD, side, imp, vnext, tol, pdas_rounds,
             stats):
-    """Moreau-Jean hinge projection of vf (n,) in the Mq metric (same QP and same
-    active-set logic as :func:`hinges.project_velocity`): warm-started primal-dual
-    active set (``pdas_rounds``, 12 in a step), then the exact primal active-set method
-    (started cold, one change of the working set per round, as the reference's
-    fallback; dropping all wrong-signed multipliers at once was tried and took 5x more
-    rounds, re-adding them one by one). ``invD`` (h,): diag(Mq^-1) of the hinges, the
-    weight of the reference's PDAS multiplier test (:func:`inverse_diagonal`). Each
-    round is one O(N) sweep;
-    ``stats[0]`` += PDAS sweeps, ``stats[1]`` += primal sweeps.
+    """Moreau-Jean hinge projection of vf (n,) in the Mq metric (the QP of
+    :func:`hinges.project_velocity`; its solution is unique, Mq being positive definite).
+
+    1. Primal-dual active set (:func:`_pdas`, the reference's multiplier test weighted
+       by ``invD`` (h,) = diag(Mq^-1) of the hinges, :func:`inverse_diagonal`) from the
+       warm start, at most ``pdas_rounds`` (12 in a step): one round when the last
+       step's stops still hold.
+    2. If that has not converged: the exact primal active-set method (:func:`_primal`,
+       started cold, as the reference's fallback; dropping all wrong-signed multipliers
+       at once was tried and took 5x more rounds).
+    With every hinge at a stop PDAS thrashes (hinges flip between their stops, even
+    from a set two hinges off the solution) and the primal method changes one hinge per
+    round, so the rounds grow with N (about N^0.4). A Mehrotra interior point on the
+    same QP (each iteration one articulated-body factor of Mq + diag(z/s) and two
+    solves) was tried: ~20 iterations whatever N, but near-degenerate hinges (free,
+    1e-6 rad/s off a bound) delay the identification of the active set, and it was
+    0.6-0.9x as fast as this at N = 100..3000 (benchmarks/README.md), so it is not kept.
+    ``pdas_rounds=0`` runs only step 2. Every round is one O(N) sweep;
+    ``stats`` (2,) int64 += (PDAS sweeps, primal sweeps).
     Returns a status code; fills side (h,) int8, imp (h,) N m s, vnext (n,)."""
     n = vf.shape[0]
     h = n - 2
@@ -481,31 +598,12 @@ def project(Ilink, S, vf, a, alpha0, dt, warm, invD, side, imp, vnext, tol, pdas
         cur[k] = warm[k]
         if point[k] and cur[k] == 0:
             cur[k] = 1
-    done = False
-    for _ in range(pdas_rounds):
-        stats[0] += 1
-        if not _hybrid(Ilink, S, cur, lo, hi, zero, presc, val, x, lam, IAs, pAs, U, D, u):
-            return NOT_PD
-        same = True
-        for k in range(h):
-            test = x[k + 2] - invD[k] * lam[k + 2]
-            nk = 0
-            if test > hi[k] + scale:
-                nk = 1
-            elif test < lo[k] - scale:
-                nk = -1
-            if point[k]:
-                nk = cur[k] if cur[k] != 0 else 1
-            new[k] = nk
-            if nk != cur[k]:
-                same = False
-        if same:
-            done = True
-            break
-        for k in range(h):
-            cur[k] = new[k]
-    if not done:
-        # primal active-set method (exact, monotone), as hinges._primal
+    res = _pdas(Ilink, S, cur, new, lo, hi, point, invD, scale, pdas_rounds, zero, presc, val,
+                x, lam, IAs, pAs, U, D, u, stats)
+    if res < 0:
+        return NOT_PD
+    if res == 0:
+        # primal fallback, cold: y = the feasible point nearest 0, violated bounds active
         y = np.empty(h)
         for k in range(h):
             y[k] = min(max(0.0, lo[k]), hi[k])
@@ -514,63 +612,11 @@ def project(Ilink, S, vf, a, alpha0, dt, warm, invD, side, imp, vnext, tol, pdas
                 cur[k] = -1 if y[k] > 0 else 1
             if hi[k] - lo[k] <= scale and cur[k] == 0:
                 cur[k] = 1
-        max_iter = 4 * h + 20
-        for _ in range(max_iter):
-            stats[1] += 1
-            if not _hybrid(Ilink, S, cur, lo, hi, zero, presc, val, x, lam, IAs, pAs, U, D, u):
-                return NOT_PD
-            jbest = -1
-            tbest = np.inf
-            upper_best = True
-            for k in range(h):
-                if cur[k] != 0:
-                    continue
-                ys = x[k + 2]
-                dv = ys - y[k]
-                t_lo = np.inf
-                t_hi = np.inf
-                if ys < lo[k] - scale and dv < 0:
-                    t_lo = (lo[k] - y[k]) / dv
-                if ys > hi[k] + scale and dv > 0:
-                    t_hi = (hi[k] - y[k]) / dv
-                t = min(t_lo, t_hi)
-                if t < tbest:
-                    tbest = t
-                    jbest = k
-                    upper_best = t_hi <= t_lo
-            if jbest < 0:
-                any_active = False
-                lmax = 0.0
-                for k in range(h):
-                    y[k] = x[k + 2]
-                    if cur[k] != 0:
-                        any_active = True
-                        lmax = max(lmax, abs(lam[k + 2]))
-                if not any_active:
-                    done = True
-                    break
-                kw = -1
-                wbest = -np.inf
-                for k in range(h):
-                    if cur[k] == 0:
-                        continue
-                    wr = lam[k + 2] if cur[k] > 0 else -lam[k + 2]
-                    if hi[k] - lo[k] <= scale:
-                        wr = -np.inf
-                    if kw < 0 or wr > wbest:
-                        wbest = wr
-                        kw = k
-                thr = 1e-14 * max(1.0, lmax)
-                if wbest <= thr:
-                    done = True
-                    break
-                cur[kw] = 0
-                continue
-            tc = min(max(tbest, 0.0), 1.0)
-            for k in range(h):
-                y[k] = y[k] + tc * (x[k + 2] - y[k])
-            cur[jbest] = 1 if upper_best else -1
-        if not done:
+        res = _primal(Ilink, S, cur, y, lo, hi, scale, zero, presc, val, x, lam, IAs, pAs, U,
+                      D, u, stats)
+        if res < 0:
+            return NOT_PD
+        if res == 0:
             return QP_FAIL
     for k in range(h):
         side[k] = cur[k]
