@@ -234,6 +234,7 @@ class TwinNode(Node):
         self._last_diag_ns = None
         self._last_level = None
         self._last_now_ns = None
+        self._tick_batch = None         # a tick's recordings, queued at the tick's end
 
         # ---- publishers
         self.pub_poses = self.create_publisher(PoseArray, TOPIC_POSES, OUTPUT_QOS)
@@ -411,6 +412,18 @@ class TwinNode(Node):
                 self._record(self._in_names[e.topic], msg, t)
 
     def _on_tick(self):
+        # the tick's recordings go to the writer thread in one batch when the tick is
+        # done, so its Python work (GIL) runs in the idle rest of the period
+        self._tick_batch = []
+        try:
+            self._tick()
+        finally:
+            batch, self._tick_batch = self._tick_batch, None
+            writer = getattr(self, '_writer', None)
+            if batch and writer is not None:
+                writer.put_batch(batch)
+
+    def _tick(self):
         wall0 = time.perf_counter()
         mono0_ns = time.monotonic_ns()
         now_ns = self.get_clock().now().nanoseconds
@@ -858,7 +871,11 @@ class TwinNode(Node):
         raw = msg if isinstance(msg, bytes) else serialize_message(msg)
         writer = getattr(self, '_writer', None)
         if writer is not None:          # written by the recorder thread (record_writer.py)
-            writer.put(topic, raw, max(int(t_ns), 0))
+            batch = getattr(self, '_tick_batch', None)
+            if batch is not None:       # inside a tick: handed over at its end
+                batch.append((topic, raw, max(int(t_ns), 0)))
+            else:
+                writer.put(topic, raw, max(int(t_ns), 0))
             return
         try:
             rec.write(topic, raw, log_time_ns=max(int(t_ns), 0))

@@ -8,6 +8,11 @@ to :class:`RecordWriter` (microseconds) and a daemon thread writes it to the
 counted (``dropped``) rather than growing memory or blocking the twin. ``close``
 drains what is queued, so a clean stop loses nothing; a SIGKILL loses at most
 what was queued (milliseconds) on top of the recorder's unfinished chunk.
+
+:meth:`RecordWriter.put_batch` queues several messages as one item (one queue slot,
+one wake-up of the writer thread): the node hands over a tick's messages when the tick
+is done, so the writer's Python work (which holds the GIL) runs in the idle part of
+the period instead of interleaving with the tick.
 """
 
 from __future__ import annotations
@@ -61,28 +66,47 @@ class RecordWriter:
             self.dropped += 1
             return False
 
+    def put_batch(self, items: list) -> bool:
+        """Queue a list of ``(topic, cdr_bytes, log_time_ns)`` as one item (one slot of
+        ``max_items``), written in order; False (all counted in ``dropped``) if closed,
+        failed or full."""
+        if not items:
+            return True
+        if self._closed or self.error is not None:
+            self.dropped += len(items)
+            return False
+        try:
+            self._q.put_nowait(items)
+            return True
+        except queue.Full:
+            self.dropped += len(items)
+            return False
+
     def _run(self):
         while True:
             item = self._q.get()
             if item is _STOP:
                 return
-            if self.error is not None:
+            for one in (item if isinstance(item, list) else (item,)):
+                self._write(*one)
+
+    def _write(self, topic: str, raw: bytes, t_ns: int):
+        if self.error is not None:
+            self.dropped += 1
+            return
+        try:
+            if self.recorder.write(topic, raw, log_time_ns=int(t_ns)):
+                self.written += 1
+            else:
                 self.dropped += 1
-                continue
-            topic, raw, t_ns = item
-            try:
-                if self.recorder.write(topic, raw, log_time_ns=t_ns):
-                    self.written += 1
-                else:
-                    self.dropped += 1
-            except BridgeTwinError as err:
-                self.error = err
-                self.dropped += 1
-                if self.on_error is not None:
-                    try:
-                        self.on_error(err)
-                    except Exception:  # noqa: BLE001 - a logging failure must not kill us
-                        pass
+        except BridgeTwinError as err:
+            self.error = err
+            self.dropped += 1
+            if self.on_error is not None:
+                try:
+                    self.on_error(err)
+                except Exception:  # noqa: BLE001 - a logging failure must not kill us
+                    pass
 
     def close(self, timeout_s: float = 30.0) -> bool:
         """Drain the queue and stop the thread (idempotent); True if it stopped in time."""

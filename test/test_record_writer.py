@@ -81,3 +81,33 @@ def test_bad_size():
     """max_items below 1 is refused."""
     with pytest.raises(ValueError):
         RecordWriter(object(), max_items=0)
+
+
+def test_batches_written_in_order_with_single_puts(tmp_path):
+    """put_batch queues a list as one item: mixed with single puts, every message is in
+    the file after close, in the order put; an empty batch is a no-op; a batch after
+    close is refused and all its messages counted as dropped."""
+    p = tmp_path / 'b.mcap'
+    rec = McapRecorder(p)
+    rec.register('x', 'std_msgs/msg/Float64')
+    rec.open()
+    w = RecordWriter(rec, max_items=10)
+    i = 0
+    for k in range(200):
+        if k % 3:
+            assert w.put_batch([('x', _cdr_float64(float(i + j)), 1000 + i + j)
+                                for j in range(k % 7)])
+            i += k % 7
+        else:
+            assert w.put('x', _cdr_float64(float(i)), 1000 + i)
+            i += 1
+        while w.pending >= 9:          # bounded queue: let the writer catch up
+            threading.Event().wait(0.001)
+    assert w.put_batch([])
+    assert w.close()
+    rec.finish()
+    got = list(read_messages(p))
+    assert [m.message.data for m in got] == [float(k) for k in range(i)]
+    assert [m.log_time_ns for m in got] == list(range(1000, 1000 + i))
+    assert (w.written, w.dropped) == (i, 0)
+    assert not w.put_batch([('x', _cdr_float64(0.0), 1)] * 3) and w.dropped == 3
