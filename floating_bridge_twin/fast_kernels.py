@@ -33,6 +33,13 @@ P_L, P_HINGE_H, P_CX, P_CZ, P_DECK_E, P_MASS, P_IC, P_DM, P_DI, P_RGB, P_DEPTH, 
     P_ALPHA0, P_N, P_G, P_HAS_L, P_HAS_R = range(26)
 N_PARAMS = 26
 
+#: Rows of a workspace's float matrix ``wf`` (:func:`workspace`), each n = N + 1 long:
+#: pitch, pitch rate, node x/z, node velocities, velocity-only node accelerations
+#: (N + 1), the sweep's right-hand sides, solutions and pivots, the QP's bounds (N - 1).
+(W_TH, W_OM, W_NX, W_NZ, W_VNX, W_VNZ, W_ANX, W_ANZ, W_TAU, W_IMP, W_P, W_X, W_LAM, W_D,
+ W_U, W_VF, W_DG, W_ZERO, W_VAL, W_LO, W_HI, W_Y) = range(22)
+N_WF = 22
+
 #: status codes of :func:`step_kernel`
 OK, NOT_PD, QP_FAIL, NOT_FINITE = 0, 1, 2, 3
 
@@ -53,6 +60,21 @@ def _vertical_mass(I, k, x, mu):
     I[k, 0] += mu * x * x
     I[k, 2] -= mu * x
     I[k, 5] += mu
+
+
+@njit(cache=True)
+def workspace(n):
+    """The work arrays of one step for a chain of n = N + 1 coordinates, in five blocks
+    (a step allocates nothing else; passing them in from Python was tried and cost more
+    in argument unboxing than the allocations it saved): ``(wf (N_WF, n) float, w6
+    (2, n, 6) float (link and articulated inertias), w3 (5, n, 3) float (joint axes,
+    articulated bias forces, U, pontoon forces f and impulses fi), wb (2, n) bool
+    (prescribed joints, QP point hinges), wi (2, n) int8 (QP sides: current, next))``.
+    Row W_ZERO stays zero."""
+    wf = np.empty((N_WF, n))
+    wf[W_ZERO, :] = 0.0
+    wb = np.zeros((2, n), dtype=np.bool_)
+    return wf, np.empty((2, n, 6)), np.empty((5, n, 3)), wb, np.empty((2, n), dtype=np.int8)
 
 
 @njit(cache=True)
@@ -92,7 +114,7 @@ def kinematics(par, q, dq, th, om, nx, nz, vnx, vnz, anx, anz):
 
 @njit(cache=True)
 def loads(par, q, dq, vx, vv, va, vm, landing, x_next, with_impulse, th, om, nx, nz,
-          Ilink, S, tau, imp):
+          Ilink, S, tau, imp, vnx, vnz, anx, anz, f, fi):
     """Link inertias Ilink (n, 6), joint motion vectors S (n, 3), generalised forces
     ``tau = Q - C`` (n,) and the generalised vehicle impulse imp (n,) (kink/landing),
     every term of :func:`dynamics.assemble` and :func:`integrator.step`.
@@ -100,7 +122,8 @@ def loads(par, q, dq, vx, vv, va, vm, landing, x_next, with_impulse, th, om, nx,
     vx, vv, va, vm: vehicle deck abscissa (m), speed (m/s), along-deck acceleration
     (m/s^2) and mass (kg); ``landing``: a point moving mass arrives from the shore in
     this step (its load is then taken at x = 0); x_next (m): its abscissa after the
-    step (for kink impulses); ``with_impulse``: compute imp (else zero).
+    step (for kink impulses); ``with_impulse``: compute imp (else zero). Work arrays
+    vnx, vnz, anx, anz (N + 1,) and f, fi (N, 3) (overwritten).
     """
     N = th.shape[0]
     n = N + 1
@@ -109,13 +132,11 @@ def loads(par, q, dq, vx, vv, va, vm, landing, x_next, with_impulse, th, om, nx,
     g = par[P_G]
     mass = par[P_MASS]
     dm = par[P_DM]
-    vnx = np.empty(N + 1)
-    vnz = np.empty(N + 1)
-    anx = np.empty(N + 1)
-    anz = np.empty(N + 1)
     kinematics(par, q, dq, th, om, nx, nz, vnx, vnz, anx, anz)
-    f = np.zeros((N, 3))
-    fi = np.zeros((N, 3))
+    for k in range(N):
+        for j in range(3):
+            f[k, j] = 0.0
+            fi[k, j] = 0.0
     Ilink[0, :] = 0.0
     Ic = par[P_IC] + par[P_DI]
     rgb = par[P_RGB]
@@ -535,7 +556,7 @@ def _primal(Ilink, S, cur, y, lo, hi, scale, zero, presc, val, x, lam, IAs, pAs,
 
 @njit(cache=True)
 def project(Ilink, S, vf, a, alpha0, dt, warm, invD, side, imp, vnext, tol, pdas_rounds,
-            stats):
+            stats, wf, w6, w3, wb, wi):
     """Moreau-Jean hinge projection of vf (n,) in the Mq metric (the QP of
     :func:`hinges.project_velocity`; its solution is unique, Mq being positive definite).
 
@@ -554,12 +575,14 @@ def project(Ilink, S, vf, a, alpha0, dt, warm, invD, side, imp, vnext, tol, pdas
     1e-6 rad/s off a bound) delay the identification of the active set, and it was
     0.6-0.9x as fast as this at N = 100..3000 (benchmarks/README.md), so it is not kept.
     ``pdas_rounds=0`` runs only step 2. Every round is one O(N) sweep;
-    ``stats`` (2,) int64 += (PDAS sweeps, primal sweeps).
+    ``stats`` (2,) int64 += (PDAS sweeps, primal sweeps). ``wf, w6, w3, wb, wi``: a
+    :func:`workspace` (its rows W_X .. W_Y, IAs, pAs, U and wb, wi are overwritten; vf,
+    invD must not be views of those rows).
     Returns a status code; fills side (h,) int8, imp (h,) N m s, vnext (n,)."""
     n = vf.shape[0]
     h = n - 2
-    lo = np.empty(h)
-    hi = np.empty(h)
+    lo = wf[W_LO, :h]
+    hi = wf[W_HI, :h]
     vmax = 0.0
     for k in range(h):
         lo[k] = (-alpha0 - a[k]) / dt - vf[k + 2]
@@ -580,19 +603,21 @@ def project(Ilink, S, vf, a, alpha0, dt, warm, invD, side, imp, vnext, tol, pdas
             side[k] = 0
             imp[k] = 0.0
         return OK
-    zero = np.zeros(n)
-    presc = np.zeros(n, dtype=np.bool_)
-    val = np.zeros(n)
-    x = np.empty(n)
-    lam = np.empty(n)
-    IAs = np.empty((n, 6))
-    pAs = np.empty((n, 3))
-    U = np.empty((n, 3))
-    D = np.empty(n)
-    u = np.empty(n)
-    point = np.empty(h, dtype=np.bool_)
-    cur = np.empty(h, dtype=np.int8)
-    new = np.empty(h, dtype=np.int8)
+    zero = wf[W_ZERO]
+    presc = wb[0]
+    val = wf[W_VAL]
+    x = wf[W_X]
+    lam = wf[W_LAM]
+    IAs = w6[1]
+    pAs = w3[1]
+    U = w3[2]
+    D = wf[W_D]
+    u = wf[W_U]
+    point = wb[1, :h]
+    cur = wi[0, :h]
+    new = wi[1, :h]
+    presc[0] = False
+    presc[1] = False
     for k in range(h):
         point[k] = (hi[k] - lo[k]) <= scale
         cur[k] = warm[k]
@@ -604,7 +629,7 @@ def project(Ilink, S, vf, a, alpha0, dt, warm, invD, side, imp, vnext, tol, pdas
         return NOT_PD
     if res == 0:
         # primal fallback, cold: y = the feasible point nearest 0, violated bounds active
-        y = np.empty(h)
+        y = wf[W_Y, :h]
         for k in range(h):
             y[k] = min(max(0.0, lo[k]), hi[k])
             cur[k] = 0
@@ -633,41 +658,39 @@ def step_kernel(par, q, dq, warm, vx, vv, va, vm, dt, q_out, dq_out, side_out, i
     stats (2,) int64 (PDAS, primal). Returns a status code."""
     n = q.shape[0]
     N = n - 1
+    wf, w6, w3, wb, wi = workspace(n)
     x_next = vx + vv * dt + 0.5 * va * dt * dt
     point_mm = par[P_MOVING_MASS] > 0.5 and par[P_FOOT] <= 0.0 and vm > 0.0
     landing = point_mm and vx < 0.0 <= x_next
-    th = np.empty(N)
-    om = np.empty(N)
-    nx = np.empty(N + 1)
-    nz = np.empty(N + 1)
-    Ilink = np.empty((n, 6))
-    S = np.empty((n, 3))
-    tau = np.empty(n)
-    imp = np.empty(n)
-    loads(par, q, dq, vx, vv, va, vm, landing, x_next, True, th, om, nx, nz, Ilink, S, tau, imp)
-    p = np.empty(n)
+    th = wf[W_TH, :N]
+    om = wf[W_OM, :N]
+    nx = wf[W_NX]
+    nz = wf[W_NZ]
+    Ilink = w6[0]
+    S = w3[0]
+    tau = wf[W_TAU]
+    imp = wf[W_IMP]
+    loads(par, q, dq, vx, vv, va, vm, landing, x_next, True, th, om, nx, nz, Ilink, S, tau, imp,
+          wf[W_VNX], wf[W_VNZ], wf[W_ANX], wf[W_ANZ], w3[3, :N], w3[4, :N])
+    p = wf[W_P]
     for i in range(n):
         p[i] = dt * tau[i] + imp[i]
-    presc = np.zeros(n, dtype=np.bool_)
-    x = np.empty(n)
-    lam = np.empty(n)
-    IAs = np.empty((n, 6))
-    pAs = np.empty((n, 3))
-    U = np.empty((n, 3))
-    D = np.empty(n)
-    u = np.empty(n)
-    if not sweep(Ilink, S, p, presc, p, x, lam, IAs, pAs, U, D, u):
+    presc = wb[0]
+    x = wf[W_X]
+    U = w3[2]
+    D = wf[W_D]
+    if not sweep(Ilink, S, p, presc, p, x, wf[W_LAM], w6[1], w3[1], U, D, wf[W_U]):
         return NOT_PD
-    vf = np.empty(n)
+    vf = wf[W_VF]
     for i in range(n):
         vf[i] = dq[i] + x[i]
     alpha0 = par[P_ALPHA0]
     if alpha0 >= 0.0 and N > 1:
-        dg = np.empty(n)
+        dg = wf[W_DG]
         inverse_diagonal(S, U, D, dg)
         invD = dg[2:]
         st = project(Ilink, S, vf, q[2:], alpha0, dt, warm, invD, side_out, imp_out, dq_out,
-                     1e-12, 12, stats)
+                     1e-12, 12, stats, wf, w6, w3, wb, wi)
         if st != OK:
             return st
     else:

@@ -139,7 +139,9 @@ def _assemble(model, q, dq, vehicle: VehicleLoad | None):
     imp = np.empty(n)
     v = vehicle or VehicleLoad(0.0, 0.0, 0.0, 0.0)
     fk.loads(par, q, dq, float(v.x_m), float(v.speed_m_s), float(v.accel_m_s2),
-             float(v.mass_kg), False, 0.0, False, th, om, nx, nz, Ilink, S, tau, imp)
+             float(v.mass_kg), False, 0.0, False, th, om, nx, nz, Ilink, S, tau, imp,
+             np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty((N, 3)),
+             np.empty((N, 3)))
     return Ilink, S, tau
 
 
@@ -204,7 +206,8 @@ def project_velocity(model, q, v_free, *, vehicle: VehicleLoad | None = None, wa
     imp = np.empty(h)
     v_next = np.empty(n)
     st = fk.project(Ilink, S, vf, np.ascontiguousarray(q[2:]), model.hinge_play, dt, warm,
-                    dg[2:], side, imp, v_next, 1e-12, int(pdas_rounds), QP_SWEEPS)
+                    dg[2:], side, imp, v_next, 1e-12, int(pdas_rounds), QP_SWEEPS,
+                    *fk.workspace(n))
     if st:
         raise NumericalError(_MESSAGES.get(st, 'projection failed') + ' (fast engine)')
     return v_next, side, imp
