@@ -114,7 +114,11 @@ MAX_LAG_S = 0.5
 TICK_WINDOW = 1000
 OVERRUN_LOG = 4096
 #: sys.setswitchinterval at start-up (s; None = Python's default 5 ms): how long the
-#: recorder's writer thread may hold the GIL before the timer thread gets it back.
+#: recorder's writer thread may hold the GIL before the timer thread gets it back. Not
+#: adopted: A/B/A/B runs of bench_node.py (N = 1000, 30 s each, recording on, 2026-12-12)
+#: gave overruns not coinciding with a machine stall 0 / 1 / 7 / 5 (default / 1 ms /
+#: default / 1 ms) and tick p50 3.62 / 3.68 / 4.25 / 4.13 ms: no effect beyond the
+#: noise, once the tick's recordings go to the writer in one batch at the tick's end.
 SWITCH_INTERVAL_S = None
 #: Wave warning: a level falls only after this long below its release level (s), and
 #: the speed advice: wall-time slice per tick (fraction of the period, and no later than
