@@ -8,14 +8,15 @@ Prints the node's own diagnostics (mean core step time, tick time p50/p99/max,
 overruns, dropped steps, late ticks, largest lag of simulated time behind the clock)
 and the process CPU used per second of wall time.
 
-**Stall probe.** For the duration of each case a separate, nearly idle process
-(``STALL_PROBE``, ~1 % of a core) sleeps 1 ms in a loop and records every wake-up
-that comes more than 2 ms late (CLOCK_MONOTONIC, shared with this process). A late
-wake-up of an idle process on an idle core is the machine stalling (host preemption of
-the vCPU, no steal time reported in this VM), not the twin. Each row prints how many
-wake-ups were late by > 5 ms and > 10 ms and the largest, and how many of the node's
-overrun ticks overlap a probe stall of > 5 ms (``overruns in stalls``), so every ratio
-comes from one run.
+**Stall probe.** For the duration of each case one separate, nearly idle process per
+CPU (``STALL_PROBE``, pinned to that CPU, ~1 % of a core each) sleeps 1 ms in a loop
+and records every wake-up that comes more than 2 ms late (CLOCK_MONOTONIC, shared with
+this process). A freshly woken sleeper preempts a busy task within about a millisecond
+(CFS wake-up preemption), so a wake-up late by more than 5 ms is the machine stalling
+that CPU (host preemption of the vCPU; this VM reports no steal time), not the twin.
+Each row prints how many wake-ups (both probes together) were late by > 5 ms and
+> 10 ms and the largest, and how many of the node's overrun ticks overlap a probe stall
+of > 5 ms on either CPU (``overruns in stalls``), so every ratio comes from one run.
 Usage: python benchmarks/bench_node.py [--seconds S] [--cases fast:15,fast:1000] [--no-record]
        [--switch-interval S]
 """
@@ -51,7 +52,9 @@ from floating_bridge_twin.node import INPUT_QOS, TwinNode  # noqa: E402
 #: 2 ms late as (expected wake-up ns, lateness ns) on CLOCK_MONOTONIC; on SIGTERM print
 #: them as JSON with the number of wake-ups. Nearly idle, so its lateness is the machine's.
 STALL_PROBE = r"""
-import json, signal, sys, time
+import json, os, signal, sys, time
+if len(sys.argv) > 1:
+    os.sched_setaffinity(0, {int(sys.argv[1])})
 stop = []
 signal.signal(signal.SIGTERM, lambda *a: stop.append(1))
 late, n, mono, sleep = [], 0, time.monotonic_ns, time.sleep
@@ -67,17 +70,27 @@ json.dump({'wakeups': n, 'late': late}, sys.stdout)
 """
 
 
-def start_probe() -> subprocess.Popen:
-    p = subprocess.Popen([sys.executable, '-c', STALL_PROBE], stdout=subprocess.PIPE,
-                         text=True)
-    p.stdout.readline()                     # 'ready': the probe is sleeping
-    return p
+def start_probes() -> list:
+    """One probe pinned to each CPU this process may use: a preempted vCPU stalls only
+    what runs on it (and, through the GIL, a thread waiting for one that runs there)."""
+    procs = [subprocess.Popen([sys.executable, '-c', STALL_PROBE, str(cpu)],
+                              stdout=subprocess.PIPE, text=True)
+             for cpu in sorted(os.sched_getaffinity(0))]
+    for p in procs:
+        p.stdout.readline()                 # 'ready': the probe is sleeping
+    return procs
 
 
-def stop_probe(p: subprocess.Popen) -> dict:
-    p.send_signal(signal.SIGTERM)
-    out, _ = p.communicate(timeout=10)
-    return json.loads(out)
+def stop_probes(procs: list) -> dict:
+    """Wake-ups and late wake-ups of all probes together."""
+    out = {'wakeups': 0, 'late': []}
+    for p in procs:
+        p.send_signal(signal.SIGTERM)
+    for p in procs:
+        r = json.loads(p.communicate(timeout=10)[0])
+        out['wakeups'] += r['wakeups']
+        out['late'] += r['late']
+    return out
 
 
 def stall_overlap(late_ticks: np.ndarray, stalls: list, min_stall_ns: int) -> int:
@@ -102,7 +115,8 @@ def run(engine: str, N: int, seconds: float, tmp: Path, record: bool = True) -> 
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
-    twin = feeder = probe = None
+    twin = feeder = None
+    probes = []
     try:
         t_init = time.perf_counter()
         twin = TwinNode(context=ctx, parameter_overrides=[
@@ -117,7 +131,7 @@ def run(engine: str, N: int, seconds: float, tmp: Path, record: bool = True) -> 
         p_pos = feeder.create_publisher(PointStamped, 'vehicle/position', INPUT_QOS)
         p_mass = feeder.create_publisher(Float64, 'vehicle/mass', INPUT_QOS)
         clock = feeder.get_clock()
-        probe = start_probe()
+        probes = start_probes()
         t0 = time.monotonic()
         nxt = t0
         cpu0 = time.process_time()
@@ -133,7 +147,7 @@ def run(engine: str, N: int, seconds: float, tmp: Path, record: bool = True) -> 
                 nxt += 0.1
             ex.spin_once(timeout_sec=0.005)
         cpu = (time.process_time() - cpu0) / (time.monotonic() - t0)
-        probe_out = stop_probe(probe)
+        probe_out = stop_probes(probes)
         stalls = probe_out['late']
         late_ms = np.array([d for _, d in stalls], dtype=float) * 1e-6
         p = twin.tick_time_percentiles_us() if hasattr(twin, 'tick_time_percentiles_us') \
@@ -150,9 +164,10 @@ def run(engine: str, N: int, seconds: float, tmp: Path, record: bool = True) -> 
                     probe_wakeups=probe_out['wakeups'], overruns_logged=len(overrun_ticks),
                     overruns_in_stalls=stall_overlap(overrun_ticks, stalls, 5_000_000))
     finally:
-        if probe is not None and probe.poll() is None:
-            probe.kill()
-            probe.wait()
+        for p in probes:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
         for node in (twin, feeder):
             if node is not None:
                 node.destroy_node()
