@@ -323,10 +323,29 @@ def sweep(Ilink, S, tau, presc, val, x, lam, IAs, pAs, U, D, u):
     it ran 1.7x faster than dividing), u (n,). Returns False when an articulated pivot
     is not positive and finite (Mq not positive definite).
     """
+    return _sweep_from(Ilink, S, tau, presc, val, x, lam, IAs, pAs, U, D, u, S.shape[0] - 1)
+
+
+@njit(cache=True)
+def _sweep_from(Ilink, S, tau, presc, val, x, lam, IAs, pAs, U, D, u, start):
+    """:func:`sweep` whose backward pass starts at joint ``start``: the joints above it
+    keep what the last sweep on these arrays left (valid when their presc, val and tau
+    are unchanged), and joint start + 1 must then be prescribed (its articulated
+    inertia and bias force come back from IAs, pAs). ``start = n - 1``: a full sweep."""
     n = S.shape[0]
     c0 = c1 = c2 = c3 = c4 = c5 = 0.0
     p0 = p1 = p2 = 0.0
-    for i in range(n - 1, -1, -1):
+    if start < n - 1:
+        j = start + 1
+        c0, c1, c2, c3, c4, c5 = IAs[j, 0], IAs[j, 1], IAs[j, 2], IAs[j, 3], IAs[j, 4], IAs[j, 5]
+        s0 = S[j, 0]
+        s1 = S[j, 1]
+        s2 = S[j, 2]
+        qd = val[j]
+        p0 = pAs[j, 0] + (c0 * s0 + c1 * s1 + c2 * s2) * qd
+        p1 = pAs[j, 1] + (c1 * s0 + c3 * s1 + c4 * s2) * qd
+        p2 = pAs[j, 2] + (c2 * s0 + c4 * s1 + c5 * s2) * qd
+    for i in range(start, -1, -1):
         A0 = Ilink[i, 0] + c0
         A1 = Ilink[i, 1] + c1
         A2 = Ilink[i, 2] + c2
@@ -438,14 +457,25 @@ def inverse_diagonal(S, U, D, out):
 
 
 @njit(cache=True)
-def _hybrid(Ilink, S, side, lo, hi, zero, presc, val, x, lam, IAs, pAs, U, D, u):
+def _hybrid(Ilink, S, side, lo, hi, zero, presc, val, x, lam, IAs, pAs, U, D, u,
+            changed=-1):
     """Velocity change x (n,) and stop impulses lam with hinges ``side != 0`` held at
-    their bound (hi for +1, lo for -1) and no other impulse."""
+    their bound (hi for +1, lo for -1) and no other impulse. ``changed`` >= 0: only that
+    hinge's side differs from the last call on these arrays, so the backward pass
+    restarts just above it (at the first prescribed joint beyond it), not at the tip."""
     h = side.shape[0]
+    n = S.shape[0]
     for k in range(h):
         presc[k + 2] = side[k] != 0
         val[k + 2] = hi[k] if side[k] > 0 else lo[k]
-    return sweep(Ilink, S, zero, presc, val, x, lam, IAs, pAs, U, D, u)
+    start = n - 1
+    if changed >= 0:
+        j = changed + 3                 # first joint above the changed one
+        while j < n and not presc[j]:
+            j += 1
+        if j < n:
+            start = j - 1
+    return _sweep_from(Ilink, S, zero, presc, val, x, lam, IAs, pAs, U, D, u, start)
 
 
 @njit(cache=True)
@@ -475,16 +505,28 @@ def _pdas(Ilink, S, cur, new, lo, hi, point, invD, scale, rounds, zero, presc, v
           IAs, pAs, U, D, u, stats):
     """Primal-dual active set from the sides ``cur`` (h,) int8, at most ``rounds`` O(N)
     sweeps. Returns 1 when the set is a fixed point (x, lam then solve the QP), 0 when
-    the rounds ran out, -1 when Mq is not positive definite."""
+    the rounds ran out or the method thrashes (more than half the hinges change side in
+    a round, or the number changing did not fall in two rounds running: with every
+    hinge at a stop it flips them all, round after round, and the rounds left would
+    be wasted), -1 when Mq is not positive definite."""
     h = cur.shape[0]
+    last = h + 1
+    grew = 0
     for _ in range(rounds):
         stats[0] += 1
         if not _hybrid(Ilink, S, cur, lo, hi, zero, presc, val, x, lam, IAs, pAs, U, D, u):
             return -1
         if _pdas_test(cur, new, x, lam, lo, hi, point, invD, scale):
             return 1
+        changes = 0
         for k in range(h):
+            if cur[k] != new[k]:
+                changes += 1
             cur[k] = new[k]
+        grew = grew + 1 if changes >= last else 0
+        if grew >= 2 or (changes > 8 and 2 * changes > h):
+            return 0
+        last = changes
     return 0
 
 
@@ -495,12 +537,16 @@ def _primal(Ilink, S, cur, y, lo, hi, scale, zero, presc, val, x, lam, IAs, pAs,
     start: y (h,) inside [lo, hi] with every hinge of the working set ``cur`` (h,) int8
     at its bound. One change of the working set per O(N) sweep. Returns 1 when solved
     (x, lam, cur then hold the solution), 0 when the rounds ran out, -1 when Mq is not
-    positive definite."""
+    positive definite. Each round changes one hinge, so its sweep's backward pass
+    restarts at that hinge (:func:`_hybrid`).
+    """
     h = cur.shape[0]
     max_iter = 4 * h + 20
+    changed = -1
     for _ in range(max_iter):
         stats[1] += 1
-        if not _hybrid(Ilink, S, cur, lo, hi, zero, presc, val, x, lam, IAs, pAs, U, D, u):
+        if not _hybrid(Ilink, S, cur, lo, hi, zero, presc, val, x, lam, IAs, pAs, U, D, u,
+                       changed):
             return -1
         jbest = -1
         tbest = np.inf
@@ -546,11 +592,13 @@ def _primal(Ilink, S, cur, y, lo, hi, scale, zero, presc, val, x, lam, IAs, pAs,
             if wbest <= thr:
                 return 1
             cur[kw] = 0
+            changed = kw
             continue
         tc = min(max(tbest, 0.0), 1.0)
         for k in range(h):
             y[k] = y[k] + tc * (x[k + 2] - y[k])
         cur[jbest] = 1 if upper_best else -1
+        changed = jbest
     return 0
 
 
