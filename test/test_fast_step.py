@@ -117,6 +117,58 @@ def test_hybrid_sweep_is_the_kkt_solution(N):
     assert np.all(lam[free] == 0.0)
 
 
+def test_partial_backward_restart_is_the_full_sweep():
+    """The primal method's sweeps restart their backward pass above the one hinge whose
+    side changed (fast_kernels._hybrid with ``changed``); over 40 random one-hinge
+    changes on a 60-pontoon chain the restarted sweep gives bit for bit the velocity
+    changes and impulses of a full sweep on fresh arrays."""
+    rng = np.random.default_rng(7)
+    m = BridgeModel(pontoons=60, hinge_play=0.01)
+    q, _ = _random_state(m, rng)
+    Ilink, S, _ = fs._assemble(m, q, np.zeros_like(q), None)
+    n, h = S.shape[0], S.shape[0] - 2
+    lo, hi = -1.0 - rng.random(h), 1.0 + rng.random(h)
+    side = rng.integers(-1, 2, h).astype(np.int8)
+
+    def arrays():
+        return (np.zeros(n), np.zeros(n, dtype=np.bool_), np.zeros(n), np.empty(n),
+                np.empty(n), np.empty((n, 6)), np.empty((n, 3)), np.empty((n, 3)),
+                np.empty(n), np.empty(n))
+
+    kept = arrays()
+    assert fk._hybrid(Ilink, S, side, lo, hi, *kept)
+    for _ in range(40):
+        k = int(rng.integers(h))
+        side[k] = (side[k] + 2) % 3 - 1          # -1 -> 0 -> 1 -> -1
+        assert fk._hybrid(Ilink, S, side, lo, hi, *kept, k)
+        fresh = arrays()
+        assert fk._hybrid(Ilink, S, side, lo, hi, *fresh)
+        assert np.array_equal(kept[3], fresh[3]) and np.array_equal(kept[4], fresh[4])
+
+
+def test_projection_all_hinges_at_stops_n100():
+    """The stress case of bench_scaling.py ('all': a zigzag with every hinge pushed into
+    its stop, where PDAS thrashes, stops early, and the primal method with restarted
+    sweeps solves the QP) gives the dense reference's sides and impulses."""
+    m = BridgeModel(pontoons=100)
+    s = equilibrium_state(m, vehicle_x=0.45 * m.bridge_length, vehicle_speed=10.0)
+    sign = np.where(np.arange(99) % 2 == 0, 1.0, -1.0)
+    s.q[2:] = m.hinge_play * sign
+    s.dq[2:] = 0.5 * sign
+    veh = VehicleLoad(s.vehicle_x, 0.0, 0.0, s.vehicle_mass)
+    asm = assemble(m, kinematics(s.q, s.dq, m.pontoon_length), veh)
+    v_free = s.dq + np.linalg.solve(asm.Mq, m.dt * asm.rhs)
+    v_ref, side_ref, imp_ref = ref_project(cho_factor(asm.Mq), v_free, s.q[2:], m.hinge_play,
+                                           m.dt, warm=sign.astype(np.int8))
+    sw0 = fs.QP_SWEEPS.copy()
+    v, side, imp = fs.project_velocity(m, s.q, v_free, vehicle=veh, warm=sign.astype(np.int8))
+    assert fs.QP_SWEEPS[1] > sw0[1]                 # the primal method did run
+    assert np.count_nonzero(side_ref) >= 90
+    assert np.array_equal(side, side_ref)
+    assert np.max(np.abs(imp - imp_ref)) <= 1e-7 * np.max(np.abs(imp_ref))
+    assert np.max(np.abs(v - v_ref)) <= 1e-7 * np.max(np.abs(v_ref))
+
+
 def _stopped_state(N, play, steps):
     """A 135 t load parked mid-bridge on small free play: many hinges at their stops."""
     m = BridgeModel(pontoons=N, vehicle_mass=135000.0, hinge_play=play, engine='reference')
