@@ -461,13 +461,19 @@ def _hybrid(Ilink, S, side, lo, hi, zero, presc, val, x, lam, IAs, pAs, U, D, u,
             changed=-1):
     """Velocity change x (n,) and stop impulses lam with hinges ``side != 0`` held at
     their bound (hi for +1, lo for -1) and no other impulse. ``changed`` >= 0: only that
-    hinge's side differs from the last call on these arrays, so the backward pass
-    restarts just above it (at the first prescribed joint beyond it), not at the tip."""
+    hinge's side differs from the last call on these arrays (same lo, hi), so only its
+    presc and val are set and the backward pass restarts just above it (at the first
+    prescribed joint beyond it), not at the tip."""
     h = side.shape[0]
     n = S.shape[0]
-    for k in range(h):
+    if changed >= 0:
+        k = changed
         presc[k + 2] = side[k] != 0
         val[k + 2] = hi[k] if side[k] > 0 else lo[k]
+    else:
+        for k in range(h):
+            presc[k + 2] = side[k] != 0
+            val[k + 2] = hi[k] if side[k] > 0 else lo[k]
     start = n - 1
     if changed >= 0:
         j = changed + 3                 # first joint above the changed one
