@@ -36,8 +36,8 @@ Outputs: ``bridge/pontoon_poses`` (PoseArray, every tick),
 to keep the accumulation ahead below ``warn_accumulation_m``; computed by
 :class:`predict.SpeedAdvisor` in time slices taken from the tick's slack: at most
 ``ADVICE_BUDGET_FRACTION`` of the period and only until ``ADVICE_DEADLINE_FRACTION`` of
-the period after the tick started; under sim time a fixed ``ADVICE_SIM_STEPS`` steps per
-tick, so lock-step replays are reproducible) and ``diagnostics`` (node health, 1 Hz).
+the period after the tick started, nothing in a tick that carries a backlog; under sim
+time a fixed ``ADVICE_SIM_STEPS`` steps per tick, so lock-step replays are reproducible) and ``diagnostics`` (node health, 1 Hz).
 
 All physics is in the core; this module converts and wires.
 """
@@ -104,8 +104,9 @@ TOPIC_DIAG = 'diagnostics'
 #: A tick does at most this many periods' worth of core steps; the rest is carried.
 MAX_CATCHUP_PERIODS = 5
 #: The core steps of a tick end this fraction of the period (wall clock) after the tick
-#: started (not under use_sim_time); the rest of the period is for publishing.
-WALL_BUDGET_FRACTION = 0.5
+#: started (not under use_sim_time); the rest of the period is for publishing. At
+#: N = 1000 a period's 10 steps take ~1.6 ms, so a tick can catch up 2.5 periods' worth.
+WALL_BUDGET_FRACTION = 0.4
 #: Largest lag (s) of the simulated time behind the node clock that is caught up over the
 #: next ticks; a larger backlog is dropped (dropped_steps) and counts an overrun.
 MAX_LAG_S = 0.5
@@ -503,7 +504,8 @@ class TwinNode(Node):
         if done > 0:
             self._step_us_sum += (time.perf_counter() - t_step0) * 1e6
             self._step_us_n += done
-        self._publish(now_ns, wall0)
+        # a tick that carries a backlog gives the advisor nothing: catching up first
+        self._publish(now_ns, wall0 if done == n else None)
         self.ticks += 1
         self.tick_times_ns.append(now_ns)
         if len(self.tick_times_ns) > 100000:
@@ -603,10 +605,11 @@ class TwinNode(Node):
         st.values.append(KeyValue(key='assessed_level', value=_LEVEL_TEXT.get(assessed, '?')))
 
     # ------------------------------------------------------------------ outputs
-    def _publish(self, now_ns: int, tick_start_s: float | None = None):
+    def _publish(self, now_ns: int, tick_start_s: float | None):
         """Publish (and record) the outputs of one tick; ``tick_start_s`` is the tick's
         start (time.perf_counter, s): the advisor gets only the slack before
-        ADVICE_DEADLINE_FRACTION of the period after it."""
+        ADVICE_DEADLINE_FRACTION of the period after it; None (a tick that carries a
+        backlog) gives it nothing (not under use_sim_time: fixed steps there)."""
         m, st = self.model, self.state
         if not st.is_finite():          # never publish NaN (the core refuses such steps)
             return
@@ -631,7 +634,9 @@ class TwinNode(Node):
             adv_wall, adv_steps = math.inf, ADVICE_SIM_STEPS
         else:
             adv_wall, adv_steps = ADVICE_BUDGET_FRACTION * self._period_s, 1 << 30
-            if tick_start_s is not None:
+            if tick_start_s is None:
+                adv_wall = 0.0                          # catching up: no advice step
+            else:
                 slack = ADVICE_DEADLINE_FRACTION * self._period_s - (
                     time.perf_counter() - tick_start_s)
                 adv_wall = min(adv_wall, slack)        # <= 0: no advice step this tick
