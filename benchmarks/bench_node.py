@@ -17,8 +17,12 @@ that CPU (host preemption of the vCPU; this VM reports no steal time), not the t
 Each row prints how many wake-ups (both probes together) were late by > 5 ms and
 > 10 ms and the largest, and how many of the node's overrun ticks overlap a probe stall
 of > 5 ms on either CPU (``overruns in stalls``), so every ratio comes from one run.
-Usage: python benchmarks/bench_node.py [--seconds S] [--cases fast:15,fast:1000] [--no-record]
-       [--switch-interval S]
+A case ``engine:N:inline`` runs the node with ``advice_process`` false (the speed advice
+time-sliced in the tick); otherwise the advice runs in the node's child process, whose
+CPU is not in the "CPU s per s" column (this process only); "advices" counts the advice
+computations finished in the run.
+Usage: python benchmarks/bench_node.py [--seconds S] [--cases fast:15,fast:1000:inline,...]
+       [--no-record] [--switch-interval S]
 """
 
 import argparse
@@ -108,7 +112,8 @@ def stall_overlap(late_ticks: np.ndarray, stalls: list, min_stall_ns: int) -> in
 CASES = (('fast', 15), ('reference', 15), ('fast', 100), ('reference', 100), ('fast', 1000))
 
 
-def run(engine: str, N: int, seconds: float, tmp: Path, record: bool = True) -> dict:
+def run(engine: str, N: int, seconds: float, tmp: Path, record: bool = True,
+        advice_process: bool = True) -> dict:
     cfg = tmp / f'bridge_{engine}_{N}.yaml'
     model = BridgeModel(pontoons=N, engine=engine, vehicle_speed=10.0)
     cfg.write_text(yaml.safe_dump(model.to_dict()))
@@ -120,8 +125,10 @@ def run(engine: str, N: int, seconds: float, tmp: Path, record: bool = True) -> 
     try:
         t_init = time.perf_counter()
         twin = TwinNode(context=ctx, parameter_overrides=[
-            Parameter('config', value=str(cfg)), Parameter('rate_hz', value=100.0)]
-            + ([Parameter('record_path', value=str(tmp / f'rec_{engine}_{N}.mcap'))]
+            Parameter('config', value=str(cfg)), Parameter('rate_hz', value=100.0),
+            Parameter('advice_process', value=advice_process)]
+            + ([Parameter('record_path',
+                          value=str(tmp / f'rec_{engine}_{N}_{int(advice_process)}.mcap'))]
                if record else []))
         t_init = time.perf_counter() - t_init
         feeder = rclpy.create_node('bench_feeder', context=ctx)
@@ -162,7 +169,8 @@ def run(engine: str, N: int, seconds: float, tmp: Path, record: bool = True) -> 
                     stalls5=int((late_ms > 5).sum()), stalls10=int((late_ms > 10).sum()),
                     stall_max_ms=float(late_ms.max()) if len(late_ms) else 0.0,
                     probe_wakeups=probe_out['wakeups'], overruns_logged=len(overrun_ticks),
-                    overruns_in_stalls=stall_overlap(overrun_ticks, stalls, 5_000_000))
+                    overruns_in_stalls=stall_overlap(overrun_ticks, stalls, 5_000_000),
+                    advices=twin.advisor.completed)
     finally:
         for p in probes:
             if p.poll() is None:
@@ -187,24 +195,27 @@ def main() -> None:
     args = ap.parse_args()
     if args.switch_interval is not None:
         node_mod.SWITCH_INTERVAL_S = args.switch_interval or None
-    cases = CASES if not args.cases else [
-        (c.split(':')[0], int(c.split(':')[1])) for c in args.cases.split(',')]
+    cases = [(e, n, True) for e, n in CASES] if not args.cases else [
+        (c.split(':')[0], int(c.split(':')[1]), not c.endswith(':inline'))
+        for c in args.cases.split(',')]
     print(f'recording: {"off" if args.no_record else "on"}; {args.seconds:g} s per case; '
           f'node.SWITCH_INTERVAL_S {getattr(node_mod, "SWITCH_INTERVAL_S", None)}; '
           f'load average {os.getloadavg()[0]:.2f}')
-    print('| engine | N | start-up s | core us/step | tick p50 / p99 / max ms | ticks '
+    print('| engine | N | advice | start-up s | core us/step | tick p50 / p99 / max ms | ticks '
           '| overruns (in stalls) | dropped steps | late ticks | max lag ms '
-          '| probe stalls > 5 / > 10 ms, max ms | CPU s per s |')
-    print('|---|---|---|---|---|---|---|---|---|---|---|---|')
+          '| probe stalls > 5 / > 10 ms, max ms | advices | CPU s per s |')
+    print('|---|---|---|---|---|---|---|---|---|---|---|---|---|---|')
     with tempfile.TemporaryDirectory() as d:
-        for engine, N in cases:
-            r = run(engine, N, args.seconds, Path(d), record=not args.no_record)
-            print(f"| {engine} | {N} | {r['init_s']:.2f} | {r['step_us']:.1f} | "
+        for engine, N, proc in cases:
+            r = run(engine, N, args.seconds, Path(d), record=not args.no_record,
+                    advice_process=proc)
+            print(f"| {engine} | {N} | {'process' if proc else 'inline'} | "
+                  f"{r['init_s']:.2f} | {r['step_us']:.1f} | "
                   f"{r['p50'] / 1e3:.2f} / {r['p99'] / 1e3:.2f} / {r['tick_max_us'] / 1e3:.1f} | "
                   f"{r['ticks']} | {r['overruns']} ({r['overruns_in_stalls']} of "
                   f"{r['overruns_logged']} logged) | {r['dropped']} | {r['late_ticks']} | "
                   f"{r['max_lag_ms']:.1f} | {r['stalls5']} / {r['stalls10']}, "
-                  f"{r['stall_max_ms']:.1f} | {r['cpu']:.2f} |", flush=True)
+                  f"{r['stall_max_ms']:.1f} | {r['advices']} | {r['cpu']:.2f} |", flush=True)
 
 
 if __name__ == '__main__':

@@ -34,10 +34,13 @@ Outputs: ``bridge/pontoon_poses`` (PoseArray, every tick),
 (DiagnosticArray, transient-local, 10 Hz and on every level change),
 ``bridge/advised_speed`` (Float64, m/s: the highest speed, down to a floor, predicted
 to keep the accumulation ahead below ``warn_accumulation_m``; computed by
-:class:`predict.SpeedAdvisor` in time slices taken from the tick's slack: at most
+:class:`predict.SpeedAdvisor`: with ``advice_process`` (default) whole, in a child
+process (:class:`advice_worker.AdviceWorker`, a request at most every
+``ADVICE_PROCESS_INTERVAL_S``), else in time slices taken from the tick's slack: at most
 ``ADVICE_BUDGET_FRACTION`` of the period and only until ``ADVICE_DEADLINE_FRACTION`` of
 the period after the tick started, nothing in a tick that carries a backlog; under sim
-time a fixed ``ADVICE_SIM_STEPS`` steps per tick, so lock-step replays are reproducible) and ``diagnostics`` (node health, 1 Hz).
+time always in the tick, a fixed ``ADVICE_SIM_STEPS`` steps per tick, so lock-step
+replays are reproducible) and ``diagnostics`` (node health, 1 Hz).
 
 All physics is in the core; this module converts and wires.
 """
@@ -65,6 +68,7 @@ from visualization_msgs.msg import MarkerArray
 
 from . import __version__
 from . import ros_convert as rc
+from .advice_worker import AdviceWorker
 from .bag_input import TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED, VehicleTracker, read_vehicle_bag
 from .config import config_dir
 from .errors import BridgeTwinError, InputError, NumericalError, RecordingError
@@ -130,6 +134,11 @@ DETECTOR_HOLD_S = 2.0
 ADVICE_BUDGET_FRACTION = 0.2
 ADVICE_DEADLINE_FRACTION = 0.6
 ADVICE_SIM_STEPS = 20
+#: with advice_process: a new advice request at most this often (s); an advice costs
+#: 0.04 s (2 predictions) to ~0.3 s (a bisection) at N = 15 and 0.3 to ~1.5 s at
+#: N = 1000, so the child idles much of the time on short bridges instead of holding a
+#: core, and on long ones it works back to back
+ADVICE_PROCESS_INTERVAL_S = 0.2
 ADVICE_HORIZON_S, ADVICE_DT_S, ADVICE_FLOOR_M_S = 3.0, 0.004, 1.0
 #: Largest |speed| accepted on vehicle/speed (m/s) and mass (kg): see input_guard.
 MAX_SPEED_M_S = _GUARD_MAX_SPEED_M_S
@@ -184,6 +193,11 @@ class TwinNode(Node):
             'queue depth (keep-last, reliable) of the vehicle input subscriptions: at '
             'R Hz a stall longer than depth/R s drops the oldest inputs; in [1, 100000]; '
             'read-only after start', 'messages', read_only=True))
+        self.declare_parameter('advice_process', True, _desc(
+            'compute the speed advice in a child process (the other core; a fresh advice '
+            'every few tenths of a second to ~2 s instead of a time slice of each tick); '
+            'under use_sim_time the advice always stays time-sliced in the tick, so '
+            'lock-step replays are reproducible; read-only after start', '', read_only=True))
         self.declare_parameter('input_bag', '', _desc(
             "'' = vehicle inputs from topics; a path = read them from this MCAP bag and "
             'feed them by node-clock time; read-only after start', 'path', read_only=True))
@@ -294,6 +308,15 @@ class TwinNode(Node):
         # out of the garbage collector's generations (gc.freeze), so a full collection
         # no longer walks the whole heap inside a tick (tens of ms in a large process)
         self.detector.wave_speed_m_s(m)
+        self.advice_worker = None
+        if self.get_parameter('advice_process').value and not self._sim_time:
+            try:
+                self.advice_worker = AdviceWorker(m)
+            except (OSError, RuntimeError) as err:        # no processes here: stay inline
+                self.get_logger().warning(f'advice process not started ({err}); the speed '
+                                          'advice stays time-sliced in the tick')
+            self.advisor.worker = self.advice_worker
+            self.advisor.min_interval_s = ADVICE_PROCESS_INTERVAL_S
         gc.collect()
         gc.freeze()
         if SWITCH_INTERVAL_S is not None:
@@ -360,8 +383,8 @@ class TwinNode(Node):
 
     def parameter_snapshot(self) -> dict:
         names = ['config', 'record_path', 'record_overwrite', 'record_dir', 'record_max_bytes',
-                 'record_max_duration_s', 'input_depth', 'input_bag', *self._MUTABLE,
-                 'use_sim_time']
+                 'record_max_duration_s', 'input_depth', 'advice_process', 'input_bag',
+                 *self._MUTABLE, 'use_sim_time']
         return {n: self.get_parameter(n).value for n in names}
 
     # ------------------------------------------------------------------ core
@@ -720,6 +743,13 @@ class TwinNode(Node):
             if w is not None:
                 kv.append(KeyValue(key='recording_queue', value=str(w.pending)))
                 kv.append(KeyValue(key='recording_dropped', value=str(w.dropped)))
+        aw = self.advice_worker
+        kv.append(KeyValue(key='advice_process', value=(
+            'off' if aw is None else 'running' if aw.alive else 'stopped')))
+        kv.append(KeyValue(key='advice_completed', value=str(self.advisor.completed)))
+        kv.append(KeyValue(key='advice_errors', value=str(self.advisor.errors)))
+        if self.advisor.last_error:
+            kv.append(KeyValue(key='last_advice_error', value=self.advisor.last_error))
         rec_failed = self.recording_error or (
             self.recorder.failed if self.recorder is not None else None)
         if self.recorder is not None or self.recording_error:
@@ -736,6 +766,9 @@ class TwinNode(Node):
             msgs.append(f'clock jumped back {self.clock_jumps_back} times (twin restarted)')
         if self.overruns:
             msgs.append(f'{self.overruns} overruns')
+        if aw is not None and not aw.alive:
+            level = max(level, DiagnosticStatus.WARN)
+            msgs.append('advice process stopped: no new speed advice')
         if self._last_numerical is not None and \
                 0 <= (now_ns - self._last_numerical[0]) * 1e-9 <= NUMERICAL_ERROR_HOLD_S:
             level = DiagnosticStatus.ERROR
@@ -919,6 +952,8 @@ class TwinNode(Node):
 
     def destroy_node(self):
         self.finish_recording()
+        if getattr(self, 'advice_worker', None) is not None:
+            self.advice_worker.close()
         return super().destroy_node()
 
 

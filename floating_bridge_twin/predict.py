@@ -271,11 +271,18 @@ class SpeedAdvisor:
     ``wall_budget_s <= 0`` runs none) and returns the latest
     finished :class:`Advice` (or None before the first). ``age_s(t)`` is how old the
     state that advice was computed from is.
+
+    With ``worker`` (an :class:`~floating_bridge_twin.advice_worker.AdviceWorker`) the
+    same :func:`advise` runs whole in that process instead: ``tick`` only collects a
+    finished advice and hands the worker a copy of ``state`` when it is idle and the
+    last request is at least ``min_interval_s`` (s) old (budget and step arguments
+    unused, never blocking). A failed request is counted in ``errors`` and its message
+    kept in ``last_error``.
     """
 
     def __init__(self, *, threshold_m: float, floor_m_s: float = 1.0, horizon_s: float = 3.0,
                  lookahead_m: float = 30.0, dt_s: float | None = 0.004, tol_m_s: float = 0.25,
-                 margin_m: float = 0.002):
+                 margin_m: float = 0.002, worker=None, min_interval_s: float = 0.0):
         self.threshold_m, self.floor_m_s, self.horizon_s = threshold_m, floor_m_s, horizon_s
         self.lookahead_m, self.dt_s, self.tol_m_s = lookahead_m, dt_s, tol_m_s
         self.margin_m = margin_m
@@ -283,11 +290,40 @@ class SpeedAdvisor:
         self.last: Advice | None = None
         self.completed = 0
         self._step_s = (0.0, 0)       # (sum s, count) of advice step times, across jobs
+        self.worker = worker
+        self.min_interval_s = float(min_interval_s)
+        self.errors = 0
+        self.last_error: str | None = None
+        self._discard = False         # the request in flight predates a reset()
 
     def reset(self) -> None:
         self.job, self.last = None, None
+        self._discard = self.worker is not None and self.worker.busy
+
+    def _kwargs(self) -> dict:
+        return dict(threshold_m=self.threshold_m, floor_m_s=self.floor_m_s,
+                    horizon_s=self.horizon_s, lookahead_m=self.lookahead_m, dt_s=self.dt_s,
+                    tol_m_s=self.tol_m_s, margin_m=self.margin_m)
+
+    def _tick_worker(self, state: State):
+        res = self.worker.poll()
+        if res is not None:
+            if self._discard:
+                self._discard = False
+            elif res[0] == 'ok':
+                self.last = res[1]
+                self.completed += 1
+            else:
+                self.errors += 1
+                self.last_error = res[1]
+        if not self.worker.busy and self.worker.alive and \
+                time.monotonic() - self.worker.submitted_at_s >= self.min_interval_s:
+            self.worker.submit(state, **self._kwargs())
+        return self.last
 
     def tick(self, model, state: State, wall_budget_s: float, max_steps: int = 1 << 30):
+        if self.worker is not None:
+            return self._tick_worker(state)
         if self.job is None:
             self.job = AdviceJob(model, state, threshold_m=self.threshold_m,
                                  floor_m_s=self.floor_m_s, horizon_s=self.horizon_s,

@@ -14,6 +14,7 @@ twin:
     record_max_bytes: 0          # bytes, rotate to <stem>_001.mcap ... past this size; 0 = no limit (read-only)
     record_max_duration_s: 0.0   # s, rotate when a file spans this much log time; 0 = no limit (read-only)
     input_depth: 1000            # messages, keep-last depth of the vehicle input subscriptions (read-only)
+    advice_process: true         # speed advice in a child process (wall clock only; read-only)
     input_bag: ''                # '' = inputs from topics; a path = inputs from this bag (read-only)
     vehicle_mass: 50000.0        # kg, used until a vehicle/mass message arrives
     warn_accumulation_m: 0.05    # m, accumulation ahead of the vehicle raising WARN

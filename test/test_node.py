@@ -122,6 +122,46 @@ def test_poses_at_configured_rate():
         rig.close()
 
 
+def test_advice_from_the_child_process_under_the_wall_clock():
+    """Wall clock, advice_process true (the default): the speed advice comes from the
+    child process (diagnostics: advice_process 'running', advice_completed >= 1) and
+    reaches bridge/wave_warning (advice_available true, with an advised speed) within
+    a few seconds of a 50 t vehicle at 12 m/s entering; destroying the node stops the
+    child. With advice_process false the advice stays in the tick (no child)."""
+    rig = Rig()
+    try:
+        warnings, diags = [], []
+        rig.test.create_subscription(DiagnosticArray, 'bridge/wave_warning',
+                                     lambda m: warnings.append(m.status[0]), WARNING_QOS)
+        rig.test.create_subscription(DiagnosticArray, 'diagnostics',
+                                     lambda m: diags.append(m.status[0]), 10)
+        w = rig.twin.advice_worker
+        assert w is not None and w.alive
+        feed = _drive(rig, 12.0, 50000.0, 2.0)
+        t_end = time.monotonic() + 30.0
+        while time.monotonic() < t_end and not (
+                rig.twin.advisor.completed >= 1 and warnings and
+                {kv.key: kv.value for kv in warnings[-1].values}.get('advice_available')
+                == 'True'):
+            rig.spin_for(0.5, feed)
+        kv = {k.key: k.value for k in warnings[-1].values}
+        assert kv.get('advice_available') == 'True', kv
+        assert float(kv['predicted_accumulation_m']) >= 0.0
+        rig.spin_for(1.2, feed)
+        hk = {k.key: k.value for k in diags[-1].values}
+        assert hk['advice_process'] == 'running' and int(hk['advice_completed']) >= 1, hk
+        assert hk['advice_errors'] == '0'
+    finally:
+        rig.close()
+    w._proc.join(10.0)
+    assert not w._proc.is_alive()
+    rig = Rig([Parameter('advice_process', value=False)])
+    try:
+        assert rig.twin.advice_worker is None and rig.twin.advisor.worker is None
+    finally:
+        rig.close()
+
+
 def _max_level(speed, mass, start_x, sim_seconds, factor=0.4):
     """Run the twin under use_sim_time with a /clock this test publishes at ``factor`` x
     real time (so the core keeps up on a loaded machine), feeding a vehicle at constant

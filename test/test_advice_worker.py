@@ -1,0 +1,106 @@
+"""advice_worker: the speed advice computed in a child process."""
+
+import math
+import os
+import time
+
+import numpy as np
+import pytest
+
+from floating_bridge_twin.advice_worker import AdviceWorker
+from floating_bridge_twin.errors import BridgeTwinError
+from floating_bridge_twin.model import BridgeModel
+from floating_bridge_twin.predict import SpeedAdvisor, advise
+from floating_bridge_twin.state import equilibrium_state
+
+KW = dict(threshold_m=0.05, floor_m_s=1.0, horizon_s=0.6, lookahead_m=30.0, dt_s=0.004,
+          tol_m_s=0.5, margin_m=0.002)
+
+
+def _wait(worker, timeout_s=60.0):
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        out = worker.poll(0.05)
+        if out is not None:
+            return out
+    raise AssertionError('no answer from the advice worker')
+
+
+@pytest.fixture(scope='module')
+def bridge():
+    m = BridgeModel(pontoons=6, vehicle_speed=12.0)
+    s = equilibrium_state(m, vehicle_x=5.0, vehicle_speed=12.0, vehicle_mass=50000.0)
+    return m, s
+
+
+def test_worker_gives_the_in_process_advice(bridge):
+    """The child runs the same advise() on a pickled copy of the state: its Advice equals
+    the one computed in this process field by field (same code, same floats), and the
+    state handed over is not modified."""
+    m, s = bridge
+    q0 = s.q.copy()
+    ref = advise(m, s, **KW)
+    with AdviceWorker(m) as w:
+        assert w.submit(s, **KW)
+        assert not w.submit(s, **KW)               # one request in flight at a time
+        kind, got = _wait(w)
+    assert kind == 'ok'
+    assert np.array_equal(s.q, q0)
+    for f in ('advised_speed_m_s', 'current_speed_m_s', 'predicted_at_current_m',
+              'predicted_at_advised_m', 'feasible', 'evaluations', 'steps', 'state_t_s'):
+        assert getattr(got, f) == getattr(ref, f), f
+    for a, b in zip(got.predictions, ref.predictions):
+        assert np.array_equal(a.node_accumulation_m, b.node_accumulation_m)
+
+
+def test_bad_request_is_an_error_answer_and_the_worker_goes_on(bridge):
+    """A request advise() refuses (a NaN state) comes back as ('error', message naming
+    the input) instead of killing the child, which then answers the next request."""
+    m, s = bridge
+    bad = s.copy()
+    bad.q[0] = math.nan
+    with AdviceWorker(m) as w:
+        w.submit(bad, **KW)
+        kind, msg = _wait(w)
+        assert kind == 'error' and 'InputError' in msg and 'state' in msg
+        w.submit(s, **KW)
+        assert _wait(w)[0] == 'ok'
+
+
+def test_close_is_idempotent_and_the_child_exits_with_its_pipe(bridge):
+    """close() twice is fine and stops the child; a child whose parent end of the pipe
+    closes (what a SIGKILLed node leaves) exits on its own; submit after close refuses."""
+    m, s = bridge
+    w = AdviceWorker(m)
+    pid = w._proc.pid
+    w.close()
+    w.close()
+    assert not w.alive and w._proc.exitcode is not None
+    with pytest.raises(BridgeTwinError):
+        w.submit(s, **KW)
+    w2 = AdviceWorker(m)
+    w2._conn.close()                                # the parent's end goes away
+    w2._proc.join(30.0)
+    assert w2._proc.exitcode == 0
+    assert pid != w2._proc.pid
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)
+
+
+def test_speed_advisor_with_a_worker_never_blocks_and_discards_stale_answers(bridge):
+    """SpeedAdvisor(worker=...) hands the worker the state and returns at once; the
+    finished advice appears in a later tick; an answer to a request made before reset()
+    (old thresholds) is dropped, not shown."""
+    m, s = bridge
+    with AdviceWorker(m) as w:
+        adv = SpeedAdvisor(worker=w, **KW)
+        t0 = time.perf_counter()
+        assert adv.tick(m, s, 0.0) is None
+        assert time.perf_counter() - t0 < 0.05 and w.busy
+        adv.reset()                                  # the answer in flight is now stale
+        t_end = time.monotonic() + 60.0
+        while adv.completed == 0 and time.monotonic() < t_end:
+            adv.tick(m, s, 0.0)
+            time.sleep(0.02)
+        assert adv.completed == 1 and w.submitted >= 2 and w.finished >= 2
+        assert adv.last.advised_speed_m_s == advise(m, s, **KW).advised_speed_m_s
