@@ -11,7 +11,8 @@ blocking, in a later tick.
 The child is started with ``spawn`` (never ``fork``: the parent runs middleware threads)
 and serves one request at a time over a pipe: ``(state, keyword arguments)`` in,
 ``('ok', Advice)`` or ``('error', message)`` out. It exits when the pipe closes, so a
-parent that dies (even by SIGKILL) leaves no worker behind. No rclpy here.
+parent that dies (even by SIGKILL) leaves no worker behind; it ignores SIGINT (a
+Ctrl-C in the terminal reaches the node, which closes the pipe). No rclpy here.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from __future__ import annotations
 import math
 import multiprocessing as mp
 import os
+import signal
 import time
 
 from .errors import BridgeTwinError
@@ -37,6 +39,9 @@ WORKER_NICE = 10
 def _serve(conn, model_dict: dict) -> None:
     """The child's loop: one advice per request until the pipe closes or None comes."""
     from .predict import advise               # imported here: the child's own import
+    # Ctrl-C reaches the whole process group: the child leaves it to the node, which
+    # then closes the pipe (no KeyboardInterrupt traceback from here)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         os.nice(WORKER_NICE)                  # the node's tick and its peers come first
     except OSError:

@@ -104,3 +104,60 @@ def test_speed_advisor_with_a_worker_never_blocks_and_discards_stale_answers(bri
             time.sleep(0.02)
         assert adv.completed == 1 and w.submitted >= 2 and w.finished >= 2
         assert adv.last.advised_speed_m_s == advise(m, s, **KW).advised_speed_m_s
+
+
+def _children(pid):
+    """PIDs whose parent is ``pid`` (from /proc)."""
+    out = []
+    for d in os.listdir('/proc'):
+        if d.isdigit():
+            try:
+                with open(f'/proc/{d}/stat') as f:
+                    fields = f.read().rsplit(')', 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                out.append(int(d))
+    return out
+
+
+def test_sigkilled_twin_leaves_no_advice_process(tmp_path):
+    """The twin executable (wall clock, inputs from a bag, advice_process true) has its
+    advice child; SIGKILL the twin and the child, whose pipe has closed, exits by itself
+    within a few seconds (no orphan keeps a core busy). The child is usually computing
+    at the kill, so this covers its exit on the failed send; the exit on a closed pipe
+    while idle is test_close_is_idempotent_and_the_child_exits_with_its_pipe."""
+    import random
+    import signal
+    import subprocess
+    import sys
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, PYTHONPATH=str(root), ROS_DOMAIN_ID=str(random.randint(1, 101)),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'floating_bridge_twin.cli', 'twin', '--ros-args',
+         '-p', f"input_bag:={root / 'bags' / 'crossing_50t_15ms.mcap'}"],
+        env=env, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        t_end = time.monotonic() + 30.0
+        kids = []
+        while time.monotonic() < t_end and not kids:
+            assert proc.poll() is None, 'twin exited early'
+            kids = _children(proc.pid)
+            time.sleep(0.1)
+        assert kids, 'no advice process under the twin'
+        time.sleep(1.0)                     # let it take requests
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    t_end = time.monotonic() + 15.0
+    alive = kids
+    while alive and time.monotonic() < t_end:
+        time.sleep(0.1)
+        alive = [k for k in alive if os.path.exists(f'/proc/{k}') and
+                 open(f'/proc/{k}/stat').read().rsplit(')', 1)[1].split()[0] != 'Z']
+    assert not alive, f'advice process(es) {alive} outlived the SIGKILLed twin'
