@@ -133,7 +133,8 @@ def test_recovered_counts_agree_with_the_rates_and_the_bag(killed_runs):
     """In every recovered file with >= 0.5 s of poses: one displacement per pose (+-1,
     the cut), poses at 100 Hz (median interval within 20 %, and at least half the ticks
     over the span even with a stall of the killed process on a shared machine), markers
-    at 10 Hz and diagnostics at 1 Hz (within rounding), and each input topic a prefix
+    at 10 Hz (at most 20 % over, at least half), diagnostics at 1 Hz (within rounding),
+    and each input topic a prefix
     of the bag's messages shifted by one common offset (the node feeds the bag by node
     time), read with the project's reader from the truncated original."""
     from floating_bridge_twin.recording import read_messages
