@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 import pytest
+from proc_helpers import sigkill
 
 from floating_bridge_twin.advice_worker import AdviceWorker
 from floating_bridge_twin.errors import BridgeTwinError
@@ -148,12 +149,9 @@ def test_sigkilled_twin_leaves_no_advice_process(tmp_path):
             time.sleep(0.1)
         assert kids, 'no advice process under the twin'
         time.sleep(1.0)                     # let it take requests
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(timeout=10)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        sigkill(proc)
+    assert proc.returncode == -signal.SIGKILL
     t_end = time.monotonic() + 15.0
     alive = kids
     while alive and time.monotonic() < t_end:

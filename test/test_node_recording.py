@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from proc_helpers import sigkill
 
 ROOT = Path(__file__).resolve().parent.parent
 BAG = ROOT / 'bags' / 'realistic_crossing_50t.mcap'
@@ -61,12 +62,8 @@ def killed_run(tmp_path_factory):
         time.sleep(4.0)
         assert proc.poll() is None, 'twin exited early'
         kill_ns = time.time_ns()
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(timeout=10)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        sigkill(proc)
     assert proc.returncode == -signal.SIGKILL
     return rec, kill_ns
 

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from proc_helpers import sigkill
 
 ROOT = Path(__file__).resolve().parent.parent
 BAG = ROOT / 'bags' / 'realistic_crossing_50t.mcap'
@@ -61,12 +62,8 @@ def _kill_once(tmp: Path, delay_s: float) -> dict:
         time.sleep(delay_s)
         assert proc.poll() is None, 'twin exited early'
         kill_ns = time.time_ns()
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(timeout=30)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        sigkill(proc, timeout_s=30.0)
     assert proc.returncode == -signal.SIGKILL
     out = tmp / 'fixed.mcap'
     res = subprocess.run([sys.executable, '-m', 'floating_bridge_twin.cli', 'recover',
