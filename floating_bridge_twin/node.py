@@ -134,11 +134,13 @@ DETECTOR_HOLD_S = 2.0
 ADVICE_BUDGET_FRACTION = 0.2
 ADVICE_DEADLINE_FRACTION = 0.6
 ADVICE_SIM_STEPS = 20
-#: with advice_process: a new advice request at most this often (s); an advice costs
-#: 0.04 s (2 predictions) to ~0.3 s (a bisection) at N = 15 and 0.3 to ~1.5 s at
-#: N = 1000, so the child idles much of the time on short bridges instead of holding a
-#: core, and on long ones it works back to back
+#: with advice_process: a new advice request at most every ADVICE_PROCESS_INTERVAL_S
+#: (s) and at most ADVICE_PROCESS_DUTY of the time busy: an advice costs 0.04 s (2
+#: predictions) to ~0.3 s (a bisection) at N = 15 and 0.3 to ~1.5 s at N = 1000; on
+#: two shared cores a child working back to back cost the tick more overruns
+#: (bench_node.py, N = 1000, 60 s: 111 against 69 inline, 202 advices a minute)
 ADVICE_PROCESS_INTERVAL_S = 0.2
+ADVICE_PROCESS_DUTY = 0.5
 ADVICE_HORIZON_S, ADVICE_DT_S, ADVICE_FLOOR_M_S = 3.0, 0.004, 1.0
 #: Largest |speed| accepted on vehicle/speed (m/s) and mass (kg): see input_guard.
 MAX_SPEED_M_S = _GUARD_MAX_SPEED_M_S
@@ -317,6 +319,7 @@ class TwinNode(Node):
                                           'advice stays time-sliced in the tick')
             self.advisor.worker = self.advice_worker
             self.advisor.min_interval_s = ADVICE_PROCESS_INTERVAL_S
+            self.advisor.max_duty = ADVICE_PROCESS_DUTY
         gc.collect()
         gc.freeze()
         if SWITCH_INTERVAL_S is not None:

@@ -275,14 +275,16 @@ class SpeedAdvisor:
     With ``worker`` (an :class:`~floating_bridge_twin.advice_worker.AdviceWorker`) the
     same :func:`advise` runs whole in that process instead: ``tick`` only collects a
     finished advice and hands the worker a copy of ``state`` when it is idle and the
-    last request is at least ``min_interval_s`` (s) old (budget and step arguments
-    unused, never blocking). A failed request is counted in ``errors`` and its message
+    last request is at least ``min_interval_s`` (s) old and at least its own duration
+    divided by ``max_duty`` (so the child computes at most that fraction of the time;
+    budget and step arguments unused, never blocking). A failed request is counted in ``errors`` and its message
     kept in ``last_error``.
     """
 
     def __init__(self, *, threshold_m: float, floor_m_s: float = 1.0, horizon_s: float = 3.0,
                  lookahead_m: float = 30.0, dt_s: float | None = 0.004, tol_m_s: float = 0.25,
-                 margin_m: float = 0.002, worker=None, min_interval_s: float = 0.0):
+                 margin_m: float = 0.002, worker=None, min_interval_s: float = 0.0,
+                 max_duty: float = 1.0):
         self.threshold_m, self.floor_m_s, self.horizon_s = threshold_m, floor_m_s, horizon_s
         self.lookahead_m, self.dt_s, self.tol_m_s = lookahead_m, dt_s, tol_m_s
         self.margin_m = margin_m
@@ -292,6 +294,8 @@ class SpeedAdvisor:
         self._step_s = (0.0, 0)       # (sum s, count) of advice step times, across jobs
         self.worker = worker
         self.min_interval_s = float(min_interval_s)
+        self.max_duty = float(max_duty)
+        self._worker_s = 0.0          # wall time (s) the last request took, answer included
         self.errors = 0
         self.last_error: str | None = None
         self._discard = False         # the request in flight predates a reset()
@@ -308,6 +312,7 @@ class SpeedAdvisor:
     def _tick_worker(self, state: State):
         res = self.worker.poll()
         if res is not None:
+            self._worker_s = time.monotonic() - self.worker.submitted_at_s
             if self._discard:
                 self._discard = False
             elif res[0] == 'ok':
@@ -316,8 +321,9 @@ class SpeedAdvisor:
             else:
                 self.errors += 1
                 self.last_error = res[1]
+        wait_s = max(self.min_interval_s, self._worker_s / self.max_duty)
         if not self.worker.busy and self.worker.alive and \
-                time.monotonic() - self.worker.submitted_at_s >= self.min_interval_s:
+                time.monotonic() - self.worker.submitted_at_s >= wait_s:
             self.worker.submit(state, **self._kwargs())
         return self.last
 
