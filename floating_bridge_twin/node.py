@@ -197,7 +197,8 @@ class TwinNode(Node):
             'read-only after start', 'messages', read_only=True))
         self.declare_parameter('advice_process', True, _desc(
             'compute the speed advice in a child process (the other core; a fresh advice '
-            'every few tenths of a second to ~2 s instead of a time slice of each tick); '
+            'every ~0.2 s at N = 15 to ~0.8 s at N = 1000, instead of a time slice of each '
+            'tick); '
             'under use_sim_time the advice always stays time-sliced in the tick, so '
             'lock-step replays are reproducible; read-only after start', '', read_only=True))
         self.declare_parameter('input_bag', '', _desc(

@@ -107,6 +107,27 @@ def test_speed_advisor_with_a_worker_never_blocks_and_discards_stale_answers(bri
         assert adv.last.advised_speed_m_s == advise(m, s, **KW).advised_speed_m_s
 
 
+def test_speed_advisor_holds_its_worker_to_the_duty_and_the_interval(bridge):
+    """With max_duty 0.5 a request that took T s lets the next one go only 2 T after it
+    was sent, and min_interval_s is a floor: the advisor does not hand the idle worker a
+    new state before then, and does once the wait is over."""
+    m, s = bridge
+    with AdviceWorker(m) as w:
+        adv = SpeedAdvisor(worker=w, min_interval_s=0.0, max_duty=0.5, **KW)
+        adv._worker_s = 30.0                     # as if the last request took 30 s
+        w.submitted_at_s = time.monotonic() - 59.0
+        adv.tick(m, s, 0.0)
+        assert w.submitted == 0                  # 59 s < 2 x 30 s
+        w.submitted_at_s = time.monotonic() - 61.0
+        adv.tick(m, s, 0.0)
+        assert w.submitted == 1
+        _wait(w)
+        adv2 = SpeedAdvisor(worker=w, min_interval_s=100.0, max_duty=1.0, **KW)
+        w.submitted_at_s = time.monotonic() - 99.0
+        adv2.tick(m, s, 0.0)
+        assert w.submitted == 1                  # the interval's floor holds
+
+
 def _children(pid):
     """PIDs whose parent is ``pid`` (from /proc)."""
     out = []
