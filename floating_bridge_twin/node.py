@@ -311,14 +311,12 @@ class TwinNode(Node):
         # out of the garbage collector's generations (gc.freeze), so a full collection
         # no longer walks the whole heap inside a tick (tens of ms in a large process)
         self.detector.wave_speed_m_s(m)
-        self.advice_worker = None
         if self.get_parameter('advice_process').value and not self._sim_time:
             try:
-                self.advice_worker = AdviceWorker(m)
+                self.advisor.worker = AdviceWorker(m)
             except (OSError, RuntimeError) as err:        # no processes here: stay inline
                 self.get_logger().warning(f'advice process not started ({err}); the speed '
                                           'advice stays time-sliced in the tick')
-            self.advisor.worker = self.advice_worker
             self.advisor.min_interval_s = ADVICE_PROCESS_INTERVAL_S
             self.advisor.max_duty = ADVICE_PROCESS_DUTY
         gc.collect()
@@ -953,6 +951,11 @@ class TwinNode(Node):
             (self.get_logger().error if error else self.get_logger().info)(text)
         else:
             print(f'[twin] {text}', file=sys.stderr)
+
+    @property
+    def advice_worker(self):
+        """The speed advice's child process (:class:`AdviceWorker`), or None (inline)."""
+        return self.advisor.worker
 
     def destroy_node(self):
         self.finish_recording()
