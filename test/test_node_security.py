@@ -166,21 +166,27 @@ def _read_rotated(paths):
     return per_file
 
 
+def _rotated_run(tmp_path, rotation, files):
+    """Run the twin recording to tmp_path/run.mcap with the ``rotation`` parameter until
+    it has written ``files`` files; finish it; (recorder, ticks of the node)."""
+    h = Harness([Parameter('record_path', value=str(tmp_path / 'run.mcap')), rotation])
+    try:
+        h.spin_until(lambda: len(h.twin.recorder.paths) >= files, timeout_s=60.0)
+    finally:
+        rec = h.twin.recorder
+        h.twin.finish_recording()
+        ticks = h.twin.ticks
+        h.close()
+    return rec, ticks
+
+
 def test_rotation_by_size_keeps_every_file_under_the_limit_and_loses_nothing(tmp_path):
     """record_max_bytes = 40 kB: the recording rotates into >= 3 files, each a
     finished MCAP no larger than the limit, read identically by the project's reader
     and rosbags; pose log times increase across the files with no duplicate, and the
     files together hold exactly one pose per tick of the node."""
     limit = 40_000
-    h = Harness([Parameter('record_path', value=str(tmp_path / 'run.mcap')),
-                 Parameter('record_max_bytes', value=limit)])
-    try:
-        h.spin_until(lambda: len(h.twin.recorder.paths) >= 4, timeout_s=60.0)
-    finally:
-        rec = h.twin.recorder
-        h.twin.finish_recording()
-        ticks = h.twin.ticks
-        h.close()
+    rec, ticks = _rotated_run(tmp_path, Parameter('record_max_bytes', value=limit), 4)
     paths = rec.paths
     assert paths[0] == tmp_path / 'run.mcap' and paths[1] == tmp_path / 'run_001.mcap'
     sizes = [p.stat().st_size for p in paths]
@@ -198,15 +204,7 @@ def test_rotation_by_duration_bounds_each_files_span(tmp_path):
     (file order) the span would have reached 0.5 s; the poses together are one per
     tick, in increasing log time."""
     from mcap.reader import make_reader
-    h = Harness([Parameter('record_path', value=str(tmp_path / 'run.mcap')),
-                 Parameter('record_max_duration_s', value=0.5)])
-    try:
-        h.spin_until(lambda: len(h.twin.recorder.paths) >= 5, timeout_s=60.0)
-    finally:
-        rec = h.twin.recorder
-        h.twin.finish_recording()
-        ticks = h.twin.ticks
-        h.close()
+    rec, ticks = _rotated_run(tmp_path, Parameter('record_max_duration_s', value=0.5), 5)
     per_file = _read_rotated(rec.paths)
     spans = [(max(t for _, t in msgs) - min(t for _, t in msgs)) * 1e-9 for msgs in per_file]
     assert all(s < 0.5 for s in spans), spans
