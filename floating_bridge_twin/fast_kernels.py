@@ -689,7 +689,7 @@ def project(Ilink, S, vf, a, alpha0, dt, warm, invD, side, imp, vnext, tol, pdas
             cur[k] = 0
             if y[k] != 0.0:
                 cur[k] = -1 if y[k] > 0 else 1
-            if hi[k] - lo[k] <= scale and cur[k] == 0:
+            if point[k] and cur[k] == 0:
                 cur[k] = 1
         res = _primal(Ilink, S, cur, y, lo, hi, scale, zero, presc, val, x, lam, IAs, pAs, U,
                       D, u, stats)
