@@ -19,7 +19,7 @@ venv: $(STAMP)
 
 ## Run the twin on the bundled default and write a summary (see README).
 demo: $(STAMP)
-	$(PY) -m floating_bridge_twin.demo --out out/demo
+	$(PY) -m floating_bridge_twin.cli.demo --out out/demo
 
 ## Run the full test suite.
 test: $(STAMP)

@@ -27,11 +27,11 @@ setup(
     python_requires='>=3.10',
     entry_points={
         'console_scripts': [
-            'floating-bridge-twin = floating_bridge_twin.cli:main',
-            'twin = floating_bridge_twin.node:main',
-            'play = floating_bridge_twin.player:main',
-            'replay = floating_bridge_twin.cmd_replay:replay_main',
-            'plot = floating_bridge_twin.cmd_replay:plot_main',
+            'floating-bridge-twin = floating_bridge_twin.cli.main:main',
+            'twin = floating_bridge_twin.ros.node:main',
+            'play = floating_bridge_twin.ros.player:main',
+            'replay = floating_bridge_twin.cli.cmd_replay:replay_main',
+            'plot = floating_bridge_twin.cli.cmd_replay:plot_main',
         ],
     },
 )

@@ -48,7 +48,7 @@ def _publisher(duration_s: float, rate_hz: float, depth: int, out: Path) -> None
     from rclpy.qos import QoSProfile
     from std_msgs.msg import Float64
 
-    from floating_bridge_twin.node import INPUT_QOS
+    from floating_bridge_twin.ros.node import INPUT_QOS
     rclpy.init()
     node = rclpy.create_node('load_publisher')
     qos = QoSProfile(history=INPUT_QOS.history, depth=depth,
@@ -191,7 +191,7 @@ def main(argv=None) -> int:
         raise SystemExit(f'publisher failed ({pub.returncode})')
     published = json.loads(pub_json.read_text())
 
-    from floating_bridge_twin.recording import read_messages
+    from floating_bridge_twin.io.recording import read_messages
     counts, in_lat, diag, got_i, pose_t = {}, [], None, set(), []
     for m in read_messages(rec):
         counts[m.topic] = counts.get(m.topic, 0) + 1

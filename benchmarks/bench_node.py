@@ -48,9 +48,9 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
-from floating_bridge_twin import node as node_mod  # noqa: E402
-from floating_bridge_twin.model import BridgeModel  # noqa: E402
-from floating_bridge_twin.node import INPUT_QOS, TwinNode  # noqa: E402
+from floating_bridge_twin.ros import node as node_mod  # noqa: E402
+from floating_bridge_twin.core.model import BridgeModel  # noqa: E402
+from floating_bridge_twin.ros.node import INPUT_QOS, TwinNode  # noqa: E402
 
 #: The stall probe (run with ``python -c``): sleep 1 ms, note every wake-up more than
 #: 2 ms late as (expected wake-up ns, lateness ns) on CLOCK_MONOTONIC; on SIGTERM print

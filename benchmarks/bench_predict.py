@@ -21,11 +21,11 @@ import time
 
 import numpy as np
 
-from floating_bridge_twin import node as twin_node
-from floating_bridge_twin.integrator import step
-from floating_bridge_twin.model import BridgeModel
-from floating_bridge_twin.predict import advise, predict
-from floating_bridge_twin.simulate import simulate
+from floating_bridge_twin.ros import node as twin_node
+from floating_bridge_twin.core.engines import step
+from floating_bridge_twin.core.model import BridgeModel
+from floating_bridge_twin.analysis.prediction import advise, predict
+from floating_bridge_twin.analysis.simulate import simulate
 
 REF = 'msg_config/reference_50t.yaml'
 
@@ -60,7 +60,7 @@ def main() -> None:
     us_pstep = t_pred / p.steps * 1e6
     t_adv, adv = best(lambda: advise(m, st, threshold_m=0.05, floor_m_s=1.0, horizon_s=hor,
                                      dt_s=dt_p), max(a.repeat // 2, 1))
-    from floating_bridge_twin.state import equilibrium_state
+    from floating_bridge_twin.core.state import equilibrium_state
     st_in = equilibrium_state(m, vehicle_x=-5.0, vehicle_speed=15.0)
     t_bis, adv_b = best(lambda: advise(m, st_in, threshold_m=0.055, floor_m_s=3.0,
                                        horizon_s=hor, dt_s=dt_p), max(a.repeat // 2, 1))

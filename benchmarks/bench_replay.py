@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 _CHILD_REPLAY = r'''
 import json, resource, sys, time
-from floating_bridge_twin.replay import replay
+from floating_bridge_twin.viz.replay import replay
 t = time.perf_counter()
 s = replay(sys.argv[1], rrd=sys.argv[2])
 wall = time.perf_counter() - t
@@ -36,7 +36,7 @@ print(json.dumps({'messages': s.messages, 'frames': s.frames, 'wall_s': wall,
 
 _CHILD_READ = r'''
 import json, resource, sys, time
-from floating_bridge_twin.recording import read_messages
+from floating_bridge_twin.io.recording import read_messages
 t = time.perf_counter()
 n = sum(1 for m in read_messages(sys.argv[1]) if not m.topic.endswith('bridge/markers'))
 wall = time.perf_counter() - t
@@ -46,7 +46,7 @@ print(json.dumps({'messages': n, 'wall_s': wall,
 
 _CHILD_BASE = r'''
 import json, resource
-import floating_bridge_twin.replay
+import floating_bridge_twin.viz.replay
 print(json.dumps({'peak_rss_mb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
 '''
 

@@ -19,10 +19,10 @@ import time
 
 import numpy as np
 
-from floating_bridge_twin import fast_step
-from floating_bridge_twin.integrator import step
-from floating_bridge_twin.model import BridgeModel
-from floating_bridge_twin.state import equilibrium_state
+from floating_bridge_twin.core.engines import fast as fast_step
+from floating_bridge_twin.core.engines import step
+from floating_bridge_twin.core.model import BridgeModel
+from floating_bridge_twin.core.state import equilibrium_state
 
 SIZES = (15, 100, 300, 1000, 3000)
 # reference steps per timing block, where affordable (its all-stops QP falls back to a

@@ -11,9 +11,9 @@ import time
 
 import numpy as np
 
-from floating_bridge_twin.integrator import step
-from floating_bridge_twin.model import BridgeModel
-from floating_bridge_twin.state import equilibrium_state
+from floating_bridge_twin.core.engines import step
+from floating_bridge_twin.core.model import BridgeModel
+from floating_bridge_twin.core.state import equilibrium_state
 
 
 def bench(n_pontoons: int, steps: int) -> float:

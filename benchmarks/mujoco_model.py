@@ -23,8 +23,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from floating_bridge_twin.homogeneous import GRAVITY
-from floating_bridge_twin.state import equilibrium_node_height
+from floating_bridge_twin.core.homogeneous import GRAVITY
+from floating_bridge_twin.core.state import equilibrium_node_height
 
 _G = np.array([0.5 - 0.5 / np.sqrt(3.0), 0.5 + 0.5 / np.sqrt(3.0)])
 

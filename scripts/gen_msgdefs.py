@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Generate ``floating_bridge_twin/msgdefs.py`` from the installed ROS 2 ``.msg`` files.
+"""Generate ``floating_bridge_twin/io/msgdefs.py`` from the installed ROS 2 ``.msg`` files.
 
 The ROS 2 Kilted wheels (``ros-std-msgs`` ...) ship the interface sources under
 ``<venv>/share/<pkg>/msg/<Type>.msg``.  This script concatenates them the way
@@ -30,7 +30,7 @@ import sysconfig
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
-OUT = REPO / 'floating_bridge_twin' / 'msgdefs.py'
+OUT = REPO / 'floating_bridge_twin' / 'io' / 'msgdefs.py'
 
 #: Top-level types exposed in MSGDEFS (dependencies are embedded in each text).
 TYPES = (

@@ -27,11 +27,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from floating_bridge_twin.linear import analyse  # noqa: E402
-from floating_bridge_twin.model import BridgeModel  # noqa: E402
-from floating_bridge_twin.simulate import simulate  # noqa: E402
-from floating_bridge_twin.statics import static_equilibrium  # noqa: E402
-from floating_bridge_twin.sweep import crossing_duration  # noqa: E402
+from floating_bridge_twin.analysis.linear import analyse  # noqa: E402
+from floating_bridge_twin.core.model import BridgeModel  # noqa: E402
+from floating_bridge_twin.analysis.simulate import simulate  # noqa: E402
+from floating_bridge_twin.core.statics import static_equilibrium  # noqa: E402
+from floating_bridge_twin.analysis.sweep import crossing_duration  # noqa: E402
 
 REF50 = ROOT / 'msg_config' / 'reference_50t.yaml'
 SPEEDS = (3.0, 6.0, 9.0, 10.0, 15.0)
@@ -298,7 +298,7 @@ def main(argv=None) -> int:
         W[key] = w
     text = tables(R, QS, W)
     if not a.quick:
-        from floating_bridge_twin.sweep import sweep, write_markdown, write_plot
+        from floating_bridge_twin.analysis.sweep import sweep, write_markdown, write_plot
         rows = sweep(base(), (1.87, 3.0, 6.0, 9.0, 10.0, 15.0), (50000.0, 135000.0), node=6,
                      workers=a.workers)
         write_markdown(rows, out / 'sweep.md')

@@ -31,7 +31,7 @@ WALL_KEYS = ('wall_time_s', 'real_time_factor')
 
 def simulate_summaries() -> dict:
     """``simulate`` summary (JSON-ready dict) per bundled scenario, wall-clock fields removed."""
-    from floating_bridge_twin.cli import main as cli_main
+    from floating_bridge_twin.cli.main import main as cli_main
     import contextlib
     import io
     out = {}
@@ -51,7 +51,7 @@ def simulate_summaries() -> dict:
 def twin_displacements(bag: Path | None = None) -> dict:
     """Displacement digest (m) of the lock-step bag-fed twin, read back with rosbags."""
     from rosbags.highlevel import AnyReader
-    from floating_bridge_twin import demo
+    from floating_bridge_twin.cli import demo
     bag = Path(bag) if bag is not None else ROOT / 'bags' / 'realistic_crossing_50t.mcap'
     with tempfile.TemporaryDirectory() as tmp:
         health = demo.run_twin_demo(bag, Path(tmp))

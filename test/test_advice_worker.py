@@ -8,11 +8,12 @@ import numpy as np
 import pytest
 from proc_helpers import sigkill
 
-from floating_bridge_twin.advice_worker import AdviceWorker
-from floating_bridge_twin.errors import BridgeTwinError
-from floating_bridge_twin.model import BridgeModel
-from floating_bridge_twin.predict import SpeedAdvisor, advise
-from floating_bridge_twin.state import equilibrium_state
+from floating_bridge_twin.runtime.advice_worker import AdviceWorker
+from floating_bridge_twin.core.errors import BridgeTwinError
+from floating_bridge_twin.core.model import BridgeModel
+from floating_bridge_twin.analysis.prediction import advise
+from floating_bridge_twin.runtime.advisor import SpeedAdvisor
+from floating_bridge_twin.core.state import equilibrium_state
 
 KW = dict(threshold_m=0.05, floor_m_s=1.0, horizon_s=0.6, lookahead_m=30.0, dt_s=0.004,
           tol_m_s=0.5, margin_m=0.002)

@@ -1,4 +1,4 @@
-"""Tests of the bundled vehicle bags, floating_bridge_twin.bag_input and VehicleTracker.
+"""Tests of the bundled vehicle bags, floating_bridge_twin.io.bag_input and VehicleTracker.
 
 The bags in bags/ must read back with two independent readers (rosbags AnyReader
 and mcap_ros2) with the contract's topics, types, rates and noise, and be
@@ -23,10 +23,10 @@ from mcap_ros2.writer import Writer as McapRos2Writer
 from numpy.testing import assert_allclose
 from rosbags.highlevel import AnyReader
 
-from floating_bridge_twin.bag_input import (InputEvent, VehicleTracker, read_vehicle_bag)
-from floating_bridge_twin.errors import BagError, InputError
-from floating_bridge_twin.msgdefs import msgdef
-from floating_bridge_twin.vehicle_profiles import TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED
+from floating_bridge_twin.io.bag_input import (InputEvent, VehicleTracker, read_vehicle_bag)
+from floating_bridge_twin.core.errors import BagError, InputError
+from floating_bridge_twin.io.msgdefs import msgdef
+from floating_bridge_twin.io.vehicle_profiles import TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED
 
 REPO = Path(__file__).resolve().parent.parent
 BAGS = REPO / 'bags'

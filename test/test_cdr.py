@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from floating_bridge_twin.cdr import float64_multiarray_cdr, pose_array_cdr
+from floating_bridge_twin.io.cdr import float64_multiarray_cdr, pose_array_cdr
 
 rclpy_ser = pytest.importorskip('rclpy.serialization')
 from geometry_msgs.msg import Pose, PoseArray  # noqa: E402
@@ -55,9 +55,9 @@ def test_multiarray_bytes_equal_rclpy(label, k):
 def test_node_messages_fast_path_equals_message_path():
     """ros_convert's CDR fast path for poses and displacements decodes to exactly the
     messages its object path builds (N = 15 and N = 150, a bent bridge)."""
-    from floating_bridge_twin import ros_convert as rc
-    from floating_bridge_twin.model import BridgeModel
-    from floating_bridge_twin.state import equilibrium_state
+    from floating_bridge_twin.ros import convert as rc
+    from floating_bridge_twin.core.model import BridgeModel
+    from floating_bridge_twin.core.state import equilibrium_state
     for n in (15, 150):
         m = BridgeModel(pontoons=n)
         q = equilibrium_state(m).q
@@ -72,9 +72,9 @@ def test_node_messages_fast_path_equals_message_path():
 def test_long_bridge_markers_are_one_cube_list():
     """Above MARKER_CUBES_MAX pontoons the pontoons are one CUBE_LIST with a point per
     pontoon centre; below, one CUBE each."""
-    from floating_bridge_twin import ros_convert as rc
-    from floating_bridge_twin.model import BridgeModel
-    from floating_bridge_twin.state import equilibrium_state
+    from floating_bridge_twin.ros import convert as rc
+    from floating_bridge_twin.core.model import BridgeModel
+    from floating_bridge_twin.core.state import equilibrium_state
     from visualization_msgs.msg import Marker
     for n, count in ((rc.MARKER_CUBES_MAX, rc.MARKER_CUBES_MAX), (rc.MARKER_CUBES_MAX + 1, 1)):
         m = BridgeModel(pontoons=n)
@@ -90,10 +90,10 @@ def test_markers_cdr_decodes_to_markers_msg():
     MARKER_CUBES_MAX pontoons, plain rclpy serialisation below) decodes to the message
     markers_msg builds: N = 15, 101 and 1000, bent bridges, vehicle on and off, every
     warning level, and with ChainGeometry in place of Kinematics."""
-    from floating_bridge_twin import ros_convert as rc
-    from floating_bridge_twin.kinematics import chain_geometry
-    from floating_bridge_twin.model import BridgeModel
-    from floating_bridge_twin.state import equilibrium_state
+    from floating_bridge_twin.ros import convert as rc
+    from floating_bridge_twin.core.kinematics import chain_geometry
+    from floating_bridge_twin.core.model import BridgeModel
+    from floating_bridge_twin.core.state import equilibrium_state
     from visualization_msgs.msg import MarkerArray
     for n in (15, rc.MARKER_CUBES_MAX + 1, 1000):
         m = BridgeModel(pontoons=n)

@@ -99,7 +99,7 @@ def test_colcon_build_and_ament_index_resolve_twin(workspace):
         p = _ros2_run_path(ros_env, ws, exe)
         assert p.resolve().parent == install / 'lib' / PKG, p
         assert p.is_file() and os.access(p, os.X_OK), p
-    code = ('import floating_bridge_twin as f; from floating_bridge_twin.config import '
+    code = ('import floating_bridge_twin as f; from floating_bridge_twin.core.config import '
             'config_dir; print(f.__file__); print(config_dir())')
     out = subprocess.run([sys.executable, '-c', code], env=ros_env, cwd=ws,
                          capture_output=True, text=True, timeout=60)
@@ -130,7 +130,7 @@ def test_installed_twin_fed_by_installed_play(workspace, tmp_path):
     from rclpy.executors import SingleThreadedExecutor
     from rosbags.highlevel import AnyReader
 
-    from floating_bridge_twin.node import WARNING_QOS
+    from floating_bridge_twin.ros.node import WARNING_QOS
 
     ws, ros_env = workspace
     domain = random.randint(1, 101)

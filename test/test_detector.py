@@ -6,12 +6,12 @@ import math
 import numpy as np
 import pytest
 
-from floating_bridge_twin import detector as dt
-from floating_bridge_twin.errors import ConfigError, InputError
-from floating_bridge_twin.integrator import step
-from floating_bridge_twin.model import BridgeModel
-from floating_bridge_twin.simulate import simulate
-from floating_bridge_twin.state import equilibrium_state
+from floating_bridge_twin.analysis import detector as dt
+from floating_bridge_twin.core.errors import ConfigError, InputError
+from floating_bridge_twin.core.engines import step
+from floating_bridge_twin.core.model import BridgeModel
+from floating_bridge_twin.analysis.simulate import simulate
+from floating_bridge_twin.core.state import equilibrium_state
 
 
 def _q_from_pitches(model, theta):

@@ -1,4 +1,4 @@
-"""Cross-checks of floating_bridge_twin.dynamics (physics.md sections 3-4).
+"""Cross-checks of floating_bridge_twin.core.dynamics (physics.md sections 3-4).
 
 Everything the module computes by suffix sums and Frobenius products is rebuilt
 here from definitions: the kinetic energy ``T = sum_k tr(W_0k J_0k W_0k^T)/2`` and
@@ -28,14 +28,14 @@ import numpy as np
 import pytest
 from scipy import integrate
 
-from floating_bridge_twin import homogeneous as hm
-from floating_bridge_twin.dynamics import (VehicleLoad, assemble, bias, jacobian_row,
+from floating_bridge_twin.core import homogeneous as hm
+from floating_bridge_twin.core.dynamics import (VehicleLoad, assemble, bias, jacobian_row,
                                            mass_matrix, point_mass_matrix, project_vertical)
-from floating_bridge_twin.hydro import buoyancy_points, buoyancy_potential
-from floating_bridge_twin.kinematics import kinematics
-from floating_bridge_twin.model import BridgeModel, EndSupport
-from floating_bridge_twin.state import equilibrium_state
-from floating_bridge_twin.vehicle import load_points
+from floating_bridge_twin.core.hydro import buoyancy_points, buoyancy_potential
+from floating_bridge_twin.core.kinematics import kinematics
+from floating_bridge_twin.core.model import BridgeModel, EndSupport
+from floating_bridge_twin.core.state import equilibrium_state
+from floating_bridge_twin.core.vehicle import load_points
 
 G = 9.81
 SEEDS = range(6)

@@ -19,16 +19,16 @@ at every step.
 import numpy as np
 import pytest
 
-from floating_bridge_twin import fast_kernels as fk
-from floating_bridge_twin import fast_step as fs
-from floating_bridge_twin import integrator
-from floating_bridge_twin.dynamics import VehicleLoad, assemble
-from floating_bridge_twin.errors import ConfigError, InputError, NumericalError
-from floating_bridge_twin.hinges import project_velocity as ref_project
-from floating_bridge_twin.hydro import immersion_profile
-from floating_bridge_twin.kinematics import kinematics
-from floating_bridge_twin.model import BridgeModel
-from floating_bridge_twin.state import equilibrium_state
+from floating_bridge_twin.core.engines import fast_kernels as fk
+from floating_bridge_twin.core.engines import fast as fs
+from floating_bridge_twin.core import engines as integrator
+from floating_bridge_twin.core.dynamics import VehicleLoad, assemble
+from floating_bridge_twin.core.errors import ConfigError, InputError, NumericalError
+from floating_bridge_twin.core.hinges import project_velocity as ref_project
+from floating_bridge_twin.core.hydro import immersion_profile
+from floating_bridge_twin.core.kinematics import kinematics
+from floating_bridge_twin.core.model import BridgeModel
+from floating_bridge_twin.core.state import equilibrium_state
 from scipy.linalg import cho_factor
 
 EPS = np.finfo(float).eps

@@ -31,10 +31,10 @@ hypothesis = pytest.importorskip('hypothesis')
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from floating_bridge_twin.bag_input import read_vehicle_bag  # noqa: E402
-from floating_bridge_twin.errors import BagError, ConfigError  # noqa: E402
-from floating_bridge_twin.model import BridgeModel  # noqa: E402
-from floating_bridge_twin.recording import McapRecorder, read_messages, recover  # noqa: E402
+from floating_bridge_twin.io.bag_input import read_vehicle_bag  # noqa: E402
+from floating_bridge_twin.core.errors import BagError, ConfigError  # noqa: E402
+from floating_bridge_twin.core.model import BridgeModel  # noqa: E402
+from floating_bridge_twin.io.recording import McapRecorder, read_messages, recover  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 BAGS = ROOT / 'bags'
@@ -247,7 +247,7 @@ def test_reference_scenario_with_huge_n_is_refused_by_the_stated_limit():
     """The reference scenario with pontoons = MAX_PONTOONS + 1 (and 10**9): ConfigError
     naming 'pontoons' and the limit, before anything of size N is allocated; with
     pontoons = MAX_PONTOONS it is accepted (so the limit, not the data, refused it)."""
-    from floating_bridge_twin.model import MAX_PONTOONS
+    from floating_bridge_twin.core.model import MAX_PONTOONS
     for n in (MAX_PONTOONS + 1, 10**9):
         data = {s: dict(body) for s, body in _REF.items()}
         data['bridge']['pontoons'] = n

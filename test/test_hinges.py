@@ -1,4 +1,4 @@
-"""Cross-checks of floating_bridge_twin.hinges.project_velocity (physics.md section 5).
+"""Cross-checks of floating_bridge_twin.core.hinges.project_velocity (physics.md section 5).
 
 The Moreau-Jean projection is the bound-constrained QP
 
@@ -34,10 +34,10 @@ import pytest
 from scipy.linalg import cho_factor, cholesky
 from scipy.optimize import lsq_linear
 
-from floating_bridge_twin.dynamics import VehicleLoad, assemble, mass_matrix
-from floating_bridge_twin.hinges import _primal, project_velocity
-from floating_bridge_twin.kinematics import kinematics
-from floating_bridge_twin.model import BridgeModel
+from floating_bridge_twin.core.dynamics import VehicleLoad, assemble, mass_matrix
+from floating_bridge_twin.core.hinges import _primal, project_velocity
+from floating_bridge_twin.core.kinematics import kinematics
+from floating_bridge_twin.core.model import BridgeModel
 
 N_CASES = 200
 

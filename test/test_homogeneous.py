@@ -1,4 +1,4 @@
-"""Cross-checks of floating_bridge_twin.homogeneous against first principles.
+"""Cross-checks of floating_bridge_twin.core.homogeneous against first principles.
 
 Every matrix rule of physics.md section 3 is checked independently: velocity and
 acceleration matrices against finite differences of analytically moving frames,
@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from floating_bridge_twin import homogeneous as hm
+from floating_bridge_twin.core import homogeneous as hm
 
 H1 = 1e-3
 H2 = 2e-3

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from floating_bridge_twin import input_guard as ig
-from floating_bridge_twin.bag_input import (TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED,
+from floating_bridge_twin.runtime import input_guard as ig
+from floating_bridge_twin.io.bag_input import (TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED,
                                             VehicleTracker, read_vehicle_bag)
 
 BAGS = sorted((Path(__file__).resolve().parent.parent / 'bags').glob('*.mcap'))

@@ -1,6 +1,6 @@
 """Fixed-step Moreau-Jean integration: energy, convergence order, hinge stops.
 
-References: the exact energy (floating_bridge_twin.energy), scipy's DOP853 at
+References: the exact energy (floating_bridge_twin.analysis.energy), scipy's DOP853 at
 rtol 1e-11 on the smooth ODE ``ddq = Mq^-1 (Q - C)``, and the stop bounds.
 """
 
@@ -9,13 +9,13 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import cho_factor, cho_solve
 
-from floating_bridge_twin.dynamics import assemble
-from floating_bridge_twin.energy import energy
-from floating_bridge_twin.integrator import step
-from floating_bridge_twin.kinematics import kinematics
-from floating_bridge_twin.model import BridgeModel
-from floating_bridge_twin.simulate import simulate
-from floating_bridge_twin.state import State, equilibrium_state
+from floating_bridge_twin.core.dynamics import assemble
+from floating_bridge_twin.analysis.energy import energy
+from floating_bridge_twin.core.engines import step
+from floating_bridge_twin.core.kinematics import kinematics
+from floating_bridge_twin.core.model import BridgeModel
+from floating_bridge_twin.analysis.simulate import simulate
+from floating_bridge_twin.core.state import State, equilibrium_state
 
 
 def _free_model(**kw):

@@ -1,4 +1,4 @@
-"""Cross-checks of floating_bridge_twin.kinematics (physics.md sections 2-3).
+"""Cross-checks of floating_bridge_twin.core.kinematics (physics.md sections 2-3).
 
 The closed planar form of the chain is compared with the literal product of
 elementary homogeneous matrices, the velocity matrices with finite differences of
@@ -20,9 +20,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from floating_bridge_twin import homogeneous as hm
-from floating_bridge_twin.kinematics import first_moved, kinematics, node_heights, point_world
-from floating_bridge_twin.model import BridgeModel
+from floating_bridge_twin.core import homogeneous as hm
+from floating_bridge_twin.core.kinematics import first_moved, kinematics, node_heights, point_world
+from floating_bridge_twin.core.model import BridgeModel
 
 SEEDS = range(8)
 
@@ -193,7 +193,7 @@ def test_acceleration_follows_the_chain_formula(seed):
 def test_chain_geometry_equals_kinematics_to_the_bit(seed):
     """chain_geometry (the node's per-tick positions) gives theta, node_x and node_z
     identical to kinematics()'s, bit for bit, for a random bent chain."""
-    from floating_bridge_twin.kinematics import chain_geometry
+    from floating_bridge_twin.core.kinematics import chain_geometry
     rng = np.random.default_rng(seed)
     q = rng.uniform(-0.05, 0.05, 40)
     q[0] = 0.7

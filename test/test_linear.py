@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from floating_bridge_twin import linear
-from floating_bridge_twin.cli import main
-from floating_bridge_twin.model import BridgeModel
+from floating_bridge_twin.analysis import linear
+from floating_bridge_twin.cli.main import main
+from floating_bridge_twin.core.model import BridgeModel
 
 
 def test_single_pontoon_heave_period():

@@ -6,8 +6,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from floating_bridge_twin.errors import BridgeTwinError, ConfigError
-from floating_bridge_twin.model import BridgeModel, EndSupport
+from floating_bridge_twin.core.errors import BridgeTwinError, ConfigError
+from floating_bridge_twin.core.model import BridgeModel, EndSupport
 
 CONFIG = Path(__file__).resolve().parent.parent / 'msg_config'
 

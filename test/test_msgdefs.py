@@ -1,4 +1,4 @@
-"""Tests of floating_bridge_twin.msgdefs: the bundled ROS 2 message definitions.
+"""Tests of floating_bridge_twin.io.msgdefs: the bundled ROS 2 message definitions.
 
 The definitions must parse with two independent parsers (rosbags and
 mcap_ros2), encode to identical CDR with both, round-trip dicts through
@@ -25,7 +25,7 @@ from mcap_ros2._dynamic import serialize_dynamic
 from rosbags.interfaces import Nodetype
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from floating_bridge_twin.msgdefs import MSGDEFS, msgdef, normalize_type
+from floating_bridge_twin.io.msgdefs import MSGDEFS, msgdef, normalize_type
 
 REPO = Path(__file__).resolve().parent.parent
 REQUIRED = (

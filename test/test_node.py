@@ -24,7 +24,7 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
-from floating_bridge_twin.node import INPUT_QOS, WARNING_QOS, TwinNode  # noqa: E402
+from floating_bridge_twin.ros.node import INPUT_QOS, WARNING_QOS, TwinNode  # noqa: E402
 
 
 class Rig:
@@ -258,7 +258,7 @@ def test_recording_has_every_topic(tmp_path):
     assert expected <= set(counts), sorted(counts)
     for t in expected:
         assert counts[t] > 0, f'{t}: no messages ({counts})'
-    from floating_bridge_twin.recording import read_metadata
+    from floating_bridge_twin.io.recording import read_metadata
     meta = read_metadata(path)
     assert meta['floating_bridge_twin.parameters']['record_path'] == str(path)
     assert meta['floating_bridge_twin.model']['bridge.pontoons'] == '15'
@@ -301,8 +301,8 @@ def _sim_clock_feeder(rig, factor, t_start_ns=1_000_000_000_000, warmup_s=1.0):
 def _offline_q(bag, model, vmass, steps, t0, offset):
     """q after ``steps`` steps of an offline simulate() fed the bag's inputs by the node's
     rule (events at log time + offset, queried at t0 + k dt)."""
-    from floating_bridge_twin.bag_input import VehicleTracker, read_vehicle_bag
-    from floating_bridge_twin.simulate import simulate
+    from floating_bridge_twin.io.bag_input import VehicleTracker, read_vehicle_bag
+    from floating_bridge_twin.analysis.simulate import simulate
     events = read_vehicle_bag(bag).schedule()
     tracker = VehicleTracker(default_mass_kg=vmass)
     dt_ns = int(round(model.dt * 1e9))
@@ -407,7 +407,7 @@ def test_stall_longer_than_max_lag_drops_and_counts_an_overrun():
     """A stall longer than node.MAX_LAG_S (0.7 s against 0.5 s) is not caught up: the
     backlog beyond one period is dropped once (dropped_steps, an overrun, logged in
     overrun_ticks_ns), and the twin is live again afterwards (lag below one period)."""
-    from floating_bridge_twin import node as node_mod
+    from floating_bridge_twin.ros import node as node_mod
     rig = Rig()
     try:
         tw = rig.twin
@@ -435,7 +435,7 @@ def test_player_drives_twin_with_clock():
     a twin with use_sim_time follows /clock, receives every topic and puts the vehicle
     where the bag says (x within 1 m of the last position published)."""
     from pathlib import Path
-    from floating_bridge_twin.player import BagPlayer
+    from floating_bridge_twin.ros.player import BagPlayer
     bag = Path(__file__).resolve().parent.parent / 'bags' / 'crossing_50t_15ms.mcap'
     rig = Rig([Parameter('use_sim_time', value=True)])
     player = None
@@ -481,7 +481,7 @@ def test_separate_processes_play_then_sigterm(tmp_path):
     try:
         time.sleep(1.5)
         play = subprocess.Popen(
-            [sys.executable, '-c', 'import sys; from floating_bridge_twin.player import main; '
+            [sys.executable, '-c', 'import sys; from floating_bridge_twin.ros.player import main; '
              'sys.exit(main(sys.argv))', str(root / 'bags' / 'crossing_50t_15ms.mcap'),
              '--rate', '0.5'], env=env, cwd=tmp_path,
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
@@ -523,11 +523,11 @@ def test_conversions_match_kinematics():
     rotation matrix is M_0k's rotation (about y by theta_k); displacements have N+1 values
     with layout label 'node'; markers hold N cubes, the water line and the vehicle."""
     import numpy as np
-    from floating_bridge_twin import ros_convert as rc
-    from floating_bridge_twin.config import config_dir
-    from floating_bridge_twin.kinematics import kinematics
-    from floating_bridge_twin.model import BridgeModel
-    from floating_bridge_twin.state import equilibrium_state
+    from floating_bridge_twin.ros import convert as rc
+    from floating_bridge_twin.core.config import config_dir
+    from floating_bridge_twin.core.kinematics import kinematics
+    from floating_bridge_twin.core.model import BridgeModel
+    from floating_bridge_twin.core.state import equilibrium_state
     m = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml')
     st = equilibrium_state(m)
     rng = np.random.default_rng(3)
@@ -557,9 +557,9 @@ def test_detector_hysteresis():
     """WaveDetector: rises to WARN at warn_m and ERROR at error_m; falls back only below
     80 % of the threshold of its level; only nodes within lookahead ahead count."""
     import numpy as np
-    from floating_bridge_twin import ros_convert as rc
-    from floating_bridge_twin.model import BridgeModel
-    from floating_bridge_twin.state import equilibrium_state
+    from floating_bridge_twin.ros import convert as rc
+    from floating_bridge_twin.core.model import BridgeModel
+    from floating_bridge_twin.core.state import equilibrium_state
     m = BridgeModel(pontoons=4, hinge_play=None)
     q0 = equilibrium_state(m).q
     det = rc.WaveDetector(0.05, 0.15, 30.0)

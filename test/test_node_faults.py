@@ -24,7 +24,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
-from floating_bridge_twin.node import INPUT_QOS, WARNING_QOS, TwinNode  # noqa: E402
+from floating_bridge_twin.ros.node import INPUT_QOS, WARNING_QOS, TwinNode  # noqa: E402
 
 T_START_NS = 1_000_000_000_000
 PERIOD_NS = 10_000_000
@@ -239,8 +239,8 @@ def test_numerical_guard_reports_records_and_restarts(tmp_path):
     core's step raise NumericalError; the node publishes and records an ERROR diagnostic
     holding that state (q, dq), restarts from the unloaded equilibrium at the same time,
     keeps stepping, never publishes a non-finite pose, and its health is ERROR."""
-    from floating_bridge_twin.recording import read_messages
-    from floating_bridge_twin.state import equilibrium_state
+    from floating_bridge_twin.io.recording import read_messages
+    from floating_bridge_twin.core.state import equilibrium_state
     rec = tmp_path / 'num.mcap'
     rig = LockStep([Parameter('record_path', value=str(rec))])
     try:

@@ -79,7 +79,7 @@ def test_sigkilled_recording_recovers_up_to_about_the_last_second(killed_run, tm
     from mcap_ros2.reader import read_ros2_messages
     from rosbags.highlevel import AnyReader
 
-    from floating_bridge_twin.recording import recover
+    from floating_bridge_twin.io.recording import recover
     rec, kill_ns = killed_run
     out = tmp_path / 'recovered.mcap'
     s = recover(rec, out)
@@ -124,7 +124,7 @@ def test_sigkilled_recording_counts_match_the_bag_and_the_rates(killed_run):
     median interval within 10 %, at least half the ticks of the span), markers at
     markers_hz (10 Hz: median interval within 15 %) and diagnostics at 1 Hz over the
     recovered span."""
-    from floating_bridge_twin.recording import read_messages
+    from floating_bridge_twin.io.recording import read_messages
     rec, _kill_ns = killed_run
     got = {t: [] for t in TOPICS}
     for m in read_messages(rec):
@@ -184,7 +184,7 @@ def test_demo_runs_the_twin_on_a_bag_and_summarizes_its_recording(tmp_path):
     run replaces twin.mcap on purpose instead of refusing."""
     import json
     from rosbags.highlevel import AnyReader
-    from floating_bridge_twin import demo
+    from floating_bridge_twin.cli import demo
     bag = ROOT / 'bags' / 'crossing_50t_15ms.mcap'
     out = tmp_path / 'demo'
     assert demo.main(['--bag', str(bag), '--out', str(out), '--duration', '6']) == 0
@@ -222,8 +222,8 @@ def test_existing_record_path_is_refused_unless_overwrite(tmp_path):
     from rclpy.parameter import Parameter
     from rosbags.highlevel import AnyReader
 
-    from floating_bridge_twin.errors import RecordingError
-    from floating_bridge_twin.node import TwinNode
+    from floating_bridge_twin.core.errors import RecordingError
+    from floating_bridge_twin.ros.node import TwinNode
     path = tmp_path / 'old.mcap'
     path.write_bytes(b'precious')
     ctx = rclpy.Context()

@@ -34,8 +34,8 @@ from geometry_msgs.msg import PoseArray  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
-from floating_bridge_twin.errors import InputError  # noqa: E402
-from floating_bridge_twin.node import TwinNode  # noqa: E402
+from floating_bridge_twin.core.errors import InputError  # noqa: E402
+from floating_bridge_twin.ros.node import TwinNode  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 BAG = ROOT / 'bags' / 'realistic_crossing_50t.mcap'
@@ -155,7 +155,7 @@ def test_relative_record_path_is_written_under_record_dir(tmp_path):
 def _read_rotated(paths):
     from rosbags.highlevel import AnyReader
 
-    from floating_bridge_twin.recording import read_messages
+    from floating_bridge_twin.io.recording import read_messages
     per_file = []
     for p in paths:
         msgs = [(m.topic, m.log_time_ns) for m in read_messages(p, allow_truncated=False)]
@@ -248,7 +248,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from floating_bridge_twin.node import TwinNode
+from floating_bridge_twin.ros.node import TwinNode
 ctx = rclpy.Context()
 rclpy.init(context=ctx, domain_id=random.randint(1, 101))
 twin = TwinNode(context=ctx, parameter_overrides=[
@@ -288,7 +288,7 @@ def test_full_disk_stops_recording_with_error_while_twin_keeps_publishing(tmp_pa
     the limit and recover() reads it back (the messages the recorder counted, minus at
     most the chunk being written), node health turns ERROR 'recording failed', and the
     twin keeps ticking and publishing finite poses (>= 100 after the failure)."""
-    from floating_bridge_twin.recording import recover
+    from floating_bridge_twin.io.recording import recover
     limit = 150_000
     rec = tmp_path / 'full.mcap'
     env = dict(os.environ, PYTHONPATH=str(ROOT), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',

@@ -12,11 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from floating_bridge_twin import cli
-from floating_bridge_twin.bag_input import VehicleTracker, read_vehicle_bag
-from floating_bridge_twin.model import BridgeModel
-from floating_bridge_twin.plots import deck_snapshot_index, load_history, speed_estimate
-from floating_bridge_twin.simulate import simulate, write_csv
+import floating_bridge_twin.cli.main as cli
+from floating_bridge_twin.io.bag_input import VehicleTracker, read_vehicle_bag
+from floating_bridge_twin.core.model import BridgeModel
+from floating_bridge_twin.viz.plots import deck_snapshot_index, load_history, speed_estimate
+from floating_bridge_twin.analysis.simulate import simulate, write_csv
 
 ROOT = Path(__file__).resolve().parent.parent
 BAGS = {'crossing_50t_15ms': 15.0, 'crossing_50t_10ms': 10.0}

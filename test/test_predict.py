@@ -11,14 +11,15 @@ import math
 import numpy as np
 import pytest
 
-from floating_bridge_twin.detector import deck_uplift_ahead
-from floating_bridge_twin.errors import InputError
-from floating_bridge_twin.integrator import step
-from floating_bridge_twin.kinematics import kinematics
-from floating_bridge_twin.model import BridgeModel
-from floating_bridge_twin.predict import AdviceJob, SpeedAdvisor, advise, predict
-from floating_bridge_twin.simulate import simulate
-from floating_bridge_twin.state import equilibrium_state
+from floating_bridge_twin.analysis.detector import deck_uplift_ahead
+from floating_bridge_twin.core.errors import InputError
+from floating_bridge_twin.core.engines import step
+from floating_bridge_twin.core.kinematics import kinematics
+from floating_bridge_twin.core.model import BridgeModel
+from floating_bridge_twin.analysis.prediction import AdviceJob, advise, predict
+from floating_bridge_twin.runtime.advisor import SpeedAdvisor
+from floating_bridge_twin.analysis.simulate import simulate
+from floating_bridge_twin.core.state import equilibrium_state
 
 TOL_M = 0.002
 REF = 'msg_config/reference_50t.yaml'
@@ -157,7 +158,7 @@ def test_node_advisor_and_warning_keys():
     """The node's path without spinning: the advisor returns the current speed until an
     advice exists and with no vehicle, then the advice (never above the current speed);
     the warning message carries the prediction keys and the speed / wave-speed ratio."""
-    from floating_bridge_twin import ros_convert as rc
+    from floating_bridge_twin.ros import convert as rc
     m = BridgeModel.from_yaml(REF).replace(pontoons=6)
     st = equilibrium_state(m, vehicle_x=-2.0, vehicle_speed=8.0)
     adv = SpeedAdvisor(threshold_m=0.03, floor_m_s=2.0, horizon_s=0.6, dt_s=0.004)

@@ -4,9 +4,9 @@ import threading
 
 import pytest
 
-from floating_bridge_twin.errors import RecordingError
-from floating_bridge_twin.record_writer import RecordWriter
-from floating_bridge_twin.recording import McapRecorder, read_messages
+from floating_bridge_twin.core.errors import RecordingError
+from floating_bridge_twin.io.record_writer import RecordWriter
+from floating_bridge_twin.io.recording import McapRecorder, read_messages
 
 
 def _cdr_float64(v):

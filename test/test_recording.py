@@ -1,4 +1,4 @@
-"""Tests of floating_bridge_twin.recording: the MCAP recorder and its readers.
+"""Tests of floating_bridge_twin.io.recording: the MCAP recorder and its readers.
 
 Files written by McapRecorder are read back by independent readers (rosbags'
 AnyReader and mcap_ros2's read_ros2_messages), and the failure paths (existing
@@ -28,9 +28,9 @@ from mcap.reader import make_reader
 from mcap.writer import Writer as RawMcapWriter
 from rosbags.highlevel import AnyReader
 
-from floating_bridge_twin.errors import BagError, InputError, RecordingError
-from floating_bridge_twin.msgdefs import MSGDEFS
-from floating_bridge_twin.recording import (
+from floating_bridge_twin.core.errors import BagError, InputError, RecordingError
+from floating_bridge_twin.io.msgdefs import MSGDEFS
+from floating_bridge_twin.io.recording import (
     DEFAULT_CHUNK_SIZE,
     McapRecorder,
     read_messages,
@@ -342,8 +342,8 @@ def test_disk_full_at_open():
 
 _RLIMIT_CHILD = r'''
 import json, resource, signal, sys
-from floating_bridge_twin.errors import RecordingError
-from floating_bridge_twin.recording import McapRecorder
+from floating_bridge_twin.core.errors import RecordingError
+from floating_bridge_twin.io.recording import McapRecorder
 signal.signal(signal.SIGXFSZ, signal.SIG_IGN)          # get EFBIG instead of a signal
 soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
 resource.setrlimit(resource.RLIMIT_FSIZE, (int(sys.argv[2]), hard))
@@ -469,7 +469,7 @@ def test_lifecycle_open_close_idempotent(tmp_path):
 
 def test_bad_options_raise_config_error(tmp_path):
     """Nonsensical recorder options are rejected up front, naming the option."""
-    from floating_bridge_twin.errors import ConfigError
+    from floating_bridge_twin.core.errors import ConfigError
     for kwargs, name in (({'chunk_size': 0}, 'chunk_size'), ({'max_bytes': -5}, 'max_bytes'),
                          ({'max_duration_ns': 1.5}, 'max_duration_ns'),
                          ({'compression': 'gzip'}, 'compression')):
@@ -529,7 +529,7 @@ def test_chunks_reach_the_disk_while_recording(tmp_path):
 
 _SIGKILL_CHILD = r'''
 import sys, time
-from floating_bridge_twin.recording import McapRecorder
+from floating_bridge_twin.io.recording import McapRecorder
 rec = McapRecorder(sys.argv[1], metadata={'params': {'rate_hz': '100.0'}}).open()
 topics = ['t%02d' % k for k in range(12)]
 for t in topics:

@@ -20,14 +20,14 @@ import pytest
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(1, 101)))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
-from floating_bridge_twin import cli  # noqa: E402
-from floating_bridge_twin.replay import replay  # noqa: E402
+import floating_bridge_twin.cli.main as cli  # noqa: E402
+from floating_bridge_twin.viz.replay import replay  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 BAG = ROOT / 'bags' / 'crossing_50t_15ms.mcap'
 SIM_S = 6.0
-# The console script's entry point (``-m floating_bridge_twin.cli`` would import cli twice).
-CLI = 'import sys; from floating_bridge_twin.cli import main; sys.exit(main())'
+# The console script's entry point (``-m floating_bridge_twin.cli.main`` would import cli twice).
+CLI = 'import sys; from floating_bridge_twin.cli.main import main; sys.exit(main())'
 
 
 def record_twin(bag: Path, out: Path, sim_s: float, period_ns: int = 10_000_000) -> int:
@@ -38,7 +38,7 @@ def record_twin(bag: Path, out: Path, sim_s: float, period_ns: int = 10_000_000)
     from rclpy.parameter import Parameter
     from rosgraph_msgs.msg import Clock
 
-    from floating_bridge_twin.node import TwinNode
+    from floating_bridge_twin.ros.node import TwinNode
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
@@ -304,11 +304,11 @@ def test_deck_points_agree_with_the_core_kinematics(recording):
     pitches (th1, a_k = theta_k - theta_k-1) and node 0's recorded displacement (z1 =
     displacement + unloaded equilibrium height), at the material point s = x - k l of
     physics.md section 4, to 1e-9 m, at every pose frame."""
-    from floating_bridge_twin.kinematics import kinematics, point_world
-    from floating_bridge_twin.recording import read_metadata
-    from floating_bridge_twin.replay import deck_points, model_from_metadata, \
+    from floating_bridge_twin.core.kinematics import kinematics, point_world
+    from floating_bridge_twin.io.recording import read_metadata
+    from floating_bridge_twin.viz.replay import deck_points, model_from_metadata, \
         theta_from_quaternions
-    from floating_bridge_twin.state import equilibrium_node_height
+    from floating_bridge_twin.core.state import equilibrium_node_height
     model = model_from_metadata(read_metadata(recording))
     assert model.pontoons == 15
     disp = dict(_independent(recording, 'bridge/node_displacements'))
@@ -364,9 +364,9 @@ def test_poses_from_node_heights_invert_the_core_kinematics():
     """For random chains q (hinge angles within the play), the poses rebuilt from the node
     heights alone (poses_from_node_heights) equal the core's kinematics: pitch theta_k and
     centroid (point_world at (l/2, centroid_height - hinge_height)) to 1e-12."""
-    from floating_bridge_twin.kinematics import kinematics, node_heights, point_world
-    from floating_bridge_twin.model import BridgeModel
-    from floating_bridge_twin.replay import poses_from_node_heights, theta_from_quaternions
+    from floating_bridge_twin.core.kinematics import kinematics, node_heights, point_world
+    from floating_bridge_twin.core.model import BridgeModel
+    from floating_bridge_twin.viz.replay import poses_from_node_heights, theta_from_quaternions
     model = BridgeModel(centroid_height=0.45)          # centroid off the hull-box centre
     rng = np.random.default_rng(4)
     n = model.pontoons
@@ -388,8 +388,8 @@ def test_replay_of_a_simulate_csv(tmp_path):
     second: one box per pontoon per kept row, the node series equal the CSV's rows at
     those times (to the CSV's 10 digits), the vehicle on the deck, the hill marked."""
     import csv
-    from floating_bridge_twin.model import BridgeModel
-    from floating_bridge_twin.simulate import simulate, write_csv
+    from floating_bridge_twin.core.model import BridgeModel
+    from floating_bridge_twin.analysis.simulate import simulate, write_csv
     model = BridgeModel.from_yaml(ROOT / 'msg_config' / 'reference_50t.yaml')
     res = simulate(model, speed_m_s=15.0, duration_s=4.0)
     path = tmp_path / 'run.csv'

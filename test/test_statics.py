@@ -1,6 +1,6 @@
 """Static equilibrium: the dynamic twin settles where an independent static solve says.
 
-The static solve (floating_bridge_twin.statics) balances forces and moments of each
+The static solve (floating_bridge_twin.core.statics) balances forces and moments of each
 pontoon with absolute angles, hinge shear forces and stop moments as unknowns; it
 shares no code with the generalised-coordinate dynamics.
 """
@@ -8,11 +8,11 @@ shares no code with the generalised-coordinate dynamics.
 import numpy as np
 import pytest
 
-from floating_bridge_twin.integrator import step
-from floating_bridge_twin.kinematics import node_heights
-from floating_bridge_twin.model import BridgeModel
-from floating_bridge_twin.state import equilibrium_state
-from floating_bridge_twin.statics import static_equilibrium
+from floating_bridge_twin.core.engines import step
+from floating_bridge_twin.core.kinematics import node_heights
+from floating_bridge_twin.core.model import BridgeModel
+from floating_bridge_twin.core.state import equilibrium_state
+from floating_bridge_twin.core.statics import static_equilibrium
 
 
 @pytest.mark.parametrize('kw', [dict(), dict(water_density=1000.0, pontoon_width=6.0)])

@@ -6,11 +6,11 @@ import json
 
 import pytest
 
-from floating_bridge_twin.cli import main
-from floating_bridge_twin.errors import InputError
-from floating_bridge_twin.model import BridgeModel
-from floating_bridge_twin.simulate import simulate
-from floating_bridge_twin.sweep import crossing_duration, sweep
+from floating_bridge_twin.cli.main import main
+from floating_bridge_twin.core.errors import InputError
+from floating_bridge_twin.core.model import BridgeModel
+from floating_bridge_twin.analysis.simulate import simulate
+from floating_bridge_twin.analysis.sweep import crossing_duration, sweep
 
 
 def _small():

@@ -1,4 +1,4 @@
-"""Tests of floating_bridge_twin.vehicle_profiles: true crossings and sensor sampling.
+"""Tests of floating_bridge_twin.io.vehicle_profiles: true crossings and sensor sampling.
 
 Profiles must be kinematically consistent (x is the integral of v, v >= 0,
 bounded acceleration, a real stop in the realistic crossing); the sensor
@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from floating_bridge_twin.errors import InputError
-from floating_bridge_twin.vehicle_profiles import (DEFAULT_BRIDGE_LENGTH_M, TOPIC_MASS,
+from floating_bridge_twin.core.errors import InputError
+from floating_bridge_twin.io.vehicle_profiles import (DEFAULT_BRIDGE_LENGTH_M, TOPIC_MASS,
                                                    TOPIC_POSITION, TOPIC_SPEED, VehicleProfile,
                                                    constant_speed, realistic_crossing,
                                                    sample_sensors)

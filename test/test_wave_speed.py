@@ -4,9 +4,9 @@ import math
 
 import pytest
 
-from floating_bridge_twin.linear import analyse, phase_speed
-from floating_bridge_twin.model import BridgeModel
-from floating_bridge_twin.ros_convert import WaveDetector
+from floating_bridge_twin.analysis.linear import analyse, phase_speed
+from floating_bridge_twin.core.model import BridgeModel
+from floating_bridge_twin.ros.convert import WaveDetector
 
 
 def test_long_bridge_uses_dispersion_close_to_eigen():

@@ -1,0 +1,263 @@
+"""Prediction of the wave the vehicle will meet, and speed advice (pure core).
+
+**Prediction.** From a copy of the current state, the core step
+(:func:`integrator.step`, nothing else) runs on faster than real time for
+``horizon_s`` at a constant speed (acceleration 0), with a step ``dt_s`` (default
+the model's; the node uses a coarser one, see docs/validation.md for its
+convergence). The predicted accumulation is the largest deck uplift ahead of the
+vehicle (:func:`detector.deck_uplift_ahead`, the quantity the warning levels are
+set on) over the horizon's steps, with where and when it happens; the per-node
+accumulation over the horizon comes with it.
+
+**Advice.** The highest speed in ``[floor, top]`` (``top`` the current speed unless
+given) whose predicted accumulation stays below ``threshold_m - margin_m`` (the
+margin covers the prediction's own error, see test_predict): the top speed
+itself when it does; otherwise bisection between the floor (below) and the top
+(above) to ``tol_m_s``, returning the highest speed that was *simulated* below the
+threshold (so the advice is never an interpolation); the floor with
+``feasible = False`` when even the floor is predicted above the threshold (the
+wave is already there: slowing down cannot undo it within the horizon).
+
+Every computation is a generator that yields after each core step, so a real-time
+caller can spread it over its ticks (:class:`AdviceJob`; the twin's scheduler is
+:class:`floating_bridge_twin.runtime.advisor.SpeedAdvisor`);
+:func:`predict` and :func:`advise` simply run it to the end.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Generator
+
+import numpy as np
+
+from floating_bridge_twin.analysis.detector import deck_uplift_ahead
+from floating_bridge_twin.core.errors import InputError
+from floating_bridge_twin.core.engines import step
+from floating_bridge_twin.analysis.accumulation import AccumulationTracker
+from floating_bridge_twin.core.state import State, equilibrium_node_height
+
+__all__ = ['Prediction', 'Advice', 'predict', 'advise', 'AdviceJob', 'prediction_steps']
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """Predicted accumulation over the horizon at one constant speed (SI units).
+
+    accumulation_m: largest deck uplift ahead of the vehicle (>= 0); x_m where,
+    in_s when (after the start); node_accumulation_m (N+1,) per-node accumulation over
+    the horizon; steps taken; vehicle_x_end_m the vehicle's position at the end.
+    """
+
+    speed_m_s: float
+    horizon_s: float
+    dt_s: float
+    accumulation_m: float
+    x_m: float
+    in_s: float
+    node_accumulation_m: np.ndarray
+    steps: int
+    vehicle_x_end_m: float
+
+
+@dataclass(frozen=True)
+class Advice:
+    """Speed advice: advised and current speed (m/s), predicted accumulations (m)."""
+
+    advised_speed_m_s: float
+    current_speed_m_s: float
+    predicted_at_current_m: float
+    predicted_at_advised_m: float
+    threshold_m: float
+    floor_m_s: float
+    feasible: bool
+    evaluations: int
+    steps: int
+    state_t_s: float
+    predictions: tuple
+
+
+def _positive(value, name, unit, allow_zero=False):
+    v = float(value)
+    if not math.isfinite(v) or v < 0.0 or (v == 0.0 and not allow_zero):
+        rel = '>=' if allow_zero else '>'
+        raise InputError(f'{name} must be finite and {rel} 0 {unit}, got {value!r}')
+    return v
+
+
+def prediction_steps(horizon_s: float, dt_s: float) -> int:
+    """Number of core steps of one prediction."""
+    return max(int(round(horizon_s / dt_s)), 1)
+
+
+def _predict_gen(model, state: State, speed_m_s: float, horizon_s: float, lookahead_m: float,
+                 dt_s: float) -> Generator[None, None, Prediction]:
+    st = state.copy()
+    st.vehicle_speed = speed_m_s
+    st.vehicle_accel = 0.0
+    N1 = model.pontoons + 1
+    tracker = AccumulationTracker(N1, model.pontoon_length, model.vehicle_footprint)
+    half = 0.5 * model.vehicle_footprint
+    best, best_x, best_t = 0.0, math.nan, math.nan
+    n = prediction_steps(horizon_s, dt_s)
+    l, z_eq = model.pontoon_length, equilibrium_node_height(model)
+    node_z = np.empty(N1)
+    for i in range(1, n + 1):
+        step(model, st, dt_s)
+        theta = np.cumsum(st.q[1:])
+        node_z[0] = st.q[0]
+        np.cumsum(-l * np.sin(theta), out=node_z[1:])
+        node_z[1:] += st.q[0]
+        up, x, _ = deck_uplift_ahead(model, theta, node_z, st.vehicle_x + half,
+                                     st.vehicle_x + lookahead_m)
+        if up > best:
+            best, best_x, best_t = up, x, i * dt_s
+        tracker.update(node_z - z_eq, st.vehicle_x, i * dt_s)
+        yield None
+    return Prediction(speed_m_s, n * dt_s, dt_s, best, best_x, best_t,
+                      tracker.accumulation.copy(), n, st.vehicle_x)
+
+
+def _check_common(model, state, horizon_s, lookahead_m, dt_s):
+    if not isinstance(state, State) or not state.is_finite():
+        raise InputError('state must be a finite floating_bridge_twin.core.state.State')
+    horizon_s = _positive(horizon_s, 'horizon_s', 's')
+    if horizon_s > 600.0:
+        raise InputError(f'horizon_s must be <= 600 s, got {horizon_s:g} s')
+    lookahead_m = _positive(lookahead_m, 'lookahead_m', 'm')
+    dt_s = model.dt if dt_s is None else _positive(dt_s, 'dt_s', 's')
+    if dt_s > 0.05:
+        raise InputError(f'dt_s must be <= 0.05 s for a stable step, got {dt_s:g} s')
+    return horizon_s, lookahead_m, dt_s
+
+
+def predict(model, state: State, *, speed_m_s: float | None = None, horizon_s: float = 3.0,
+            lookahead_m: float = 30.0, dt_s: float | None = None) -> Prediction:
+    """Predict from ``state`` (not modified) at a constant speed (default: the state's)."""
+    horizon_s, lookahead_m, dt_s = _check_common(model, state, horizon_s, lookahead_m, dt_s)
+    v = state.vehicle_speed if speed_m_s is None else _positive(speed_m_s, 'speed_m_s', 'm/s',
+                                                                 True)
+    gen = _predict_gen(model, state, v, horizon_s, lookahead_m, dt_s)
+    try:
+        while True:
+            next(gen)
+    except StopIteration as done:
+        return done.value
+
+
+def _advise_gen(model, state, threshold_m, floor_m_s, top_m_s, horizon_s, lookahead_m, dt_s,
+                tol_m_s, margin_m) -> Generator[None, None, Advice]:
+    preds = []
+    limit = threshold_m - margin_m
+
+    def run(v):
+        p = yield from _predict_gen(model, state, v, horizon_s, lookahead_m, dt_s)
+        preds.append(p)
+        return p
+
+    p_top = yield from run(top_m_s)
+    if p_top.accumulation_m < limit or top_m_s <= floor_m_s:
+        ok = p_top.accumulation_m < limit
+        adv, p_adv = top_m_s, p_top
+    else:
+        p_lo = yield from run(floor_m_s)
+        if p_lo.accumulation_m >= limit:
+            ok, adv, p_adv = False, floor_m_s, p_lo
+        else:
+            ok, lo, hi, p_adv = True, floor_m_s, top_m_s, p_lo
+            while hi - lo > tol_m_s:
+                mid = 0.5 * (lo + hi)
+                p = yield from run(mid)
+                if p.accumulation_m < limit:
+                    lo, p_adv = mid, p
+                else:
+                    hi = mid
+            adv = lo
+    return Advice(adv, float(state.vehicle_speed), p_top.accumulation_m, p_adv.accumulation_m,
+                  threshold_m, floor_m_s, ok, len(preds), sum(p.steps for p in preds),
+                  float(state.t), tuple(preds))
+
+
+def _advice_args(model, state, threshold_m, floor_m_s, top_m_s, horizon_s, lookahead_m, dt_s,
+                 tol_m_s, margin_m):
+    horizon_s, lookahead_m, dt_s = _check_common(model, state, horizon_s, lookahead_m, dt_s)
+    threshold_m = _positive(threshold_m, 'threshold_m', 'm')
+    floor_m_s = _positive(floor_m_s, 'floor_m_s', 'm/s', True)
+    tol_m_s = _positive(tol_m_s, 'tol_m_s', 'm/s')
+    margin_m = _positive(margin_m, 'margin_m', 'm', True)
+    if margin_m >= threshold_m:
+        raise InputError(f'margin_m ({margin_m:g} m) must be < threshold_m ({threshold_m:g} m)')
+    top = abs(state.vehicle_speed) if top_m_s is None else _positive(top_m_s, 'top_m_s', 'm/s',
+                                                                      True)
+    return (model, state.copy(), threshold_m, floor_m_s, max(top, floor_m_s), horizon_s,
+            lookahead_m, dt_s, tol_m_s, margin_m)
+
+
+def advise(model, state: State, *, threshold_m: float, floor_m_s: float = 1.0,
+           top_m_s: float | None = None, horizon_s: float = 3.0, lookahead_m: float = 30.0,
+           dt_s: float | None = None, tol_m_s: float = 0.25, margin_m: float = 0.002) -> Advice:
+    """The highest speed in [floor, top] predicted to keep the accumulation below threshold."""
+    job = AdviceJob(model, state, threshold_m=threshold_m, floor_m_s=floor_m_s, top_m_s=top_m_s,
+                    horizon_s=horizon_s, lookahead_m=lookahead_m, dt_s=dt_s, tol_m_s=tol_m_s,
+                    margin_m=margin_m)
+    while job.result is None:
+        job.run(1 << 30)
+    return job.result
+
+
+class AdviceJob:
+    """An :func:`advise` computation that can be run a few core steps at a time.
+
+    ``step_s_sum`` / ``step_s_n``: wall time (s) and count of the steps timed so far
+    (their mean is :attr:`mean_step_s`); a :class:`SpeedAdvisor` carries them from one
+    job to the next, so a new job knows the step cost from its first step on.
+    """
+
+    def __init__(self, model, state: State, **kw):
+        args = _advice_args(model, state, kw.pop('threshold_m'), kw.pop('floor_m_s', 1.0),
+                            kw.pop('top_m_s', None), kw.pop('horizon_s', 3.0),
+                            kw.pop('lookahead_m', 30.0), kw.pop('dt_s', None),
+                            kw.pop('tol_m_s', 0.25), kw.pop('margin_m', 0.002))
+        if kw:
+            raise InputError(f'AdviceJob: unknown argument(s) {sorted(kw)}')
+        self._gen = _advise_gen(*args)
+        self.result: Advice | None = None
+        self.steps = 0
+        self.step_s_sum = 0.0
+        self.step_s_n = 0
+
+    @property
+    def mean_step_s(self) -> float:
+        """Running mean wall time of one step (s); nan before the first."""
+        return self.step_s_sum / self.step_s_n if self.step_s_n else math.nan
+
+    def run(self, max_steps: int, wall_budget_s: float | None = None) -> Advice | None:
+        """Advance by at most max_steps core steps within wall_budget_s (s) of wall time.
+
+        A step is not started when the running mean step time says it would end past
+        the budget (so a budget below one mean step runs none; before any step has been
+        timed one step is taken); the budget is also checked after each step."""
+        if self.result is not None:
+            return self.result
+        perf = time.perf_counter
+        t_end = None if wall_budget_s is None else perf() + wall_budget_s
+        for _ in range(max(int(max_steps), 1)):
+            t = perf()
+            if t_end is not None and self.step_s_n and \
+                    t + self.step_s_sum / self.step_s_n > t_end:
+                break
+            try:
+                next(self._gen)
+            except StopIteration as done:
+                self.result = done.value
+                return self.result
+            t1 = perf()
+            self.step_s_sum += t1 - t
+            self.step_s_n += 1
+            self.steps += 1
+            if t_end is not None and t1 >= t_end:
+                break
+        return None
+

@@ -1,0 +1,131 @@
+"""Offline simulation of a crossing: the twin's core run without ROS.
+
+The vehicle enters at ``start_x`` at t = 0 on the bridge in its unloaded static
+equilibrium and drives at constant speed (or follows a schedule); the run records
+node displacements (m, relative to the unloaded equilibrium, up positive) at every
+step and summarises, per node j = 0..N, the accumulation (largest upward
+displacement while the vehicle has not reached the node: physics.md section 8),
+the minimum and the maximum.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from floating_bridge_twin import __version__
+from floating_bridge_twin.analysis.accumulation import AccumulationTracker
+from floating_bridge_twin.core.errors import InputError
+from floating_bridge_twin.core.engines import step
+from floating_bridge_twin.core.state import State, equilibrium_state, node_displacements
+
+__all__ = ['SimulationResult', 'simulate', 'default_duration', 'write_csv']
+
+
+def default_duration(model, speed_m_s: float, start_x_m: float) -> float:
+    """Time (s) for the vehicle to cross from start_x to the right end, plus 5 s."""
+    if speed_m_s <= 0.0:
+        return 5.0
+    return max(model.bridge_length - start_x_m, 0.0) / speed_m_s + 5.0
+
+
+@dataclass
+class SimulationResult:
+    """History and summary of one run: t (K,) s, vehicle_x (K,) m, disp (K, N+1) m."""
+
+    t: np.ndarray
+    vehicle_x: np.ndarray
+    disp: np.ndarray
+    summary: dict
+    final_state: State
+
+
+def simulate(model, *, speed_m_s: float | None = None, mass_kg: float | None = None,
+             duration_s: float | None = None, start_x_m: float | None = None,
+             schedule: Callable[[float], tuple[float, float, float] | None] | None = None,
+             keep_history: bool = True) -> SimulationResult:
+    """Run one crossing with fixed steps of ``model.dt``.
+
+    speed (m/s), mass (kg), start_x (m) default to the model's vehicle section;
+    duration (s) to :func:`default_duration`. ``schedule(t)`` may return
+    ``(x m, speed m/s, mass kg)`` to set the vehicle before each step (bag replay).
+    """
+    v = model.vehicle_speed if speed_m_s is None else float(speed_m_s)
+    m = model.vehicle_mass if mass_kg is None else float(mass_kg)
+    x0 = model.vehicle_start_x if start_x_m is None else float(start_x_m)
+    for name, val, unit, lo, hi in (('speed', v, 'm/s', 0.0, 100.0),
+                                    ('mass', m, 'kg', 0.0, 1.0e7)):
+        if not math.isfinite(val) or not lo <= val <= hi:
+            raise InputError(f'vehicle {name} must be finite and in [{lo:g}, {hi:g}] {unit}, '
+                             f'got {val!r}')
+    dur = default_duration(model, v, x0) if duration_s is None else float(duration_s)
+    if not math.isfinite(dur) or dur <= 0.0 or dur > 86400.0:
+        raise InputError(f'duration must be in (0, 86400] s, got {duration_s!r}')
+    state = equilibrium_state(model, vehicle_x=x0, vehicle_speed=v, vehicle_mass=m)
+    n_steps = int(round(dur / model.dt))
+    N1 = model.pontoons + 1
+    K = n_steps + 1 if keep_history else 1
+    t_hist = np.empty(K)
+    x_hist = np.empty(K)
+    d_hist = np.empty((K, N1))
+    acc = AccumulationTracker(N1, model.pontoon_length, model.vehicle_footprint)
+    disp = node_displacements(model, state.q)
+    acc.update(disp, state.vehicle_x, 0.0)
+    t_hist[0], x_hist[0], d_hist[0] = 0.0, state.vehicle_x, disp
+    max_stops = 0
+    wall0 = time.perf_counter()
+    for i in range(1, n_steps + 1):
+        if schedule is not None:
+            cmd = schedule(state.t)
+            if cmd is not None:
+                state.vehicle_x, state.vehicle_speed, state.vehicle_mass = cmd
+        step(model, state)
+        disp = node_displacements(model, state.q)
+        acc.update(disp, state.vehicle_x, state.t)
+        max_stops = max(max_stops, int(np.count_nonzero(state.stop_side)))
+        if keep_history:
+            t_hist[i], x_hist[i], d_hist[i] = state.t, state.vehicle_x, disp
+    wall = time.perf_counter() - wall0
+    if not keep_history:
+        t_hist[0], x_hist[0], d_hist[0] = state.t, state.vehicle_x, disp
+    nodes = [{'node': j, 'x_m': float(acc.node_x[j]), 'accumulation_m': float(acc.accumulation[j]),
+              'min_m': float(acc.minimum[j]), 'max_m': float(acc.maximum[j])}
+             for j in range(N1)]
+    jmax = int(np.argmax(acc.accumulation))
+    summary = {
+        'nodes': nodes,
+        'max_accumulation_m': float(acc.accumulation[jmax]),
+        'max_accumulation_node': jmax,
+        'run': {
+            'version': __version__, 'pontoons': model.pontoons,
+            'vehicle_model': model.vehicle_model, 'vehicle_mass_kg': m,
+            'vehicle_speed_m_s': v, 'vehicle_start_x_m': x0,
+            'vehicle_footprint_m': model.vehicle_footprint,
+            'duration_s': n_steps * model.dt, 'dt_s': model.dt, 'steps': n_steps,
+            'wall_time_s': wall,
+            'real_time_factor': (n_steps * model.dt / wall) if wall > 0 else None,
+            'max_hinges_at_stops': max_stops, 'buoyancy': model.buoyancy,
+            'damping_model': model.damping_model,
+        },
+        'model': model.to_dict(),
+    }
+    return SimulationResult(t_hist, x_hist, d_hist, summary, state)
+
+
+def write_csv(result: SimulationResult, path: str | Path) -> None:
+    """History as CSV: ``t, vehicle_x, node_0 .. node_N`` (s, m, m)."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    n = result.disp.shape[1]
+    with p.open('w', newline='') as f:
+        w = csv.writer(f)
+        w.writerow(['t', 'vehicle_x'] + [f'node_{j}' for j in range(n)])
+        data = np.column_stack([result.t, result.vehicle_x, result.disp])
+        for row in data:
+            w.writerow([f'{row[0]:.6f}', f'{row[1]:.6f}'] + [f'{v:.9e}' for v in row[2:]])

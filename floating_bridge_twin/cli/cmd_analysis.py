@@ -1,0 +1,112 @@
+"""Sub-commands ``modes`` (linear analysis) and ``sweep`` (speed x mass grid).
+
+``floating-bridge-twin modes CONFIG.yaml [--json] [--speed M_PER_S]``: natural periods (undamped,
+descending; damped beside them), mode shapes and deflection-wave speed about the
+unloaded equilibrium, hinges free and all locked (see :mod:`linear`).
+
+``floating-bridge-twin sweep CONFIG.yaml --speeds 3,6,9 --masses 50000,135000
+[--node 6] [--out DIR] [--workers N] [--dt S] [--vehicle-model M]``: the grid in
+parallel, written to ``DIR/sweep.csv``, ``DIR/sweep.md`` and ``DIR/sweep.png``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from floating_bridge_twin.cli.main import register
+from floating_bridge_twin.core.errors import InputError
+
+
+def _model(args):
+    from floating_bridge_twin.core.model import BridgeModel
+    model = BridgeModel.from_yaml(args.config)
+    changes = {}
+    if getattr(args, 'dt', None) is not None:
+        changes['dt'] = args.dt
+    if getattr(args, 'vehicle_model', None) is not None:
+        changes['vehicle_model'] = args.vehicle_model
+    if getattr(args, 'damping_model', None) is not None:
+        changes['damping_model'] = args.damping_model
+    return model.replace(**changes) if changes else model
+
+
+def _cmd_modes(args) -> int:
+    from floating_bridge_twin.analysis.linear import analyse
+    out = analyse(_model(args))
+    out['config'] = str(args.config)
+    if args.speed is not None:
+        from floating_bridge_twin.analysis.linear import speed_ratio
+        out['vehicle_speed_m_s'] = args.speed
+        out['speed_ratio'] = speed_ratio(args.speed, out['wave_speed_m_s'])
+    if args.json:
+        json.dump(out, sys.stdout, indent=1)
+        sys.stdout.write('\n')
+        return 0
+    w = sys.stdout.write
+    for key, title in (('free_hinges', 'hinges free'), ('locked_hinges', 'hinges locked')):
+        d = out[key]
+        w(f'{title}: {len(d["periods_s"])} modes\n')
+        w('  undamped periods (s): ' + ' '.join(f'{p:.4f}' for p in d['periods_s']) + '\n')
+        w('  damped periods (s):   ' + ' '.join(f'{p:.4f}' for p in d['damped_periods_s'])
+          + '\n  damping ratios:       ' + ' '.join(f'{z:.3f}' for z in d['damping_ratios'])
+          + '\n')
+    lo, hi = out['band_rad_s']
+    w(f'free-hinge band (physics.md 7): {lo:.3f} .. {hi:.3f} rad/s\n')
+    w(f'wave speed (least phase speed of the modes): {out["wave_speed_m_s"]:.2f} m/s '
+      f'(dispersion formula at the zone edge: {out["wave_speed_dispersion_m_s"]:.2f} m/s; '
+      f'largest group speed {out["max_group_speed_m_s"]:.2f} m/s, formula '
+      f'{out["max_group_speed_dispersion_m_s"]:.2f} m/s)\n')
+    if args.speed is not None:
+        w(f'vehicle speed {args.speed:g} m/s / wave speed = {out["speed_ratio"]:.2f}\n')
+    return 0
+
+
+def _floats(text: str, name: str) -> list[float]:
+    try:
+        return [float(t) for t in text.replace(' ', '').split(',') if t]
+    except ValueError as err:
+        raise InputError(f'--{name}: expected comma-separated numbers, got {text!r}') from err
+
+
+def _cmd_sweep(args) -> int:
+    from pathlib import Path
+
+    from floating_bridge_twin.analysis.sweep import sweep, write_csv, write_markdown, write_plot
+    model = _model(args)
+    rows = sweep(model, _floats(args.speeds, 'speeds'), _floats(args.masses, 'masses'),
+                 node=args.node, workers=args.workers)
+    out = Path(args.out)
+    paths = [write_csv(rows, out / 'sweep.csv'), write_markdown(rows, out / 'sweep.md'),
+             write_plot(rows, out / 'sweep.png')]
+    json.dump({'rows': rows, 'files': [str(p) for p in paths], 'config': str(args.config)},
+              sys.stdout, indent=1)
+    sys.stdout.write('\n')
+    return 0
+
+
+def _add(sub) -> None:
+    m = sub.add_parser('modes', help='natural periods, mode shapes and wave speed')
+    m.add_argument('config', help='scenario YAML')
+    m.add_argument('--json', action='store_true', help='print JSON')
+    m.add_argument('--speed', type=float, help='vehicle speed, m/s: also print its ratio to '
+                   'the wave speed')
+    m.add_argument('--damping-model', choices=['critical_fraction', 'per_unit_mass'],
+                   help='override hydro.damping_model')
+    m.set_defaults(func=_cmd_modes)
+    s = sub.add_parser('sweep', help='accumulation over a speed x mass grid, in parallel')
+    s.add_argument('config', help='scenario YAML')
+    s.add_argument('--speeds', required=True, help='comma-separated speeds, m/s')
+    s.add_argument('--masses', required=True, help='comma-separated vehicle masses, kg')
+    s.add_argument('--node', type=int, default=6, help='node whose accumulation is tabled')
+    s.add_argument('--out', default='out/sweep', help='output directory')
+    s.add_argument('--workers', type=int, help='processes (default: all cores)')
+    s.add_argument('--dt', type=float, help='override solver.dt, s')
+    s.add_argument('--vehicle-model', choices=['moving_mass', 'moving_force'],
+                   help='override vehicle.model')
+    s.add_argument('--damping-model', choices=['critical_fraction', 'per_unit_mass'],
+                   help='override hydro.damping_model')
+    s.set_defaults(func=_cmd_sweep)
+
+
+register(_add)

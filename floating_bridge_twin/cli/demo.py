@@ -1,0 +1,350 @@
+"""``make demo``: the twin node run on a bundled vehicle bag, with an MCAP recording and a summary.
+
+    python -m floating_bridge_twin.cli.demo [--out out/demo] [--bag BAG.mcap] [--duration S]
+    python -m floating_bridge_twin.cli.demo --reference [--out out/demo/reference]
+
+Default: a real :class:`~floating_bridge_twin.ros.node.TwinNode` (in this process, a private
+rclpy context on a random ``ROS_DOMAIN_ID``, localhost discovery) with
+``use_sim_time``, ``input_bag`` = the bag (default ``bags/realistic_crossing_50t.mcap``)
+and ``record_path`` = ``OUT/twin.mcap`` (replaced on purpose: ``record_overwrite``).
+A driver node publishes ``/clock`` one timer period (1 / ``rate_hz``) at a time and
+waits for the twin's tick, so the run goes as fast as the core allows, never drops
+a step, and is the same run a live twin would make at real time. Afterwards the
+recording is read back with rosbags (an independent reader) and ``OUT/summary.md``
+and ``OUT/summary.json`` give the warning levels seen, the largest accumulation
+(when, where, how far ahead of the vehicle), per-topic counts and the node's health
+(overruns, dropped steps, step time, real-time factor).
+
+``--reference``: the source's reference cases simulated offline (50 t at 3, 6, 9, 10,
+15 m/s at node 6; 135 t at 1.87 m/s at node 3) on the machine's cores, writing
+``summary.json``, ``summary.md`` and ``node_histories.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import random
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from floating_bridge_twin.core.config import config_dir
+from floating_bridge_twin.core.errors import BagError, InputError
+from floating_bridge_twin.core.model import BridgeModel
+from floating_bridge_twin.analysis.simulate import simulate
+
+__all__ = ['main', 'run_twin_demo', 'summarize_recording']
+
+LEVELS = ('OK', 'WARN', 'ERROR', 'STALE')
+#: Wall time the driver waits for one tick of the twin before giving up (s).
+TICK_TIMEOUT_S = 5.0
+
+
+def _default_bag() -> Path:
+    src = Path(__file__).resolve().parents[2] / 'bags' / 'realistic_crossing_50t.mcap'
+    if src.is_file():
+        return src
+    return config_dir().parent / 'bags' / 'realistic_crossing_50t.mcap'
+
+
+# ============================================================================ twin demo
+def run_twin_demo(bag: Path, out: Path, *, duration_s: float | None = None,
+                  tail_s: float = 3.0, domain_id: int | None = None) -> dict:
+    """Run the twin on ``bag`` in lock-step sim time, recording to ``out/twin.mcap``.
+
+    Simulates from the bag's first message to its last plus ``tail_s`` (or
+    ``duration_s`` of sim time if given). Returns the node's health figures.
+    """
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+
+    from floating_bridge_twin.io.bag_input import read_vehicle_bag
+    from floating_bridge_twin.ros.node import TwinNode
+
+    inputs = read_vehicle_bag(bag)
+    start_ns, end_ns = inputs.start_ns, inputs.end_ns
+    span_ns = end_ns - start_ns + int(tail_s * 1e9) if duration_s is None else \
+        int(duration_s * 1e9)
+    if span_ns <= 0:
+        raise InputError(f'duration_s must be > 0 s, got {duration_s!r}')
+    out.mkdir(parents=True, exist_ok=True)
+    rec = out / 'twin.mcap'
+    domain = random.randint(1, 101) if domain_id is None else int(domain_id)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    twin = driver = None
+    stalls = 0
+    try:
+        twin = TwinNode(context=ctx, parameter_overrides=[
+            Parameter('use_sim_time', value=True),
+            Parameter('input_bag', value=str(bag)),
+            Parameter('record_path', value=str(rec)),
+            Parameter('record_overwrite', value=True)])
+        driver = rclpy.create_node('demo_clock', context=ctx)
+        pub = driver.create_publisher(Clock, '/clock', 10)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(twin)
+        ex.add_node(driver)
+        period_ns = int(round(1e9 / twin.get_parameter('rate_hz').value))
+        n_ticks = int(math.ceil(span_ns / period_ns)) + 1
+        wall0 = time.perf_counter()
+        for k in range(n_ticks):
+            t_ns = start_ns + k * period_ns
+            c = Clock()
+            c.clock.sec, c.clock.nanosec = divmod(t_ns, 1_000_000_000)
+            before = twin.ticks
+            pub.publish(c)
+            deadline = time.perf_counter() + TICK_TIMEOUT_S
+            while twin.ticks == before and time.perf_counter() < deadline:
+                ex.spin_once(timeout_sec=0.05)
+            if twin.ticks == before:
+                stalls += 1
+                if stalls >= 3:
+                    raise BagError(f'the twin did not tick for {TICK_TIMEOUT_S:g} s of wall '
+                                   f'time three times (sim time {(t_ns - start_ns) * 1e-9:.2f} s)')
+            if k % 500 == 0:
+                print(f'  sim {(t_ns - start_ns) * 1e-9:6.2f} s / {span_ns * 1e-9:.2f} s, '
+                      f'wall {time.perf_counter() - wall0:6.1f} s', flush=True)
+        wall_s = time.perf_counter() - wall0
+        health = {'ticks': twin.ticks, 'steps': twin.state.steps,
+                  'sim_time_s': twin.state.steps * twin.model.dt, 'wall_s': wall_s,
+                  'real_time_factor': twin.state.steps * twin.model.dt / wall_s,
+                  'mean_step_us': twin.mean_step_us, 'overruns': twin.overruns,
+                  'dropped_steps': twin.dropped_steps,
+                  'numerical_errors': twin.numerical_errors, 'clock_stalls': stalls,
+                  'rejected_inputs': dict(twin.rejected), 'received_inputs': dict(twin.received),
+                  'rejected_by_reason': {f'{t}: {r}': n for (t, r), n in
+                                         sorted(twin.guard.counts.items())},
+                  'clock_jumps_back': twin.clock_jumps_back,
+                  'pontoons': twin.model.pontoons, 'dt_s': twin.model.dt,
+                  'rate_hz': twin.get_parameter('rate_hz').value,
+                  'warn_accumulation_m': twin.get_parameter('warn_accumulation_m').value,
+                  'error_accumulation_m': twin.get_parameter('error_accumulation_m').value,
+                  'domain_id': domain}
+        ex.shutdown(timeout_sec=1.0)
+    finally:
+        for n in (driver, twin):
+            if n is not None:
+                n.destroy_node()            # the twin finishes its recording here
+        if ctx.ok():
+            rclpy.shutdown(context=ctx)
+    health['recording'] = str(rec)
+    health['bag'] = str(bag)
+    health['bag_start_ns'] = start_ns
+    return health
+
+
+def _level(status) -> int:
+    lv = status.level
+    return lv[0] if isinstance(lv, (bytes, bytearray)) else int(lv)
+
+
+def _float(kv: dict, key: str) -> float:
+    try:
+        return float(kv[key])
+    except (KeyError, ValueError):
+        return math.nan
+
+
+def summarize_recording(path: Path, t0_ns: int) -> dict:
+    """Read a twin recording with rosbags: per-topic counts, warning levels, largest
+    accumulation (m) with its time (s after ``t0_ns``), place and vehicle position,
+    advised speed range, and whether every displacement was finite."""
+    from rosbags.highlevel import AnyReader
+    counts: dict[str, int] = {}
+    levels = {name: 0 for name in LEVELS}
+    first_level_s: dict[str, float] = {}
+    best = {'accumulation_m': -math.inf}
+    advised = []
+    disp_max = -math.inf
+    disp_min = math.inf
+    finite = True
+    with AnyReader([Path(path)]) as reader:
+        for conn in reader.connections:
+            counts.setdefault(conn.topic, 0)
+        for conn, t, raw in reader.messages():
+            counts[conn.topic] += 1
+            if conn.topic.endswith('bridge/wave_warning'):
+                st = reader.deserialize(raw, conn.msgtype).status[0]
+                name = LEVELS[_level(st)] if _level(st) < len(LEVELS) else str(_level(st))
+                levels[name] = levels.get(name, 0) + 1
+                first_level_s.setdefault(name, (t - t0_ns) * 1e-9)
+                kv = {v.key: v.value for v in st.values}
+                acc = _float(kv, 'accumulation_m')
+                if acc > best['accumulation_m']:
+                    best = {'accumulation_m': acc, 't_s': (t - t0_ns) * 1e-9,
+                            'x_m': _float(kv, 'accumulation_x_m'),
+                            'vehicle_x_m': _float(kv, 'vehicle_x_m'),
+                            'level': name, 'message': st.message}
+            elif conn.topic.endswith('bridge/advised_speed'):
+                advised.append(float(reader.deserialize(raw, conn.msgtype).data))
+            elif conn.topic.endswith('bridge/node_displacements'):
+                d = np.asarray(reader.deserialize(raw, conn.msgtype).data, dtype=float)
+                finite = finite and bool(np.all(np.isfinite(d)))
+                disp_max = max(disp_max, float(np.max(d)))
+                disp_min = min(disp_min, float(np.min(d)))
+    return {'counts': counts, 'warning_levels': levels, 'first_time_at_level_s': first_level_s,
+            'max_accumulation': best,
+            'advised_speed_m_s': {'min': min(advised), 'max': max(advised)} if advised else {},
+            'displacement_range_m': [disp_min, disp_max], 'displacements_finite': finite}
+
+
+def _summary_md(health: dict, rec: dict) -> str:
+    b = rec['max_accumulation']
+    ahead = b.get('x_m', math.nan) - b.get('vehicle_x_m', math.nan)
+    lines = [
+        '# Twin demo', '',
+        f"Bag `{health['bag']}`, twin of {health['pontoons']} pontoons, dt "
+        f"{health['dt_s'] * 1e3:g} ms, {health['rate_hz']:g} Hz, under use_sim_time with "
+        f"/clock driven one tick at a time. Recording: `{health['recording']}` "
+        '(replaced on purpose each run).', '',
+        '## Wave warning', '',
+        f"Thresholds: WARN at {health['warn_accumulation_m']:g} m, ERROR at "
+        f"{health['error_accumulation_m']:g} m of accumulation ahead of the vehicle.", '',
+        '| level | messages | first at (s) |', '|---|---|---|']
+    for name, n in rec['warning_levels'].items():
+        first = rec['first_time_at_level_s'].get(name)
+        lines.append(f"| {name} | {n} | {'-' if first is None else f'{first:.2f}'} |")
+    lines += ['',
+              f"Largest accumulation ahead of the vehicle: **{b['accumulation_m']:.4f} m** "
+              f"at t = {b.get('t_s', math.nan):.2f} s, node x = {b.get('x_m', math.nan):.1f} m, "
+              f"{ahead:.1f} m ahead of the vehicle (at x = {b.get('vehicle_x_m', math.nan):.1f} m)"
+              f", level {b.get('level', '?')}.", '']
+    if rec['advised_speed_m_s']:
+        a = rec['advised_speed_m_s']
+        lines.append(f"Advised speed: {a['min']:.2f} .. {a['max']:.2f} m/s.")
+    lo, hi = rec['displacement_range_m']
+    lines += [f"Node displacements: {lo:.4f} .. {hi:.4f} m "
+              f"({'all finite' if rec['displacements_finite'] else 'NON-FINITE VALUES'}).", '',
+              '## Recording (read back with rosbags)', '', '| topic | messages |', '|---|---|']
+    lines += [f'| `{t}` | {n} |' for t, n in sorted(rec['counts'].items())]
+    lines += ['', '## Node health', '',
+              f"- sim time {health['sim_time_s']:.2f} s in {health['steps']} steps, "
+              f"{health['ticks']} ticks",
+              f"- wall time {health['wall_s']:.1f} s: real-time factor "
+              f"{health['real_time_factor']:.2f}, mean core step {health['mean_step_us']:.0f} us",
+              f"- overruns {health['overruns']}, dropped steps {health['dropped_steps']}, "
+              f"numerical errors {health['numerical_errors']}, clock stalls "
+              f"{health['clock_stalls']}",
+              f"- inputs received {health['received_inputs']}, rejected "
+              f"{health['rejected_inputs']} (by reason: "
+              f"{health['rejected_by_reason'] or 'none'}), clock jumps back "
+              f"{health['clock_jumps_back']}"]
+    if rec['warning_levels'].get('STALE'):
+        lines.append('- STALE warnings at the end are expected: the bag is over and no input '
+                     'has come for longer than stale_after_s.')
+    lines.append('')
+    return '\n'.join(lines)
+
+
+def _twin_main(args) -> int:
+    bag = Path(args.bag) if args.bag else _default_bag()
+    out = Path(args.out or 'out/demo')
+    print(f'twin demo: {bag} -> {out / "twin.mcap"}', flush=True)
+    health = run_twin_demo(bag, out, duration_s=args.duration, domain_id=args.domain_id)
+    rec = summarize_recording(out / 'twin.mcap', health['bag_start_ns'])
+    (out / 'summary.json').write_text(json.dumps({'node': health, 'recording': rec}, indent=2))
+    text = _summary_md(health, rec)
+    (out / 'summary.md').write_text(text)
+    print(text)
+    print(f'wrote {out / "twin.mcap"}, {out / "summary.md"}, {out / "summary.json"}')
+    ok = (rec['displacements_finite'] and rec['counts'].get('/bridge/pontoon_poses', 0) > 0
+          and health['numerical_errors'] == 0)
+    return 0 if ok else 1
+
+
+# ============================================================================ reference cases
+CASES = [('reference_50t.yaml', s, 6) for s in (3.0, 6.0, 9.0, 10.0, 15.0)] + [
+    ('reference_135t.yaml', 1.87, 3)]
+
+
+def _run(case):
+    name, speed, node = case
+    model = BridgeModel.from_yaml(config_dir() / name)
+    res = simulate(model, speed_m_s=speed)
+    step = max(1, int(round(0.01 / model.dt)))
+    return {'config': name, 'speed_m_s': speed, 'node': node,
+            'mass_kg': model.vehicle_mass, 'bridge_length_m': model.bridge_length,
+            't': res.t[::step].tolist(), 'x': res.vehicle_x[::step].tolist(),
+            'disp': res.disp[::step, node].tolist(), 'summary': res.summary}
+
+
+def _reference_main(args) -> int:
+    out = Path(args.out or 'out/demo/reference')
+    out.mkdir(parents=True, exist_ok=True)
+    workers = max(1, min(len(CASES), os.cpu_count() or 1))
+    with ProcessPoolExecutor(workers) as pool:
+        runs = list(pool.map(_run, CASES))
+    rows = []
+    for r in runs:
+        s = r['summary']
+        rows.append({'case': f"{r['mass_kg'] / 1000:g} t at {r['speed_m_s']:g} m/s",
+                     'node': r['node'],
+                     'accumulation_m': s['nodes'][r['node']]['accumulation_m'],
+                     'min_m': s['nodes'][r['node']]['min_m'],
+                     'bridge_max_accumulation_m': s['max_accumulation_m'],
+                     'real_time_factor': s['run']['real_time_factor']})
+    (out / 'summary.json').write_text(
+        json.dumps({'cases': rows, 'runs': [r['summary'] for r in runs]}, indent=2))
+    lines = ['| case | node | accumulation (m) | min (m) | bridge max accumulation (m) | '
+             'real-time factor |', '|---|---|---|---|---|---|']
+    lines += [f"| {r['case']} | {r['node']} | {r['accumulation_m']:.3f} | {r['min_m']:.3f} | "
+              f"{r['bridge_max_accumulation_m']:.3f} | {r['real_time_factor']:.2f} |"
+              for r in rows]
+    (out / 'summary.md').write_text('\n'.join(lines) + '\n')
+
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    for r in runs:
+        xl = np.array(r['x']) / r['bridge_length_m']
+        ax = axes[0] if r['mass_kg'] < 100000 else axes[1]
+        ax.plot(xl, r['disp'], label=f"{r['speed_m_s']:g} m/s")
+    for ax, node, title in ((axes[0], 6, '50 t load, node 6'), (axes[1], 3, '135 t load, node 3')):
+        ax.axvline(node * 6.7 / 100.5, color='k', lw=0.6, ls=':')
+        ax.set_xlabel('vehicle position x / L_bridge (1)')
+        ax.set_ylabel(f'node {node} displacement (m)')
+        ax.set_title(title)
+        ax.grid(alpha=0.3)
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / 'node_histories.png', dpi=110)
+    print('\n'.join(lines))
+    print(f'wrote {out / "summary.json"}, {out / "summary.md"}, {out / "node_histories.png"}')
+    return 0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog='python -m floating_bridge_twin.cli.demo',
+                                 description=__doc__.split('\n')[0])
+    ap.add_argument('--out', help='output folder (default out/demo; with --reference '
+                                  'out/demo/reference)')
+    ap.add_argument('--reference', action='store_true',
+                    help='simulate the reference cases offline instead of running the twin')
+    ap.add_argument('--bag', help='vehicle bag (default bags/realistic_crossing_50t.mcap)')
+    ap.add_argument('--duration', type=float,
+                    help='sim time to run, s (default: the bag plus 3 s)')
+    ap.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID to use (default random 1..101)')
+    args = ap.parse_args(argv)
+    if args.reference:
+        return _reference_main(args)
+    from floating_bridge_twin.core.errors import BridgeTwinError
+    try:
+        return _twin_main(args)
+    except BridgeTwinError as err:
+        print(f'demo: error: {err}', file=sys.stderr)
+        return 2
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,247 @@
+"""The fast engine: an O(N) Moreau-Jean step with the physics of :func:`integrator.step`.
+
+Same model, same terms, same hinge QP as the reference (``dynamics.assemble`` +
+dense Cholesky + ``hinges.project_velocity``), computed without ever forming Mq:
+
+- forces ``Q - C`` as planar spatial forces per pontoon, projected on the joint
+  motion vectors by suffix sums (O(N));
+- ``Mq^-1 p`` by the articulated-body recursion in world coordinates
+  (:func:`fast_kernels.sweep`, O(N));
+- the hinge stops by the same warm-started primal-dual active set, each round one
+  hybrid-dynamics sweep with the stopped hinges prescribed (O(N) per round, however
+  many hinges are at their stops), with the exact primal active-set method as fallback.
+
+The kernels are compiled by numba with ``cache=True``: the first call in a fresh
+environment compiles them (a few seconds) and writes the cache next to the
+module (``__pycache__``, or numba's user cache if that is read-only); later
+processes load it in about 0.6 s on their first call. :func:`warm_up` does this
+explicitly (tests and benchmarks call it; the node's start-up warm-up step does the
+same) so that no real-time tick pays it. The pure-numpy reference
+(``engine: reference``) stays the independent check. Precision: both engines are
+backward stable; their results differ by round-off times cond(Mq), which the long
+lever arms of the relative-angle coordinates make large (~1e6 at N = 15, ~1e13 at
+N = 1000).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from floating_bridge_twin.core.engines import fast_kernels as fk
+from floating_bridge_twin.core.dynamics import VehicleLoad, check_q
+from floating_bridge_twin.core.errors import InputError, NumericalError
+from floating_bridge_twin.core.homogeneous import GRAVITY
+
+__all__ = ['params', 'step', 'rhs', 'solve_mass', 'accelerations', 'project_velocity',
+           'inverse_mass_diagonal', 'warm_up']
+
+_CACHE: dict[int, tuple] = {}
+
+#: Hinge-QP sweeps taken so far in this process: [PDAS rounds, primal-fallback rounds]
+#: (each one O(N) hybrid-dynamics sweep); read by the benchmarks.
+QP_SWEEPS = np.zeros(2, dtype=np.int64)
+_CACHE_MAX = 64
+
+
+def params(model) -> np.ndarray:
+    """The model's constants as the kernels' parameter vector (cached per model object)."""
+    hit = _CACHE.get(id(model))
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    par = np.zeros(fk.N_PARAMS)
+    par[fk.P_L] = model.pontoon_length
+    par[fk.P_HINGE_H] = model.hinge_height
+    cx, _, cz = model.centroid_in_pontoon
+    par[fk.P_CX] = cx
+    par[fk.P_CZ] = cz
+    par[fk.P_DECK_E] = model.deck_z_in_pontoon
+    par[fk.P_MASS] = model.pontoon_mass
+    par[fk.P_IC] = model.pitch_inertia
+    par[fk.P_DM] = model.added_mass
+    par[fk.P_DI] = model.added_pitch_inertia
+    par[fk.P_RGB] = model.water_density * GRAVITY * model.pontoon_width
+    par[fk.P_DEPTH] = model.pontoon_depth
+    par[fk.P_NONLIN] = 1.0 if model.buoyancy == 'nonlinear' else 0.0
+    par[fk.P_CZD] = model.heave_damping
+    par[fk.P_CTH] = model.pitch_damping
+    (kl, cl), (kr, cr) = model.end_constants()
+    par[fk.P_KL], par[fk.P_CL], par[fk.P_KR], par[fk.P_CR] = kl, cl, kr, cr
+    par[fk.P_HAS_L] = 1.0 if (kl or cl) else 0.0
+    par[fk.P_HAS_R] = 1.0 if (kr or cr) else 0.0
+    par[fk.P_ZEQ] = model.hinge_height - model.draft
+    par[fk.P_MOVING_MASS] = 1.0 if model.vehicle_model == 'moving_mass' else 0.0
+    par[fk.P_FOOT] = model.vehicle_footprint
+    par[fk.P_ALPHA0] = model.hinge_play if model.has_stops else -1.0
+    par[fk.P_N] = model.pontoons
+    par[fk.P_G] = GRAVITY
+    par.setflags(write=False)
+    if len(_CACHE) >= _CACHE_MAX:
+        _CACHE.clear()
+    _CACHE[id(model)] = (model, par)
+    return par
+
+
+_MESSAGES = {
+    fk.NOT_PD: 'mass matrix not positive definite or not finite',
+    fk.QP_FAIL: 'hinge stop projection did not converge',
+    fk.NOT_FINITE: 'non-finite state after the step',
+}
+
+
+def step(model, state, dt: float | None = None):
+    """Advance ``state`` in place by one fixed step dt (s) with the O(N) engine.
+
+    Same semantics as :func:`integrator.step` (q, dq, stop_side, stop_impulse, vehicle,
+    t, steps updated); raises :class:`NumericalError` with the state untouched when the
+    step is not finite or the mass matrix not positive definite.
+    """
+    dt = model.dt if dt is None else dt
+    par = params(model)
+    n = model.pontoons + 1
+    h = n - 2
+    q = np.ascontiguousarray(state.q, dtype=np.float64)
+    dq = np.ascontiguousarray(state.dq, dtype=np.float64)
+    warm = np.ascontiguousarray(state.stop_side, dtype=np.int8)
+    if q.shape != (n,) or dq.shape != (n,) or warm.shape != (h,):
+        raise InputError(f'state arrays must have shapes q, dq ({n},) and stop_side ({h},) '
+                         f'for {model.pontoons} pontoons, got {q.shape}, {dq.shape}, '
+                         f'{warm.shape}')
+    q_out = np.empty(n)
+    dq_out = np.empty(n)
+    side = np.empty(h, dtype=np.int8)
+    imp = np.empty(h)
+    st = fk.step_kernel(par, q, dq, warm, float(state.vehicle_x), float(state.vehicle_speed),
+                        float(state.vehicle_accel), float(state.vehicle_mass), float(dt),
+                        q_out, dq_out, side, imp, QP_SWEEPS)
+    if st:
+        raise NumericalError(f'{_MESSAGES.get(st, "step failed")} at t = {state.t:.6f} s '
+                             f'(fast engine)')
+    state.q = q_out
+    state.dq = dq_out
+    state.stop_side = side
+    state.stop_impulse = imp
+    state.vehicle_x = state.vehicle_x + state.vehicle_speed * dt + 0.5 * state.vehicle_accel * dt * dt
+    state.vehicle_speed = state.vehicle_speed + state.vehicle_accel * dt
+    state.t = state.t + dt
+    state.steps += 1
+    return state
+
+
+def _assemble(model, q, dq, vehicle: VehicleLoad | None):
+    par = params(model)
+    n = q.shape[0]
+    N = n - 1
+    th, om = np.empty(N), np.empty(N)
+    nx, nz = np.empty(N + 1), np.empty(N + 1)
+    Ilink = np.empty((n, 6))
+    S = np.empty((n, 3))
+    tau = np.empty(n)
+    imp = np.empty(n)
+    v = vehicle or VehicleLoad(0.0, 0.0, 0.0, 0.0)
+    fk.loads(par, q, dq, float(v.x_m), float(v.speed_m_s), float(v.accel_m_s2),
+             float(v.mass_kg), False, 0.0, False, th, om, nx, nz, Ilink, S, tau, imp,
+             np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty((N, 3)),
+             np.empty((N, 3)))
+    return Ilink, S, tau
+
+
+def _solve(Ilink, S, b):
+    n = S.shape[0]
+    x = np.empty(n)
+    lam = np.empty(n)
+    ok = fk.sweep(Ilink, S, b, np.zeros(n, dtype=np.bool_), b, x, lam, np.empty((n, 6)),
+                  np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n))
+    if not ok:
+        raise NumericalError('mass matrix not positive definite or not finite (fast engine)')
+    return x
+
+
+def rhs(model, q, dq, vehicle: VehicleLoad | None = None) -> np.ndarray:
+    """``Q - C`` (n,) at (q, dq) (N, N m) by the O(N) kernels; compare with
+    ``dynamics.assemble(...).rhs``."""
+    q = check_q(model, q)
+    dq = check_q(model, dq, 'dq')
+    return _assemble(model, q, dq, vehicle)[2]
+
+
+def solve_mass(model, q, b, vehicle: VehicleLoad | None = None) -> np.ndarray:
+    """``Mq^-1 b`` (n,) at q by the articulated-body recursion, O(N) (Mq with added mass
+    and, for a moving-mass vehicle, the vehicle's mass, as ``dynamics.assemble``)."""
+    q = check_q(model, q)
+    b = np.asarray(b, dtype=float)
+    if b.shape != q.shape:
+        raise InputError(f'b must have shape {q.shape} (generalised forces, N and N m), '
+                         f'got shape {b.shape}')
+    Ilink, S, _ = _assemble(model, q, np.zeros_like(q), vehicle)
+    return _solve(Ilink, S, np.ascontiguousarray(b))
+
+
+def accelerations(model, q, dq, vehicle: VehicleLoad | None = None) -> np.ndarray:
+    """``ddq = Mq^-1 (Q - C)`` (n,) without stops (m/s^2, rad/s^2), O(N)."""
+    q = check_q(model, q)
+    dq = check_q(model, dq, 'dq')
+    Ilink, S, tau = _assemble(model, q, dq, vehicle)
+    return _solve(Ilink, S, tau)
+
+
+def project_velocity(model, q, v_free, *, vehicle: VehicleLoad | None = None, warm=None,
+                     dt: float | None = None, pdas_rounds: int = 12):
+    """The hinge projection of one step by the O(N) hybrid sweeps (the QP of
+    :func:`hinges.project_velocity` in the metric of Mq at q with this vehicle).
+
+    ``pdas_rounds=0`` runs only the exact primal active-set method (the fallback).
+    Returns ``(v_next (n,), side (N-1,) int8, impulse (N-1,) N m s)``.
+    """
+    if not model.has_stops or model.pontoons < 2:
+        raise InputError(f'project_velocity needs hinge stops and >= 2 pontoons, got '
+                         f'hinge_play {model.hinge_play!r} and {model.pontoons} pontoon(s)')
+    dt = model.dt if dt is None else float(dt)
+    q = check_q(model, q)
+    vf = check_q(model, v_free, 'v_free')
+    h = model.pontoons - 1
+    warm = np.zeros(h, np.int8) if warm is None else np.ascontiguousarray(warm, dtype=np.int8)
+    Ilink, S, dg = _inverse_diagonal(model, q, vehicle)
+    n = S.shape[0]
+    side = np.empty(h, dtype=np.int8)
+    imp = np.empty(h)
+    v_next = np.empty(n)
+    st = fk.project(Ilink, S, vf, np.ascontiguousarray(q[2:]), model.hinge_play, dt, warm,
+                    dg[2:], side, imp, v_next, 1e-12, int(pdas_rounds), QP_SWEEPS,
+                    *fk.workspace(n))
+    if st:
+        raise NumericalError(_MESSAGES.get(st, 'projection failed') + ' (fast engine)')
+    return v_next, side, imp
+
+
+def inverse_mass_diagonal(model, q, vehicle: VehicleLoad | None = None) -> np.ndarray:
+    """``diag(Mq^-1)`` (n,) at q in O(N) (the weights of the hinge QP's multiplier test)."""
+    return _inverse_diagonal(model, check_q(model, q), vehicle)[2]
+
+
+def _inverse_diagonal(model, q, vehicle):
+    """(Ilink, S, diag(Mq^-1) (n,)) at a checked q: one articulated-body sweep."""
+    Ilink, S, _ = _assemble(model, q, np.zeros_like(q), vehicle)
+    n = S.shape[0]
+    D = np.empty(n)
+    U = np.empty((n, 3))
+    zero = np.zeros(n)
+    if not fk.sweep(Ilink, S, zero, np.zeros(n, dtype=np.bool_), zero, np.empty(n), np.empty(n),
+                    np.empty((n, 6)), np.empty((n, 3)), U, D, np.empty(n)):
+        raise NumericalError('mass matrix not positive definite or not finite (fast engine)')
+    out = np.empty(n)
+    fk.inverse_diagonal(S, U, D, out)
+    return Ilink, S, out
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel once, on a tiny bridge."""
+    from floating_bridge_twin.core.model import BridgeModel
+    from floating_bridge_twin.core.state import equilibrium_state
+    m = BridgeModel(pontoons=3, vehicle_footprint=0.0, hinge_play=1e-3)
+    s = equilibrium_state(m, vehicle_x=-0.001, vehicle_speed=10.0)
+    for _ in range(3):
+        step(m, s)
+    rhs(m, s.q, s.dq)
+    solve_mass(m, s.q, np.ones(m.n_coordinates))
+    project_velocity(m, s.q, s.dq + 1.0, pdas_rounds=0)
+    inverse_mass_diagonal(m, s.q)

@@ -1,0 +1,300 @@
+"""Pure conversions from the core's state to ROS 2 messages (no node, no spinning).
+
+Frames and conventions (frame ``bridge``, SI units):
+
+- x along the bridge axis from the left end (node 0), y across, z up; the still
+  water line is z = 0 (the unloaded nodes sit at ``hinge_height - draft``).
+- ``pontoon_poses``: one Pose per pontoon k = 0..N-1. **position = the pontoon's
+  centroid** (centre of mass, ``model.centroid_in_pontoon`` placed by ``M_0k``);
+  orientation = rotation about +y by ``theta_k`` (positive: right end down), as
+  the quaternion ``(x, y, z, w) = (0, sin(theta/2), 0, cos(theta/2))``.
+- ``node_displacements``: Float64MultiArray, m, nodes 0..N, height above the
+  unloaded equilibrium (up positive); layout dim label ``'node'``.
+- Markers: one CUBE per pontoon (the hull box, centred at the box centre), a
+  water-line LINE_STRIP at z = 0, a CUBE for the vehicle (on the deck).
+
+:class:`WaveDetector` adapts the core's wave-accumulation detector (:mod:`detector`)
+to the node's call; the advised speed comes from :class:`predict.SpeedAdvisor`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, Pose, PoseArray
+from rclpy.serialization import serialize_message
+from std_msgs.msg import ColorRGBA, Float64MultiArray, Header, MultiArrayDimension
+from visualization_msgs.msg import Marker, MarkerArray
+
+from floating_bridge_twin.analysis import detector as _detector
+from floating_bridge_twin.analysis.detector import ERROR, LEVEL_NAMES, OK, WARN, DetectorConfig, assess_pontoons
+from floating_bridge_twin.analysis.detector import Assessment as WaveAssessment
+from floating_bridge_twin.io.cdr import float64_multiarray_cdr, pose_array_cdr
+from floating_bridge_twin.core.kinematics import kinematics, point_world
+from floating_bridge_twin.core.state import node_displacements
+
+__all__ = ['FRAME_ID', 'LEVEL_NAMES', 'WaveAssessment', 'WaveDetector', 'stamp_from_ns',
+           'pontoon_poses', 'displacements_msg', 'markers_msg', 'markers_cdr',
+           'wave_warning_msg', 'assess_pontoons', 'OK', 'WARN', 'ERROR']
+
+FRAME_ID = 'bridge'
+_LEVEL_BYTES = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN,
+                ERROR: DiagnosticStatus.ERROR}
+
+
+def stamp_from_ns(t_ns: int) -> TimeMsg:
+    t_ns = max(int(t_ns), 0)
+    return TimeMsg(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
+
+
+def _header(t_ns: int) -> Header:
+    return Header(stamp=stamp_from_ns(t_ns), frame_id=FRAME_ID)
+
+
+#: Above this many pontoons the markers draw the pontoons as one CUBE_LIST.
+MARKER_CUBES_MAX = 100
+
+
+def _quat_y(theta: float):
+    h = 0.5 * float(theta)
+    return 0.0, math.sin(h), 0.0, math.cos(h)
+
+
+def pontoon_poses(model, q: np.ndarray, t_ns: int, kin=None) -> PoseArray:
+    """PoseArray of the N pontoon centroids, frame ``bridge``, rotated about y by theta_k."""
+    kin = kinematics(q, np.zeros_like(q), model.pontoon_length) if kin is None else kin
+    c = model.centroid_in_pontoon
+    idx = np.arange(model.pontoons)
+    x, z = point_world(kin, idx, c[0], c[2])
+    msg = PoseArray(header=_header(t_ns))
+    poses = []
+    for k in range(model.pontoons):
+        p = Pose()
+        p.position.x, p.position.y, p.position.z = float(x[k]), 0.0, float(z[k])
+        qx, qy, qz, qw = _quat_y(kin.theta[k])
+        p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = qx, qy, qz, qw
+        poses.append(p)
+    msg.poses = poses
+    return msg
+
+
+def pontoon_poses_cdr(model, q: np.ndarray, t_ns: int, kin=None) -> bytes:
+    """The same PoseArray as :func:`pontoon_poses`, as CDR bytes built from numpy (fast at
+    N = 1000: microseconds instead of tens of milliseconds of message objects)."""
+    kin = kinematics(q, np.zeros_like(q), model.pontoon_length) if kin is None else kin
+    c = model.centroid_in_pontoon
+    x, z = point_world(kin, np.arange(model.pontoons), c[0], c[2])
+    zeros = np.zeros(model.pontoons)
+    h = 0.5 * kin.theta
+    pos = np.stack([x, zeros, z], axis=1)
+    quat = np.stack([zeros, np.sin(h), zeros, np.cos(h)], axis=1)
+    return pose_array_cdr(t_ns, FRAME_ID, pos, quat)
+
+
+def displacements_cdr(model, q: np.ndarray) -> bytes:
+    """The same Float64MultiArray as :func:`displacements_msg`, as CDR bytes."""
+    return float64_multiarray_cdr(node_displacements(model, q), 'node')
+
+
+def displacements_msg(model, q: np.ndarray) -> Float64MultiArray:
+    """Node displacements (m, nodes 0..N, up positive) with a one-dimension layout 'node'."""
+    d = node_displacements(model, q)
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label='node', size=int(d.size), stride=int(d.size))]
+    msg.layout.data_offset = 0
+    msg.data = [float(v) for v in d]
+    return msg
+
+
+def markers_msg(model, q: np.ndarray, vehicle_x_m: float, has_vehicle: bool, t_ns: int,
+                level: int = OK, kin=None, _cube_points=None) -> MarkerArray:
+    """Pontoon CUBEs (ns 'pontoons', id k), the water line (ns 'water') and the vehicle
+    (ns 'vehicle'; DELETE when no position is known). Pontoon colour follows ``level``.
+    (``_cube_points``: for :func:`markers_cdr`, the CUBE_LIST's points instead of the
+    pontoon centres.)"""
+    kin = kinematics(q, np.zeros_like(q), model.pontoon_length) if kin is None else kin
+    header = _header(t_ns)
+    l, B, D = model.pontoon_length, model.pontoon_width, model.pontoon_depth
+    zc = 0.5 * D - model.hinge_height       # box centre in frame k
+    idx = np.arange(model.pontoons)
+    x, z = point_world(kin, idx, 0.5 * l, zc)
+    color = {OK: ColorRGBA(r=0.6, g=0.6, b=0.65, a=1.0),
+             WARN: ColorRGBA(r=0.95, g=0.7, b=0.1, a=1.0),
+             ERROR: ColorRGBA(r=0.9, g=0.15, b=0.1, a=1.0)}[level]
+    out = []
+    if model.pontoons > MARKER_CUBES_MAX:
+        # one CUBE_LIST (ns 'pontoons', id 0): boxes at the pontoon centres, all level
+        # (pitches of a few degrees are not drawn); per-pontoon CUBEs would cost ~85 ms
+        # of message objects per publish at N = 1000
+        m = Marker(header=header, ns='pontoons', id=0, type=Marker.CUBE_LIST,
+                   action=Marker.ADD)
+        m.pose.orientation.w = 1.0
+        m.scale.x, m.scale.y, m.scale.z = l, B, D
+        m.color = color
+        m.points = [Point(x=float(a), y=0.0, z=float(b)) for a, b in zip(x, z)] \
+            if _cube_points is None else _cube_points
+        out.append(m)
+    for k in range(model.pontoons if model.pontoons <= MARKER_CUBES_MAX else 0):
+        m = Marker(header=header, ns='pontoons', id=k, type=Marker.CUBE, action=Marker.ADD)
+        m.pose.position.x, m.pose.position.z = float(x[k]), float(z[k])
+        qx, qy, qz, qw = _quat_y(kin.theta[k])
+        m.pose.orientation.y, m.pose.orientation.w = qy, qw
+        m.scale.x, m.scale.y, m.scale.z = l, B, D
+        m.color = color
+        out.append(m)
+    w = Marker(header=header, ns='water', id=0, type=Marker.LINE_STRIP, action=Marker.ADD)
+    w.pose.orientation.w = 1.0
+    w.scale.x = 0.05
+    w.color = ColorRGBA(r=0.1, g=0.4, b=0.9, a=0.8)
+    L = model.bridge_length
+    w.points = [Point(x=-0.1 * L, y=0.0, z=0.0), Point(x=1.1 * L, y=0.0, z=0.0)]
+    out.append(w)
+    v = Marker(header=header, ns='vehicle', id=0, type=Marker.CUBE)
+    if has_vehicle and math.isfinite(vehicle_x_m):
+        v.action = Marker.ADD
+        zdeck = _deck_height(model, kin, vehicle_x_m)
+        v.pose.position.x, v.pose.position.z = float(vehicle_x_m), zdeck + 1.0
+        v.pose.orientation.w = 1.0
+        v.scale.x, v.scale.y, v.scale.z = max(model.vehicle_footprint, 4.0), 2.5, 2.0
+        v.color = ColorRGBA(r=0.2, g=0.7, b=0.2, a=1.0)
+    else:
+        v.action = Marker.DELETE
+    out.append(v)
+    return MarkerArray(markers=out)
+
+
+#: Three doubles no bridge coordinate takes: the placeholder point markers_cdr replaces.
+_SENTINEL_XYZ = (-1.234567890123e-300, 9.87654321e-299, -5.55e-301)
+_SENTINEL_BYTES = np.array(_SENTINEL_XYZ, dtype='<f8').tobytes()
+_POINTS_LEN_AT: dict = {}           # sentinel offset -> offset of the points' u32 length
+
+
+def _points_len_offset(raw: bytes, i: int, two: bytes) -> int:
+    """Offset of the u32 count of the sequence whose first element is at ``i``: the
+    count is 4 or 8 bytes (alignment) before it; ``two`` is the same message with two
+    placeholder points, where only that count differs (1 -> 2)."""
+    one_b, two_b = (1).to_bytes(4, 'little'), (2).to_bytes(4, 'little')
+    for k in (i - 4, i - 8):
+        if raw[k:k + 4] == one_b and two[k:k + 4] == two_b:
+            return k
+    raise ValueError('markers_cdr: cannot locate the CUBE_LIST points count')
+
+
+def markers_cdr(model, q: np.ndarray, vehicle_x_m: float, has_vehicle: bool, t_ns: int,
+                level: int = OK, kin=None) -> bytes:
+    """The same MarkerArray as :func:`markers_msg`, as CDR bytes. Above
+    ``MARKER_CUBES_MAX`` pontoons the CUBE_LIST's points are written from numpy into the
+    rclpy serialisation of the message with one placeholder point (1.5 ms of Point
+    objects and serialisation at N = 1000 become ~0.1 ms); a Point is 24 bytes, so every
+    later field keeps its 8-byte alignment. test_cdr checks the bytes decode to
+    markers_msg."""
+    if model.pontoons <= MARKER_CUBES_MAX:
+        return serialize_message(markers_msg(model, q, vehicle_x_m, has_vehicle, t_ns,
+                                             level, kin))
+    kin = kinematics(q, np.zeros_like(q), model.pontoon_length) if kin is None else kin
+    sx, sy, sz = _SENTINEL_XYZ
+    raw = serialize_message(markers_msg(model, q, vehicle_x_m, has_vehicle, t_ns, level, kin,
+                                        _cube_points=[Point(x=sx, y=sy, z=sz)]))
+    i = raw.find(_SENTINEL_BYTES)
+    k = _POINTS_LEN_AT.get(i)
+    if k is None:
+        two = serialize_message(markers_msg(
+            model, q, vehicle_x_m, has_vehicle, t_ns, level, kin,
+            _cube_points=[Point(x=sx, y=sy, z=sz), Point(x=sx, y=sy, z=sz)]))
+        k = _POINTS_LEN_AT[i] = _points_len_offset(raw, i, two)
+    l, D = model.pontoon_length, model.pontoon_depth
+    x, z = point_world(kin, np.arange(model.pontoons), 0.5 * l, 0.5 * D - model.hinge_height)
+    pts = np.zeros((model.pontoons, 3), dtype='<f8')
+    pts[:, 0], pts[:, 2] = x, z
+    return b''.join((raw[:k], int(model.pontoons).to_bytes(4, 'little'), raw[k + 4:i],
+                     pts.tobytes(), raw[i + 24:]))
+
+
+def _deck_height(model, kin, x_m: float) -> float:
+    """Deck height (m) under abscissa x (clamped to the bridge; shore = unloaded deck)."""
+    N, l = model.pontoons, model.pontoon_length
+    k = int(np.clip(np.floor(x_m / l), 0, N - 1))
+    s = float(np.clip(x_m - kin.node_x[k], 0.0, l))
+    _, z = point_world(kin, np.array([k]), s, model.deck_z_in_pontoon)
+    return float(z[0])
+
+
+class WaveDetector(_detector.WaveDetector):
+    """The core detector (:class:`detector.WaveDetector`) with the node's call signature.
+
+    ``hysteresis`` is ``1 - release_fraction``; ``hold_s`` the hold time before a level
+    falls (0 = plain two-threshold hysteresis). ``update`` also reports the ratio of
+    the vehicle speed to the bridge's deflection-wave speed (:mod:`linear`, computed
+    once per model).
+    """
+
+    def __init__(self, warn_m: float, error_m: float, lookahead_m: float,
+                 hysteresis: float = 0.2, hold_s: float = 0.0):
+        super().__init__(DetectorConfig(warn_m, error_m, lookahead_m, hold_s, 1.0 - hysteresis))
+        self._wave = (None, math.nan)
+
+    #: largest bridge (pontoons) whose wave speed comes from the eigen-analysis
+    EIGEN_MAX_PONTOONS = 60
+
+    def wave_speed_m_s(self, model) -> float:
+        if self._wave[0] is not model:
+            from floating_bridge_twin.core.errors import BridgeTwinError
+            from floating_bridge_twin.analysis.linear import analyse, phase_speed
+            if model.pontoons > self.EIGEN_MAX_PONTOONS:
+                # the eigen-analysis is O(N^3) (seconds at N = 300); for a long bridge use the
+                # least phase speed of the infinite chain's dispersion formula (band edge
+                # kappa = pi/l): 18.58 m/s against 17.80 from the eigen-analysis at N = 60
+                # for the reference pontoons (4 % higher: finite-bridge end modes)
+                c = float(phase_speed(model, math.pi / model.pontoon_length))
+            else:
+                try:
+                    c = analyse(model)['wave_speed_m_s']
+                except BridgeTwinError:          # no stable linear model: ratio unknown
+                    c = None
+            self._wave = (model, math.nan if c is None else float(c))
+        return self._wave[1]
+
+    def update(self, model, q: np.ndarray, stop_side: np.ndarray, vehicle_x_m: float,
+               has_vehicle: bool, kin=None, t_s: float = 0.0,
+               speed_m_s: float = math.nan) -> WaveAssessment:
+        x = float(vehicle_x_m) if has_vehicle else math.nan
+        a = super().update(model, q, stop_side, x, t_s, kin)
+        if has_vehicle and math.isfinite(speed_m_s):
+            a.wave_speed_ratio = abs(speed_m_s) / self.wave_speed_m_s(model)
+        return a
+
+
+def _kv(key: str, value) -> KeyValue:
+    if isinstance(value, float):
+        value = 'nan' if not math.isfinite(value) else f'{value:.6g}'
+    return KeyValue(key=key, value=str(value))
+
+
+def wave_warning_msg(a: WaveAssessment, t_ns: int, name: str = 'twin: wave accumulation',
+                     advised_speed_m_s: float | None = None,
+                     extra: dict | None = None) -> DiagnosticArray:
+    """DiagnosticArray with one status; key names carry their units (``_m``, ``_percent``)."""
+    st = DiagnosticStatus(level=_LEVEL_BYTES[a.level], name=name, message=a.message,
+                          hardware_id='floating_bridge')
+    vals = [_kv('level', LEVEL_NAMES[a.level]),
+            _kv('accumulation_m', a.accumulation_m),
+            _kv('accumulation_x_m', a.accumulation_x_m),
+            _kv('accumulation_node', a.accumulation_node),
+            _kv('accumulation_ahead_m', a.accumulation_x_m - a.vehicle_x_m),
+            _kv('deck_grade_percent', a.deck_grade_percent),
+            _kv('hinges_at_stops', a.hinges_at_stops),
+            _kv('pontoons_emerged', a.pontoons_emerged),
+            _kv('pontoons_awash', a.pontoons_awash),
+            _kv('vehicle_x_m', a.vehicle_x_m),
+            _kv('lookahead_m', a.lookahead_m),
+            _kv('max_grade_ahead_percent', a.max_grade_ahead_percent),
+            _kv('wave_speed_ratio', a.wave_speed_ratio)]
+    if advised_speed_m_s is not None:
+        vals.append(_kv('advised_speed_m_s', float(advised_speed_m_s)))
+    for key, value in (extra or {}).items():
+        vals.append(_kv(key, value))
+    st.values = vals
+    return DiagnosticArray(header=_header(t_ns), status=[st])

@@ -1,0 +1,141 @@
+"""Speed advice computed in a separate process, on the machine's other core.
+
+:func:`predict.advise` on the live bridge costs ~0.25 s of CPU at N = 15 and ~1.5 s at
+N = 1000 (a bisection over 3 s predictions). Time-sliced inside the node's tick it gets
+a fifth of one core, so at N = 1000 an advice is ~7 s old when it is published; it also
+adds ~2 ms to every tick. An :class:`AdviceWorker` runs the same function, unchanged,
+in a child process with its own interpreter (no GIL shared with the node's tick): the
+node hands it a copy of the state when it is idle and picks the result up, without
+blocking, in a later tick.
+
+The child is started with ``spawn`` (never ``fork``: the parent runs middleware threads)
+and serves one request at a time over a pipe: ``(state, keyword arguments)`` in,
+``('ok', Advice)`` or ``('error', message)`` out. It exits when the pipe closes, so a
+parent that dies (even by SIGKILL) leaves no worker behind; it ignores SIGINT (a
+Ctrl-C in the terminal reaches the node, which closes the pipe). No rclpy here.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import os
+import signal
+import time
+
+from floating_bridge_twin.core.errors import BridgeTwinError
+from floating_bridge_twin.core.model import BridgeModel
+from floating_bridge_twin.core.state import State
+
+__all__ = ['AdviceWorker']
+
+#: seconds :meth:`AdviceWorker.close` waits for the child before terminating it
+CLOSE_TIMEOUT_S = 2.0
+#: niceness the child adds to itself: on a busy machine the node's tick, the recorder
+#: and the middleware get the CPU first, and the advice waits
+WORKER_NICE = 10
+
+
+def _serve(conn, model_dict: dict) -> None:
+    """The child's loop: one advice per request until the pipe closes or None comes."""
+    from floating_bridge_twin.analysis.prediction import advise               # imported here: the child's own import
+    # Ctrl-C reaches the whole process group: the child leaves it to the node, which
+    # then closes the pipe (no KeyboardInterrupt traceback from here)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        os.nice(WORKER_NICE)                  # the node's tick and its peers come first
+    except OSError:
+        pass
+    model = BridgeModel.from_dict(model_dict, source='advice worker')
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return
+        if msg is None:
+            return
+        state, kw = msg
+        try:
+            out = ('ok', advise(model, state, **kw))
+        except BridgeTwinError as err:
+            out = ('error', f'{type(err).__name__}: {err}')
+        except Exception as err:              # noqa: BLE001 - reported, the node goes on
+            out = ('error', f'unexpected {type(err).__name__}: {err}')
+        try:
+            conn.send(out)
+        except (EOFError, OSError):
+            return
+
+
+class AdviceWorker:
+    """One child process computing :func:`predict.advise` for ``model``.
+
+    ``submit(state, **kw)`` starts a request when none is in flight (returns False
+    otherwise); ``poll()`` returns the finished ``('ok', Advice)`` or
+    ``('error', message)`` once, else None; ``busy`` says whether a request is in flight;
+    ``close()`` is idempotent (also on exit of a ``with`` block).
+    """
+
+    def __init__(self, model: BridgeModel):
+        ctx = mp.get_context('spawn')
+        self._conn, child = ctx.Pipe(duplex=True)
+        self._proc = ctx.Process(target=_serve, args=(child, model.to_dict()),
+                                 name='twin-advice', daemon=True)
+        self._proc.start()
+        child.close()
+        self.busy = False
+        self.submitted = 0
+        self.finished = 0
+        self.submitted_at_s = -math.inf        # time.monotonic of the last request
+        self._closed = False
+
+    @property
+    def alive(self) -> bool:
+        return not self._closed and self._proc.is_alive()
+
+    def submit(self, state: State, **kw) -> bool:
+        """Send a copy of ``state`` (and advise()'s keyword arguments) to the child."""
+        if self._closed:
+            raise BridgeTwinError('AdviceWorker.submit after close()')
+        if self.busy:
+            return False
+        self._conn.send((state.copy(), kw))
+        self.busy = True
+        self.submitted += 1
+        self.submitted_at_s = time.monotonic()
+        return True
+
+    def poll(self, timeout_s: float = 0.0):
+        """The result of the request in flight if it has come (else None)."""
+        if not self.busy or self._closed:
+            return None
+        try:
+            if not self._conn.poll(timeout_s):
+                return None
+            out = self._conn.recv()
+        except (EOFError, OSError) as err:
+            self.busy = False
+            return ('error', f'advice worker gone ({type(err).__name__})')
+        self.busy = False
+        self.finished += 1
+        return out
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._conn.send(None)
+        except (EOFError, OSError, BrokenPipeError):
+            pass
+        self._conn.close()
+        self._proc.join(CLOSE_TIMEOUT_S)
+        if self._proc.is_alive():
+            self._proc.terminate()
+            self._proc.join(CLOSE_TIMEOUT_S)
+
+    def __enter__(self) -> 'AdviceWorker':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
