@@ -3,7 +3,7 @@
 Same chain and coordinates: pontoon 1 has a slide joint along z (z1) and a hinge
 about y at its left end (th1); pontoon k is a child of k-1 at (l, 0, 0) with a hinge
 about y (a_k), so ``qpos = q = (z1, th1, a2..aN)`` exactly (MuJoCo's positive
-rotation about +y tilts the +x end down, as Ry of physics.md). Angles are in
+rotation about +y tilts the +x end down, as Ry of docs/physics.md). Angles are in
 radians (``compiler.degree = False``; MuJoCo's builder defaults to degrees). Hinge stops are
 joint limits ``range = [-alpha0, alpha0]`` (MuJoCo's soft constraint, not the twin's
 plastic Moreau-Jean stop). No geoms: nothing collides.

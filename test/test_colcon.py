@@ -3,8 +3,8 @@
 A module-scoped fixture copies the package sources into a temporary workspace
 (``src/floating_bridge_twin``; the copy keeps the working tree free of build
 output) and runs ``colcon build`` there. The environment of ``. install/setup.bash``
-(with ``AMENT_PREFIX_PATH`` pointing at the venv first, as ``ros-env.md`` says
-the pip wheels need) is captured once and used for every process below.
+(with ``AMENT_PREFIX_PATH`` pointing at the venv first, as the README's "Running it"
+says the pip wheels need) is captured once and used for every process below.
 
 ``ros2 run P E`` is not on PyPI; what it does is ``prefix =
 ament_index_python.get_package_prefix(P)``, then run ``prefix/lib/P/E``, and the

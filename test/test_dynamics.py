@@ -1,9 +1,9 @@
-"""Cross-checks of floating_bridge_twin.core.dynamics (physics.md sections 3-4).
+"""Cross-checks of floating_bridge_twin.core.dynamics (docs/physics.md sections 3-4).
 
 Everything the module computes by suffix sums and Frobenius products is rebuilt
 here from definitions: the kinetic energy ``T = sum_k tr(W_0k J_0k W_0k^T)/2`` and
 its Hessian (exact polarisation: T is a quadratic form in dq), the literal added-mass
-sum of physics.md section 4 (python loops over pontoons and coordinates), the
+sum of docs/physics.md section 4 (python loops over pontoons and coordinates), the
 Newton-Euler bias with the explicit pseudo-scalar product, the Lagrange equations
 by finite differences, the generalised forces ``L_m (x) Phi_h`` of literal force
 matrices, the potential energies of gravity, buoyancy and end springs, and
@@ -72,7 +72,7 @@ def literal_placements(q, l):
 
 
 def first_pontoon(i):
-    """b(i) - 1: first pontoon (0-based) moved by coordinate i (physics.md section 3)."""
+    """b(i) - 1: first pontoon (0-based) moved by coordinate i (docs/physics.md section 3)."""
     return 0 if i <= 1 else i - 1
 
 
@@ -212,7 +212,7 @@ def literal_added_mass(model, q):
 @pytest.mark.parametrize('seed', SEEDS)
 def test_added_mass_equals_literal_sum(seed):
     """mass_matrix(added=True) - mass_matrix(added=False) equals the dense literal formula
-    sum_k dm j_zk^T j_zk + dI j_thk^T j_thk of physics.md section 4, and the j_zk built
+    sum_k dm j_zk^T j_zk + dI j_thk^T j_thk of docs/physics.md section 4, and the j_zk built
     from L_i(0) P_c equal the finite-difference gradient of the centroid height z_c(q)."""
     rng = np.random.default_rng(10 + seed)
     model = make_model(rng, added_mass_coefficient=float(rng.uniform(0.5, 2.0)),
@@ -466,7 +466,7 @@ def test_assembled_velocity_terms_are_lagrange_of_rigid_plus_added_kinetic_energ
     """With no damping and no vehicle, assemble() gives Mq = Hessian of
     T = T_rigid + sum_k (dm zc_k'^2 + dI th_k'^2)/2 (z_c from the literal placement, its
     rate by finite differences), and rhs(q, dq) - rhs(q, 0) = -(Lagrange velocity terms
-    of that T): the added-mass term C += dm j_z^T (Ht P_c)_z of physics.md section 4."""
+    of that T): the added-mass term C += dm j_z^T (Ht P_c)_z of docs/physics.md section 4."""
     rng = np.random.default_rng(70 + seed)
     model = _rest_model(rng, 'linear')
     q, dq = random_state(rng, model)

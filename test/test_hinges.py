@@ -1,4 +1,4 @@
-"""Cross-checks of floating_bridge_twin.core.hinges.project_velocity (physics.md section 5).
+"""Cross-checks of floating_bridge_twin.core.hinges.project_velocity (docs/physics.md section 5).
 
 The Moreau-Jean projection is the bound-constrained QP
 
@@ -245,13 +245,12 @@ def test_long_chains_with_every_hinge_at_a_stop(N):
 
 
 def test_primal_active_set_starts_on_the_bound_it_is_at():
-    """Regression (fixed in b110339): one hinge whose free velocity overshoots its upper
-    stop. The start point y0 = clip(0, lo, hi) = hi is already optimal (lambda = hi / P < 0,
-    the right sign for an upper stop), so the monotone primal active-set method must
-    finish in one iteration with y = hi, side +1; a lower-stop overshoot likewise gives
-    y = lo, side -1. (Before the fix the start was labelled with the opposite side, the
-    first solve pinned the hinge at the far end of its box, and this raised
-    NumericalError for max_iter = 1.)"""
+    """One hinge whose free velocity overshoots its upper stop. The start point
+    y0 = clip(0, lo, hi) = hi is already optimal (lambda = hi / P < 0, the right sign for
+    an upper stop), so the monotone primal active-set method must finish in one
+    iteration with y = hi, side +1; a lower-stop overshoot likewise gives y = lo,
+    side -1. A start labelled with the opposite side would pin the hinge at the far end
+    of its box on the first solve and raise NumericalError for max_iter = 1."""
     P = np.array([[2.0]])
     lo, hi = np.array([-10.0]), np.array([-1.0])
     y, lam, side = _primal(P, lo, hi, 1e-12, 1)

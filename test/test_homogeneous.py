@@ -1,6 +1,6 @@
 """Cross-checks of floating_bridge_twin.core.homogeneous against first principles.
 
-Every matrix rule of physics.md section 3 is checked independently: velocity and
+Every matrix rule of docs/physics.md section 3 is checked independently: velocity and
 acceleration matrices against finite differences of analytically moving frames,
 the composition and frame-change rules against finite differences and point-mass
 sums, the pseudo-scalar product against its trace identity and against mechanical
@@ -126,7 +126,7 @@ def test_inverse_is_exact_and_matches_lu():
 
 
 def test_elementary_placements():
-    """rot_y follows the physics.md sign (positive tilts +x down), trans_x/trans_z/trans
+    """rot_y follows the docs/physics.md sign (positive tilts +x down), trans_x/trans_z/trans
     translate, and a position matrix composes as M_ik = M_ij M_jk on points."""
     c, s = np.cos(0.3), np.sin(0.3)
     np.testing.assert_allclose(hm.rot_y(0.3)[:3, :3], [[c, 0, s], [0, 1, 0], [-s, 0, c]])

@@ -118,7 +118,7 @@ def test_stops_bound_angles_and_never_add_energy(buoyancy):
 
 def test_hinges_lock_under_vehicle_and_release_after():
     """A 50 t vehicle at 3 m/s: hinges near it close their play (held at stops) and
-    open again after it has left; |a| <= alpha0 throughout (physics.md section 5)."""
+    open again after it has left; |a| <= alpha0 throughout (docs/physics.md section 5)."""
     m = BridgeModel(pontoons=8, vehicle_mass=50000.0, vehicle_speed=3.0)
     s = equilibrium_state(m)
     locked_near = 0

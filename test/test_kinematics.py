@@ -1,4 +1,4 @@
-"""Cross-checks of floating_bridge_twin.core.kinematics (physics.md sections 2-3).
+"""Cross-checks of floating_bridge_twin.core.kinematics (docs/physics.md sections 2-3).
 
 The closed planar form of the chain is compared with the literal product of
 elementary homogeneous matrices, the velocity matrices with finite differences of
@@ -171,7 +171,7 @@ def test_velocity_only_acceleration_equals_second_derivative(seed):
 
 @pytest.mark.parametrize('seed', SEEDS)
 def test_acceleration_follows_the_chain_formula(seed):
-    """Ht_0k equals the explicit chain sum of physics.md section 3,
+    """Ht_0k equals the explicit chain sum of docs/physics.md section 3,
     sum L_j^2 dq_j^2 + 2 sum_r sum_{s<r} L_s L_r dq_s dq_r over the coordinates moving k,
     written as a literal double loop (independent of the vectorised cumsum form)."""
     model, q, dq = case(seed)

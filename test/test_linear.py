@@ -1,5 +1,5 @@
 """Linear analysis: single-pontoon heave period, free-hinge chain vs the dispersion formula of
-physics.md section 7, locked bridge, the `modes` command (issue 5)."""
+docs/physics.md section 7, locked bridge, the `modes` command (issue 5)."""
 
 import json
 import math
@@ -14,7 +14,8 @@ from floating_bridge_twin.core.model import BridgeModel
 
 def test_single_pontoon_heave_period():
     """One free pontoon: its longest period is the heave period 2 pi sqrt((m + dm) / k_z),
-    with k_z = rho g B l (physics.md 4), independent of the finite-difference stiffness."""
+    with k_z = rho g B l (docs/physics.md section 4), independent of the finite-difference
+    stiffness."""
     m = BridgeModel(pontoons=1)
     r = linear.modes(linear.linearise(m))
     want = 2 * math.pi * math.sqrt((m.pontoon_mass + m.added_mass)

@@ -303,7 +303,7 @@ def test_deck_points_agree_with_the_core_kinematics(recording):
     the deck point the core's kinematics gives for the chain q rebuilt from the recorded
     pitches (th1, a_k = theta_k - theta_k-1) and node 0's recorded displacement (z1 =
     displacement + unloaded equilibrium height), at the material point s = x - k l of
-    physics.md section 4, to 1e-9 m, at every pose frame."""
+    docs/physics.md section 4, to 1e-9 m, at every pose frame."""
     from floating_bridge_twin.core.kinematics import kinematics, point_world
     from floating_bridge_twin.io.recording import read_metadata
     from floating_bridge_twin.viz.replay import deck_points, model_from_metadata, \

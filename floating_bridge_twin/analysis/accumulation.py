@@ -1,7 +1,7 @@
 """Accumulation: the largest upward displacement of a node before the vehicle reaches it.
 
-The quantity the source measures and the twin warns on (docs/physics.md, section
-"Accumulation"); shared by the offline crossing, the detector and the prediction.
+The quantity the source measures and the twin warns on (docs/physics.md section 8);
+shared by the offline crossing, the detector and the prediction.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ __all__ = ['AccumulationTracker']
 
 
 class AccumulationTracker:
-    """Per-node accumulation, min and max over a run (physics.md section 8).
+    """Per-node accumulation, min and max over a run (docs/physics.md section 8).
 
     ``update(disp (N+1,) m, vehicle_x m)``: a node's accumulation is the largest
     upward displacement seen while the vehicle's front had not reached it.

@@ -1,4 +1,4 @@
-"""Wave-accumulation detector: what the vehicle is about to meet (physics.md section 8).
+"""Wave-accumulation detector: what the vehicle is about to meet (docs/physics.md section 8).
 
 Pure core (numpy only). From (model, state) it measures, in SI units:
 
@@ -14,7 +14,7 @@ Pure core (numpy only). From (model, state) it measures, in SI units:
   it (``awash``); hinges at their stops (from ``state.stop_side``);
 - the per-node accumulation of section 8 (largest upward node displacement while
   the vehicle has not reached the node), kept by a
-  :class:`~floating_bridge_twin.analysis.simulate.AccumulationTracker` across updates.
+  :class:`~floating_bridge_twin.analysis.accumulation.AccumulationTracker` across updates.
 
 Warning levels (OK < WARN < ERROR) from ``warn_m`` and ``error_m`` with this rule,
 which does not flicker on an oscillating wave:

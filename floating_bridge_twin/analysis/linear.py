@@ -1,4 +1,4 @@
-"""Linear analysis about the unloaded equilibrium (physics.md section 7).
+"""Linear analysis about the unloaded equilibrium (docs/physics.md section 7).
 
 ``Mq ddq + Cd dq + K q = 0`` about the unloaded static equilibrium (no vehicle):
 

@@ -1,7 +1,7 @@
 """Prediction of the wave the vehicle will meet, and speed advice (pure core).
 
 **Prediction.** From a copy of the current state, the core step
-(:func:`integrator.step`, nothing else) runs on faster than real time for
+(:func:`floating_bridge_twin.core.engines.step`, nothing else) runs on faster than real time for
 ``horizon_s`` at a constant speed (acceleration 0), with a step ``dt_s`` (default
 the model's; the node uses a coarser one, see docs/validation.md for its
 convergence). The predicted accumulation is the largest deck uplift ahead of the

@@ -4,7 +4,7 @@ The vehicle enters at ``start_x`` at t = 0 on the bridge in its unloaded static
 equilibrium and drives at constant speed (or follows a schedule); the run records
 node displacements (m, relative to the unloaded equilibrium, up positive) at every
 step and summarises, per node j = 0..N, the accumulation (largest upward
-displacement while the vehicle has not reached the node: physics.md section 8),
+displacement while the vehicle has not reached the node: docs/physics.md section 8),
 the minimum and the maximum.
 """
 

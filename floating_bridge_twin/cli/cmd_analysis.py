@@ -52,7 +52,7 @@ def _cmd_modes(args) -> int:
           + '\n  damping ratios:       ' + ' '.join(f'{z:.3f}' for z in d['damping_ratios'])
           + '\n')
     lo, hi = out['band_rad_s']
-    w(f'free-hinge band (physics.md 7): {lo:.3f} .. {hi:.3f} rad/s\n')
+    w(f'free-hinge band (docs/physics.md section 7): {lo:.3f} .. {hi:.3f} rad/s\n')
     w(f'wave speed (least phase speed of the modes): {out["wave_speed_m_s"]:.2f} m/s '
       f'(dispersion formula at the zone edge: {out["wave_speed_dispersion_m_s"]:.2f} m/s; '
       f'largest group speed {out["max_group_speed_m_s"]:.2f} m/s, formula '

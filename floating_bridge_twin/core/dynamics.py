@@ -1,6 +1,7 @@
-"""Equations of motion ``Mq ddq + C = Q`` by the homogeneous matrix method (physics.md 3-4).
+"""Equations of motion ``Mq ddq + C = Q`` by the homogeneous matrix method.
 
-Rigid part (Legnani, Part II), with ``S_k = sum_{h >= k} J_0h`` (suffix sums, frame 0):
+The mathematics is docs/physics.md sections 3-4. Rigid part (Legnani, Part II), with
+``S_k = sum_{h >= k} J_0h`` (suffix sums, frame 0):
 
 - ``Mq[i, m] = sum_{h >= max(b_i, b_m)} tr(L_i J_h L_m^T) = <L_i, L_m S_{b_m}>`` for i <= m
   (Frobenius product; b nondecreasing so the max is b_m), one matrix product for all pairs;
@@ -201,7 +202,8 @@ def _deck_points(model, kin: Kinematics, pontoon, s):
 
 def assemble(model, kin: Kinematics, vehicle: VehicleLoad | None, *,
              with_vehicle_mass: bool | None = None) -> Assembly:
-    """Mass matrix and ``Q - C`` with every action of physics.md section 4 at one instant."""
+    """Mass matrix and ``Q - C`` with every action of docs/physics.md section 4, at one
+    instant."""
     N = kin.theta.shape[0]
     J0 = pseudo_inertias(model, kin)
     Mq = _mass(model, kin, added=True)
@@ -238,7 +240,8 @@ def assemble(model, kin: Kinematics, vehicle: VehicleLoad | None, *,
                 fv = fv - mu * a_conv
             pont.append(lp.pontoon), xs.append(xv), fs.append(fv)
         if moving_mass and model.vehicle_footprint > 0.0:
-            # mass flux over kinks: elements crossing node j change slope (physics.md 4)
+            # mass flux over kinks: elements crossing node j change slope
+            # (docs/physics.md section 4)
             rho_v = vehicle.mass_kg / model.vehicle_footprint
             v = vehicle.speed_m_s
             for j in nodes_under_footprint(vehicle.x_m, model.vehicle_footprint, N,

@@ -1,4 +1,4 @@
-"""Hinges with free play: the Moreau-Jean velocity projection (physics.md section 5).
+"""Hinges with free play: the Moreau-Jean velocity projection (docs/physics.md section 5).
 
 Per step, with every hinge bounded (a plastic, zero-restitution stop)::
 

@@ -2,7 +2,7 @@
 
 Every function works on a single matrix ``(4, 4)`` or a stack ``(..., 4, 4)``;
 vectors are ``(3,)`` or ``(..., 3)``. Equation numbers refer to
-``shared/design/physics.md`` section 3 (which follows Legnani's papers):
+docs/physics.md section 3 (which follows Legnani's papers):
 
 - position      ``M = [[R, t], [0, 1]]``
 - velocity      ``W = dM/dt M^-1 = [[w~, v_O], [0, 0]]``

@@ -1,4 +1,4 @@
-"""Hydrostatics and hydrodynamic damping of the pontoons (physics.md section 4).
+"""Hydrostatics and hydrodynamic damping of the pontoons (docs/physics.md section 4).
 
 Buoyancy acts along each pontoon's keel line: immersion ``d(s) = clamp(-z_keel(s), 0, D)``
 (nonlinear: emergence and submergence) or ``-z_keel(s)`` (linear, wall-sided hull),

@@ -1,4 +1,4 @@
-"""Chain kinematics of the pontoon bridge in homogeneous matrices (physics.md sections 2-3).
+"""Chain kinematics of the pontoon bridge in homogeneous matrices (docs/physics.md sections 2-3).
 
 Coordinates ``q = (z1, th1, a2, ..., aN)`` (n = N + 1): heave of pontoon 1's left
 hinge (m), pitch of pontoon 1 (rad), relative hinge angles (rad). Coordinate i
@@ -109,8 +109,8 @@ def kinematics(q: np.ndarray, dq: np.ndarray, pontoon_length_m: float) -> Kinema
 class ChainGeometry:
     """The positions-only part of :class:`Kinematics`: theta (N,) rad, node_x and node_z
     (N+1,) m, the same values to the bit. Enough for :func:`point_world`, the detector
-    and the node's messages, at a fraction of the cost (no 4x4 matrices: 0.26 ms of
-    kinematics() per tick at N = 1000)."""
+    and the node's messages, at a fraction of the cost (no 4x4 matrices; the times are
+    in benchmarks/README.md)."""
 
     theta: np.ndarray
     node_x: np.ndarray

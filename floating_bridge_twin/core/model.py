@@ -29,7 +29,7 @@ __all__ = ['EndSupport', 'BridgeModel', 'MAX_PONTOONS', 'PINNED_STIFFNESS_N_M']
 MAX_PONTOONS = 20000
 
 #: A ``pinned`` end is a very stiff vertical spring to the shore (N/m), with damping
-#: of 20 % of the critical value of one pontoon on it (see physics.md section 4).
+#: of 20 % of the critical value of one pontoon on it (see docs/physics.md section 4).
 PINNED_STIFFNESS_N_M = 1.0e8
 
 _FLOAT_RE = re.compile(r'^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$')
@@ -146,7 +146,8 @@ class BridgeModel:
     ``c_th = 2 mu_th sqrt(k_th (I + dI))``; ``per_unit_mass``:
     ``c_z = mu_y (m + dm)``, ``c_th = mu_th (I + dI)`` (1/s times inertia).
     ``engine`` (``solver.engine``): ``fast`` (default, the O(N) compiled step of
-    :mod:`fast_step`) or ``reference`` (dense pure-numpy step); same physics.
+    :mod:`floating_bridge_twin.core.engines.fast`) or ``reference`` (dense pure-numpy
+    step); same physics.
     """
 
     pontoons: int = 15

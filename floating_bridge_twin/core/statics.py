@@ -1,6 +1,6 @@
 """An independent static solve: force and moment balance of every pontoon.
 
-This is the reference that the dynamic twin is checked against (physics.md 9).
+This is the reference that the dynamic twin is checked against (docs/physics.md section 9).
 It shares nothing with the generalised-coordinate formulation: unknowns are the
 left end's height, the absolute pitch of every pontoon, the shear force at every
 interior hinge and the moment at every hinge held at a stop; equations are, for

@@ -1,4 +1,4 @@
-"""The vehicle as a load on the deck (physics.md section 4).
+"""The vehicle as a load on the deck (docs/physics.md section 4).
 
 ``x_v`` is the distance along the deck from the bridge's left end (an odometer
 reading, m). A point vehicle at x_v is on pontoon ``k = floor(x_v / l)`` (0-based;

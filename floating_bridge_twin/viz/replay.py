@@ -133,7 +133,7 @@ def poses_from_node_heights(model: BridgeModel, z_nodes_m: np.ndarray
                             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pose frames of the rigid chain through node heights (K, N+1) m (hinge line): the
     centroids (K, N, 3) m, quaternions (K, N, 4) and pitches (K, N) rad, with
-    ``sin theta_k = -(z_k - z_k-1) / l`` and node 0 at x = 0 (physics.md section 2)."""
+    ``sin theta_k = -(z_k - z_k-1) / l`` and node 0 at x = 0 (docs/physics.md section 2)."""
     z = np.atleast_2d(np.asarray(z_nodes_m, float))
     l = model.pontoon_length
     th = -np.arcsin(np.clip(np.diff(z, axis=-1) / l, -1.0, 1.0))
