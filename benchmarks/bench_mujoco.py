@@ -4,7 +4,7 @@ Same chain, coordinates, masses, buoyancy and damping (benchmarks/mujoco_model.p
 the vehicle is a 50 t moving force at 10 m/s in both (MuJoCo has no moving mass
 on a deck). Measured in this one run, best of 5 blocks each:
 
-- ``twin``: ``integrator.step`` with the fast engine (everything: forces, O(N)
+- ``twin``: ``core.engines.step`` with the fast engine (everything: forces, O(N)
   articulated-body solve, Moreau-Jean hinge QP);
 - ``mj dense``: ``mj_step`` alone, dense Jacobian (``jacobian="dense"``), loads
   left as the last ones written (the engine's own cost);

@@ -8,7 +8,7 @@ then replays each into a ``.rrd`` in a fresh process and reports, from that one 
 messages per second (wall), the peak resident memory of the replaying process
 (``ru_maxrss`` of the child), the ``.rrd`` size, and the ratios long / short
 (memory stays bounded if the peak-memory ratio is near 1 while the data grew 10x).
-Decoding alone (``recording.read_messages`` over every message) is timed in the same
+Decoding alone (the io layer's ``read_messages`` over every message) is timed in the same
 kind of child process, so the share of decoding in the replay is a ratio of one run.
 """
 
