@@ -41,7 +41,7 @@ T0_NS = 1_735_689_600 * 1_000_000_000
 LEAD_TIME_S = 2.0
 #: The vehicle is driven until this far past the right end of the bridge.
 END_MARGIN_M = 5.0
-#: Sensor settings shared by all bags (see vehicle_profiles.sample_sensors).
+#: Sensor settings shared by all bags (see io.vehicle_profiles.sample_sensors).
 SENSORS = dict(speed_rate_hz=50.0, position_rate_hz=10.0, mass_rate_hz=1.0,
                position_noise_m=0.05, speed_noise_m_s=0.02, timestamp_jitter_s=0.002,
                latency_s=(0.001, 0.005))

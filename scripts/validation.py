@@ -8,7 +8,7 @@ that isolate one effect each, in parallel, plus static solves and linear analyse
 and writes ``results.json`` and ``tables.md`` (the Markdown tables of the page, in
 its order) to ``--out``. Every run starts from the unloaded equilibrium with the
 vehicle entering at x = 0 and lasts until the vehicle reaches the far end plus
-0.5 s (``sweep.crossing_duration``), so the per-node accumulation is complete.
+0.5 s (``analysis.sweep.crossing_duration``), so the per-node accumulation is complete.
 ``--quick`` runs only the main table (a smoke test).
 """
 

@@ -196,8 +196,8 @@ def test_python_blocks_run_as_written():
     assert len(blocks) >= 2, 'the Python API and wave-accumulation examples are missing'
     assert any('from floating_bridge_twin.core.engines import step' in b for b in blocks)
     env = dict(os.environ)
-    env['PYTHONPATH'] = os.pathsep.join([str(ROOT)] + [p for p in
-                                                      env.get('PYTHONPATH', '').split(os.pathsep) if p])
+    inherited = [p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p]
+    env['PYTHONPATH'] = os.pathsep.join([str(ROOT)] + inherited)
     env.setdefault('MPLBACKEND', 'Agg')
     r = subprocess.run([sys.executable, '-c', _RUNNER], input='\0'.join(blocks), cwd=ROOT,
                        env=env, capture_output=True, text=True, timeout=180)
