@@ -5,7 +5,7 @@
 Same topics, message types, rates and metadata as the ``twin`` node writes
 (poses and node displacements at ``--rate`` Hz, markers / wave warning / advised speed
 at 10 Hz, diagnostics at 1 Hz, vehicle speed 50 Hz, position 10 Hz, mass 1 Hz), built
-with the node's own conversion functions (``ros.convert``) and ``McapRecorder``.
+with the node's own conversion functions (``ros/convert.py``) and ``McapRecorder``.
 The bridge motion is synthetic, not simulated (an hour of simulation would take an
 hour): a 50 t vehicle crosses at 10 m/s back and forth and the deck carries a trough
 under it and a hill ahead of it, so the wave warning changes level now and then.
