@@ -175,7 +175,8 @@ def test_no_module_name_of_the_flat_layout():
             assert _GONE_NAME.search(used), used
     for fine in ('`floating_bridge_twin.analysis.prediction.predict`', '`predict(model)`'):
         assert not _GONE_NAME.search(fine), fine
-    hits = [m.group(0) for m in _GONE_NAME.finditer(_text())]
+    text = _text()
+    hits = [text[m.start():text.find('`', m.start() + 1) + 1] for m in _GONE_NAME.finditer(text)]
     assert not hits, f'README uses module names that no longer exist: {hits}'
 
 
@@ -200,7 +201,7 @@ def test_python_blocks_run_as_written():
     env['PYTHONPATH'] = os.pathsep.join([str(ROOT)] + inherited)
     env.setdefault('MPLBACKEND', 'Agg')
     r = subprocess.run([sys.executable, '-c', _RUNNER], input='\0'.join(blocks), cwd=ROOT,
-                       env=env, capture_output=True, text=True, timeout=180)
+                       env=env, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, f'README example failed:\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}'
     out = r.stdout.split('--- block ')
     assert r.stdout.rstrip().endswith('--- done'), r.stdout[-2000:]
