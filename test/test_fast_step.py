@@ -19,7 +19,7 @@ at every step.
 import numpy as np
 import pytest
 
-from floating_bridge_twin.core.engines import fast_kernels as fk
+from floating_bridge_twin.core.engines import fast_qp, fast_sweep
 from floating_bridge_twin.core.engines import fast as fs
 from floating_bridge_twin.core import engines as integrator
 from floating_bridge_twin.core.dynamics import VehicleLoad, assemble
@@ -103,7 +103,7 @@ def test_hybrid_sweep_is_the_kkt_solution(N):
     val = np.zeros(n)
     val[A] = rng.standard_normal(A.size)
     x, lam = np.empty(n), np.empty(n)
-    ok = fk.sweep(Ilink, S, np.zeros(n), presc, val, x, lam, np.empty((n, 6)),
+    ok = fast_sweep.sweep(Ilink, S, np.zeros(n), presc, val, x, lam, np.empty((n, 6)),
                   np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n))
     assert ok
     E = np.eye(n)[A]
@@ -119,7 +119,7 @@ def test_hybrid_sweep_is_the_kkt_solution(N):
 
 def test_partial_backward_restart_is_the_full_sweep():
     """The primal method's sweeps restart their backward pass above the one hinge whose
-    side changed (fast_kernels._hybrid with ``changed``); over 40 random one-hinge
+    side changed (fast_qp._hybrid with ``changed``); over 40 random one-hinge
     changes on a 60-pontoon chain the restarted sweep gives bit for bit the velocity
     changes and impulses of a full sweep on fresh arrays."""
     rng = np.random.default_rng(7)
@@ -136,13 +136,13 @@ def test_partial_backward_restart_is_the_full_sweep():
                 np.empty(n), np.empty(n))
 
     kept = arrays()
-    assert fk._hybrid(Ilink, S, side, lo, hi, *kept)
+    assert fast_qp._hybrid(Ilink, S, side, lo, hi, *kept)
     for _ in range(40):
         k = int(rng.integers(h))
         side[k] = (side[k] + 2) % 3 - 1          # -1 -> 0 -> 1 -> -1
-        assert fk._hybrid(Ilink, S, side, lo, hi, *kept, k)
+        assert fast_qp._hybrid(Ilink, S, side, lo, hi, *kept, k)
         fresh = arrays()
-        assert fk._hybrid(Ilink, S, side, lo, hi, *fresh)
+        assert fast_qp._hybrid(Ilink, S, side, lo, hi, *fresh)
         assert np.array_equal(kept[3], fresh[3]) and np.array_equal(kept[4], fresh[4])
 
 

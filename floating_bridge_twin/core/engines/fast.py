@@ -1,33 +1,43 @@
-"""The fast engine: an O(N) Moreau-Jean step with the physics of :func:`integrator.step`.
+"""The fast engine: an O(N) Moreau-Jean step with the physics of :func:`reference.step`.
 
 Same model, same terms, same hinge QP as the reference (``dynamics.assemble`` +
 dense Cholesky + ``hinges.project_velocity``), computed without ever forming Mq:
 
 - forces ``Q - C`` as planar spatial forces per pontoon, projected on the joint
-  motion vectors by suffix sums (O(N));
+  motion vectors by suffix sums (O(N), :mod:`fast_loads`);
 - ``Mq^-1 p`` by the articulated-body recursion in world coordinates
-  (:func:`fast_kernels.sweep`, O(N));
+  (:func:`fast_sweep.sweep`, O(N));
 - the hinge stops by the same warm-started primal-dual active set, each round one
   hybrid-dynamics sweep with the stopped hinges prescribed (O(N) per round, however
-  many hinges are at their stops), with the exact primal active-set method as fallback.
+  many hinges are at their stops), with the exact primal active-set method as fallback
+  (:mod:`fast_qp`);
+- one step in one compiled call (:func:`fast_step_kernel.step_kernel`), its arrays laid
+  out by :mod:`fast_layout`.
 
 The kernels are compiled by numba with ``cache=True``: the first call in a fresh
-environment compiles them (a few seconds) and writes the cache next to the
-module (``__pycache__``, or numba's user cache if that is read-only); later
-processes load it in about 0.6 s on their first call. :func:`warm_up` does this
+environment compiles them (tens of seconds) and writes the cache next to the
+modules (``__pycache__``, or numba's user cache if that is read-only); later
+processes load it on their first call (under a second). :func:`warm_up` does this
 explicitly (tests and benchmarks call it; the node's start-up warm-up step does the
-same) so that no real-time tick pays it. The pure-numpy reference
-(``engine: reference``) stays the independent check. Precision: both engines are
-backward stable; their results differ by round-off times cond(Mq), which the long
-lever arms of the relative-angle coordinates make large (~1e6 at N = 15, ~1e13 at
-N = 1000).
+same) so that no real-time tick pays it. numba checks a cached kernel against its own
+module's file only, not against the kernels it calls from the other ``fast_*``
+modules: after editing one kernel module, delete the cache
+(``floating_bridge_twin/core/engines/__pycache__/fast_*.nb[ci]``) or the kernels that
+call it run stale code. The pure-numpy reference (``engine: reference``) stays the independent check. Precision:
+both engines are backward stable; their results differ by round-off times cond(Mq),
+which the long lever arms of the relative-angle coordinates make large (~1e6 at
+N = 15, ~1e13 at N = 1000).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from floating_bridge_twin.core.engines import fast_kernels as fk
+from floating_bridge_twin.core.engines import fast_layout as fl
+from floating_bridge_twin.core.engines.fast_loads import loads
+from floating_bridge_twin.core.engines.fast_qp import project
+from floating_bridge_twin.core.engines.fast_step_kernel import step_kernel
+from floating_bridge_twin.core.engines.fast_sweep import inverse_diagonal, sweep
 from floating_bridge_twin.core.dynamics import VehicleLoad, check_q
 from floating_bridge_twin.core.errors import InputError, NumericalError
 from floating_bridge_twin.core.homogeneous import GRAVITY
@@ -48,32 +58,32 @@ def params(model) -> np.ndarray:
     hit = _CACHE.get(id(model))
     if hit is not None and hit[0] is model:
         return hit[1]
-    par = np.zeros(fk.N_PARAMS)
-    par[fk.P_L] = model.pontoon_length
-    par[fk.P_HINGE_H] = model.hinge_height
+    par = np.zeros(fl.N_PARAMS)
+    par[fl.P_L] = model.pontoon_length
+    par[fl.P_HINGE_H] = model.hinge_height
     cx, _, cz = model.centroid_in_pontoon
-    par[fk.P_CX] = cx
-    par[fk.P_CZ] = cz
-    par[fk.P_DECK_E] = model.deck_z_in_pontoon
-    par[fk.P_MASS] = model.pontoon_mass
-    par[fk.P_IC] = model.pitch_inertia
-    par[fk.P_DM] = model.added_mass
-    par[fk.P_DI] = model.added_pitch_inertia
-    par[fk.P_RGB] = model.water_density * GRAVITY * model.pontoon_width
-    par[fk.P_DEPTH] = model.pontoon_depth
-    par[fk.P_NONLIN] = 1.0 if model.buoyancy == 'nonlinear' else 0.0
-    par[fk.P_CZD] = model.heave_damping
-    par[fk.P_CTH] = model.pitch_damping
+    par[fl.P_CX] = cx
+    par[fl.P_CZ] = cz
+    par[fl.P_DECK_E] = model.deck_z_in_pontoon
+    par[fl.P_MASS] = model.pontoon_mass
+    par[fl.P_IC] = model.pitch_inertia
+    par[fl.P_DM] = model.added_mass
+    par[fl.P_DI] = model.added_pitch_inertia
+    par[fl.P_RGB] = model.water_density * GRAVITY * model.pontoon_width
+    par[fl.P_DEPTH] = model.pontoon_depth
+    par[fl.P_NONLIN] = 1.0 if model.buoyancy == 'nonlinear' else 0.0
+    par[fl.P_CZD] = model.heave_damping
+    par[fl.P_CTH] = model.pitch_damping
     (kl, cl), (kr, cr) = model.end_constants()
-    par[fk.P_KL], par[fk.P_CL], par[fk.P_KR], par[fk.P_CR] = kl, cl, kr, cr
-    par[fk.P_HAS_L] = 1.0 if (kl or cl) else 0.0
-    par[fk.P_HAS_R] = 1.0 if (kr or cr) else 0.0
-    par[fk.P_ZEQ] = model.hinge_height - model.draft
-    par[fk.P_MOVING_MASS] = 1.0 if model.vehicle_model == 'moving_mass' else 0.0
-    par[fk.P_FOOT] = model.vehicle_footprint
-    par[fk.P_ALPHA0] = model.hinge_play if model.has_stops else -1.0
-    par[fk.P_N] = model.pontoons
-    par[fk.P_G] = GRAVITY
+    par[fl.P_KL], par[fl.P_CL], par[fl.P_KR], par[fl.P_CR] = kl, cl, kr, cr
+    par[fl.P_HAS_L] = 1.0 if (kl or cl) else 0.0
+    par[fl.P_HAS_R] = 1.0 if (kr or cr) else 0.0
+    par[fl.P_ZEQ] = model.hinge_height - model.draft
+    par[fl.P_MOVING_MASS] = 1.0 if model.vehicle_model == 'moving_mass' else 0.0
+    par[fl.P_FOOT] = model.vehicle_footprint
+    par[fl.P_ALPHA0] = model.hinge_play if model.has_stops else -1.0
+    par[fl.P_N] = model.pontoons
+    par[fl.P_G] = GRAVITY
     par.setflags(write=False)
     if len(_CACHE) >= _CACHE_MAX:
         _CACHE.clear()
@@ -82,16 +92,16 @@ def params(model) -> np.ndarray:
 
 
 _MESSAGES = {
-    fk.NOT_PD: 'mass matrix not positive definite or not finite',
-    fk.QP_FAIL: 'hinge stop projection did not converge',
-    fk.NOT_FINITE: 'non-finite state after the step',
+    fl.NOT_PD: 'mass matrix not positive definite or not finite',
+    fl.QP_FAIL: 'hinge stop projection did not converge',
+    fl.NOT_FINITE: 'non-finite state after the step',
 }
 
 
 def step(model, state, dt: float | None = None):
     """Advance ``state`` in place by one fixed step dt (s) with the O(N) engine.
 
-    Same semantics as :func:`integrator.step` (q, dq, stop_side, stop_impulse, vehicle,
+    Same semantics as :func:`reference.step` (q, dq, stop_side, stop_impulse, vehicle,
     t, steps updated); raises :class:`NumericalError` with the state untouched when the
     step is not finite or the mass matrix not positive definite.
     """
@@ -110,7 +120,7 @@ def step(model, state, dt: float | None = None):
     dq_out = np.empty(n)
     side = np.empty(h, dtype=np.int8)
     imp = np.empty(h)
-    st = fk.step_kernel(par, q, dq, warm, float(state.vehicle_x), float(state.vehicle_speed),
+    st = step_kernel(par, q, dq, warm, float(state.vehicle_x), float(state.vehicle_speed),
                         float(state.vehicle_accel), float(state.vehicle_mass), float(dt),
                         q_out, dq_out, side, imp, QP_SWEEPS)
     if st:
@@ -138,7 +148,7 @@ def _assemble(model, q, dq, vehicle: VehicleLoad | None):
     tau = np.empty(n)
     imp = np.empty(n)
     v = vehicle or VehicleLoad(0.0, 0.0, 0.0, 0.0)
-    fk.loads(par, q, dq, float(v.x_m), float(v.speed_m_s), float(v.accel_m_s2),
+    loads(par, q, dq, float(v.x_m), float(v.speed_m_s), float(v.accel_m_s2),
              float(v.mass_kg), False, 0.0, False, th, om, nx, nz, Ilink, S, tau, imp,
              np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty((N, 3)),
              np.empty((N, 3)))
@@ -149,7 +159,7 @@ def _solve(Ilink, S, b):
     n = S.shape[0]
     x = np.empty(n)
     lam = np.empty(n)
-    ok = fk.sweep(Ilink, S, b, np.zeros(n, dtype=np.bool_), b, x, lam, np.empty((n, 6)),
+    ok = sweep(Ilink, S, b, np.zeros(n, dtype=np.bool_), b, x, lam, np.empty((n, 6)),
                   np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n))
     if not ok:
         raise NumericalError('mass matrix not positive definite or not finite (fast engine)')
@@ -205,9 +215,9 @@ def project_velocity(model, q, v_free, *, vehicle: VehicleLoad | None = None, wa
     side = np.empty(h, dtype=np.int8)
     imp = np.empty(h)
     v_next = np.empty(n)
-    st = fk.project(Ilink, S, vf, np.ascontiguousarray(q[2:]), model.hinge_play, dt, warm,
+    st = project(Ilink, S, vf, np.ascontiguousarray(q[2:]), model.hinge_play, dt, warm,
                     dg[2:], side, imp, v_next, 1e-12, int(pdas_rounds), QP_SWEEPS,
-                    *fk.workspace(n))
+                    *fl.workspace(n))
     if st:
         raise NumericalError(_MESSAGES.get(st, 'projection failed') + ' (fast engine)')
     return v_next, side, imp
@@ -225,11 +235,11 @@ def _inverse_diagonal(model, q, vehicle):
     D = np.empty(n)
     U = np.empty((n, 3))
     zero = np.zeros(n)
-    if not fk.sweep(Ilink, S, zero, np.zeros(n, dtype=np.bool_), zero, np.empty(n), np.empty(n),
+    if not sweep(Ilink, S, zero, np.zeros(n, dtype=np.bool_), zero, np.empty(n), np.empty(n),
                     np.empty((n, 6)), np.empty((n, 3)), U, D, np.empty(n)):
         raise NumericalError('mass matrix not positive definite or not finite (fast engine)')
     out = np.empty(n)
-    fk.inverse_diagonal(S, U, D, out)
+    inverse_diagonal(S, U, D, out)
     return Ilink, S, out
 
 

@@ -1,4 +1,4 @@
-"""Fixed-step Moreau-Jean time stepping (physics.md sections 5-6).
+"""Fixed-step Moreau-Jean time stepping (docs/physics.md sections 5-6).
 
 One step of length dt (s, default the model's 1 ms; never wall-clock time)::
 

@@ -1,0 +1,75 @@
+"""The fast engine's step kernel (numba, ``cache=True``): one Moreau-Jean step,
+``v_free = v + Mq^-1 (dt (Q - C) + p_kink)``, the hinge projection of v_free, then
+``q += dt v_next`` (docs/physics.md sections 5-6), from :mod:`fast_loads`,
+:mod:`fast_sweep` and :mod:`fast_qp` on one :func:`fast_layout.workspace`.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from floating_bridge_twin.core.engines.fast_layout import (
+    NOT_FINITE, NOT_PD, OK, P_ALPHA0, P_FOOT, P_MOVING_MASS, W_ANX, W_ANZ, W_D, W_DG, W_IMP,
+    W_LAM, W_NX, W_NZ, W_OM, W_P, W_TAU, W_TH, W_U, W_VF, W_VNX, W_VNZ, W_X, workspace)
+from floating_bridge_twin.core.engines.fast_loads import loads
+from floating_bridge_twin.core.engines.fast_qp import project
+from floating_bridge_twin.core.engines.fast_sweep import inverse_diagonal, sweep
+
+__all__ = ['step_kernel']
+
+
+@njit(cache=True)
+def step_kernel(par, q, dq, warm, vx, vv, va, vm, dt, q_out, dq_out, side_out, imp_out, stats):
+    """One Moreau-Jean step (same physics as :func:`reference.step`); writes q_out,
+    dq_out (n,), side_out (N-1,) int8, imp_out (N-1,) N m s; adds the QP's sweeps to
+    stats (2,) int64 (PDAS, primal). Returns a status code."""
+    n = q.shape[0]
+    N = n - 1
+    wf, w6, w3, wb, wi = workspace(n)
+    x_next = vx + vv * dt + 0.5 * va * dt * dt
+    point_mm = par[P_MOVING_MASS] > 0.5 and par[P_FOOT] <= 0.0 and vm > 0.0
+    landing = point_mm and vx < 0.0 <= x_next
+    th = wf[W_TH, :N]
+    om = wf[W_OM, :N]
+    nx = wf[W_NX]
+    nz = wf[W_NZ]
+    Ilink = w6[0]
+    S = w3[0]
+    tau = wf[W_TAU]
+    imp = wf[W_IMP]
+    loads(par, q, dq, vx, vv, va, vm, landing, x_next, True, th, om, nx, nz, Ilink, S, tau, imp,
+          wf[W_VNX], wf[W_VNZ], wf[W_ANX], wf[W_ANZ], w3[3, :N], w3[4, :N])
+    p = wf[W_P]
+    for i in range(n):
+        p[i] = dt * tau[i] + imp[i]
+    presc = wb[0]
+    x = wf[W_X]
+    U = w3[2]
+    D = wf[W_D]
+    if not sweep(Ilink, S, p, presc, p, x, wf[W_LAM], w6[1], w3[1], U, D, wf[W_U]):
+        return NOT_PD
+    vf = wf[W_VF]
+    for i in range(n):
+        vf[i] = dq[i] + x[i]
+    alpha0 = par[P_ALPHA0]
+    if alpha0 >= 0.0 and N > 1:
+        dg = wf[W_DG]
+        inverse_diagonal(S, U, D, dg)
+        invD = dg[2:]
+        st = project(Ilink, S, vf, q[2:], alpha0, dt, warm, invD, side_out, imp_out, dq_out,
+                     1e-12, 12, stats, wf, w6, w3, wb, wi)
+        if st != OK:
+            return st
+    else:
+        for i in range(n):
+            dq_out[i] = vf[i]
+        for k in range(N - 1):
+            side_out[k] = 0
+            imp_out[k] = 0.0
+    for i in range(n):
+        q_out[i] = q[i] + dt * dq_out[i]
+        if not (math.isfinite(q_out[i]) and math.isfinite(dq_out[i])):
+            return NOT_FINITE
+    return OK
