@@ -188,9 +188,9 @@ def project(Ilink, S, vf, a, alpha0, dt, warm, invD, side, imp, vnext, tol, pdas
     With every hinge at a stop PDAS thrashes (hinges flip between their stops, even
     from a set two hinges off the solution) and the primal method changes one hinge per
     round, so the rounds grow with N (about N^0.4); the alternatives measured against
-    this are in benchmarks/README.md. ``pdas_rounds=0`` runs only step 2. Every round is one O(N) sweep;
-    ``stats`` (2,) int64 += (PDAS sweeps, primal sweeps). ``wf, w6, w3, wb, wi``: a
-    :func:`workspace` (its rows W_X .. W_Y, IAs, pAs, U and wb, wi are overwritten; vf,
+    this are in benchmarks/README.md. ``pdas_rounds=0`` runs only step 2. Every round
+    is one O(N) sweep; ``stats`` (2,) int64 += (PDAS sweeps, primal sweeps). ``wf, w6, w3, wb, wi``: a
+    :func:`fast_layout.workspace` (its rows W_X .. W_Y, IAs, pAs, U and wb, wi are overwritten; vf,
     invD must not be views of those rows).
     Returns a status code; fills side (h,) int8, imp (h,) N m s, vnext (n,)."""
     n = vf.shape[0]
