@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from importlib import import_module
 
-__all__ = ['step', 'ENGINES']
+__all__ = ['step', 'commit', 'ENGINES']
 
 #: ``solver.engine`` value -> module (under this package) whose ``step`` takes the step.
 ENGINES = {'reference': 'reference', 'fast': 'fast'}
@@ -28,3 +28,19 @@ def step(model, state, dt: float | None = None):
     if fn is None:
         fn = _load(model.engine)
     return fn(model, state, dt)
+
+
+def commit(state, q, dq, stop_side, stop_impulse, dt: float):
+    """Store one step's result in ``state`` (q, dq (n,), stop sides (N-1,) int8, stop
+    impulses (N-1,) N m s) and advance the vehicle kinematically over dt (s):
+    ``x += v dt + a dt^2 / 2``, ``v += a dt``, then t and the step count. Both engines
+    end their step with it, so they update a state the same way; returns the state."""
+    state.q = q
+    state.dq = dq
+    state.stop_side = stop_side
+    state.stop_impulse = stop_impulse
+    state.vehicle_x = state.vehicle_x + state.vehicle_speed * dt + 0.5 * state.vehicle_accel * dt * dt
+    state.vehicle_speed = state.vehicle_speed + state.vehicle_accel * dt
+    state.t = state.t + dt
+    state.steps += 1
+    return state

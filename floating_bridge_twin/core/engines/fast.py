@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from floating_bridge_twin.core.engines import commit
 from floating_bridge_twin.core.engines import fast_layout as fl
 from floating_bridge_twin.core.engines.fast_loads import loads
 from floating_bridge_twin.core.engines.fast_qp import project
@@ -121,20 +122,12 @@ def step(model, state, dt: float | None = None):
     side = np.empty(h, dtype=np.int8)
     imp = np.empty(h)
     st = step_kernel(par, q, dq, warm, float(state.vehicle_x), float(state.vehicle_speed),
-                        float(state.vehicle_accel), float(state.vehicle_mass), float(dt),
-                        q_out, dq_out, side, imp, QP_SWEEPS)
+                     float(state.vehicle_accel), float(state.vehicle_mass), float(dt),
+                     q_out, dq_out, side, imp, QP_SWEEPS)
     if st:
         raise NumericalError(f'{_MESSAGES.get(st, "step failed")} at t = {state.t:.6f} s '
                              f'(fast engine)')
-    state.q = q_out
-    state.dq = dq_out
-    state.stop_side = side
-    state.stop_impulse = imp
-    state.vehicle_x = state.vehicle_x + state.vehicle_speed * dt + 0.5 * state.vehicle_accel * dt * dt
-    state.vehicle_speed = state.vehicle_speed + state.vehicle_accel * dt
-    state.t = state.t + dt
-    state.steps += 1
-    return state
+    return commit(state, q_out, dq_out, side, imp, dt)
 
 
 def _assemble(model, q, dq, vehicle: VehicleLoad | None):
@@ -149,9 +142,9 @@ def _assemble(model, q, dq, vehicle: VehicleLoad | None):
     imp = np.empty(n)
     v = vehicle or VehicleLoad(0.0, 0.0, 0.0, 0.0)
     loads(par, q, dq, float(v.x_m), float(v.speed_m_s), float(v.accel_m_s2),
-             float(v.mass_kg), False, 0.0, False, th, om, nx, nz, Ilink, S, tau, imp,
-             np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty((N, 3)),
-             np.empty((N, 3)))
+          float(v.mass_kg), False, 0.0, False, th, om, nx, nz, Ilink, S, tau, imp,
+          np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty((N, 3)),
+          np.empty((N, 3)))
     return Ilink, S, tau
 
 
@@ -160,7 +153,7 @@ def _solve(Ilink, S, b):
     x = np.empty(n)
     lam = np.empty(n)
     ok = sweep(Ilink, S, b, np.zeros(n, dtype=np.bool_), b, x, lam, np.empty((n, 6)),
-                  np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n))
+               np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n))
     if not ok:
         raise NumericalError('mass matrix not positive definite or not finite (fast engine)')
     return x
@@ -216,8 +209,8 @@ def project_velocity(model, q, v_free, *, vehicle: VehicleLoad | None = None, wa
     imp = np.empty(h)
     v_next = np.empty(n)
     st = project(Ilink, S, vf, np.ascontiguousarray(q[2:]), model.hinge_play, dt, warm,
-                    dg[2:], side, imp, v_next, 1e-12, int(pdas_rounds), QP_SWEEPS,
-                    *fl.workspace(n))
+                 dg[2:], side, imp, v_next, 1e-12, int(pdas_rounds), QP_SWEEPS,
+                 *fl.workspace(n))
     if st:
         raise NumericalError(_MESSAGES.get(st, 'projection failed') + ' (fast engine)')
     return v_next, side, imp
@@ -236,7 +229,7 @@ def _inverse_diagonal(model, q, vehicle):
     U = np.empty((n, 3))
     zero = np.zeros(n)
     if not sweep(Ilink, S, zero, np.zeros(n, dtype=np.bool_), zero, np.empty(n), np.empty(n),
-                    np.empty((n, 6)), np.empty((n, 3)), U, D, np.empty(n)):
+                 np.empty((n, 6)), np.empty((n, 3)), U, D, np.empty(n)):
         raise NumericalError('mass matrix not positive definite or not finite (fast engine)')
     out = np.empty(n)
     inverse_diagonal(S, U, D, out)

@@ -23,6 +23,7 @@ import numpy as np
 from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
 from floating_bridge_twin.core.dynamics import VehicleLoad, assemble, jacobian_row
+from floating_bridge_twin.core.engines import commit
 from floating_bridge_twin.core.errors import NumericalError
 from floating_bridge_twin.core.hinges import project_velocity
 from floating_bridge_twin.core.kinematics import kinematics
@@ -97,13 +98,5 @@ def step(model, state, dt: float | None = None):
     q_next = q + dt * v_next
     if not (np.all(np.isfinite(q_next)) and np.all(np.isfinite(v_next))):
         raise NumericalError(f'non-finite state after the step at t = {state.t:.6f} s')
-    state.q = q_next
-    state.dq = v_next
-    state.stop_side = side
-    state.stop_impulse = imp
-    state.vehicle_x = x_next
-    state.vehicle_speed = state.vehicle_speed + state.vehicle_accel * dt
-    state.t = state.t + dt
-    state.steps += 1
-    return state
+    return commit(state, q_next, v_next, side, imp, dt)
 
