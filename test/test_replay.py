@@ -303,11 +303,11 @@ def test_deck_points_agree_with_the_core_kinematics(recording):
     the deck point the core's kinematics gives for the chain q rebuilt from the recorded
     pitches (th1, a_k = theta_k - theta_k-1) and node 0's recorded displacement (z1 =
     displacement + unloaded equilibrium height), at the material point s = x - k l of
-    physics.md section 4, to 1e-9 m, at every pose frame."""
+    docs/physics.md section 4, to 1e-9 m, at every pose frame."""
     from floating_bridge_twin.core.kinematics import kinematics, point_world
     from floating_bridge_twin.io.recording import read_metadata
-    from floating_bridge_twin.viz.replay import deck_points, model_from_metadata, \
-        theta_from_quaternions
+    from floating_bridge_twin.viz.geometry import deck_points, theta_from_quaternions
+    from floating_bridge_twin.viz.replay import model_from_metadata
     from floating_bridge_twin.core.state import equilibrium_node_height
     model = model_from_metadata(read_metadata(recording))
     assert model.pontoons == 15
@@ -366,7 +366,7 @@ def test_poses_from_node_heights_invert_the_core_kinematics():
     centroid (point_world at (l/2, centroid_height - hinge_height)) to 1e-12."""
     from floating_bridge_twin.core.kinematics import kinematics, node_heights, point_world
     from floating_bridge_twin.core.model import BridgeModel
-    from floating_bridge_twin.viz.replay import poses_from_node_heights, theta_from_quaternions
+    from floating_bridge_twin.viz.geometry import poses_from_node_heights, theta_from_quaternions
     model = BridgeModel(centroid_height=0.45)          # centroid off the hull-box centre
     rng = np.random.default_rng(4)
     n = model.pontoons
