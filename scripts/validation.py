@@ -298,7 +298,8 @@ def main(argv=None) -> int:
         W[key] = w
     text = tables(R, QS, W)
     if not a.quick:
-        from floating_bridge_twin.analysis.sweep import sweep, write_markdown, write_plot
+        from floating_bridge_twin.analysis.sweep import sweep, write_markdown
+        from floating_bridge_twin.viz.sweep_plot import write_plot
         rows = sweep(base(), (1.87, 3.0, 6.0, 9.0, 10.0, 15.0), (50000.0, 135000.0), node=6,
                      workers=a.workers)
         write_markdown(rows, out / 'sweep.md')

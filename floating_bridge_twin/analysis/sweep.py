@@ -7,8 +7,8 @@ has not reached, so nothing changes after it has crossed). Points run in a
 :class:`concurrent.futures.ProcessPoolExecutor` on the machine's cores; results
 come back in grid order and are independent of the number of workers.
 
-Outputs: rows (dicts, SI units in the keys), a CSV, a Markdown table and a plot
-of the accumulation at one node and bridge-wide against speed, one line per mass.
+Outputs: rows (dicts, SI units in the keys), a CSV and a Markdown table; the plot of
+the rows is :func:`floating_bridge_twin.viz.sweep_plot.write_plot`.
 """
 
 from __future__ import annotations
@@ -22,8 +22,7 @@ from pathlib import Path
 from floating_bridge_twin.core.errors import InputError
 from floating_bridge_twin.analysis.simulate import simulate
 
-__all__ = ['crossing_duration', 'run_point', 'sweep', 'write_csv', 'write_markdown',
-           'write_plot', 'COLUMNS']
+__all__ = ['crossing_duration', 'run_point', 'sweep', 'write_csv', 'write_markdown', 'COLUMNS']
 
 COLUMNS = ('speed_m_s', 'mass_kg', 'node', 'node_accumulation_m', 'max_accumulation_m',
            'max_accumulation_node', 'min_displacement_m', 'max_hinges_at_stops', 'duration_s',
@@ -110,31 +109,4 @@ def write_markdown(rows: list[dict], path: str | Path) -> Path:
                      f"{r['max_accumulation_node']} | {r['min_displacement_m']:.4f} | "
                      f"{r['max_hinges_at_stops']} |")
     p.write_text('\n'.join(lines) + '\n')
-    return p
-
-
-def write_plot(rows: list[dict], path: str | Path) -> Path:
-    """PNG: accumulation at the node (left) and bridge-wide (right) vs speed, per mass."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    node = rows[0]['node'] if rows else 0
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
-    for mass in sorted({r['mass_kg'] for r in rows}):
-        sel = sorted((r for r in rows if r['mass_kg'] == mass), key=lambda r: r['speed_m_s'])
-        v = [r['speed_m_s'] for r in sel]
-        axes[0].plot(v, [r['node_accumulation_m'] for r in sel], 'o-', label=f'{mass / 1000:g} t')
-        axes[1].plot(v, [r['max_accumulation_m'] for r in sel], 'o-', label=f'{mass / 1000:g} t')
-    axes[0].set_title(f'accumulation at node {node}')
-    axes[1].set_title('bridge-wide accumulation (largest over nodes)')
-    for ax in axes:
-        ax.set_xlabel('vehicle speed (m/s)')
-        ax.grid(True, alpha=0.3)
-    axes[0].set_ylabel('accumulation (m)')
-    axes[1].legend(title='vehicle mass')
-    fig.tight_layout()
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
     return p

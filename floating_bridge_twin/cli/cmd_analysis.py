@@ -72,7 +72,8 @@ def _floats(text: str, name: str) -> list[float]:
 def _cmd_sweep(args) -> int:
     from pathlib import Path
 
-    from floating_bridge_twin.analysis.sweep import sweep, write_csv, write_markdown, write_plot
+    from floating_bridge_twin.analysis.sweep import sweep, write_csv, write_markdown
+    from floating_bridge_twin.viz.sweep_plot import write_plot
     model = _model(args)
     rows = sweep(model, _floats(args.speeds, 'speeds'), _floats(args.masses, 'masses'),
                  node=args.node, workers=args.workers)
