@@ -107,7 +107,6 @@ def project_vertical(kin: Kinematics, pontoon: np.ndarray, x_m: np.ndarray, fz_n
 
 def jacobian_row(kin: Kinematics, pontoon: int, x_m: float) -> np.ndarray:
     """``j_z`` (n,): d z_P / d q of a point at world x on pontoon ``pontoon`` (0-based)."""
-    n = kin.L.shape[0]
     alpha, beta = _alpha_beta(kin)
     j = alpha + beta * x_m
     j[kin.first > pontoon] = 0.0

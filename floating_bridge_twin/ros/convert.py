@@ -14,7 +14,8 @@ Frames and conventions (frame ``bridge``, SI units):
   water-line LINE_STRIP at z = 0, a CUBE for the vehicle (on the deck).
 
 :class:`WaveDetector` adapts the core's wave-accumulation detector (:mod:`detector`)
-to the node's call; the advised speed comes from :class:`predict.SpeedAdvisor`.
+to the node's call; the advised speed comes from
+:class:`floating_bridge_twin.runtime.advisor.SpeedAdvisor`.
 """
 
 from __future__ import annotations
@@ -30,15 +31,14 @@ from std_msgs.msg import ColorRGBA, Float64MultiArray, Header, MultiArrayDimensi
 from visualization_msgs.msg import Marker, MarkerArray
 
 from floating_bridge_twin.analysis import detector as _detector
-from floating_bridge_twin.analysis.detector import ERROR, LEVEL_NAMES, OK, WARN, DetectorConfig, assess_pontoons
-from floating_bridge_twin.analysis.detector import Assessment as WaveAssessment
+from floating_bridge_twin.analysis.detector import (ERROR, LEVEL_NAMES, OK, WARN, Assessment,
+                                                    DetectorConfig)
 from floating_bridge_twin.io.cdr import float64_multiarray_cdr, pose_array_cdr
 from floating_bridge_twin.core.kinematics import kinematics, point_world
 from floating_bridge_twin.core.state import node_displacements
 
-__all__ = ['FRAME_ID', 'LEVEL_NAMES', 'WaveAssessment', 'WaveDetector', 'stamp_from_ns',
-           'pontoon_poses', 'displacements_msg', 'markers_msg', 'markers_cdr',
-           'wave_warning_msg', 'assess_pontoons', 'OK', 'WARN', 'ERROR']
+__all__ = ['FRAME_ID', 'WaveDetector', 'stamp_from_ns', 'pontoon_poses', 'displacements_msg',
+           'markers_msg', 'markers_cdr', 'wave_warning_msg', 'OK', 'WARN', 'ERROR']
 
 FRAME_ID = 'bridge'
 _LEVEL_BYTES = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN,
@@ -259,7 +259,7 @@ class WaveDetector(_detector.WaveDetector):
 
     def update(self, model, q: np.ndarray, stop_side: np.ndarray, vehicle_x_m: float,
                has_vehicle: bool, kin=None, t_s: float = 0.0,
-               speed_m_s: float = math.nan) -> WaveAssessment:
+               speed_m_s: float = math.nan) -> Assessment:
         x = float(vehicle_x_m) if has_vehicle else math.nan
         a = super().update(model, q, stop_side, x, t_s, kin)
         if has_vehicle and math.isfinite(speed_m_s):
@@ -273,7 +273,7 @@ def _kv(key: str, value) -> KeyValue:
     return KeyValue(key=key, value=str(value))
 
 
-def wave_warning_msg(a: WaveAssessment, t_ns: int, name: str = 'twin: wave accumulation',
+def wave_warning_msg(a: Assessment, t_ns: int, name: str = 'twin: wave accumulation',
                      advised_speed_m_s: float | None = None,
                      extra: dict | None = None) -> DiagnosticArray:
     """DiagnosticArray with one status; key names carry their units (``_m``, ``_percent``)."""
