@@ -1,5 +1,4 @@
 """The physics core: the immutable bridge model, its mutable state, and the algorithms on both.
-
 Homogeneous (4x4) matrices and the chain's kinematics, the mass matrix and loads
 (gravity, buoyancy, added mass, damping, the moving vehicle), the hinge stops, the
 static solve, configuration loading and the error classes; ``core.engines`` holds the

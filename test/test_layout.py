@@ -1,0 +1,216 @@
+"""The package's layout, enforced: the layers are subpackages and import only downwards.
+
+Layers, lowest first: core < analysis < io < runtime < viz < ros < cli. Every module is
+parsed with :mod:`ast` (nothing is imported, so a rule cannot hide behind an import
+error) and every ``import`` statement in it counts, at module level, inside a function
+or behind ``if TYPE_CHECKING:``. A function-local import is still a dependency of the
+layer (the function fails without the package, and an install without it breaks at run
+time), so "nothing under core/ or analysis/ imports matplotlib" is read strictly: no
+import of it anywhere in the module. Drawing lives in viz/, whose modules import
+matplotlib inside their plotting functions only to keep ``import`` light.
+"""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PKG = ROOT / 'floating_bridge_twin'
+
+#: Layer -> the package's layers it may import (its own always allowed).
+LAYERS = {
+    'core': (),
+    'analysis': ('core',),
+    'io': ('core',),
+    'runtime': ('core', 'analysis', 'io'),
+    'viz': ('core', 'analysis', 'io'),
+    'ros': ('core', 'analysis', 'io', 'runtime', 'viz'),
+    'cli': ('core', 'analysis', 'io', 'runtime', 'viz', 'ros'),
+}
+#: Third-party packages the physics layers never import (ROS, MCAP, bags, viewers, plots).
+NOT_IN_CORE_OR_ANALYSIS = ('rclpy', 'mcap', 'mcap_ros2', 'rosbags', 'rerun', 'matplotlib')
+#: Layers that must run without a ROS installation.
+NO_RCLPY = ('core', 'analysis', 'io', 'runtime', 'viz')
+#: Longest hand-written module (lines); generated modules say so in their first line.
+MAX_LINES = 600
+
+
+def _modules(under: Path = PKG) -> list[Path]:
+    return sorted(p for p in under.rglob('*.py') if '__pycache__' not in p.parts)
+
+
+def _layer(path: Path) -> str | None:
+    """The layer a package module belongs to (None: the package's own ``__init__``)."""
+    rel = path.relative_to(PKG).parts
+    return rel[0] if len(rel) > 1 else None
+
+
+def _imports_in(source: str, package: str) -> list[tuple[int, str]]:
+    """(line, absolute dotted name) of every import in ``source``, however deep, with
+    relative imports resolved against ``package`` (the dotted package it stands in);
+    ``from floating_bridge_twin import viz`` also yields ``floating_bridge_twin.viz``."""
+    out = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            out.extend((node.lineno, a.name) for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                parts = package.split('.')
+                base = parts[:len(parts) - node.level + 1]
+                mod = '.'.join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ''
+            out.append((node.lineno, mod))
+            if mod == 'floating_bridge_twin':
+                out.extend((node.lineno, f'{mod}.{a.name}') for a in node.names)
+    return out
+
+
+def _imports(path: Path) -> list[tuple[int, str]]:
+    """:func:`_imports_in` of a module of the package."""
+    package = '.'.join(('floating_bridge_twin',) + path.relative_to(PKG).parts[:-1])
+    return _imports_in(path.read_text(), package)
+
+
+def _top(name: str) -> str:
+    return name.split('.')[0]
+
+
+def _first_paragraph_only(doc: str) -> bool:
+    return '\n\n' not in doc.strip()
+
+
+def test_every_layer_is_a_subpackage_with_a_one_paragraph_docstring():
+    """Each layer (and every subpackage below one, e.g. core/engines) is a directory with
+    an ``__init__.py`` whose module docstring exists and is a single paragraph (no blank
+    line), saying what lives there and what it may import; the package root holds no
+    module but its ``__init__.py``, and no directory of modules that is not a layer."""
+    for layer in LAYERS:
+        assert (PKG / layer / '__init__.py').is_file(), f'{layer}/ is not a subpackage'
+    inits = [p for p in _modules() if p.name == '__init__.py' and p.parent != PKG]
+    bad = []
+    for init in inits:
+        doc = ast.get_docstring(ast.parse(init.read_text()), clean=True)
+        if not doc or not _first_paragraph_only(doc):
+            bad.append(str(init.relative_to(ROOT)))
+    assert not bad, f'__init__.py without a one-paragraph docstring: {bad}'
+    # no loose modules beside the layers: the package root holds only __init__.py
+    loose = [p.name for p in PKG.glob('*.py') if p.name != '__init__.py']
+    assert not loose, f'modules outside the layers: {loose}'
+    unknown = sorted(d.name for d in PKG.iterdir()
+                     if d.is_dir() and d.name != '__pycache__' and d.name not in LAYERS
+                     and any(d.glob('*.py')))
+    assert not unknown, f'subpackages that are not layers: {unknown}'
+
+
+def test_core_and_analysis_import_no_ros_mcap_rosbags_rerun_or_matplotlib():
+    """No module under core/ or analysis/ imports rclpy, mcap, mcap_ros2, rosbags, rerun or
+    matplotlib anywhere (module level or inside a function)."""
+    bad = []
+    for path in _modules():
+        if _layer(path) in ('core', 'analysis'):
+            for line, name in _imports(path):
+                if _top(name) in NOT_IN_CORE_OR_ANALYSIS:
+                    bad.append(f'{path.relative_to(ROOT)}:{line} imports {name}')
+    assert not bad, '\n'.join(bad)
+
+
+def test_only_ros_and_cli_import_rclpy():
+    """core/, analysis/, io/, runtime/ and viz/ import no rclpy anywhere, so all of them run
+    and are tested without a ROS installation."""
+    bad = []
+    for path in _modules():
+        if _layer(path) in NO_RCLPY:
+            for line, name in _imports(path):
+                if _top(name) == 'rclpy':
+                    bad.append(f'{path.relative_to(ROOT)}:{line} imports {name}')
+    assert not bad, '\n'.join(bad)
+
+
+def test_layers_import_only_lower_layers():
+    """Every import of the package's own modules goes to the module's own layer or to one
+    it may use (core < analysis < io < runtime < viz < ros < cli; io imports only core;
+    runtime and viz import core, analysis and io); the package root imports nothing of
+    the package."""
+    bad = []
+    for path in _modules():
+        layer = _layer(path)
+        allowed = () if layer is None else (layer,) + LAYERS[layer]
+        for line, name in _imports(path):
+            parts = name.split('.')
+            if parts[0] != 'floating_bridge_twin' or len(parts) == 1 or parts[1] not in LAYERS:
+                continue            # third party, or the root package's ``__version__``
+            if parts[1] not in allowed:
+                bad.append(f'{path.relative_to(ROOT)}:{line} ({layer or "package root"}) '
+                           f'imports {name}')
+    assert not bad, '\n'.join(bad)
+
+
+def test_the_scanner_sees_local_relative_and_package_imports():
+    """The import scanner sees what the rules need: a function-local import, a relative
+    import (resolved to its absolute name), ``from floating_bridge_twin import viz`` and
+    an import behind ``if TYPE_CHECKING:``."""
+    src = ('from typing import TYPE_CHECKING\n'
+           'def f():\n    import matplotlib.pyplot as plt\n'
+           'from ..viz import replay\n'
+           'from . import hydro\n'
+           'from floating_bridge_twin import viz\n'
+           'if TYPE_CHECKING:\n    import rclpy.node\n')
+    names = [n for _, n in _imports_in(src, 'floating_bridge_twin.core')]
+    assert 'matplotlib.pyplot' in names
+    assert 'floating_bridge_twin.core' in names                 # from . import hydro
+    assert names.count('floating_bridge_twin.viz') == 2         # relative and from-import
+    assert 'rclpy.node' in names
+
+
+def test_importing_the_reference_engine_does_not_import_numba():
+    """A fresh interpreter that imports core.engines.reference and takes one reference step
+    through the ``core.engines.step`` dispatch has not imported numba (nor the fast
+    engine)."""
+    code = (
+        'import sys\n'
+        'import floating_bridge_twin.core.engines.reference\n'
+        'from floating_bridge_twin.core import engines\n'
+        'from floating_bridge_twin.core.model import BridgeModel\n'
+        'from floating_bridge_twin.core.state import equilibrium_state\n'
+        'm = BridgeModel(engine="reference")\n'
+        's = equilibrium_state(m)\n'
+        'engines.step(m, s)\n'
+        'assert s.steps == 1\n'
+        'bad = sorted(k for k in sys.modules if k == "numba" or k.startswith("numba.")\n'
+        '             or k.startswith("floating_bridge_twin.core.engines.fast"))\n'
+        'print(bad)\n'
+        'sys.exit(1 if bad else 0)\n')
+    r = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                       cwd=ROOT, timeout=120, check=False)
+    assert r.returncode == 0, f'numba imported: {r.stdout} {r.stderr}'
+
+
+def _generated(path: Path) -> bool:
+    first = path.read_text().split('\n', 1)[0]
+    return 'generated' in first.lower()
+
+
+@pytest.mark.parametrize('folder', ['floating_bridge_twin', 'scripts', 'benchmarks'])
+def test_no_hand_written_module_over_600_lines(folder):
+    """Every hand-written module of the package, the scripts and the benchmarks has at most
+    MAX_LINES lines; a longer one must be generated and say so in its first line (as
+    io/msgdefs.py does: ``# Generated by scripts/gen_msgdefs.py ...``)."""
+    long = []
+    for path in _modules(ROOT / folder):
+        n = len(path.read_text().splitlines())
+        if n > MAX_LINES and not _generated(path):
+            long.append(f'{path.relative_to(ROOT)}: {n} lines')
+    assert not long, f'hand-written modules over {MAX_LINES} lines: {long}'
+
+
+def test_generated_module_marker_is_recognised():
+    """io/msgdefs.py (over 600 lines) is recognised as generated by its first line, and a
+    hand-written module is not."""
+    assert _generated(PKG / 'io' / 'msgdefs.py')
+    assert not _generated(PKG / 'core' / 'model.py')
