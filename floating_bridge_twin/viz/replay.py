@@ -71,7 +71,7 @@ def _literal(text: str) -> Any:
 
 
 def model_from_metadata(meta: dict[str, dict[str, str]]) -> BridgeModel | None:
-    """The BridgeModel stored by the twin (``floating_bridge_twin.core.model`` metadata record,
+    """The BridgeModel stored by the twin (the ``floating_bridge_twin.model`` metadata record,
     keys ``section.key``), or None when the recording has none."""
     rec = meta.get('floating_bridge_twin.model')
     if not rec:
@@ -81,7 +81,7 @@ def model_from_metadata(meta: dict[str, dict[str, str]]) -> BridgeModel | None:
         section, _, name = key.partition('.')
         nested.setdefault(section, {})[name] = _literal(value)
     try:
-        return BridgeModel.from_dict(nested, source='recording metadata floating_bridge_twin.core.model')
+        return BridgeModel.from_dict(nested, source='recording metadata floating_bridge_twin.model')
     except (BridgeTwinError, TypeError, ValueError) as err:
         raise BagError(f'the model stored in the recording is invalid: {err}') from err
 

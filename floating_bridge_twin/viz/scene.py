@@ -78,7 +78,6 @@ class _Columns:
         self.lengths = lengths          # instances per row (None: 1, scalars)
         self.times: list[int] = []
         self.rows: list[Any] = []
-        self.sent = 0
 
     def add(self, t_ns: int, row: Any) -> None:
         self.times.append(t_ns)
@@ -96,7 +95,6 @@ class _Columns:
             indexes=[rr.TimeColumn('time', timestamp=t.astype('datetime64[ns]')),
                      rr.TimeColumn('t', duration=(t - self.t0_ns).astype('timedelta64[ns]'))],
             columns=cols)
-        self.sent += len(t)
         self.times, self.rows = [], []
 
 
