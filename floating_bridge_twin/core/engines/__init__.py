@@ -1,6 +1,7 @@
 """Step engines: ``reference`` (dense, Mq by the homogeneous matrix method) and ``fast``
-(numba, O(N)), same physics, behind one ``step(model, state)`` that follows
-``model.engine``. Importing this package or ``reference`` does not import numba.
+(numba, O(N), its kernels in the ``fast_*`` modules), same physics, behind one
+``step(model, state)`` that follows ``model.engine``; both end a step with
+:func:`commit`. Importing this package or ``reference`` does not import numba.
 """
 
 from __future__ import annotations
