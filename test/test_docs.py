@@ -39,10 +39,6 @@ _GENERATED_MD = {'summary.md', 'sweep.md', 'tables.md'}
 #: Files of changes being merged separately that still cite a bare ``physics.md``; the
 #: lead points them at docs/physics.md after merging and then removes them here (the
 #: test below fails when an entry no longer needs to be here).
-_BARE_PHYSICS_PENDING = {
-    'floating_bridge_twin/core/engines/reference.py',
-    'floating_bridge_twin/core/engines/fast_kernels.py',
-}
 
 _MD_TOKEN = re.compile(r'(?<![\w/.-])([\w][\w./-]*\.md)\b')
 _BARE_PHYSICS = re.compile(r'(?<!docs/)\bphysics\.md')
@@ -86,7 +82,7 @@ def test_the_scan_sees_the_repository():
     files = {f for f, _ in _text_files()}
     for want in ('README.md', 'bags/README.md', 'benchmarks/README.md', 'docs/physics.md',
                  'docs/validation.md', 'floating_bridge_twin/core/dynamics.py',
-                 'floating_bridge_twin/core/engines/fast_kernels.py', 'test/test_docs.py',
+                 'floating_bridge_twin/core/engines/fast_qp.py', 'test/test_docs.py',
                  'scripts/validation.py', 'benchmarks/bench_step.py'):
         assert want in files, want
 
@@ -122,22 +118,14 @@ def test_every_cited_markdown_file_is_in_the_repository():
 
 def test_physics_is_cited_by_its_repository_path():
     """``physics.md`` is always written ``docs/physics.md``: a bare name reads as the
-    design document outside the repository. The pending list holds only files that
-    still need it."""
-    bad, still_pending = [], set()
+    design document outside the repository."""
+    bad = []
     for rel, text in _text_files():
         if rel in ('docs/physics.md', THIS):
             continue
         hits = [m.start() for m in _BARE_PHYSICS.finditer(text)]
-        if rel in _BARE_PHYSICS_PENDING:
-            if hits:
-                still_pending.add(rel)
-            continue
         bad += [f'{rel}:{_line(text, p)}' for p in hits]
     assert not bad, 'bare physics.md (write docs/physics.md):\n' + '\n'.join(bad)
-    assert still_pending == _BARE_PHYSICS_PENDING, (
-        f'no bare physics.md left in {sorted(_BARE_PHYSICS_PENDING - still_pending)}: '
-        'remove them from _BARE_PHYSICS_PENDING')
 
 
 def test_cited_sections_exist():
