@@ -8,11 +8,15 @@ from __future__ import annotations
 
 from importlib import import_module
 
+from floating_bridge_twin.core.engines.kernel_cache import drop_stale_cache
+
 __all__ = ['step', 'commit', 'ENGINES']
 
 #: ``solver.engine`` value -> module (under this package) whose ``step`` takes the step.
 ENGINES = {'reference': 'reference', 'fast': 'fast'}
 _STEP: dict = {}
+
+drop_stale_cache()
 
 
 def _load(engine: str):

@@ -20,10 +20,8 @@ modules (``__pycache__``, or numba's user cache if that is read-only); later
 processes load it on their first call (under a second). :func:`warm_up` does this
 explicitly (tests and benchmarks call it; the node's start-up warm-up step does the
 same) so that no real-time tick pays it. numba checks a cached kernel against its own
-module's file only, not against the kernels it calls from the other ``fast_*``
-modules: after editing one kernel module, delete the cache
-(``floating_bridge_twin/core/engines/__pycache__/fast_*.nb[ci]``) or the kernels that
-call it run stale code. The pure-numpy reference (``engine: reference``) stays the independent check. Precision:
+module's file only, so :mod:`kernel_cache` drops the whole cache when any ``fast_*``
+source changes (the package's import does it). The pure-numpy reference (``engine: reference``) stays the independent check. Precision:
 both engines are backward stable; their results differ by round-off times cond(Mq),
 which the long lever arms of the relative-angle coordinates make large (~1e6 at
 N = 15, ~1e13 at N = 1000).

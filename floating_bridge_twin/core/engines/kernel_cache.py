@@ -1,0 +1,54 @@
+"""Keeps numba's on-disk cache of the fast kernels consistent with their sources.
+
+numba checks a cached kernel only against the file that defines it, not against the
+kernels it calls from the other ``fast_*`` modules: after an edit of ``fast_sweep.py``
+the cached ``fast_qp`` kernels would still run the old sweep. :func:`drop_stale_cache`
+hashes all ``fast_*.py`` sources together and deletes every cached ``fast_*`` kernel
+when the hash differs from the one stored beside the cache, so an edit of any kernel
+module recompiles all of them. Imports no numba (the reference engine stays numba-free).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+__all__ = ['drop_stale_cache', 'sources_digest', 'STAMP_NAME']
+
+#: File (in the cache directory) holding the digest the cached kernels were built from.
+STAMP_NAME = 'fast_kernels.sources.sha256'
+
+
+def sources_digest(src_dir: Path) -> str:
+    """SHA-256 (hex) over the names and bytes of ``src_dir/fast_*.py``, in name order."""
+    h = hashlib.sha256()
+    for p in sorted(src_dir.glob('fast_*.py')):
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def drop_stale_cache(src_dir: Path | None = None, cache_dir: Path | None = None) -> bool:
+    """Delete the cached ``fast_*`` kernels in ``cache_dir`` (default: this package's
+    ``__pycache__``, numba's default place) if the sources changed since they were
+    cached; returns True when it deleted. A read-only install (numba then caches in its
+    user directory, and the sources cannot change) is left alone."""
+    src_dir = Path(__file__).resolve().parent if src_dir is None else Path(src_dir)
+    cache_dir = src_dir / '__pycache__' if cache_dir is None else Path(cache_dir)
+    digest = sources_digest(src_dir)
+    stamp = cache_dir / STAMP_NAME
+    try:
+        if stamp.read_text() == digest:
+            return False
+    except OSError:
+        pass
+    dropped = False
+    try:
+        for f in list(cache_dir.glob('fast_*.nbi')) + list(cache_dir.glob('fast_*.nbc')):
+            f.unlink(missing_ok=True)
+            dropped = True
+        cache_dir.mkdir(parents=True, exist_ok=True)
+        stamp.write_text(digest)
+    except OSError:
+        pass
+    return dropped
