@@ -7,6 +7,9 @@
   <maintainer email="maintainers@floating-bridge-twin.org">floating_bridge_twin maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- The rosdep keys of setup.py's install_requires (test/test_install.py holds them
+       equal). mcap, zstandard (both come with mcap-ros2-support) and rerun-sdk have no
+       rosdep key: pip install them. -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
@@ -15,9 +18,14 @@
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>mcap-ros2-support</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

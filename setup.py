@@ -1,9 +1,40 @@
-"""ament_python / pip packaging of floating_bridge_twin."""
+"""ament_python / pip packaging of floating_bridge_twin.
+
+``msg_config/`` and ``bags/`` go to ``<prefix>/share/floating_bridge_twin/`` as
+data_files (the ROS layout: colcon, ``ros2 run`` and ``pip install`` all put them
+there); ``core.config.config_dir()`` finds them from the package's own location.
+"""
 from glob import glob
 
 from setuptools import find_packages, setup
 
 PACKAGE = 'floating_bridge_twin'
+
+#: Runtime dependencies as ranges that admit the pins of requirements.txt (which is
+#: what `make` installs and the tests run on). The ros-* wheels of one ROS 2
+#: distribution are built against each other and the Jazzy wheels are on PyPI under
+#: the same names, so those ranges stay on Kilted's releases (patch updates only).
+INSTALL_REQUIRES = [
+    'numpy>=2.0,<3',
+    'scipy>=1.13,<2',
+    'numba>=0.60,<1',
+    'PyYAML>=6.0,<7',
+    'matplotlib>=3.8,<4',
+    'mcap>=1.2,<2',
+    'mcap-ros2-support>=0.5,<1',
+    'zstandard>=0.21',                 # imported by io/bag_input (also a dependency of mcap)
+    'rosbags>=0.10,<1',
+    'rerun-sdk>=0.41,<1',
+    'ros-rclpy[fastrtps]~=9.1.2',
+    'ros-std-msgs~=5.5.1',
+    'ros-geometry-msgs~=5.5.1',
+    'ros-diagnostic-msgs~=5.5.1',
+    'ros-visualization-msgs~=5.5.1',
+    'ros-builtin-interfaces~=2.3.0',
+    'ros-rcl-interfaces~=2.3.0',
+    'ros-rosgraph-msgs~=2.3.0',
+    'ros-ament-index-python~=1.11.0',
+]
 
 setup(
     name=PACKAGE,
@@ -12,14 +43,12 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
-        ('share/' + PACKAGE + '/msg_config', glob('msg_config/*.yaml')),
-        ('share/' + PACKAGE + '/bags', glob('bags/*.mcap')),
+        ('share/' + PACKAGE + '/msg_config', sorted(glob('msg_config/*.yaml'))),
+        ('share/' + PACKAGE + '/bags', sorted(glob('bags/*.mcap'))),
     ],
-    package_data={PACKAGE: ['data/*.yaml']},
-    include_package_data=True,
-    install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML'],
+    install_requires=INSTALL_REQUIRES,
     extras_require={'test': ['pytest']},
-    zip_safe=True,
+    zip_safe=False,
     maintainer='floating_bridge_twin maintainers',
     maintainer_email='maintainers@floating-bridge-twin.org',
     description='Real-time digital twin of a floating ribbon-pontoon bridge.',

@@ -47,9 +47,7 @@ TICK_TIMEOUT_S = 5.0
 
 
 def _default_bag() -> Path:
-    src = Path(__file__).resolve().parents[2] / 'bags' / 'realistic_crossing_50t.mcap'
-    if src.is_file():
-        return src
+    """``bags/realistic_crossing_50t.mcap`` beside ``msg_config`` (source tree or share/)."""
     return config_dir().parent / 'bags' / 'realistic_crossing_50t.mcap'
 
 

@@ -21,16 +21,30 @@ MAX_CONFIG_BYTES = 1 << 20
 
 
 def config_dir() -> Path:
-    """The ``msg_config`` directory: the source tree's, else the installed share/ copy."""
-    src = Path(__file__).resolve().parents[2] / 'msg_config'
+    """The ``msg_config`` directory: the source tree's, else the installed ``share/`` copy.
+
+    A checkout (editable install, ``PYTHONPATH``) has it beside the package. ``pip
+    install`` and ``colcon build`` put setup.py's data_files in
+    ``<prefix>/share/floating_bridge_twin/`` and the package in
+    ``<prefix>/lib/pythonX.Y/site-packages/`` (``<prefix>/Lib/site-packages/`` on
+    Windows), so the share directory is found from the package's own location, with
+    no environment variable; the ament index (``AMENT_PREFIX_PATH``) is the last resort.
+    """
+    here = Path(__file__).resolve()             # <site>/floating_bridge_twin/core/config.py
+    src = here.parents[2] / 'msg_config'
     if src.is_dir():
         return src
+    for prefix in here.parents[3:6]:            # <site>/.. up to <site>/../../..
+        share = prefix / 'share' / 'floating_bridge_twin' / 'msg_config'
+        if share.is_dir():
+            return share
     try:
         from ament_index_python.packages import get_package_share_directory
         return Path(get_package_share_directory('floating_bridge_twin')) / 'msg_config'
     except Exception as err:  # noqa: BLE001 - any failure means "not installed"
-        raise ConfigError('cannot find the msg_config directory (neither the source tree '
-                          'nor an installed share/floating_bridge_twin)') from err
+        raise ConfigError(f'cannot find the msg_config directory: not in the source tree '
+                          f'({src}), not in share/floating_bridge_twin of the install '
+                          f'prefix of {here.parents[2]}, not in the ament index') from err
 
 
 def load_yaml_mapping(path: str | Path) -> dict[str, Any]:
