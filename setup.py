@@ -11,9 +11,10 @@ from setuptools import find_packages, setup
 PACKAGE = 'floating_bridge_twin'
 
 #: Runtime dependencies as ranges that admit the pins of requirements.txt (which is
-#: what `make` installs and the tests run on). The ros-* wheels of one ROS 2
-#: distribution are built against each other and the Jazzy wheels are on PyPI under
-#: the same names, so those ranges stay on Kilted's releases (patch updates only).
+#: what `make` installs and the tests run on; test/test_install.py holds the two
+#: equal). The ros-* wheels of one ROS 2 distribution are built against each other
+#: and Jazzy's are on PyPI under the same names, so their ranges stay on Kilted's
+#: releases (`~=X.Y.Z`: patch updates, as the wheels require their own siblings).
 INSTALL_REQUIRES = [
     'numpy>=2.0,<3',
     'scipy>=1.13,<2',
