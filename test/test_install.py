@@ -6,8 +6,9 @@ stays free of build output) and builds the wheel there with ``pip wheel --no-dep
 no site packages) and installs the wheel into it with pip. By default the venv first
 gets the dependency closure of the wheel's ``Requires-Dist`` exactly as this test's
 environment has it installed (the pins of requirements.txt): every file of each
-distribution in the closure, linked by symlink under real directories, so nothing is
-written into this environment. pip then installs the wheel offline (``--no-index``,
+distribution in the closure, linked by symlink under real directories, so pip writes
+nothing into this environment (Python may add a missing ``.pyc`` to a linked package,
+as it would here). pip then installs the wheel offline (``--no-index``,
 no pip configuration), resolving every requirement against the venv's installed
 distributions: a missing requirement, or a range that excludes a pin, fails there.
 This costs ~10 s instead of ~2.5 min and 1.2 GB for a resolution from PyPI;
@@ -25,7 +26,6 @@ kernels run as Python); ``FBT_INSTALL_TEST_FULL=1`` compiles them.
 import ast
 import email.parser
 import importlib.metadata as md
-import json
 import json
 import os
 import random
@@ -197,6 +197,9 @@ def _link_closure(dists: dict[str, md.Distribution], venv: Path, real: set) -> i
 @pytest.fixture(scope='module')
 def venv(wheel, tmp_path_factory) -> Path:
     """A fresh venv with the wheel installed by pip (see the module docstring)."""
+    if not FULL and sys.prefix == sys.base_prefix:
+        pytest.skip('the offline install links the dependencies of a venv (make test '
+                    'runs in .venv); FBT_INSTALL_TEST_FULL=1 installs them from PyPI')
     t0 = time.monotonic()
     venv = tmp_path_factory.mktemp('venv') / 'v'
     subprocess.run([sys.executable, '-m', 'venv', '--without-pip', str(venv)], check=True,
@@ -336,6 +339,7 @@ def test_installed_package_finds_its_data(venv, tmp_path):
             'from floating_bridge_twin.core.config import config_dir; '
             'from floating_bridge_twin.cli.demo import _default_bag; '
             'print(f.__file__); print(config_dir()); print(_default_bag())')
+    assert not tmp_path.resolve().is_relative_to(ROOT)
     out = _finish(_start(venv, tmp_path, 'python', '-c', code, merge=False), 'python')
     mod, cfg, bag = out.split()
     assert Path(mod).is_relative_to(venv / 'lib') and not Path(mod).is_symlink(), mod
@@ -380,7 +384,7 @@ def test_installed_console_scripts(venv, tmp_path):
                       '--nodes', '3',
                       '--config', str(share / 'msg_config' / 'reference_50t.yaml'))
         procs.append(plot)
-        t_end = time.monotonic() + 90.0
+        t_end = time.monotonic() + (300.0 if FULL else 90.0)    # FULL: numba compiles
         while not any('config ' in ln for ln in lines):
             assert twin.poll() is None and time.monotonic() < t_end, ''.join(lines)
             time.sleep(0.1)
