@@ -45,14 +45,13 @@ SPEED_M_S = 1.5
 def _publisher(duration_s: float, rate_hz: float, depth: int, out: Path) -> None:
     import rclpy
     from geometry_msgs.msg import PointStamped
-    from rclpy.qos import QoSProfile
     from std_msgs.msg import Float64
 
-    from floating_bridge_twin.ros.node import INPUT_QOS
+    from floating_bridge_twin.io.contract import TOPIC_SPEED
+    from floating_bridge_twin.ros.qos import topic_qos
     rclpy.init()
     node = rclpy.create_node('load_publisher')
-    qos = QoSProfile(history=INPUT_QOS.history, depth=depth,
-                     reliability=INPUT_QOS.reliability, durability=INPUT_QOS.durability)
+    qos = topic_qos(TOPIC_SPEED, depth)
     p_pos = node.create_publisher(PointStamped, 'vehicle/position', qos)
     p_speed = node.create_publisher(Float64, 'vehicle/speed', qos)
     p_mass = node.create_publisher(Float64, 'vehicle/mass', qos)

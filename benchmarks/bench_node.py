@@ -48,9 +48,12 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
-from floating_bridge_twin.ros import node as node_mod  # noqa: E402
 from floating_bridge_twin.core.model import BridgeModel  # noqa: E402
-from floating_bridge_twin.ros.node import INPUT_QOS, TwinNode  # noqa: E402
+from floating_bridge_twin.io.contract import FRAME_ID, TOPIC_SPEED  # noqa: E402
+from floating_bridge_twin.ros.node import TwinNode  # noqa: E402
+from floating_bridge_twin.ros.qos import topic_qos  # noqa: E402
+
+INPUT_QOS = topic_qos(TOPIC_SPEED)
 
 #: The stall probe (run with ``python -c``): sleep 1 ms, note every wake-up more than
 #: 2 ms late as (expected wake-up ns, lateness ns) on CLOCK_MONOTONIC; on SIGTERM print
@@ -146,7 +149,7 @@ def run(engine: str, N: int, seconds: float, tmp: Path, record: bool = True,
             if now >= nxt:
                 msg = PointStamped()
                 msg.header.stamp = clock.now().to_msg()
-                msg.header.frame_id = 'bridge'
+                msg.header.frame_id = FRAME_ID
                 msg.point.x = 10.0 * (now - t0) - 5.0
                 p_speed.publish(Float64(data=10.0))
                 p_pos.publish(msg)
@@ -157,20 +160,18 @@ def run(engine: str, N: int, seconds: float, tmp: Path, record: bool = True,
         probe_out = stop_probes(probes)
         stalls = probe_out['late']
         late_ms = np.array([d for _, d in stalls], dtype=float) * 1e-6
-        p = twin.tick_time_percentiles_us() if hasattr(twin, 'tick_time_percentiles_us') \
-            else {}
-        overrun_ticks = twin.overrun_ticks_ns() if hasattr(twin, 'overrun_ticks_ns') \
-            else np.zeros((0, 2), np.int64)
-        return dict(init_s=t_init, step_us=twin.mean_step_us, tick_max_us=twin._tick_us_max,
-                    overruns=twin.overruns, dropped=twin.dropped_steps, ticks=twin.ticks,
+        rt = twin.runtime
+        p = rt.stats.percentiles_us()
+        overrun_ticks = rt.stats.overrun_ticks_ns()
+        return dict(init_s=t_init, step_us=twin.runtime.mean_step_us, tick_max_us=twin.runtime.stats.tick_us_max,
+                    overruns=twin.runtime.stats.overruns, dropped=twin.runtime.dropped_steps, ticks=twin.runtime.ticks,
                     cpu=cpu, p50=p.get(50, float('nan')), p99=p.get(99, float('nan')),
-                    late_ticks=getattr(twin, 'late_ticks', -1),
-                    max_lag_ms=getattr(twin, 'max_lag_ms', float('nan')),
+                    late_ticks=rt.stats.late_ticks, max_lag_ms=rt.stats.max_lag_ms,
                     stalls5=int((late_ms > 5).sum()), stalls10=int((late_ms > 10).sum()),
                     stall_max_ms=float(late_ms.max()) if len(late_ms) else 0.0,
                     probe_wakeups=probe_out['wakeups'], overruns_logged=len(overrun_ticks),
                     overruns_in_stalls=stall_overlap(overrun_ticks, stalls, 5_000_000),
-                    advices=twin.advisor.completed)
+                    advices=twin.runtime.advisor.completed)
     finally:
         for p in probes:
             if p.poll() is None:
@@ -191,15 +192,15 @@ def main() -> None:
                     help="comma list of engine:N, e.g. 'fast:15,fast:1000' (default: all)")
     ap.add_argument('--no-record', action='store_true', help='run without MCAP recording')
     ap.add_argument('--switch-interval', type=float, default=None,
-                    help='override node.SWITCH_INTERVAL_S (s; 0 = leave Python\'s default)')
+                    help="sys.setswitchinterval for the run (s; default: Python's 5 ms)")
     args = ap.parse_args()
-    if args.switch_interval is not None:
-        node_mod.SWITCH_INTERVAL_S = args.switch_interval or None
+    if args.switch_interval:
+        sys.setswitchinterval(args.switch_interval)
     cases = [(e, n, True) for e, n in CASES] if not args.cases else [
         (c.split(':')[0], int(c.split(':')[1]), not c.endswith(':inline'))
         for c in args.cases.split(',')]
     print(f'recording: {"off" if args.no_record else "on"}; {args.seconds:g} s per case; '
-          f'node.SWITCH_INTERVAL_S {getattr(node_mod, "SWITCH_INTERVAL_S", None)}; '
+          f'switch interval {sys.getswitchinterval() * 1e3:g} ms; '
           f'load average {os.getloadavg()[0]:.2f}')
     print('| engine | N | advice | start-up s | core us/step | tick p50 / p99 / max ms | ticks '
           '| overruns (in stalls) | dropped steps | late ticks | max lag ms '

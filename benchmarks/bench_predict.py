@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from floating_bridge_twin.ros import node as twin_node
+from floating_bridge_twin.runtime import twin as runtime_twin
 from floating_bridge_twin.core.engines import step
 from floating_bridge_twin.core.model import BridgeModel
 from floating_bridge_twin.analysis.prediction import advise, predict
@@ -47,8 +47,8 @@ def main() -> None:
           f'python {platform.python_version()} numpy {np.__version__}')
     m = BridgeModel.from_yaml(REF)
     st = simulate(m, speed_m_s=15.0, duration_s=1.0, keep_history=False).final_state
-    hz, dt_p, hor = 100.0, twin_node.ADVICE_DT_S, twin_node.ADVICE_HORIZON_S
-    frac = twin_node.ADVICE_BUDGET_FRACTION
+    hz, dt_p, hor = 100.0, runtime_twin.ADVICE_DT_S, runtime_twin.ADVICE_HORIZON_S
+    frac = runtime_twin.ADVICE_BUDGET_FRACTION
 
     def core_steps():
         s = st.copy()

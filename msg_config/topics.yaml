@@ -1,50 +1,68 @@
+# Generated from floating_bridge_twin/io/contract.py by
+#   python -m floating_bridge_twin.io.contract --yaml > msg_config/topics.yaml
+# Do not edit: test/test_contract.py holds this file equal to the contract.
 # Topic contract of the `twin` node (relative names; namespace with -r __ns:=/ns).
-# Tools outside the project drive the node through these: keep names and types stable.
-# qos: reliability / durability / history depth.
+frame_id: bridge
+input_depth_default: 1000
 inputs:
   vehicle/speed:
     type: std_msgs/msg/Float64
-    unit: m/s (along the bridge axis)
-    qos: {reliability: reliable, durability: volatile, depth: 50}
+    frame_id: ''
+    rate: 'any'
+    meaning: 'm/s along the bridge axis'
+    qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 1000}
   vehicle/position:
     type: geometry_msgs/msg/PointStamped
-    unit: m (point.x along the deck from the left end; frame_id 'bridge'; header.stamp = measurement time)
-    qos: {reliability: reliable, durability: volatile, depth: 50}
+    frame_id: 'bridge'
+    rate: 'any'
+    meaning: '`point.x` m along the deck from the left end, `header.stamp` = measurement time; between fixes the twin advances the vehicle with the last speed'
+    qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 1000}
   vehicle/mass:
     type: std_msgs/msg/Float64
-    unit: kg (> 0; otherwise the vehicle_mass parameter)
-    qos: {reliability: reliable, durability: volatile, depth: 50}
+    frame_id: ''
+    rate: 'any'
+    meaning: 'kg (> 0); otherwise the `vehicle_mass` parameter'
+    qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 1000}
   /clock:
     type: rosgraph_msgs/msg/Clock
-    unit: s (only with use_sim_time; published by `play`)
+    frame_id: ''
+    rate: 'publisher'
+    meaning: 'only with `use_sim_time` (published by `play`; the twin subscribes through rclpy''s time source, best effort, depth 1)'
+    qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 10}
 outputs:
   bridge/pontoon_poses:
     type: geometry_msgs/msg/PoseArray
-    unit: m, quaternion (frame 'bridge'; one pose per pontoon, position = pontoon centroid, rotation about y by theta_k)
-    rate: rate_hz
-    qos: {reliability: reliable, durability: volatile, depth: 10}
+    frame_id: 'bridge'
+    rate: 'rate_hz'
+    meaning: 'one pose per pontoon (centroid, rotation about y by theta_k), m'
+    qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 10}
   bridge/node_displacements:
     type: std_msgs/msg/Float64MultiArray
-    unit: m (nodes 0..N, above the unloaded equilibrium, up positive; layout dim 'node')
-    rate: rate_hz
-    qos: {reliability: reliable, durability: volatile, depth: 10}
+    frame_id: ''
+    rate: 'rate_hz'
+    meaning: 'm above the unloaded equilibrium, nodes 0..N, up positive; layout dim ''node'''
+    qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 10}
   bridge/markers:
     type: visualization_msgs/msg/MarkerArray
-    unit: m (ns 'pontoons' CUBE per pontoon, 'water' LINE_STRIP at z = 0, 'vehicle' CUBE)
-    rate: markers_hz
-    qos: {reliability: reliable, durability: volatile, depth: 10}
+    frame_id: 'bridge'
+    rate: 'markers_hz'
+    meaning: 'ns ''pontoons'' (a box per pontoon), ''water'' (line at z = 0), ''vehicle''; m'
+    qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 10}
   bridge/wave_warning:
     type: diagnostic_msgs/msg/DiagnosticArray
-    unit: keys carry units (accumulation_m, accumulation_x_m, deck_grade_percent, ...)
-    rate: markers_hz and on every level change
-    qos: {reliability: reliable, durability: transient_local, depth: 1}
+    frame_id: 'bridge'
+    rate: 'markers_hz and on every level change'
+    meaning: 'level OK/WARN/ERROR/STALE, message, key/values with units in their names (`accumulation_m`, `accumulation_x_m`, `accumulation_ahead_m`, `deck_grade_percent`, `pontoons_emerged`, `pontoons_awash`, `hinges_at_stops`, `vehicle_x_m`, `max_grade_ahead_percent`, `wave_speed_ratio`, `advised_speed_m_s`, `predicted_accumulation_m`, `advice_feasible`, `advice_age_s`); transient-local: a late subscriber gets the current one'
+    qos: {reliability: reliable, durability: transient_local, history: keep_last, depth: 1}
   bridge/advised_speed:
     type: std_msgs/msg/Float64
-    unit: m/s (highest speed, down to 1 m/s, predicted over 3 s to keep the uplift ahead below warn_accumulation_m; predict.SpeedAdvisor)
-    rate: with bridge/wave_warning
-    qos: {reliability: reliable, durability: volatile, depth: 10}
+    frame_id: ''
+    rate: 'with bridge/wave_warning'
+    meaning: 'm/s: the highest speed, down to a floor of 1 m/s, predicted over 3 s to keep the uplift ahead below `warn_accumulation_m`'
+    qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 10}
   diagnostics:
     type: diagnostic_msgs/msg/DiagnosticArray
-    unit: node health (step_time_us, overruns, dropped_steps, input ages s, rejected inputs)
-    rate: 1 Hz
-    qos: {reliability: reliable, durability: volatile, depth: 10}
+    frame_id: 'bridge'
+    rate: '1 Hz'
+    meaning: 'node health: `step_time_us`, `tick_time_max_us`, `tick_time_p50_us` / `tick_time_p99_us` (last 1000 ticks), `ticks`, `overruns` (ticks longer than the period, plus ticks that dropped steps), `dropped_steps`, `dropped_s`, `late_ticks` (ticks that ended more than a period behind the clock), `lag_ms` / `max_lag_ms`, input ages (s) and rejected counts, `numerical_errors`, recording state'
+    qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 10}

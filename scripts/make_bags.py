@@ -30,9 +30,11 @@ if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
 from floating_bridge_twin.io import msgdefs  # noqa: E402
+from floating_bridge_twin.io.contract import FRAME_ID as POSITION_FRAME_ID  # noqa: E402
+from floating_bridge_twin.io.contract import (  # noqa: E402
+    TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED, TOPIC_TYPES)
 from floating_bridge_twin.io.vehicle_profiles import (  # noqa: E402
-    DEFAULT_BRIDGE_LENGTH_M, POSITION_FRAME_ID, TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED,
-    TOPIC_TYPES, SensorMessages, VehicleProfile, constant_speed, realistic_crossing,
+    DEFAULT_BRIDGE_LENGTH_M, SensorMessages, VehicleProfile, constant_speed, realistic_crossing,
     sample_sensors)
 
 #: Bag time base: 2025-01-01T00:00:00Z; profile t = 0 is this instant.

@@ -5,7 +5,7 @@
 Same topics, message types, rates and metadata as the ``twin`` node writes
 (poses and node displacements at ``--rate`` Hz, markers / wave warning / advised speed
 at 10 Hz, diagnostics at 1 Hz, vehicle speed 50 Hz, position 10 Hz, mass 1 Hz), built
-with the node's own conversion functions (``ros_convert``) and ``McapRecorder``.
+with the node's own conversion functions (``ros/convert.py``) and ``McapRecorder``.
 The bridge motion is synthetic, not simulated (an hour of simulation would take an
 hour): a 50 t vehicle crosses at 10 m/s back and forth and the deck carries a trough
 under it and a hill ahead of it, so the wave warning changes level now and then.
@@ -29,7 +29,9 @@ from std_msgs.msg import Float64
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from floating_bridge_twin.io.contract import FRAME_ID  # noqa: E402
 from floating_bridge_twin.ros import convert as rc  # noqa: E402
+from floating_bridge_twin.runtime.wave_detector import WaveDetector  # noqa: E402
 from floating_bridge_twin.core.kinematics import kinematics  # noqa: E402
 from floating_bridge_twin.core.model import BridgeModel  # noqa: E402
 from floating_bridge_twin.io.recording import McapRecorder  # noqa: E402
@@ -70,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
                   for k, v in body.items()}
     period_ns = int(round(1e9 / a.rate))
     frames = int(round(a.hours * 3600.0 * a.rate))
-    det = rc.WaveDetector(0.05, 0.15, 30.0)
+    det = WaveDetector(0.05, 0.15, 30.0)
     speed = 10.0
     L = model.bridge_length
     cycle = (L + 40.0) / speed                               # one crossing, s
@@ -107,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
             if tenth:
                 p = PointStamped()
                 p.header.stamp = rc.stamp_from_ns(t_ns)
-                p.header.frame_id = 'bridge'
+                p.header.frame_id = FRAME_ID
                 p.point.x = x_v
                 w('/vehicle/position', p)
                 stops = np.zeros(model.pontoons - 1)
@@ -124,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
                 st = DiagnosticStatus(level=DiagnosticStatus.OK, name='twin: node health',
                                       hardware_id='twin', message='running',
                                       values=[KeyValue(key='sim_time_s', value=f'{t_s:.3f}')])
-                w('/diagnostics', DiagnosticArray(header=rc._header(t_ns), status=[st]))
+                w('/diagnostics', DiagnosticArray(header=rc.header(t_ns), status=[st]))
             if i and i % 36000 == 0:
                 print(f'{i / frames * 100:5.1f} %  {rec.message_count} messages  '
                       f'{time.perf_counter() - wall0:.0f} s', file=sys.stderr)

@@ -26,7 +26,7 @@ from rosbags.highlevel import AnyReader
 from floating_bridge_twin.io.bag_input import (InputEvent, VehicleTracker, read_vehicle_bag)
 from floating_bridge_twin.core.errors import BagError, InputError
 from floating_bridge_twin.io.msgdefs import msgdef
-from floating_bridge_twin.io.vehicle_profiles import TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED
+from floating_bridge_twin.io.contract import TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED
 
 REPO = Path(__file__).resolve().parent.parent
 BAGS = REPO / 'bags'

@@ -53,7 +53,7 @@ def test_multiarray_bytes_equal_rclpy(label, k):
 
 
 def test_node_messages_fast_path_equals_message_path():
-    """ros_convert's CDR fast path for poses and displacements decodes to exactly the
+    """ros/convert.py's CDR fast path for poses and displacements decodes to exactly the
     messages its object path builds (N = 15 and N = 150, a bent bridge)."""
     from floating_bridge_twin.ros import convert as rc
     from floating_bridge_twin.core.model import BridgeModel
@@ -86,10 +86,11 @@ def test_long_bridge_markers_are_one_cube_list():
 
 
 def test_markers_cdr_decodes_to_markers_msg():
-    """ros_convert.markers_cdr (numpy points spliced into the CUBE_LIST above
+    """ros/convert.markers_cdr (numpy points spliced into the CUBE_LIST above
     MARKER_CUBES_MAX pontoons, plain rclpy serialisation below) decodes to the message
     markers_msg builds: N = 15, 101 and 1000, bent bridges, vehicle on and off, every
     warning level, and with ChainGeometry in place of Kinematics."""
+    from floating_bridge_twin.analysis.detector import ERROR, OK, WARN
     from floating_bridge_twin.ros import convert as rc
     from floating_bridge_twin.core.kinematics import chain_geometry
     from floating_bridge_twin.core.model import BridgeModel
@@ -99,8 +100,8 @@ def test_markers_cdr_decodes_to_markers_msg():
         m = BridgeModel(pontoons=n)
         q = equilibrium_state(m).q
         q[1:] = np.random.default_rng(n).uniform(-0.02, 0.02, n)
-        for vx, has, level in ((10.0, True, rc.OK), (float('nan'), False, rc.WARN),
-                               (0.5 * m.bridge_length, True, rc.ERROR)):
+        for vx, has, level in ((10.0, True, OK), (float('nan'), False, WARN),
+                               (0.5 * m.bridge_length, True, ERROR)):
             t = 987_000_000_123
             want = rclpy_ser.deserialize_message(rclpy_ser.serialize_message(
                 rc.markers_msg(m, q, vx, has, t, level)), MarkerArray)

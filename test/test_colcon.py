@@ -130,7 +130,8 @@ def test_installed_twin_fed_by_installed_play(workspace, tmp_path):
     from rclpy.executors import SingleThreadedExecutor
     from rosbags.highlevel import AnyReader
 
-    from floating_bridge_twin.ros.node import WARNING_QOS
+    from floating_bridge_twin.ros.qos import topic_qos
+    WARNING_QOS = topic_qos('bridge/wave_warning')
 
     ws, ros_env = workspace
     domain = random.randint(1, 101)

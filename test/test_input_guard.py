@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 from floating_bridge_twin.runtime import input_guard as ig
-from floating_bridge_twin.io.bag_input import (TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED,
-                                            VehicleTracker, read_vehicle_bag)
+from floating_bridge_twin.io.bag_input import VehicleTracker, read_vehicle_bag
+from floating_bridge_twin.io.contract import TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED
 
 BAGS = sorted((Path(__file__).resolve().parent.parent / 'bags').glob('*.mcap'))
 S = 1_000_000_000

@@ -24,7 +24,11 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
-from floating_bridge_twin.ros.node import INPUT_QOS, WARNING_QOS, TwinNode  # noqa: E402
+from floating_bridge_twin.ros.node import TwinNode  # noqa: E402
+from floating_bridge_twin.ros.qos import topic_qos  # noqa: E402
+
+INPUT_QOS = topic_qos('vehicle/speed')
+WARNING_QOS = topic_qos('bridge/wave_warning')
 
 
 class Rig:
@@ -123,8 +127,8 @@ def test_poses_at_configured_rate():
                 assert abs(math.hypot(p.orientation.y, p.orientation.w) - 1.0) < 1e-9
         assert 0.009 <= period_s <= 0.011, f'pose period {period_s * 1e3:.2f} ms, expected 10'
         assert rate >= 50.0, f'pose rate {rate:.1f} Hz over 3 s, expected about 100 Hz'
-        print(f'pose rate {rate:.1f} Hz, mean step {rig.twin.mean_step_us:.0f} us, '
-              f'overruns {rig.twin.overruns}')
+        print(f'pose rate {rate:.1f} Hz, mean step {rig.twin.runtime.mean_step_us:.0f} us, '
+              f'overruns {rig.twin.runtime.stats.overruns}')
     finally:
         rig.close()
 
@@ -142,12 +146,12 @@ def test_advice_from_the_child_process_under_the_wall_clock():
                                      lambda m: warnings.append(m.status[0]), WARNING_QOS)
         rig.test.create_subscription(DiagnosticArray, 'diagnostics',
                                      lambda m: diags.append(m.status[0]), 10)
-        w = rig.twin.advice_worker
+        w = rig.twin.runtime.advisor.worker
         assert w is not None and w.alive
         feed = _drive(rig, 12.0, 50000.0, 2.0)
         t_end = time.monotonic() + 30.0
         while time.monotonic() < t_end and not (
-                rig.twin.advisor.completed >= 1 and warnings and
+                rig.twin.runtime.advisor.completed >= 1 and warnings and
                 {kv.key: kv.value for kv in warnings[-1].values}.get('advice_available')
                 == 'True'):
             rig.spin_for(0.5, feed)
@@ -164,7 +168,7 @@ def test_advice_from_the_child_process_under_the_wall_clock():
     assert not w._proc.is_alive()
     rig = Rig([Parameter('advice_process', value=False)])
     try:
-        assert rig.twin.advice_worker is None and rig.twin.advisor.worker is None
+        assert rig.twin.runtime.advisor.worker is None and rig.twin.runtime.advisor.worker is None
     finally:
         rig.close()
 
@@ -203,7 +207,7 @@ def _max_level(speed, mass, start_x, sim_seconds, factor=0.4):
                 p_pos.publish(msg)
         rig.spin_for(1.0 + sim_seconds / factor, tick, period=0.005)
         assert levels, 'no wave warning received'
-        assert rig.twin.state.t >= 0.9 * sim_seconds, rig.twin.state.t
+        assert rig.twin.runtime.state.t >= 0.9 * sim_seconds, rig.twin.runtime.state.t
         acc = max(float({kv.key: kv.value for kv in s.values}['accumulation_m'])
                   for s in levels)
         return max(_level(s) for s in levels), acc, rig.twin
@@ -222,11 +226,11 @@ def test_warning_rises_for_fast_heavy_and_stays_ok_for_slow_light():
     3 s stays OK. (Offline, the largest accumulation ahead is ~0.069 m for the first and
     ~0.027 m for a full slow light crossing.)"""
     level, acc, tw = _max_level(15.0, 50000.0, -3.0, 4.0)
-    print(f'fast heavy: level {level}, accumulation {acc:.4f} m, sim {tw.state.t:.2f} s')
+    print(f'fast heavy: level {level}, accumulation {acc:.4f} m, sim {tw.runtime.state.t:.2f} s')
     assert level >= _level(DiagnosticStatus(level=DiagnosticStatus.WARN)), \
         f'fast heavy: level {level}, max accumulation {acc:.4f} m'
     level, acc, tw = _max_level(1.0, 5000.0, -1.0, 3.0)
-    print(f'slow light: level {level}, accumulation {acc:.4f} m, sim {tw.state.t:.2f} s')
+    print(f'slow light: level {level}, accumulation {acc:.4f} m, sim {tw.runtime.state.t:.2f} s')
     assert level == _level(DiagnosticStatus(level=DiagnosticStatus.OK)), \
         f'slow light: level {level}, max accumulation {acc:.4f} m'
 
@@ -281,7 +285,7 @@ def test_bad_parameter_rejected_old_value_kept():
         res = tw.set_parameters([Parameter('config', value='/tmp/other.yaml')])[0]
         assert not res.successful
         res = tw.set_parameters([Parameter('lookahead_m', value=40.0)])[0]
-        assert res.successful and tw.detector.lookahead_m == 40.0
+        assert res.successful and tw.runtime.detector.lookahead_m == 40.0
     finally:
         rig.close()
 
@@ -337,9 +341,9 @@ def test_input_bag_matches_offline_simulate_to_the_step():
         tick = _sim_clock_feeder(rig, 0.25)
         rig.spin_for(1.0 + 3.5 / 0.25, tick, period=0.005)
         tw = rig.twin
-        assert tw.dropped_steps == 0
-        steps, t0, offset = tw.state.steps, tw._t0_ns, tw._bag_offset_ns
-        q_node = tw.state.q.copy()
+        assert tw.runtime.dropped_steps == 0
+        steps, t0, offset = tw.runtime.state.steps, tw.runtime.t0_ns, tw.runtime.bag_offset_ns
+        q_node = tw.runtime.state.q.copy()
         vmass = tw.get_parameter('vehicle_mass').value
         model = tw.model
     finally:
@@ -356,7 +360,7 @@ def _stall_once(rig, at_s, stall_s):
     def cb():
         if not state['done']:
             state['done'] = True
-            state['ticks_before'] = rig.twin.ticks
+            state['ticks_before'] = rig.twin.runtime.ticks
             time.sleep(stall_s)
     rig.test.create_timer(at_s, cb)
     return state
@@ -379,23 +383,22 @@ def test_stall_is_caught_up_not_dropped_and_bag_run_stays_exact():
         lags = []                       # (tick count, lag at its end, ms), once per tick
 
         def watch(_elapsed):
-            if not lags or lags[-1][0] != tw.ticks:
-                lags.append((tw.ticks, tw.lag_ms))
+            if not lags or lags[-1][0] != tw.runtime.ticks:
+                lags.append((tw.runtime.ticks, tw.runtime.stats.lag_ms))
         rig.spin_for(3.0, watch, period=0.001)
         assert stall['done']
-        assert tw.dropped_steps == 0
+        assert tw.runtime.dropped_steps == 0
         after = [lag for k, lag in lags if k > stall['ticks_before']]
         assert after and max(after) > period_ms, 'the stall left no lag to catch up'
         i = int(np.argmax(after))
         assert min(after[i:i + 20]) < period_ms, after[i:i + 20]
-        assert tw.late_ticks >= 1 and tw.max_lag_ms >= max(after)
-        steps, t0, offset = tw.state.steps, tw._t0_ns, tw._bag_offset_ns
-        q_node = tw.state.q.copy()
+        assert tw.runtime.stats.late_ticks >= 1 and tw.runtime.stats.max_lag_ms >= max(after)
+        steps, t0, offset = tw.runtime.state.steps, tw.runtime.t0_ns, tw.runtime.bag_offset_ns
+        q_node = tw.runtime.state.q.copy()
         vmass = tw.get_parameter('vehicle_mass').value
         model = tw.model
-        kv = {x.key: x.value for x in tw.health(tw.get_clock().now().nanoseconds)
-              .status[0].values}
-        assert int(kv['late_ticks']) == tw.late_ticks and int(kv['dropped_steps']) == 0
+        kv = dict(tw.runtime.health(tw.get_clock().now().nanoseconds).values)
+        assert int(kv['late_ticks']) == tw.runtime.stats.late_ticks and int(kv['dropped_steps']) == 0
         assert float(kv['tick_time_p99_us']) >= float(kv['tick_time_p50_us']) > 0.0
     finally:
         rig.close()
@@ -404,27 +407,28 @@ def test_stall_is_caught_up_not_dropped_and_bag_run_stays_exact():
 
 
 def test_stall_longer_than_max_lag_drops_and_counts_an_overrun():
-    """A stall longer than node.MAX_LAG_S (0.7 s against 0.5 s) is not caught up: the
+    """A stall longer than runtime.twin.MAX_LAG_S (0.7 s against 0.5 s) is not caught up: the
     backlog beyond one period is dropped once (dropped_steps, an overrun, logged in
     overrun_ticks_ns), and the twin is live again afterwards (lag below one period)."""
-    from floating_bridge_twin.ros import node as node_mod
+    from floating_bridge_twin.runtime import tick_stats
+    from floating_bridge_twin.runtime import twin as twin_mod
     rig = Rig()
     try:
         tw = rig.twin
         period_ms = 1e3 / tw.get_parameter('rate_hz').value
-        assert node_mod.MAX_LAG_S < 0.7
+        assert twin_mod.MAX_LAG_S < 0.7
         stall = _stall_once(rig, 1.0, 0.7)
         lags = []
 
         def watch(_elapsed):
-            if not lags or lags[-1][0] != tw.ticks:
-                lags.append((tw.ticks, tw.lag_ms))
+            if not lags or lags[-1][0] != tw.runtime.ticks:
+                lags.append((tw.runtime.ticks, tw.runtime.stats.lag_ms))
         rig.spin_for(2.5, watch, period=0.001)
         assert stall['done']
         dt_s = tw.model.dt
-        assert tw.dropped_steps * dt_s >= 0.7 - node_mod.MAX_LAG_S - 0.05
-        assert tw.overruns >= 1 and len(tw.overrun_ticks_ns()) == min(tw.overruns,
-                                                                      node_mod.OVERRUN_LOG)
+        assert tw.runtime.dropped_steps * dt_s >= 0.7 - twin_mod.MAX_LAG_S - 0.05
+        assert tw.runtime.stats.overruns >= 1 and len(tw.runtime.stats.overrun_ticks_ns()) == min(tw.runtime.stats.overruns,
+                                                                      tick_stats.OVERRUN_LOG)
         assert min(lag for k, lag in lags[-20:]) < period_ms
     finally:
         rig.close()
@@ -445,14 +449,14 @@ def test_player_drives_twin_with_clock():
         rig.spin_for(4.0)
         tw = rig.twin
         assert all(v > 0 for v in player.published.values()), player.published
-        assert tw.received['vehicle/speed'] > 0 and tw.received['vehicle/position'] > 0
-        assert tw.received['vehicle/mass'] > 0
-        assert sum(tw.rejected.values()) == 0
+        assert tw.runtime.received['vehicle/speed'] > 0 and tw.runtime.received['vehicle/position'] > 0
+        assert tw.runtime.received['vehicle/mass'] > 0
+        assert sum(tw.runtime.rejected.values()) == 0
         now = tw.get_clock().now().nanoseconds
         assert abs(now - player.bag_time_ns()) < 0.2e9
-        e = tw.tracker.estimate(now)
+        e = tw.runtime.tracker.estimate(now)
         assert e.has_position and e.mass_kg == 50000.0
-        assert tw.state.steps > 1000
+        assert tw.runtime.state.steps > 1000
     finally:
         if player is not None:
             player.destroy_node()
@@ -519,7 +523,7 @@ def test_separate_processes_play_then_sigterm(tmp_path):
 
 
 def test_conversions_match_kinematics():
-    """ros_convert (no spinning): pose i is M_0k applied to the centroid, its quaternion's
+    """ros/convert.py (no spinning): pose i is M_0k applied to the centroid, its quaternion's
     rotation matrix is M_0k's rotation (about y by theta_k); displacements have N+1 values
     with layout label 'node'; markers hold N cubes, the water line and the vehicle."""
     import numpy as np
@@ -557,12 +561,13 @@ def test_detector_hysteresis():
     """WaveDetector: rises to WARN at warn_m and ERROR at error_m; falls back only below
     80 % of the threshold of its level; only nodes within lookahead ahead count."""
     import numpy as np
-    from floating_bridge_twin.ros import convert as rc
+    from floating_bridge_twin.analysis.detector import ERROR, OK, WARN
     from floating_bridge_twin.core.model import BridgeModel
     from floating_bridge_twin.core.state import equilibrium_state
+    from floating_bridge_twin.runtime.wave_detector import WaveDetector
     m = BridgeModel(pontoons=4, hinge_play=None)
     q0 = equilibrium_state(m).q
-    det = rc.WaveDetector(0.05, 0.15, 30.0)
+    det = WaveDetector(0.05, 0.15, 30.0)
     stops = np.zeros(3)
 
     def lvl(h, x=-1.0):
@@ -570,7 +575,7 @@ def test_detector_hysteresis():
         q[0] += h                      # lift the whole bridge by h (all nodes)
         return det.update(m, q, stops, x, True).level
     assert [lvl(h) for h in (0.0, 0.0501, 0.041, 0.039, 0.1501, 0.121, 0.119, 0.039)] == \
-        [rc.OK, rc.WARN, rc.WARN, rc.OK, rc.ERROR, rc.ERROR, rc.WARN, rc.OK]
-    assert lvl(0.2, x=100.0) == rc.OK            # vehicle past every node: nothing ahead
+        [OK, WARN, WARN, OK, ERROR, ERROR, WARN, OK]
+    assert lvl(0.2, x=100.0) == OK            # vehicle past every node: nothing ahead
     a = det.update(m, q0 + np.r_[0.06, np.zeros(4)], stops, 0.0, True)
     assert a.accumulation_x_m > 0.0 and abs(a.accumulation_m - 0.06) < 1e-12

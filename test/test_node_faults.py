@@ -24,7 +24,11 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
-from floating_bridge_twin.ros.node import INPUT_QOS, WARNING_QOS, TwinNode  # noqa: E402
+from floating_bridge_twin.ros.node import TwinNode  # noqa: E402
+from floating_bridge_twin.ros.qos import topic_qos  # noqa: E402
+
+INPUT_QOS = topic_qos('vehicle/speed')
+WARNING_QOS = topic_qos('bridge/wave_warning')
 
 T_START_NS = 1_000_000_000_000
 PERIOD_NS = 10_000_000
@@ -65,7 +69,7 @@ class LockStep:
             self._spin_until(lambda: self.p_clock.get_subscription_count() > 0
                              and self.p_speed.get_subscription_count() > 0, 5.0)
             self._publish_clock(self.t_ns)       # the first tick, at T_START_NS
-            self._spin_until(lambda: self.twin.ticks == 1)
+            self._spin_until(lambda: self.twin.runtime.ticks == 1)
         except Exception:
             self.close()
             raise
@@ -83,7 +87,7 @@ class LockStep:
 
     def send(self, speed=None, x=None, mass=None, frame='bridge', stamp_ns=None):
         """Publish inputs now (sim time self.t_ns) and wait until the twin received them."""
-        n0 = sum(self.twin.received.values())
+        n0 = sum(self.twin.runtime.received.values())
         n = 0
         if mass is not None:
             self.p_mass.publish(Float64(data=float(mass)))
@@ -99,7 +103,7 @@ class LockStep:
             m.point.x = float(x)
             self.p_pos.publish(m)
             n += 1
-        self._spin_until(lambda: sum(self.twin.received.values()) >= n0 + n)
+        self._spin_until(lambda: sum(self.twin.runtime.received.values()) >= n0 + n)
 
     def tick(self, n=1, feed=None):
         """Advance /clock by n periods, one twin tick each; ``feed(t_s)`` before each."""
@@ -107,9 +111,9 @@ class LockStep:
             if feed is not None:
                 feed((self.t_ns - T_START_NS) * 1e-9)
             self.t_ns += PERIOD_NS
-            k = self.twin.ticks
+            k = self.twin.runtime.ticks
             self._publish_clock(self.t_ns)
-            self._spin_until(lambda: self.twin.ticks > k)
+            self._spin_until(lambda: self.twin.runtime.ticks > k)
 
     def settle(self):
         """Deliver what is in flight to the driver's subscriptions."""
@@ -152,7 +156,7 @@ def test_stale_inputs_make_the_warning_stale_not_ok():
         rig.tick(100, _vehicle(rig))
         rig.settle()
         assert rig.warnings and all(_lvl(s) != 3 for s in rig.warnings)
-        steps = rig.twin.state.steps
+        steps = rig.twin.runtime.state.steps
         rig.tick(180)                          # 1.9 s without inputs: not yet stale
         rig.settle()
         assert _lvl(rig.warnings[-1]) != 3, rig.warnings[-1].message
@@ -164,7 +168,7 @@ def test_stale_inputs_make_the_warning_stale_not_ok():
         assert kv['level'] == 'STALE' and 'vehicle/position' in kv['stale_inputs']
         assert kv['assessed_level'] in ('OK', 'WARN', 'ERROR')
         assert last.message.startswith('STALE')
-        assert rig.twin.state.steps == steps + 2100
+        assert rig.twin.runtime.state.steps == steps + 2100
         assert any('stale input' in h.message for h in rig.health)
         rig.tick(20, _vehicle(rig, x0=20.0))
         rig.settle()
@@ -191,20 +195,20 @@ def test_bad_inputs_rejected_counted_and_reported():
         rig.send(x=1.0, stamp_ns=rig.t_ns - 300_000_000)
         rig.tick(150, feed)                     # diagnostics go out at 1 Hz
         rig.settle()
-        c = rig.twin.guard.counts
+        c = rig.twin.runtime.guard.counts
         assert c == {('vehicle/speed', 'nonfinite'): 1, ('vehicle/speed', 'out_of_range'): 1,
                      ('vehicle/mass', 'out_of_range'): 1,
                      ('vehicle/position', 'wrong_frame'): 1, ('vehicle/position', 'jump'): 1,
                      ('vehicle/position', 'future_stamp'): 1,
                      ('vehicle/position', 'out_of_order'): 1}, c
-        assert rig.twin.rejected == {'vehicle/speed': 2, 'vehicle/position': 4,
+        assert rig.twin.runtime.rejected == {'vehicle/speed': 2, 'vehicle/position': 4,
                                      'vehicle/mass': 1}
         kv = _kv([h for h in rig.health if h.name == 'twin: node health'][-1])
         assert kv['vehicle/position_rejected_jump'] == '1'
         assert kv['vehicle/speed_rejected_nonfinite'] == '1'
         assert kv['vehicle/mass_rejected_out_of_range'] == '1'
         assert 'last_rejection' in kv
-        e = rig.twin.tracker.estimate(rig.t_ns)
+        e = rig.twin.runtime.tracker.estimate(rig.t_ns)
         assert abs(e.x_m - 5.0 * 2.0) < 0.6 and e.speed_m_s == 5.0 and e.mass_kg == 50_000.0
         for m in rig.poses:
             assert all(math.isfinite(p.position.z) and math.isfinite(p.orientation.w)
@@ -219,15 +223,15 @@ def test_clock_jump_back_restarts_and_is_counted():
     rig = LockStep()
     try:
         rig.tick(100, _vehicle(rig))
-        assert rig.twin.state.steps == 1000
+        assert rig.twin.runtime.state.steps == 1000
         rig.t_ns -= 1_000_000_000 - PERIOD_NS
         rig._publish_clock(rig.t_ns)     # a ROS timer re-arms one period after a jump back
         rig.settle()
         rig.tick(120)
         rig.settle()
-        assert rig.twin.clock_jumps_back == 1
-        assert not rig.twin._has_vehicle
-        assert rig.twin.state.steps == 1190
+        assert rig.twin.runtime.clock_jumps_back == 1
+        assert not rig.twin.runtime.has_vehicle
+        assert rig.twin.runtime.state.steps == 1190
         kv = _kv([h for h in rig.health if h.name == 'twin: node health'][-1])
         assert kv['clock_jumps_back'] == '1'
     finally:
@@ -245,17 +249,17 @@ def test_numerical_guard_reports_records_and_restarts(tmp_path):
     rig = LockStep([Parameter('record_path', value=str(rec))])
     try:
         rig.tick(50, _vehicle(rig))
-        rig.twin.state.dq[0] = math.inf
-        bad_dq = rig.twin.state.dq.copy()
-        steps = rig.twin.state.steps
+        rig.twin.runtime.state.dq[0] = math.inf
+        bad_dq = rig.twin.runtime.state.dq.copy()
+        steps = rig.twin.runtime.state.steps
         rig.tick(1)
-        assert rig.twin.numerical_errors == 1
-        assert rig.twin.state.steps == steps           # the failed tick did no step
-        np.testing.assert_array_equal(rig.twin.state.q, equilibrium_state(rig.twin.model).q)
+        assert rig.twin.runtime.numerical_errors == 1
+        assert rig.twin.runtime.state.steps == steps           # the failed tick did no step
+        np.testing.assert_array_equal(rig.twin.runtime.state.q, equilibrium_state(rig.twin.model).q)
         rig.tick(120, _vehicle(rig, x0=0.0))
         rig.settle()
-        assert rig.twin.state.steps == steps + 1210    # caught up and went on
-        assert rig.twin.state.is_finite()
+        assert rig.twin.runtime.state.steps == steps + 1210    # caught up and went on
+        assert rig.twin.runtime.state.is_finite()
         err = [h for h in rig.health if h.name == 'twin: numerical health']
         assert len(err) == 1 and _lvl(err[0]) == 2
         dq = np.array([float(v) for v in _kv(err[0])['dq'].split(',')])

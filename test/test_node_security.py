@@ -108,8 +108,8 @@ def test_record_path_outside_record_dir_is_refused_twin_keeps_publishing(tmp_pat
     h = Harness([Parameter('record_dir', value=str(rec_dir)),
                  Parameter('record_path', value=path)])
     try:
-        assert h.twin.recorder is None
-        assert 'outside' in h.twin.recording_error
+        assert h.twin.runtime.recording.recorder is None
+        assert 'outside' in h.twin.runtime.recording.error
         h.spin_until(lambda: len(h.poses) >= 30 and any(
             _lvl(s) == 2 and 'record_path refused' in s.message for s in h.health))
     finally:
@@ -124,7 +124,7 @@ def test_unwritable_record_path_stops_recording_not_the_twin():
     ERROR 'recording failed', and the twin publishes poses (>= 30, finite)."""
     h = Harness([Parameter('record_path', value='/proc/twin_no_such_dir/run.mcap')])
     try:
-        assert h.twin.recorder is not None and 'cannot create' in h.twin.recorder.failed
+        assert h.twin.runtime.recording.recorder is not None and 'cannot create' in h.twin.runtime.recording.recorder.failed
         h.spin_until(lambda: len(h.poses) >= 30 and any(
             _lvl(s) == 2 and 'recording failed' in s.message for s in h.health))
     finally:
@@ -142,9 +142,9 @@ def test_relative_record_path_is_written_under_record_dir(tmp_path):
     h = Harness([Parameter('record_dir', value=str(rec_dir)),
                  Parameter('record_path', value='sub/run.mcap')])
     try:
-        h.spin_until(lambda: h.twin.ticks >= 50)
+        h.spin_until(lambda: h.twin.runtime.ticks >= 50)
     finally:
-        ticks = h.twin.ticks
+        ticks = h.twin.runtime.ticks
         h.close()
     assert _files(tmp_path) == [rec_dir / 'sub' / 'run.mcap']
     with AnyReader([rec_dir / 'sub' / 'run.mcap']) as reader:
@@ -171,11 +171,11 @@ def _rotated_run(tmp_path, rotation, files):
     it has written ``files`` files; finish it; (recorder, ticks of the node)."""
     h = Harness([Parameter('record_path', value=str(tmp_path / 'run.mcap')), rotation])
     try:
-        h.spin_until(lambda: len(h.twin.recorder.paths) >= files, timeout_s=60.0)
+        h.spin_until(lambda: len(h.twin.runtime.recording.recorder.paths) >= files, timeout_s=60.0)
     finally:
-        rec = h.twin.recorder
+        rec = h.twin.runtime.recording.recorder
         h.twin.finish_recording()
-        ticks = h.twin.ticks
+        ticks = h.twin.runtime.ticks
         h.close()
     return rec, ticks
 
@@ -262,17 +262,17 @@ lst.create_subscription(PoseArray, 'bridge/pontoon_poses',
 lst.create_subscription(DiagnosticArray, 'diagnostics',
                         lambda m: health.extend((time.monotonic(), s) for s in m.status), 50)
 end = time.monotonic() + 60.0
-while twin.recorder.failed is None and time.monotonic() < end:
+while twin.runtime.recording.recorder.failed is None and time.monotonic() < end:
     ex.spin_once(timeout_sec=0.02)
 failed_at = time.monotonic()
-ticks_at_failure = twin.ticks
+ticks_at_failure = twin.runtime.ticks
 after = lambda: [m for t, m in poses if t > failed_at]
 while (len(after()) < 100 or not any(t > failed_at for t, _ in health)) \
         and time.monotonic() < end + 30.0:
     ex.spin_once(timeout_sec=0.02)
 lv = lambda s: s.level[0] if isinstance(s.level, (bytes, bytearray)) else int(s.level)
-out = {'failed': twin.recorder.failed, 'written': twin.recorder.message_count,
-       'ticks_at_failure': ticks_at_failure, 'ticks': twin.ticks,
+out = {'failed': twin.runtime.recording.recorder.failed, 'written': twin.runtime.recording.recorder.message_count,
+       'ticks_at_failure': ticks_at_failure, 'ticks': twin.runtime.ticks,
        'poses_after': len(after()),
        'finite_after': all(math.isfinite(p.position.z) for m in after() for p in m.poses),
        'health_after': [(lv(s), s.message) for t, s in health if t > failed_at]}

@@ -158,7 +158,7 @@ def test_node_advisor_and_warning_keys():
     """The node's path without spinning: the advisor returns the current speed until an
     advice exists and with no vehicle, then the advice (never above the current speed);
     the warning message carries the prediction keys and the speed / wave-speed ratio."""
-    from floating_bridge_twin.ros import convert as rc
+    from floating_bridge_twin.runtime.wave_detector import WaveDetector
     m = BridgeModel.from_yaml(REF).replace(pontoons=6)
     st = equilibrium_state(m, vehicle_x=-2.0, vehicle_speed=8.0)
     adv = SpeedAdvisor(threshold_m=0.03, floor_m_s=2.0, horizon_s=0.6, dt_s=0.004)
@@ -172,7 +172,7 @@ def test_node_advisor_and_warning_keys():
         if adv.last is not None:
             break
     assert v == min(want.advised_speed_m_s, 8.0)
-    det = rc.WaveDetector(0.03, 0.1, 30.0, hold_s=2.0)
+    det = WaveDetector(0.03, 0.1, 30.0, hold_s=2.0)
     a = det.update(m, st.q, st.stop_side, st.vehicle_x, True, t_s=st.t, speed_m_s=8.0)
     c = det.wave_speed_m_s(m)
     assert 5.0 < c < 40.0 and a.wave_speed_ratio == pytest.approx(8.0 / c)

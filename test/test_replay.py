@@ -57,13 +57,13 @@ def record_twin(bag: Path, out: Path, sim_s: float, period_ns: int = 10_000_000)
         while k * period_ns <= sim_s * 1e9 and time.monotonic() < deadline:
             c = Clock()
             c.clock.sec, c.clock.nanosec = divmod(t0 + k * period_ns, 1_000_000_000)
-            n = twin.ticks
+            n = twin.runtime.ticks
             pub.publish(c)
             wait = time.monotonic() + 2.0
-            while twin.ticks == n and time.monotonic() < wait:
+            while twin.runtime.ticks == n and time.monotonic() < wait:
                 ex.spin_once(timeout_sec=0.005)
             k += 1
-        return twin.ticks
+        return twin.runtime.ticks
     finally:
         if twin is not None:
             twin.destroy_node()             # finishes the recording

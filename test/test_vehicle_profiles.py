@@ -14,8 +14,8 @@ import pytest
 from numpy.testing import assert_allclose
 
 from floating_bridge_twin.core.errors import InputError
-from floating_bridge_twin.io.vehicle_profiles import (DEFAULT_BRIDGE_LENGTH_M, TOPIC_MASS,
-                                                   TOPIC_POSITION, TOPIC_SPEED, VehicleProfile,
+from floating_bridge_twin.io.contract import TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED
+from floating_bridge_twin.io.vehicle_profiles import (DEFAULT_BRIDGE_LENGTH_M, VehicleProfile,
                                                    constant_speed, realistic_crossing,
                                                    sample_sensors)
 

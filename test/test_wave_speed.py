@@ -6,7 +6,7 @@ import pytest
 
 from floating_bridge_twin.analysis.linear import analyse, phase_speed
 from floating_bridge_twin.core.model import BridgeModel
-from floating_bridge_twin.ros.convert import WaveDetector
+from floating_bridge_twin.runtime.wave_detector import WaveDetector
 
 
 def test_long_bridge_uses_dispersion_close_to_eigen():

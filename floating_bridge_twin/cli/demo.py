@@ -94,6 +94,7 @@ def run_twin_demo(bag: Path, out: Path, *, duration_s: float | None = None,
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(twin)
         ex.add_node(driver)
+        rt = twin.runtime                   # the node's Twin: state and counters
         period_ns = int(round(1e9 / twin.get_parameter('rate_hz').value))
         n_ticks = int(math.ceil(span_ns / period_ns)) + 1
         wall0 = time.perf_counter()
@@ -101,12 +102,12 @@ def run_twin_demo(bag: Path, out: Path, *, duration_s: float | None = None,
             t_ns = start_ns + k * period_ns
             c = Clock()
             c.clock.sec, c.clock.nanosec = divmod(t_ns, 1_000_000_000)
-            before = twin.ticks
+            before = rt.ticks
             pub.publish(c)
             deadline = time.perf_counter() + TICK_TIMEOUT_S
-            while twin.ticks == before and time.perf_counter() < deadline:
+            while rt.ticks == before and time.perf_counter() < deadline:
                 ex.spin_once(timeout_sec=0.05)
-            if twin.ticks == before:
+            if rt.ticks == before:
                 stalls += 1
                 if stalls >= 3:
                     raise BagError(f'the twin did not tick for {TICK_TIMEOUT_S:g} s of wall '
@@ -115,16 +116,16 @@ def run_twin_demo(bag: Path, out: Path, *, duration_s: float | None = None,
                 print(f'  sim {(t_ns - start_ns) * 1e-9:6.2f} s / {span_ns * 1e-9:.2f} s, '
                       f'wall {time.perf_counter() - wall0:6.1f} s', flush=True)
         wall_s = time.perf_counter() - wall0
-        health = {'ticks': twin.ticks, 'steps': twin.state.steps,
-                  'sim_time_s': twin.state.steps * twin.model.dt, 'wall_s': wall_s,
-                  'real_time_factor': twin.state.steps * twin.model.dt / wall_s,
-                  'mean_step_us': twin.mean_step_us, 'overruns': twin.overruns,
-                  'dropped_steps': twin.dropped_steps,
-                  'numerical_errors': twin.numerical_errors, 'clock_stalls': stalls,
-                  'rejected_inputs': dict(twin.rejected), 'received_inputs': dict(twin.received),
+        health = {'ticks': rt.ticks, 'steps': rt.state.steps,
+                  'sim_time_s': rt.state.steps * rt.model.dt, 'wall_s': wall_s,
+                  'real_time_factor': rt.state.steps * rt.model.dt / wall_s,
+                  'mean_step_us': rt.mean_step_us, 'overruns': rt.stats.overruns,
+                  'dropped_steps': rt.dropped_steps,
+                  'numerical_errors': rt.numerical_errors, 'clock_stalls': stalls,
+                  'rejected_inputs': dict(rt.rejected), 'received_inputs': dict(rt.received),
                   'rejected_by_reason': {f'{t}: {r}': n for (t, r), n in
-                                         sorted(twin.guard.counts.items())},
-                  'clock_jumps_back': twin.clock_jumps_back,
+                                         sorted(rt.guard.counts.items())},
+                  'clock_jumps_back': rt.clock_jumps_back,
                   'pontoons': twin.model.pontoons, 'dt_s': twin.model.dt,
                   'rate_hz': twin.get_parameter('rate_hz').value,
                   'warn_accumulation_m': twin.get_parameter('warn_accumulation_m').value,

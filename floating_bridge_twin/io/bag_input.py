@@ -32,13 +32,12 @@ import numpy as np
 
 from floating_bridge_twin.core.errors import BagError, InputError
 from floating_bridge_twin.io.recording import BoundedStream
-from floating_bridge_twin.io.vehicle_profiles import (POSITION_FRAME_ID, TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED,
-                               TOPIC_TYPES)
+from floating_bridge_twin.io.contract import FRAME_ID as POSITION_FRAME_ID
+from floating_bridge_twin.io.contract import TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED, TOPIC_TYPES
 
 __all__ = [
     'InputEvent', 'PositionSeries', 'ScalarSeries', 'VehicleEstimate',
     'VehicleInputs', 'VehicleTracker', 'TrackResult', 'read_vehicle_bag',
-    'TOPIC_SPEED', 'TOPIC_POSITION', 'TOPIC_MASS',
 ]
 
 # Order used to break ties between events with the same log time.

@@ -15,7 +15,7 @@ Generators:
   bridge, cruise, bounded braking, a stop on the deck, move off, leave.
 
 :func:`sample_sensors` turns a profile into the messages of the topic contract
-(``vehicle/speed``, ``vehicle/position``, ``vehicle/mass``) with realistic rates,
+(``vehicle/speed``, ``vehicle/position``, ``vehicle/mass``; io/contract.py) with realistic rates,
 Gaussian noise, timestamp jitter and transport latency, reproducibly (seeded).
 """
 from __future__ import annotations
@@ -28,24 +28,10 @@ from typing import Mapping, NamedTuple
 import numpy as np
 
 from floating_bridge_twin.core.errors import InputError
+from floating_bridge_twin.io.contract import TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED
 
 #: Default bridge: 15 ribbon pontoons x 6.7 m.
 DEFAULT_BRIDGE_LENGTH_M = 15 * 6.7
-
-#: Topic names of the vehicle input contract (relative ROS names).
-TOPIC_SPEED = 'vehicle/speed'
-TOPIC_POSITION = 'vehicle/position'
-TOPIC_MASS = 'vehicle/mass'
-
-#: Message types of the contract, by topic.
-TOPIC_TYPES = {
-    TOPIC_SPEED: 'std_msgs/msg/Float64',
-    TOPIC_POSITION: 'geometry_msgs/msg/PointStamped',
-    TOPIC_MASS: 'std_msgs/msg/Float64',
-}
-
-#: ``header.frame_id`` of ``vehicle/position``.
-POSITION_FRAME_ID = 'bridge'
 
 # Tolerance of the "x is the integral of v" check (absolute m + relative).
 _X_ABS_TOL_M = 1e-6

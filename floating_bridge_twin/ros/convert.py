@@ -1,4 +1,4 @@
-"""Pure conversions from the core's state to ROS 2 messages (no node, no spinning).
+"""Pure conversions from the twin's plain data to ROS 2 messages (no node, no spinning).
 
 Frames and conventions (frame ``bridge``, SI units):
 
@@ -13,8 +13,8 @@ Frames and conventions (frame ``bridge``, SI units):
 - Markers: one CUBE per pontoon (the hull box, centred at the box centre), a
   water-line LINE_STRIP at z = 0, a CUBE for the vehicle (on the deck).
 
-:class:`WaveDetector` adapts the core's wave-accumulation detector (:mod:`detector`)
-to the node's call; the advised speed comes from :class:`predict.SpeedAdvisor`.
+The twin's diagnostics (:class:`~floating_bridge_twin.runtime.twin.Status`) become
+DiagnosticArrays here.
 """
 
 from __future__ import annotations
@@ -24,25 +24,24 @@ import math
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, Pose, PoseArray
+from geometry_msgs.msg import Point, PointStamped, Pose, PoseArray
 from rclpy.serialization import serialize_message
-from std_msgs.msg import ColorRGBA, Float64MultiArray, Header, MultiArrayDimension
+from std_msgs.msg import ColorRGBA, Float64, Float64MultiArray, Header, MultiArrayDimension
 from visualization_msgs.msg import Marker, MarkerArray
 
-from floating_bridge_twin.analysis import detector as _detector
-from floating_bridge_twin.analysis.detector import ERROR, LEVEL_NAMES, OK, WARN, DetectorConfig, assess_pontoons
-from floating_bridge_twin.analysis.detector import Assessment as WaveAssessment
-from floating_bridge_twin.io.cdr import float64_multiarray_cdr, pose_array_cdr
+from floating_bridge_twin.analysis.detector import ERROR, LEVEL_NAMES, OK, WARN, Assessment
 from floating_bridge_twin.core.kinematics import kinematics, point_world
 from floating_bridge_twin.core.state import node_displacements
+from floating_bridge_twin.io.cdr import float64_multiarray_cdr, pose_array_cdr
+from floating_bridge_twin.io.contract import FRAME_ID, TOPIC_POSITION
 
-__all__ = ['FRAME_ID', 'LEVEL_NAMES', 'WaveAssessment', 'WaveDetector', 'stamp_from_ns',
-           'pontoon_poses', 'displacements_msg', 'markers_msg', 'markers_cdr',
-           'wave_warning_msg', 'assess_pontoons', 'OK', 'WARN', 'ERROR']
+__all__ = ['stamp_from_ns', 'header', 'pontoon_poses', 'pontoon_poses_cdr',
+           'displacements_msg', 'displacements_cdr', 'markers_msg', 'markers_cdr',
+           'wave_warning_msg', 'mark_stale', 'status_msg', 'input_msg']
 
-FRAME_ID = 'bridge'
 _LEVEL_BYTES = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN,
-                ERROR: DiagnosticStatus.ERROR}
+                ERROR: DiagnosticStatus.ERROR, 3: DiagnosticStatus.STALE}
+_LEVEL_TEXT = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR', 3: 'STALE'}
 
 
 def stamp_from_ns(t_ns: int) -> TimeMsg:
@@ -50,7 +49,8 @@ def stamp_from_ns(t_ns: int) -> TimeMsg:
     return TimeMsg(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
 
 
-def _header(t_ns: int) -> Header:
+def header(t_ns: int) -> Header:
+    """Header stamped ``t_ns`` (ns) in the contract's frame."""
     return Header(stamp=stamp_from_ns(t_ns), frame_id=FRAME_ID)
 
 
@@ -69,7 +69,7 @@ def pontoon_poses(model, q: np.ndarray, t_ns: int, kin=None) -> PoseArray:
     c = model.centroid_in_pontoon
     idx = np.arange(model.pontoons)
     x, z = point_world(kin, idx, c[0], c[2])
-    msg = PoseArray(header=_header(t_ns))
+    msg = PoseArray(header=header(t_ns))
     poses = []
     for k in range(model.pontoons):
         p = Pose()
@@ -116,7 +116,7 @@ def markers_msg(model, q: np.ndarray, vehicle_x_m: float, has_vehicle: bool, t_n
     (``_cube_points``: for :func:`markers_cdr`, the CUBE_LIST's points instead of the
     pontoon centres.)"""
     kin = kinematics(q, np.zeros_like(q), model.pontoon_length) if kin is None else kin
-    header = _header(t_ns)
+    hdr = header(t_ns)
     l, B, D = model.pontoon_length, model.pontoon_width, model.pontoon_depth
     zc = 0.5 * D - model.hinge_height       # box centre in frame k
     idx = np.arange(model.pontoons)
@@ -129,7 +129,7 @@ def markers_msg(model, q: np.ndarray, vehicle_x_m: float, has_vehicle: bool, t_n
         # one CUBE_LIST (ns 'pontoons', id 0): boxes at the pontoon centres, all level
         # (pitches of a few degrees are not drawn); per-pontoon CUBEs would cost ~85 ms
         # of message objects per publish at N = 1000
-        m = Marker(header=header, ns='pontoons', id=0, type=Marker.CUBE_LIST,
+        m = Marker(header=hdr, ns='pontoons', id=0, type=Marker.CUBE_LIST,
                    action=Marker.ADD)
         m.pose.orientation.w = 1.0
         m.scale.x, m.scale.y, m.scale.z = l, B, D
@@ -138,21 +138,21 @@ def markers_msg(model, q: np.ndarray, vehicle_x_m: float, has_vehicle: bool, t_n
             if _cube_points is None else _cube_points
         out.append(m)
     for k in range(model.pontoons if model.pontoons <= MARKER_CUBES_MAX else 0):
-        m = Marker(header=header, ns='pontoons', id=k, type=Marker.CUBE, action=Marker.ADD)
+        m = Marker(header=hdr, ns='pontoons', id=k, type=Marker.CUBE, action=Marker.ADD)
         m.pose.position.x, m.pose.position.z = float(x[k]), float(z[k])
         qx, qy, qz, qw = _quat_y(kin.theta[k])
         m.pose.orientation.y, m.pose.orientation.w = qy, qw
         m.scale.x, m.scale.y, m.scale.z = l, B, D
         m.color = color
         out.append(m)
-    w = Marker(header=header, ns='water', id=0, type=Marker.LINE_STRIP, action=Marker.ADD)
+    w = Marker(header=hdr, ns='water', id=0, type=Marker.LINE_STRIP, action=Marker.ADD)
     w.pose.orientation.w = 1.0
     w.scale.x = 0.05
     w.color = ColorRGBA(r=0.1, g=0.4, b=0.9, a=0.8)
     L = model.bridge_length
     w.points = [Point(x=-0.1 * L, y=0.0, z=0.0), Point(x=1.1 * L, y=0.0, z=0.0)]
     out.append(w)
-    v = Marker(header=header, ns='vehicle', id=0, type=Marker.CUBE)
+    v = Marker(header=hdr, ns='vehicle', id=0, type=Marker.CUBE)
     if has_vehicle and math.isfinite(vehicle_x_m):
         v.action = Marker.ADD
         zdeck = _deck_height(model, kin, vehicle_x_m)
@@ -222,58 +222,13 @@ def _deck_height(model, kin, x_m: float) -> float:
     return float(z[0])
 
 
-class WaveDetector(_detector.WaveDetector):
-    """The core detector (:class:`detector.WaveDetector`) with the node's call signature.
-
-    ``hysteresis`` is ``1 - release_fraction``; ``hold_s`` the hold time before a level
-    falls (0 = plain two-threshold hysteresis). ``update`` also reports the ratio of
-    the vehicle speed to the bridge's deflection-wave speed (:mod:`linear`, computed
-    once per model).
-    """
-
-    def __init__(self, warn_m: float, error_m: float, lookahead_m: float,
-                 hysteresis: float = 0.2, hold_s: float = 0.0):
-        super().__init__(DetectorConfig(warn_m, error_m, lookahead_m, hold_s, 1.0 - hysteresis))
-        self._wave = (None, math.nan)
-
-    #: largest bridge (pontoons) whose wave speed comes from the eigen-analysis
-    EIGEN_MAX_PONTOONS = 60
-
-    def wave_speed_m_s(self, model) -> float:
-        if self._wave[0] is not model:
-            from floating_bridge_twin.core.errors import BridgeTwinError
-            from floating_bridge_twin.analysis.linear import analyse, phase_speed
-            if model.pontoons > self.EIGEN_MAX_PONTOONS:
-                # the eigen-analysis is O(N^3) (seconds at N = 300); for a long bridge use the
-                # least phase speed of the infinite chain's dispersion formula (band edge
-                # kappa = pi/l): 18.58 m/s against 17.80 from the eigen-analysis at N = 60
-                # for the reference pontoons (4 % higher: finite-bridge end modes)
-                c = float(phase_speed(model, math.pi / model.pontoon_length))
-            else:
-                try:
-                    c = analyse(model)['wave_speed_m_s']
-                except BridgeTwinError:          # no stable linear model: ratio unknown
-                    c = None
-            self._wave = (model, math.nan if c is None else float(c))
-        return self._wave[1]
-
-    def update(self, model, q: np.ndarray, stop_side: np.ndarray, vehicle_x_m: float,
-               has_vehicle: bool, kin=None, t_s: float = 0.0,
-               speed_m_s: float = math.nan) -> WaveAssessment:
-        x = float(vehicle_x_m) if has_vehicle else math.nan
-        a = super().update(model, q, stop_side, x, t_s, kin)
-        if has_vehicle and math.isfinite(speed_m_s):
-            a.wave_speed_ratio = abs(speed_m_s) / self.wave_speed_m_s(model)
-        return a
-
-
 def _kv(key: str, value) -> KeyValue:
     if isinstance(value, float):
         value = 'nan' if not math.isfinite(value) else f'{value:.6g}'
     return KeyValue(key=key, value=str(value))
 
 
-def wave_warning_msg(a: WaveAssessment, t_ns: int, name: str = 'twin: wave accumulation',
+def wave_warning_msg(a: Assessment, t_ns: int, name: str = 'twin: wave accumulation',
                      advised_speed_m_s: float | None = None,
                      extra: dict | None = None) -> DiagnosticArray:
     """DiagnosticArray with one status; key names carry their units (``_m``, ``_percent``)."""
@@ -297,4 +252,38 @@ def wave_warning_msg(a: WaveAssessment, t_ns: int, name: str = 'twin: wave accum
     for key, value in (extra or {}).items():
         vals.append(_kv(key, value))
     st.values = vals
-    return DiagnosticArray(header=_header(t_ns), status=[st])
+    return DiagnosticArray(header=header(t_ns), status=[st])
+
+
+def mark_stale(w: DiagnosticArray, stale: list, message: str) -> None:
+    """Turn a wave warning into STALE (the ``stale`` topics, the new ``message``), keeping
+    the level the detector assessed as ``assessed_level``."""
+    st = w.status[0]
+    assessed = st.level[0] if isinstance(st.level, (bytes, bytearray)) else int(st.level)
+    st.level = DiagnosticStatus.STALE
+    st.message = message
+    for kv in st.values:
+        if kv.key == 'level':
+            kv.value = 'STALE'
+    st.values.append(KeyValue(key='stale_inputs', value=','.join(stale)))
+    st.values.append(KeyValue(key='assessed_level', value=_LEVEL_TEXT.get(assessed, '?')))
+
+
+def status_msg(status, t_ns: int, hardware_id: str = 'twin') -> DiagnosticArray:
+    """DiagnosticArray of one :class:`~floating_bridge_twin.runtime.twin.Status`."""
+    st = DiagnosticStatus(level=_LEVEL_BYTES[status.level], name=status.name,
+                          hardware_id=hardware_id, message=status.message,
+                          values=[KeyValue(key=k, value=v) for k, v in status.values])
+    return DiagnosticArray(header=header(t_ns), status=[st])
+
+
+def input_msg(topic: str, value: float, stamp_ns: int):
+    """The message of one vehicle input (PointStamped in the contract's frame for
+    ``vehicle/position``, else Float64)."""
+    if topic == TOPIC_POSITION:
+        msg = PointStamped()
+        msg.header.stamp = stamp_from_ns(stamp_ns)
+        msg.header.frame_id = FRAME_ID
+        msg.point.x = float(value)
+        return msg
+    return Float64(data=float(value))

@@ -24,18 +24,17 @@ import rclpy
 from geometry_msgs.msg import PointStamped
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
 
-from floating_bridge_twin.io.bag_input import TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED, read_vehicle_bag
 from floating_bridge_twin.core.errors import BridgeTwinError
+from floating_bridge_twin.io.bag_input import read_vehicle_bag
+from floating_bridge_twin.io.contract import TOPIC_CLOCK, TOPIC_POSITION, VEHICLE_INPUTS
+from floating_bridge_twin.ros.convert import input_msg
+from floating_bridge_twin.ros.qos import topic_qos
 
 __all__ = ['BagPlayer', 'main', 'build_parser']
-
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
-                 reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
 def _split(t_ns: int):
@@ -58,10 +57,10 @@ class BagPlayer(Node):
         self.duration_ns = self.inputs.end_ns - self.start_ns
         self.rate, self.loop = float(rate), bool(loop)
         self.clock_period_ns = int(1e9 / clock_hz)
-        self.pubs = {TOPIC_SPEED: self.create_publisher(Float64, TOPIC_SPEED, QOS),
-                     TOPIC_POSITION: self.create_publisher(PointStamped, TOPIC_POSITION, QOS),
-                     TOPIC_MASS: self.create_publisher(Float64, TOPIC_MASS, QOS)}
-        self.pub_clock = self.create_publisher(Clock, '/clock', 10)
+        self.pubs = {t: self.create_publisher(PointStamped if t == TOPIC_POSITION else
+                                              Float64, t, topic_qos(t))
+                     for t in VEHICLE_INPUTS}
+        self.pub_clock = self.create_publisher(Clock, TOPIC_CLOCK, topic_qos(TOPIC_CLOCK))
         self.published = {t: 0 for t in self.pubs}
         self.passes = 0
         self.done = False
@@ -106,14 +105,7 @@ class BagPlayer(Node):
         self.pub_clock.publish(c)
 
     def _publish(self, e):
-        if e.topic == TOPIC_POSITION:
-            msg = PointStamped()
-            msg.header.stamp.sec, msg.header.stamp.nanosec = _split(e.stamp_ns + self._shift_ns)
-            msg.header.frame_id = 'bridge'
-            msg.point.x = float(e.value)
-        else:
-            msg = Float64(data=float(e.value))
-        self.pubs[e.topic].publish(msg)
+        self.pubs[e.topic].publish(input_msg(e.topic, e.value, e.stamp_ns + self._shift_ns))
         self.published[e.topic] += 1
 
 

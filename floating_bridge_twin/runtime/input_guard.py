@@ -34,6 +34,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from floating_bridge_twin.io.contract import FRAME_ID
+
 __all__ = ['InputGuard', 'Rejection', 'MAX_SPEED_M_S', 'MAX_MASS_KG', 'OFF_BRIDGE_MARGIN_M',
            'MAX_FUTURE_S', 'JUMP_TOL_M', 'JUMP_SPEED_M_S', 'REASONS']
 
@@ -44,7 +46,6 @@ MAX_FUTURE_S = 0.5
 JUMP_TOL_M = 2.0
 JUMP_SPEED_M_S = 5.0
 REASONS = ('nonfinite', 'out_of_range', 'wrong_frame', 'future_stamp', 'out_of_order', 'jump')
-FRAME_ID = 'bridge'
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,176 @@
+"""The topic contract of the twin: every topic's name, message type, QoS and frame, in one place.
+
+Plain data (no rclpy): :mod:`floating_bridge_twin.ros.qos` turns a :class:`Qos` into an
+rclpy ``QoSProfile``; ``msg_config/topics.yaml`` and the README's topic table are
+generated from here (``python -m floating_bridge_twin.io.contract --yaml`` /
+``--readme``) and ``test/test_contract.py`` holds both equal to it. Names are relative
+ROS names (``--ros-args -r __ns:=/bridge1`` namespaces them), except ``/clock``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import dataclass
+
+__all__ = ['FRAME_ID', 'INPUT_DEPTH', 'OUTPUT_DEPTH', 'Qos', 'Topic', 'TOPICS', 'INPUTS',
+           'OUTPUTS', 'VEHICLE_INPUTS', 'TOPIC_TYPES', 'TOPIC_SPEED', 'TOPIC_POSITION',
+           'TOPIC_MASS', 'TOPIC_CLOCK', 'TOPIC_POSES', 'TOPIC_DISP', 'TOPIC_MARKERS',
+           'TOPIC_WARNING', 'TOPIC_ADVISED', 'TOPIC_DIAG', 'topics_yaml', 'readme_table']
+
+#: ``header.frame_id`` of every stamped message of the contract (x along the bridge axis
+#: from its left end, y across, z up; m).
+FRAME_ID = 'bridge'
+#: Default keep-last depth of the vehicle input subscriptions (messages; the node's
+#: ``input_depth`` parameter): 1 s of inputs at 1 kHz (benchmarks/README.md, bench_load.py).
+INPUT_DEPTH = 1000
+#: Keep-last depth of the volatile outputs (messages).
+OUTPUT_DEPTH = 10
+
+
+@dataclass(frozen=True)
+class Qos:
+    """A QoS profile in plain words: reliability ``reliable`` | ``best_effort``,
+    durability ``volatile`` | ``transient_local``, history ``keep_last``, depth (messages)."""
+
+    depth: int
+    reliability: str = 'reliable'
+    durability: str = 'volatile'
+    history: str = 'keep_last'
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One topic: relative name, message type, direction seen from the twin (``in`` /
+    ``out``), QoS, ``header.frame_id`` ('' = the message has no header frame), rate and
+    units / meaning (for humans)."""
+
+    name: str
+    type: str
+    direction: str
+    qos: Qos
+    frame_id: str
+    rate: str
+    meaning: str
+
+
+_IN = Qos(INPUT_DEPTH)
+_OUT = Qos(OUTPUT_DEPTH)
+
+TOPIC_SPEED = 'vehicle/speed'
+TOPIC_POSITION = 'vehicle/position'
+TOPIC_MASS = 'vehicle/mass'
+TOPIC_CLOCK = '/clock'
+TOPIC_POSES = 'bridge/pontoon_poses'
+TOPIC_DISP = 'bridge/node_displacements'
+TOPIC_MARKERS = 'bridge/markers'
+TOPIC_WARNING = 'bridge/wave_warning'
+TOPIC_ADVISED = 'bridge/advised_speed'
+TOPIC_DIAG = 'diagnostics'
+
+INPUTS = (
+    Topic(TOPIC_SPEED, 'std_msgs/msg/Float64', 'in', _IN, '', 'any',
+          'm/s along the bridge axis'),
+    Topic(TOPIC_POSITION, 'geometry_msgs/msg/PointStamped', 'in', _IN, FRAME_ID, 'any',
+          '`point.x` m along the deck from the left end, `header.stamp` = measurement time; '
+          'between fixes the twin advances the vehicle with the last speed'),
+    Topic(TOPIC_MASS, 'std_msgs/msg/Float64', 'in', _IN, '', 'any',
+          'kg (> 0); otherwise the `vehicle_mass` parameter'),
+    Topic(TOPIC_CLOCK, 'rosgraph_msgs/msg/Clock', 'in', _OUT, '', 'publisher',
+          'only with `use_sim_time` (published by `play`; the twin subscribes through '
+          "rclpy's time source, best effort, depth 1)"),
+)
+OUTPUTS = (
+    Topic(TOPIC_POSES, 'geometry_msgs/msg/PoseArray', 'out', _OUT, FRAME_ID, 'rate_hz',
+          'one pose per pontoon (centroid, rotation about y by theta_k), m'),
+    Topic(TOPIC_DISP, 'std_msgs/msg/Float64MultiArray', 'out', _OUT, '', 'rate_hz',
+          "m above the unloaded equilibrium, nodes 0..N, up positive; layout dim 'node'"),
+    Topic(TOPIC_MARKERS, 'visualization_msgs/msg/MarkerArray', 'out', _OUT, FRAME_ID,
+          'markers_hz', "ns 'pontoons' (a box per pontoon), 'water' (line at z = 0), "
+          "'vehicle'; m"),
+    Topic(TOPIC_WARNING, 'diagnostic_msgs/msg/DiagnosticArray', 'out',
+          Qos(1, durability='transient_local'), FRAME_ID,
+          'markers_hz and on every level change',
+          'level OK/WARN/ERROR/STALE, message, key/values with units in their names '
+          '(`accumulation_m`, `accumulation_x_m`, `accumulation_ahead_m`, '
+          '`deck_grade_percent`, `pontoons_emerged`, `pontoons_awash`, `hinges_at_stops`, '
+          '`vehicle_x_m`, `max_grade_ahead_percent`, `wave_speed_ratio`, '
+          '`advised_speed_m_s`, `predicted_accumulation_m`, `advice_feasible`, '
+          '`advice_age_s`); transient-local: a late subscriber gets the current one'),
+    Topic(TOPIC_ADVISED, 'std_msgs/msg/Float64', 'out', _OUT, '', 'with bridge/wave_warning',
+          'm/s: the highest speed, down to a floor of 1 m/s, predicted over 3 s to keep the '
+          'uplift ahead below `warn_accumulation_m`'),
+    Topic(TOPIC_DIAG, 'diagnostic_msgs/msg/DiagnosticArray', 'out', _OUT, FRAME_ID, '1 Hz',
+          'node health: `step_time_us`, `tick_time_max_us`, `tick_time_p50_us` / '
+          '`tick_time_p99_us` (last 1000 ticks), `ticks`, `overruns` (ticks longer than the '
+          'period, plus ticks that dropped steps), `dropped_steps`, `dropped_s`, '
+          '`late_ticks` (ticks that ended more than a period behind the clock), `lag_ms` / '
+          '`max_lag_ms`, input ages (s) and rejected counts, `numerical_errors`, '
+          'recording state'),
+)
+TOPICS = {t.name: t for t in INPUTS + OUTPUTS}
+#: The vehicle inputs (also the topics of a vehicle bag), in this order.
+VEHICLE_INPUTS = (TOPIC_SPEED, TOPIC_POSITION, TOPIC_MASS)
+#: Message type of each vehicle input.
+TOPIC_TYPES = {name: TOPICS[name].type for name in VEHICLE_INPUTS}
+
+
+def topics_yaml() -> str:
+    """``msg_config/topics.yaml``: the contract as YAML (generated, not read by the code)."""
+    lines = ['# Generated from floating_bridge_twin/io/contract.py by',
+             '#   python -m floating_bridge_twin.io.contract --yaml > msg_config/topics.yaml',
+             '# Do not edit: test/test_contract.py holds this file equal to the contract.',
+             '# Topic contract of the `twin` node (relative names; namespace with '
+             '-r __ns:=/ns).',
+             f'frame_id: {FRAME_ID}',
+             f'input_depth_default: {INPUT_DEPTH}']
+    for section, topics in (('inputs', INPUTS), ('outputs', OUTPUTS)):
+        lines.append(f'{section}:')
+        for t in topics:
+            q = t.qos
+            lines += [f'  {t.name}:',
+                      f'    type: {t.type}',
+                      f"    frame_id: '{t.frame_id}'",
+                      f'    rate: {_yaml_str(t.rate)}',
+                      f'    meaning: {_yaml_str(t.meaning)}',
+                      f'    qos: {{reliability: {q.reliability}, durability: {q.durability}, '
+                      f'history: {q.history}, depth: {q.depth}}}']
+    return '\n'.join(lines) + '\n'
+
+
+def _yaml_str(s: str) -> str:
+    return "'" + s.replace("'", "''") + "'"
+
+
+def _qos_text(t: Topic) -> str:
+    q = t.qos
+    depth = ('depth `input_depth` (default ' + str(q.depth) + ')'
+             if t.name in VEHICLE_INPUTS else f'depth {q.depth}')
+    return f"{q.reliability.replace('_', ' ')}, {q.durability.replace('_', '-')}, {depth}"
+
+
+def readme_table() -> str:
+    """The README's topic table (markdown), generated from the contract."""
+    rows = ['| topic | type | direction | frame | rate | units and meaning | QoS |',
+            '|---|---|---|---|---|---|---|']
+    for t in INPUTS + OUTPUTS:
+        pkg, _, name = t.type.split('/')
+        rows.append(f'| `{t.name}` | {pkg}/{name} | {t.direction} | '
+                    f"{'`' + t.frame_id + '`' if t.frame_id else '-'} | {t.rate} | "
+                    f'{t.meaning} | {_qos_text(t)} |')
+    return '\n'.join(rows) + '\n'
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog='python -m floating_bridge_twin.io.contract',
+                                 description='print the topic contract')
+    g = ap.add_mutually_exclusive_group(required=True)
+    g.add_argument('--yaml', action='store_true', help='msg_config/topics.yaml')
+    g.add_argument('--readme', action='store_true', help="the README's topic table")
+    args = ap.parse_args(argv)
+    sys.stdout.write(topics_yaml() if args.yaml else readme_table())
+    return 0
+
+
+if __name__ == '__main__':  # pragma: no cover
+    sys.exit(main())

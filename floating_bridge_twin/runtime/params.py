@@ -1,0 +1,121 @@
+"""The twin's parameters: name, default, unit, allowed range, and the one rule that checks them.
+
+Plain data (no rclpy): the node declares its ROS parameters from :data:`PARAMS` (with
+the ranges in their descriptors, so ROS tools show them) and checks every start value
+and every change with :func:`validate`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from floating_bridge_twin.io.contract import INPUT_DEPTH
+from floating_bridge_twin.runtime.input_guard import MAX_MASS_KG
+
+__all__ = ['Param', 'PARAMS', 'MUTABLE', 'NUMERIC', 'validate']
+
+INT64_MAX = 2**63 - 1
+
+
+@dataclass(frozen=True)
+class Param:
+    """One parameter. ``default`` None: set at start (the bundled scenario, the model's
+    vehicle mass). ``lo`` / ``hi``: the allowed range (None: not a number), open at an
+    end when ``lo_open`` / ``hi_open``. ``read_only``: fixed after start."""
+
+    name: str
+    default: object
+    unit: str
+    text: str
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    read_only: bool = False
+
+    @property
+    def interval(self) -> str:
+        hi = 'inf' if self.hi == math.inf else f'{self.hi:g}'
+        return (f"{'(' if self.lo_open else '['}{self.lo:g}, {hi}"
+                f"{')' if self.hi_open or self.hi == math.inf else ']'}")
+
+    @property
+    def description(self) -> str:
+        """One line for the parameter descriptor: meaning, range and unit."""
+        rng = f'; in {self.interval}' if self.lo is not None else ''
+        ro = '; read-only after start' if self.read_only else ''
+        return f'{self.text}{rng}{ro}' + (f' [{self.unit}]' if self.unit else '')
+
+
+PARAMS = (
+    Param('config', None, 'path', 'scenario YAML (bridge model)', read_only=True),
+    Param('rate_hz', 100.0, 'Hz', 'timer rate of the twin (poses, displacements)',
+          0.0, 1000.0, lo_open=True),
+    Param('markers_hz', 10.0, 'Hz', 'rate of bridge/markers and of the periodic wave warning',
+          0.0, 100.0, lo_open=True),
+    Param('record_path', '', 'path', "MCAP file to record every topic to ('' = none)",
+          read_only=True),
+    Param('record_overwrite', False, '', 'replace an existing record_path file',
+          read_only=True),
+    Param('record_dir', '', 'path',
+          "directory the node may write recordings under ('' = the directory of "
+          'record_path); a record_path resolving outside it (.., absolute, symlink) is '
+          'refused with an ERROR diagnostic', read_only=True),
+    Param('record_max_bytes', 0, 'bytes', 'rotate the recording to <stem>_001.mcap ... '
+          'before a file exceeds this size (0 = no limit)', 0, INT64_MAX, read_only=True),
+    Param('record_max_duration_s', 0.0, 's', 'rotate the recording when a file spans this '
+          'much log time (0 = no limit)', 0.0, math.inf, read_only=True),
+    Param('input_depth', INPUT_DEPTH, 'messages', 'queue depth (keep-last, reliable) of the '
+          'vehicle input subscriptions: at R Hz a stall longer than depth/R s drops the '
+          'oldest inputs', 1, 100_000, read_only=True),
+    Param('advice_process', True, '', 'compute the speed advice in a child process (the '
+          'other core) instead of a time slice of each tick; under use_sim_time the advice '
+          'always stays time-sliced in the tick, so lock-step replays are reproducible',
+          read_only=True),
+    Param('input_bag', '', 'path', "'' = vehicle inputs from topics; a path = read them "
+          'from this MCAP bag and feed them by node-clock time', read_only=True),
+    Param('vehicle_mass', None, 'kg', 'vehicle mass until a vehicle/mass message arrives',
+          0.0, MAX_MASS_KG, lo_open=True),
+    Param('warn_accumulation_m', 0.05, 'm', 'accumulation ahead of the vehicle that raises '
+          'WARN (< error_accumulation_m)', 0.0, math.inf),
+    Param('error_accumulation_m', 0.15, 'm', 'accumulation ahead of the vehicle that raises '
+          'ERROR (> warn_accumulation_m)', 0.0, math.inf),
+    Param('lookahead_m', 30.0, 'm', 'window ahead of the vehicle searched for accumulation',
+          0.0, math.inf, lo_open=True),
+    Param('stale_after_s', 2.0, 's', 'an input older than this is reported stale on '
+          'diagnostics', 0.0, math.inf, lo_open=True),
+)
+BY_NAME = {p.name: p for p in PARAMS}
+#: Parameters that may change while the twin runs.
+MUTABLE = tuple(p.name for p in PARAMS if not p.read_only)
+#: Parameters with a numeric range.
+NUMERIC = tuple(p.name for p in PARAMS if p.lo is not None)
+
+
+def _check(p: Param, v) -> str:
+    integer = isinstance(p.default, int) and not isinstance(p.default, bool)
+    if isinstance(v, bool) or not isinstance(v, int if integer else (int, float)) or (
+            not integer and not math.isfinite(v)):
+        kind = 'an int' if integer else 'a finite number'
+        return f'{p.name} must be {kind} in {p.interval} {p.unit}, got {v!r}'
+    lo_ok = v > p.lo if p.lo_open else v >= p.lo
+    hi_ok = v < p.hi if p.hi_open else v <= p.hi
+    if not (lo_ok and hi_ok):
+        return f'{p.name} must be in {p.interval} {p.unit}, got {v!r} {p.unit}'
+    return ''
+
+
+def validate(values: dict) -> str:
+    """'' if ``values`` (name -> value; the numeric parameters among them are checked) are
+    valid together, else the reason, naming the parameter, its range and unit."""
+    for name, v in values.items():
+        p = BY_NAME.get(name)
+        if p is not None and p.lo is not None:
+            reason = _check(p, v)
+            if reason:
+                return reason
+    w, e = values.get('warn_accumulation_m'), values.get('error_accumulation_m')
+    if w is not None and e is not None and not w < e:
+        return f'warn_accumulation_m ({w:g} m) must be < error_accumulation_m ({e:g} m)'
+    return ''

@@ -1,0 +1,579 @@
+"""The running twin without ROS: clock catch-up, inputs, detector and advisor scheduling, health.
+
+:class:`Twin` is what the ``twin`` node runs; the node (:mod:`floating_bridge_twin.ros.node`)
+only passes it the node clock's time (integer ns) and the inputs, and converts and
+publishes what it returns (plain data: :class:`TickResult`, :class:`Outputs`,
+:class:`Status`).
+
+**Keeping up with the clock.** Each :meth:`Twin.tick` advances the core
+(:func:`~floating_bridge_twin.core.engines.step`) by sub-steps of ``model.dt`` until the
+core's time catches up with the clock. The core steps of one tick end
+``WALL_BUDGET_FRACTION`` of the period after the tick started (wall clock; a step whose
+mean cost would cross that point is not started) and are at most ``MAX_CATCHUP_PERIODS``
+periods' worth. Steps that do not fit are **carried to the next ticks** (catch-up), so a
+stall delays the simulation but never shifts it against the clock. Only when the lag
+exceeds ``MAX_LAG_S`` (s) is the backlog dropped (``dropped_steps``). Under sim time
+there is no wall budget: the ``/clock`` publisher sets the pace. A clock that jumps
+back restarts the twin from its unloaded equilibrium with no vehicle.
+
+**Speed advice** (:class:`~floating_bridge_twin.runtime.advisor.SpeedAdvisor`): in a child
+process (``advice_process``, wall clock only; a request at most every
+``ADVICE_PROCESS_INTERVAL_S``, the child busy at most ``ADVICE_PROCESS_DUTY`` of the
+time), else in time slices of the tick's slack: at most ``ADVICE_BUDGET_FRACTION`` of the
+period and only until ``ADVICE_DEADLINE_FRACTION`` of the period after the tick started,
+nothing in a tick that carries a backlog; under sim time a fixed ``ADVICE_SIM_STEPS``
+steps per tick, so lock-step replays are reproducible.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+from floating_bridge_twin.analysis.detector import ERROR, OK, WARN, Assessment
+from floating_bridge_twin.core.engines import step
+from floating_bridge_twin.core.errors import BridgeTwinError, InputError, NumericalError
+from floating_bridge_twin.core.kinematics import chain_geometry
+from floating_bridge_twin.core.state import equilibrium_state
+from floating_bridge_twin.io.bag_input import InputEvent, VehicleTracker
+from floating_bridge_twin.io.contract import (FRAME_ID, TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED,
+                                              VEHICLE_INPUTS)
+from floating_bridge_twin.runtime.advice_worker import AdviceWorker
+from floating_bridge_twin.runtime.advisor import SpeedAdvisor
+from floating_bridge_twin.runtime.input_guard import InputGuard
+from floating_bridge_twin.runtime.log import LimitedLog, python_log
+from floating_bridge_twin.runtime.recording_sink import RecordingSink
+from floating_bridge_twin.runtime.tick_stats import TickStats
+from floating_bridge_twin.runtime.wave_detector import WaveDetector
+
+__all__ = ['Twin', 'TickResult', 'Outputs', 'WaveWarning', 'Status', 'STALE', 'LEVEL_TEXT']
+
+#: A tick does at most this many periods' worth of core steps; the rest is carried.
+MAX_CATCHUP_PERIODS = 5
+#: The core steps of a tick end this fraction of the period (wall clock) after the tick
+#: started (not under sim time); the rest of the period is for publishing.
+WALL_BUDGET_FRACTION = 0.4
+#: Largest lag (s) of the simulated time behind the clock that is caught up over the next
+#: ticks; a larger backlog is dropped (dropped_steps) and counts an overrun.
+MAX_LAG_S = 0.5
+#: Wave warning: a level falls only after this long below its release level (s).
+DETECTOR_HOLD_S = 2.0
+#: Speed advice in the tick: wall-time slice (fraction of the period), no later than this
+#: fraction of the period after the tick started, and the steps per tick under sim time.
+ADVICE_BUDGET_FRACTION = 0.2
+ADVICE_DEADLINE_FRACTION = 0.6
+ADVICE_SIM_STEPS = 20
+#: Speed advice in the child process: a new request at most every this many s, and the
+#: child busy at most this fraction of the time (benchmarks/README.md, bench_node.py).
+ADVICE_PROCESS_INTERVAL_S = 0.2
+ADVICE_PROCESS_DUTY = 0.5
+#: Prediction horizon (s), step (s) and floor (m/s) of the speed advice.
+ADVICE_HORIZON_S, ADVICE_DT_S, ADVICE_FLOOR_M_S = 3.0, 0.004, 1.0
+#: Level of a wave warning whose inputs are stale (diagnostic_msgs STALE).
+STALE = 3
+LEVEL_TEXT = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR', STALE: 'STALE'}
+#: How long (s of clock time) node health stays ERROR after a numerical error, and WARN
+#: after a rejected input.
+NUMERICAL_ERROR_HOLD_S = 5.0
+REJECTION_HOLD_S = 5.0
+#: Rejected inputs are logged at most this often (s; each is counted on diagnostics).
+REJECTION_LOG_EVERY_S = 5.0
+#: Tick times kept in Twin.tick_times_ns (the oldest half is dropped beyond it).
+TICK_TIMES_MAX = 100_000
+
+
+@dataclass
+class Status:
+    """A diagnostic status as plain data: level (OK 0, WARN 1, ERROR 2, STALE 3), name,
+    message and (key, value) strings (units in the keys)."""
+
+    name: str
+    level: int
+    message: str
+    values: list = field(default_factory=list)
+
+
+@dataclass
+class WaveWarning:
+    """A wave warning due this tick: ``level`` (STALE when inputs are stale, else the
+    assessed one), whether it ``changed``, the advisor's key/values ``extra``, the
+    ``stale`` topics and, when stale, the ``stale_message`` replacing the assessment's."""
+
+    level: int
+    changed: bool
+    extra: dict
+    stale: list
+    stale_message: str = ''
+
+
+@dataclass
+class Outputs:
+    """What one tick publishes: the state's coordinates ``q`` (the twin's own array: convert
+    it before the next tick), the chain geometry ``kin``, the vehicle (x m, nan without
+    one), the assessment, the advised speed (m/s), and what is due: the warning (or
+    None), the markers (bool), node health (or None)."""
+
+    q: np.ndarray
+    kin: object
+    vehicle_x_m: float
+    has_vehicle: bool
+    assessment: Assessment
+    advised_speed_m_s: float
+    warning: WaveWarning | None
+    markers: bool
+    health: Status | None
+
+
+@dataclass
+class TickResult:
+    """One tick: ``kind`` 'ok', 'numerical' (a numerical error restarted the twin;
+    ``numerical`` is the report to publish first) or 'failed' (another core error reset
+    the twin; nothing to publish); the bag inputs fed during the steps (for recording;
+    only while recording); ``outputs`` (None: nothing to publish)."""
+
+    kind: str
+    now_ns: int
+    inputs: list
+    outputs: Outputs | None = None
+    numerical: Status | None = None
+    wall0_s: float = 0.0
+    mono0_ns: int = 0
+    dropped: int = 0
+
+
+class Twin:
+    """The floating-bridge twin as a running program.
+
+    :param model: the bridge model.
+    :param params: the mutable parameters (``runtime.params.MUTABLE``: rate_hz, markers_hz,
+        vehicle_mass, warn/error_accumulation_m, lookahead_m, stale_after_s), validated.
+    :param sim_time: the clock is simulated (``/clock``): no wall budget, fixed advice steps.
+    :param input_events: vehicle inputs to feed by clock time (a bag's schedule; their
+        times are shifted so that ``input_start_ns`` falls on the first tick), or None
+        (inputs come through :meth:`on_input`).
+    :param log: ``log(level, text)`` with level 'info', 'warning' or 'error' (default:
+        Python logging); rejected inputs are logged at most every REJECTION_LOG_EVERY_S.
+    :param wall_s: wall clock (s) for the tick budgets; :param mono_ns: monotonic clock
+        (ns) for the overrun log (injectable for tests).
+    """
+
+    def __init__(self, model, params: dict, *, sim_time: bool = False,
+                 input_events: Sequence[InputEvent] | None = None, input_start_ns: int = 0,
+                 log: Callable[[str, str], None] = python_log,
+                 wall_s: Callable[[], float] = time.perf_counter,
+                 mono_ns: Callable[[], int] = time.monotonic_ns):
+        self.model = model
+        self.p = dict(params)
+        self.sim_time = bool(sim_time)
+        self._log, self._wall, self._mono = LimitedLog(log), wall_s, mono_ns
+        self.detector = WaveDetector(self.p['warn_accumulation_m'],
+                                     self.p['error_accumulation_m'], self.p['lookahead_m'],
+                                     hold_s=DETECTOR_HOLD_S)
+        self.advisor = SpeedAdvisor(threshold_m=self.p['warn_accumulation_m'],
+                                    floor_m_s=ADVICE_FLOOR_M_S, horizon_s=ADVICE_HORIZON_S,
+                                    lookahead_m=self.p['lookahead_m'], dt_s=ADVICE_DT_S)
+        self._from_bag = input_events is not None
+        self._bag_events = list(input_events or ())
+        self._bag_start_ns = int(input_start_ns)
+        self._reset_core()
+        self._warm_up()
+        self.guard = InputGuard(model.bridge_length, self.p['stale_after_s'])
+        self.recording = RecordingSink(self._log, self._on_record_error)
+        self.stats = TickStats()
+        self.period_s = 1.0 / self.p['rate_hz']
+        self.rate_pending = False
+        self.clock_jumps_back = 0
+        self.numerical_errors = 0
+        self.dropped_steps = 0
+        self.ticks = 0
+        self.tick_times_ns: list[int] = []      # clock time of each tick (for tests)
+        self.rejected = {t: 0 for t in VEHICLE_INPUTS}
+        self.received = {t: 0 for t in VEHICLE_INPUTS}
+        self._last_input_ns = {t: None for t in VEHICLE_INPUTS}
+        self._first_tick_ns = None
+        self._last_now_ns = None
+        self._last_numerical = None             # (clock ns, error text) of the last one
+        self._last_markers_ns = self._last_warning_ns = self._last_diag_ns = None
+        self._last_level = None
+        self.last_assessment = None
+
+    # ------------------------------------------------------------------ set-up
+    def start(self, advice_process: bool) -> None:
+        """Before the first tick: compute the wave speed (an eigen-analysis, ~45 ms at
+        N = 15) and, with ``advice_process`` on the wall clock, start the advice's child
+        process (staying time-sliced in the tick if processes cannot be started)."""
+        self.detector.wave_speed_m_s(self.model)
+        if advice_process and not self.sim_time:
+            try:
+                self.advisor.worker = AdviceWorker(self.model)
+            except (OSError, RuntimeError) as err:
+                self._log('warning', f'advice process not started ({err}); the speed '
+                                     'advice stays time-sliced in the tick')
+            self.advisor.min_interval_s = ADVICE_PROCESS_INTERVAL_S
+            self.advisor.max_duty = ADVICE_PROCESS_DUTY
+
+    def _reset_core(self) -> None:
+        self.state = equilibrium_state(self.model, vehicle_x=-1.0e6, vehicle_speed=0.0,
+                                       vehicle_mass=0.0)
+        self.tracker = VehicleTracker(default_mass_kg=self.p['vehicle_mass'])
+        self.t0_ns = None
+        self._bag_i = 0
+        self.bag_offset_ns = None
+        self.has_vehicle = False
+        self._last_fix_ns = None
+        self.detector.reset()
+        self.advisor.reset()
+
+    def _warm_up(self) -> None:
+        """One core step with a vehicle on a scratch copy of the state: a compiled engine
+        compiles (or loads its cache) here, not in the first ticks (which would overrun)."""
+        scratch = self.state.copy()
+        scratch.vehicle_x, scratch.vehicle_speed = 0.5 * self.model.bridge_length, 1.0
+        scratch.vehicle_mass = self.p['vehicle_mass']
+        try:
+            step(self.model, scratch)
+        except BridgeTwinError as err:
+            self._log('warning', f'core warm-up step failed: {err}')
+
+    def set_params(self, new: dict) -> None:
+        """Apply changed mutable parameters (already validated); a new rate_hz takes
+        effect at the next tick (:meth:`apply_rate`)."""
+        new = {**self.p, **new}
+        rate_changed = new['rate_hz'] != self.p['rate_hz']
+        self.p = new
+        d, a = self.detector, self.advisor
+        d.warn_m, d.error_m = new['warn_accumulation_m'], new['error_accumulation_m']
+        d.lookahead_m = new['lookahead_m']
+        a.threshold_m, a.lookahead_m = new['warn_accumulation_m'], new['lookahead_m']
+        a.reset()
+        self.tracker.default_mass_kg = new['vehicle_mass']
+        self.guard.stale_after_s = new['stale_after_s']
+        if rate_changed:
+            self.rate_pending = True
+
+    def apply_rate(self) -> float:
+        """Take a pending rate_hz change; the new period (s), for the caller's timer."""
+        self.period_s = 1.0 / self.p['rate_hz']
+        self.rate_pending = False
+        return self.period_s
+
+    def close(self) -> None:
+        """Finish the recording and stop the advice's child process (idempotent)."""
+        self.recording.finish()
+        if self.advisor.worker is not None:
+            self.advisor.worker.close()
+
+    # ------------------------------------------------------------------ inputs
+    def on_input(self, topic: str, t_ns: int, value: float, stamp_ns: int,
+                 frame_id: str = FRAME_ID) -> bool:
+        """One vehicle input received at clock time ``t_ns`` (ns; ``stamp_ns`` its
+        measurement time): checked by the :class:`InputGuard` (rules in input_guard.py) and
+        fed to the tracker; a rejected input is dropped, counted and reported (False)."""
+        self.received[topic] += 1
+        g = self.guard
+        if topic == TOPIC_MASS:
+            reason = g.check_mass(topic, value, t_ns)
+        elif topic == TOPIC_SPEED:
+            reason = g.check_speed(topic, value, t_ns)
+        else:
+            pred = math.nan
+            if self._last_fix_ns is not None and stamp_ns >= 0:
+                try:
+                    pred = self.tracker.estimate(stamp_ns).x_m
+                except InputError:
+                    pred = math.nan
+            reason = g.check_position(topic, value, frame_id, stamp_ns, t_ns,
+                                      last_fix_ns=self._last_fix_ns, predicted_x_m=pred)
+        if reason:
+            self.rejected[topic] += 1
+            self._log('warning', f'rejected {topic} ({reason}): {g.last.detail} '
+                                 f'({self.rejected[topic]} so far)', key='rejected',
+                      every_s=REJECTION_LOG_EVERY_S)
+            return False
+        try:
+            if topic == TOPIC_SPEED:
+                self.tracker.update_speed(t_ns, value)
+            elif topic == TOPIC_POSITION:
+                self.tracker.update_position(stamp_ns, value)
+            else:
+                self.tracker.update_mass(t_ns, value)
+        except InputError as err:
+            self.rejected[topic] += 1
+            self._log('warning', f'rejected {topic}: {err}', key='rejected by the tracker',
+                      every_s=REJECTION_LOG_EVERY_S)
+            return False
+        self._last_input_ns[topic] = t_ns
+        if topic == TOPIC_POSITION:
+            self._last_fix_ns = stamp_ns
+        return True
+
+    def _feed_bag(self, until_ns: int, fed: list | None) -> None:
+        ev, off = self._bag_events, self.bag_offset_ns
+        while self._bag_i < len(ev) and ev[self._bag_i].t_ns + off <= until_ns:
+            e = ev[self._bag_i]
+            self._bag_i += 1
+            t, stamp = e.t_ns + off, e.stamp_ns + off
+            self.on_input(e.topic, t, e.value, stamp)
+            if fed is not None:
+                fed.append(e._replace(t_ns=t, stamp_ns=stamp))
+
+    # ------------------------------------------------------------------ ticks
+    def tick(self, now_ns: int) -> TickResult | None:
+        """Advance to clock time ``now_ns`` (ns) as far as the budgets allow and say what
+        to publish; None before the clock runs (sim time without /clock yet). The caller
+        publishes, then calls :meth:`end_tick`."""
+        wall0, mono0 = self._wall(), self._mono()
+        if now_ns <= 0:
+            return None
+        if self._last_now_ns is not None and now_ns < self._last_now_ns:
+            self.clock_jumps_back += 1
+            self._log('warning', 'node clock jumped back; resetting the twin to its unloaded '
+                                 'equilibrium')
+            self._reset_core()
+            self._first_tick_ns = now_ns
+        self._last_now_ns = now_ns
+        if self._first_tick_ns is None:
+            self._first_tick_ns = now_ns
+        if self.t0_ns is None:
+            self.t0_ns = now_ns
+            if self._from_bag:
+                self.bag_offset_ns = now_ns - self._bag_start_ns
+        m, st = self.model, self.state
+        dt = m.dt
+        dt_ns = int(round(dt * 1e9))
+        # due steps: everything up to the clock, the backlog of earlier ticks included
+        n = max(int((now_ns - self.t0_ns - st.steps * dt_ns) // dt_ns), 0)
+        dropped = 0
+        if n * dt > MAX_LAG_S:
+            # too far behind to catch up: keep one period's steps, drop the rest (the
+            # simulation skips that time; counted, and an overrun)
+            dropped = n - max(int(round(self.period_s / dt)), 1)
+            self.dropped_steps += dropped
+            self.t0_ns += dropped * dt_ns
+            n -= dropped
+        max_n = int(math.ceil(MAX_CATCHUP_PERIODS * self.period_s / dt))
+        t_stop = math.inf if self.sim_time else wall0 + WALL_BUDGET_FRACTION * self.period_s
+        mean_step_s = self.stats.mean_step_us * 1e-6 if self.stats.has_steps else 0.0
+        fed = [] if self._from_bag and self.recording.active else None
+        res = TickResult('ok', now_ns, fed if fed is not None else [], wall0_s=wall0,
+                         mono0_ns=mono0, dropped=dropped)
+        t_step0 = self._wall()
+        done = 0
+        try:
+            while done < n and done < max_n:
+                # never start a step that its mean cost says would end past t_stop
+                if done and self._wall() + mean_step_s > t_stop:
+                    break
+                t_ns = self.t0_ns + st.steps * dt_ns
+                if self._from_bag:
+                    self._feed_bag(t_ns, fed)
+                e = self.tracker.estimate(t_ns)
+                if e.has_position:
+                    st.vehicle_x = e.x_m
+                    st.vehicle_speed = e.speed_m_s
+                    st.vehicle_mass = e.mass_kg
+                self.has_vehicle = e.has_position
+                step(m, st)
+                done += 1
+        except NumericalError as err:
+            res.kind, res.numerical = 'numerical', self._on_numerical_error(err, now_ns)
+            res.outputs = self._outputs(now_ns, wall0)   # the restarted state
+            return res
+        except BridgeTwinError as err:
+            self.numerical_errors += 1
+            self._last_numerical = (now_ns, str(err))
+            self._log('error', f'core step failed ({err}); resetting the twin')
+            self._reset_core()
+            res.kind = 'failed'
+            return res
+        if done > 0:
+            self.stats.add_steps(done, self._wall() - t_step0)
+        # a tick that carries a backlog gives the advisor nothing: catching up first
+        res.outputs = self._outputs(now_ns, wall0 if done == n else None)
+        return res
+
+    def end_tick(self, res: TickResult, now_ns: int) -> None:
+        """After the caller published ``res``: count the tick and account its timing (lag
+        of the simulation behind the clock time ``now_ns``, wall time, overrun)."""
+        if res.kind == 'failed':
+            return
+        self.ticks += 1
+        self.tick_times_ns.append(res.now_ns)
+        if len(self.tick_times_ns) > TICK_TIMES_MAX:
+            del self.tick_times_ns[:TICK_TIMES_MAX // 2]
+        if res.kind != 'ok':
+            return
+        dt_ns = int(round(self.model.dt * 1e9))
+        lag_ns = now_ns - (self.t0_ns + self.state.steps * dt_ns)
+        tick_s = self._wall() - res.wall0_s
+        self.stats.end_tick(lag_ns, self.period_s, tick_s, res.mono0_ns,
+                            bool(res.dropped) or (not self.sim_time and tick_s > self.period_s))
+
+    def _on_numerical_error(self, err: NumericalError, now_ns: int) -> Status:
+        """Report the state that failed, then restart from the unloaded equilibrium at the
+        same time (the failing state is the last one the core accepted, so restarting from
+        it would fail again)."""
+        bad = self.state
+        self.numerical_errors += 1
+        self._last_numerical = (now_ns, str(err))
+        self._log('error', f'numerical error ({err}); restarting from the unloaded '
+                           'equilibrium')
+        report = Status('twin: numerical health', ERROR,
+                        f'numerical error: {err}; restarted from the unloaded equilibrium', [
+                            ('t_s', repr(float(bad.t))), ('steps', str(bad.steps)),
+                            ('vehicle_x_m', repr(float(bad.vehicle_x))),
+                            ('vehicle_speed_m_s', repr(float(bad.vehicle_speed))),
+                            ('vehicle_mass_kg', repr(float(bad.vehicle_mass))),
+                            ('q', ','.join(repr(float(v)) for v in bad.q)),
+                            ('dq', ','.join(repr(float(v)) for v in bad.dq))])
+        fresh = equilibrium_state(self.model, vehicle_x=-1.0e6, vehicle_speed=0.0,
+                                  vehicle_mass=0.0)
+        fresh.t, fresh.steps = bad.t, bad.steps
+        self.state = fresh
+        return report
+
+    def _outputs(self, now_ns: int, tick_start_s: float | None) -> Outputs | None:
+        """Assess the state and run the advisor; ``tick_start_s`` (wall s): the advisor
+        gets only the slack before ADVICE_DEADLINE_FRACTION of the period after it; None
+        (a tick that carries a backlog) gives it nothing (sim time: fixed steps)."""
+        m, st = self.model, self.state
+        if not st.is_finite():          # never publish NaN (the core refuses such steps)
+            return None
+        # positions only (theta, node x/z), bit-equal to kinematics() without its 4x4
+        # matrices (0.26 ms per tick at N = 1000)
+        kin = chain_geometry(st.q, m.pontoon_length)
+        has = self.has_vehicle
+        vx = st.vehicle_x if has else math.nan
+        speed = self.tracker.estimate(now_ns).speed_m_s
+        a = self.detector.update(m, st.q, st.stop_side, vx, has, kin, t_s=st.t,
+                                 speed_m_s=speed)
+        self.last_assessment = a
+        if self.sim_time:
+            adv_wall, adv_steps = math.inf, ADVICE_SIM_STEPS
+        else:
+            adv_wall, adv_steps = ADVICE_BUDGET_FRACTION * self.period_s, 1 << 30
+            if tick_start_s is None:
+                adv_wall = 0.0                          # catching up: no advice step
+            else:
+                slack = ADVICE_DEADLINE_FRACTION * self.period_s - (self._wall() - tick_start_s)
+                adv_wall = min(adv_wall, slack)        # <= 0: no advice step this tick
+        adv = self.advisor.advised_speed(m, st, speed, has, adv_wall, adv_steps)
+        periodic = self._due('_last_warning_ns', now_ns, 1.0 / self.p['markers_hz'])
+        stale = self._stale_inputs(now_ns)
+        level = STALE if stale else a.level
+        warning = None
+        if periodic or level != self._last_level:
+            warning = WaveWarning(level, level != self._last_level and self._last_level is not None,
+                              self.advisor.keys(st.t), stale,
+                              self._stale_message(stale, now_ns, a) if stale else '')
+            self._last_level = level
+        markers = self._due('_last_markers_ns', now_ns, 1.0 / self.p['markers_hz'])
+        health = self.health(now_ns) if self._due('_last_diag_ns', now_ns, 1.0) else None
+        return Outputs(st.q, kin, vx, has, a, adv, warning, markers, health)
+
+    def _due(self, attr: str, now_ns: int, period_s: float) -> bool:
+        last = getattr(self, attr)
+        if last is None or now_ns - last >= period_s * 1e9 * 0.999 or now_ns < last:
+            setattr(self, attr, now_ns)
+            return True
+        return False
+
+    def _stale_inputs(self, now_ns: int) -> list[str]:
+        """Inputs (speed, position) with no accepted message for more than stale_after_s,
+        counted from the first tick when none has come yet."""
+        out = []
+        for t in (TOPIC_SPEED, TOPIC_POSITION):
+            since = self._last_input_ns[t]
+            if since is None:
+                since = self._first_tick_ns
+            if since is not None and (now_ns - since) * 1e-9 > self.p['stale_after_s']:
+                out.append(t)
+        return out
+
+    def _stale_message(self, stale: list, now_ns: int, a: Assessment) -> str:
+        """The STALE warning's message: the twin cannot know what the vehicle meets."""
+        ages = []
+        for t in stale:
+            last = self._last_input_ns[t]
+            ages.append(f'{t} ' + ('never received' if last is None else
+                                   f'{(now_ns - last) * 1e-9:.1f} s old'))
+        return (f"STALE inputs ({', '.join(ages)}; limit {self.p['stale_after_s']:g} s); "
+                f'simulating with the last known vehicle state; last assessment: {a.message}')
+
+    # ------------------------------------------------------------------ health
+    @property
+    def mean_step_us(self) -> float:
+        return self.stats.mean_step_us
+
+    def health(self, now_ns: int) -> Status:
+        """Node health at clock time ``now_ns`` (ns): counters, input ages, rejections,
+        numerical errors, advice and recording state; WARN on stale or rejected inputs or
+        a stopped advice process, ERROR after a numerical error or a failed recording."""
+        stale, kv = [], []
+        for t in VEHICLE_INPUTS:
+            last = self._last_input_ns[t]
+            age = math.nan if last is None else (now_ns - last) * 1e-9
+            kv.append((f'{t}_age_s', f'{age:.3f}'))
+            kv.append((f'{t}_rejected', str(self.rejected[t])))
+            if t != TOPIC_MASS and (last is None or age > self.p['stale_after_s']):
+                stale.append(t)
+        s, st = self.stats, self.state
+        pct = s.percentiles_us()
+        kv += [('step_time_us', f'{s.mean_step_us:.1f}'),
+               ('tick_time_max_us', f'{s.tick_us_max:.1f}'),
+               ('tick_time_p50_us', f'{pct[50]:.1f}'), ('tick_time_p99_us', f'{pct[99]:.1f}'),
+               ('ticks', str(self.ticks)), ('overruns', str(s.overruns)),
+               ('dropped_steps', str(self.dropped_steps)), ('late_ticks', str(s.late_ticks)),
+               ('lag_ms', f'{s.lag_ms:.3f}'), ('max_lag_ms', f'{s.max_lag_ms:.3f}'),
+               ('steps', str(st.steps)), ('sim_time_s', f'{st.t:.3f}'),
+               ('dropped_s', f'{self.dropped_steps * self.model.dt:.3f}'),
+               ('numerical_errors', str(self.numerical_errors)),
+               ('clock_jumps_back', str(self.clock_jumps_back))]
+        for (topic, reason), n in sorted(self.guard.counts.items()):
+            kv.append((f'{topic}_rejected_{reason}', str(n)))
+        rej = self.guard.last
+        if rej is not None:
+            kv.append(('last_rejection', f'{rej.topic}: {rej.reason}: {rej.detail}'))
+        if self._last_numerical is not None:
+            kv.append(('last_numerical_error', self._last_numerical[1]))
+        rec = self.recording
+        kv += rec.health_values()
+        aw = self.advisor.worker
+        kv.append(('advice_process', 'off' if aw is None else 'running' if aw.alive
+                   else 'stopped'))
+        kv.append(('advice_completed', str(self.advisor.completed)))
+        kv.append(('advice_errors', str(self.advisor.errors)))
+        if self.advisor.last_error:
+            kv.append(('last_advice_error', self.advisor.last_error))
+        rec_failed = rec.failed
+        if rec.recorder is not None or rec.error:
+            kv.append(('recording_failed', str(rec_failed or '')))
+        level, msgs = OK, []
+        if stale:
+            level = WARN
+            msgs.append('stale input: ' + ', '.join(stale))
+        if rej is not None and 0 <= (now_ns - rej.t_ns) * 1e-9 <= REJECTION_HOLD_S:
+            level = max(level, WARN)
+            msgs.append(f'rejected {rej.topic} ({rej.reason}): {rej.detail}')
+        if self.clock_jumps_back:
+            msgs.append(f'clock jumped back {self.clock_jumps_back} times (twin restarted)')
+        if s.overruns:
+            msgs.append(f'{s.overruns} overruns')
+        if aw is not None and not aw.alive:
+            level = max(level, WARN)
+            msgs.append('advice process stopped: no new speed advice')
+        if self._last_numerical is not None and \
+                0 <= (now_ns - self._last_numerical[0]) * 1e-9 <= NUMERICAL_ERROR_HOLD_S:
+            level = ERROR
+            msgs.append(f'numerical error ({self._last_numerical[1]}); restarted')
+        if rec_failed:
+            level = ERROR
+            msgs.append(f'recording failed: {rec_failed}; twin keeps running unrecorded')
+        return Status('twin: node health', level, '; '.join(msgs) or 'running', kv)
+
+    def _on_record_error(self, _err) -> None:
+        self._last_diag_ns = None       # report the ERROR on the next tick
