@@ -163,15 +163,15 @@ def run(engine: str, N: int, seconds: float, tmp: Path, record: bool = True,
         rt = twin.runtime
         p = rt.stats.percentiles_us()
         overrun_ticks = rt.stats.overrun_ticks_ns()
-        return dict(init_s=t_init, step_us=twin.runtime.mean_step_us, tick_max_us=twin.runtime.stats.tick_us_max,
-                    overruns=twin.runtime.stats.overruns, dropped=twin.runtime.dropped_steps, ticks=twin.runtime.ticks,
+        return dict(init_s=t_init, step_us=rt.mean_step_us, tick_max_us=rt.stats.tick_us_max,
+                    overruns=rt.stats.overruns, dropped=rt.dropped_steps, ticks=rt.ticks,
                     cpu=cpu, p50=p.get(50, float('nan')), p99=p.get(99, float('nan')),
                     late_ticks=rt.stats.late_ticks, max_lag_ms=rt.stats.max_lag_ms,
                     stalls5=int((late_ms > 5).sum()), stalls10=int((late_ms > 10).sum()),
                     stall_max_ms=float(late_ms.max()) if len(late_ms) else 0.0,
                     probe_wakeups=probe_out['wakeups'], overruns_logged=len(overrun_ticks),
                     overruns_in_stalls=stall_overlap(overrun_ticks, stalls, 5_000_000),
-                    advices=twin.runtime.advisor.completed)
+                    advices=rt.advisor.completed)
     finally:
         for p in probes:
             if p.poll() is None:

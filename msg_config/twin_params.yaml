@@ -4,6 +4,9 @@
 # Doubles must be written with a decimal point (1 is an int and is refused for a double).
 # `config` (scenario YAML, default msg_config/reference_50t.yaml of the package) is
 # read-only after start; set it here or with -p config:=/path/scenario.yaml.
+# Names, defaults, units and ranges come from floating_bridge_twin/runtime/params.py
+# (test/test_contract.py holds this file to it); `ros2 param describe /twin <name>` shows
+# each range and unit.
 twin:
   ros__parameters:
     rate_hz: 100.0               # Hz, timer rate (poses, displacements), (0, 1000]

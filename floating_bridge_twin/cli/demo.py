@@ -38,6 +38,8 @@ from floating_bridge_twin.core.config import config_dir
 from floating_bridge_twin.core.errors import BagError, InputError
 from floating_bridge_twin.core.model import BridgeModel
 from floating_bridge_twin.analysis.simulate import simulate
+from floating_bridge_twin.io.contract import (TOPIC_ADVISED, TOPIC_CLOCK, TOPIC_DISP, TOPIC_POSES,
+                                              TOPIC_WARNING)
 
 __all__ = ['main', 'run_twin_demo', 'summarize_recording']
 
@@ -69,6 +71,7 @@ def run_twin_demo(bag: Path, out: Path, *, duration_s: float | None = None,
 
     from floating_bridge_twin.io.bag_input import read_vehicle_bag
     from floating_bridge_twin.ros.node import TwinNode
+    from floating_bridge_twin.ros.qos import topic_qos
 
     inputs = read_vehicle_bag(bag)
     start_ns, end_ns = inputs.start_ns, inputs.end_ns
@@ -90,7 +93,7 @@ def run_twin_demo(bag: Path, out: Path, *, duration_s: float | None = None,
             Parameter('record_path', value=str(rec)),
             Parameter('record_overwrite', value=True)])
         driver = rclpy.create_node('demo_clock', context=ctx)
-        pub = driver.create_publisher(Clock, '/clock', 10)
+        pub = driver.create_publisher(Clock, TOPIC_CLOCK, topic_qos(TOPIC_CLOCK))
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(twin)
         ex.add_node(driver)
@@ -174,7 +177,7 @@ def summarize_recording(path: Path, t0_ns: int) -> dict:
             counts.setdefault(conn.topic, 0)
         for conn, t, raw in reader.messages():
             counts[conn.topic] += 1
-            if conn.topic.endswith('bridge/wave_warning'):
+            if conn.topic.endswith(TOPIC_WARNING):
                 st = reader.deserialize(raw, conn.msgtype).status[0]
                 name = LEVELS[_level(st)] if _level(st) < len(LEVELS) else str(_level(st))
                 levels[name] = levels.get(name, 0) + 1
@@ -186,9 +189,9 @@ def summarize_recording(path: Path, t0_ns: int) -> dict:
                             'x_m': _float(kv, 'accumulation_x_m'),
                             'vehicle_x_m': _float(kv, 'vehicle_x_m'),
                             'level': name, 'message': st.message}
-            elif conn.topic.endswith('bridge/advised_speed'):
+            elif conn.topic.endswith(TOPIC_ADVISED):
                 advised.append(float(reader.deserialize(raw, conn.msgtype).data))
-            elif conn.topic.endswith('bridge/node_displacements'):
+            elif conn.topic.endswith(TOPIC_DISP):
                 d = np.asarray(reader.deserialize(raw, conn.msgtype).data, dtype=float)
                 finite = finite and bool(np.all(np.isfinite(d)))
                 disp_max = max(disp_max, float(np.max(d)))
@@ -258,7 +261,7 @@ def _twin_main(args) -> int:
     (out / 'summary.md').write_text(text)
     print(text)
     print(f'wrote {out / "twin.mcap"}, {out / "summary.md"}, {out / "summary.json"}')
-    ok = (rec['displacements_finite'] and rec['counts'].get('/bridge/pontoon_poses', 0) > 0
+    ok = (rec['displacements_finite'] and rec['counts'].get('/' + TOPIC_POSES, 0) > 0
           and health['numerical_errors'] == 0)
     return 0 if ok else 1
 

@@ -38,7 +38,8 @@ WORKER_NICE = 10
 
 def _serve(conn, model_dict: dict) -> None:
     """The child's loop: one advice per request until the pipe closes or None comes."""
-    from floating_bridge_twin.analysis.prediction import advise               # imported here: the child's own import
+    # imported here, in the child: its own import of the prediction code
+    from floating_bridge_twin.analysis.prediction import advise
     # Ctrl-C reaches the whole process group: the child leaves it to the node, which
     # then closes the pipe (no KeyboardInterrupt traceback from here)
     signal.signal(signal.SIGINT, signal.SIG_IGN)

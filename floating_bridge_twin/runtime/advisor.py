@@ -31,8 +31,8 @@ class SpeedAdvisor:
     finished advice and hands the worker a copy of ``state`` when it is idle and the
     last request is at least ``min_interval_s`` (s) old and at least its own duration
     divided by ``max_duty`` (so the child computes at most that fraction of the time;
-    budget and step arguments unused, never blocking). A failed request is counted in ``errors`` and its message
-    kept in ``last_error``.
+    budget and step arguments unused, never blocking). A failed request is counted in
+    ``errors`` and its message kept in ``last_error``.
     """
 
     def __init__(self, *, threshold_m: float, floor_m_s: float = 1.0, horizon_s: float = 3.0,

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
@@ -44,13 +44,14 @@ from floating_bridge_twin.io.contract import (FRAME_ID, TOPIC_MASS, TOPIC_POSITI
                                               VEHICLE_INPUTS)
 from floating_bridge_twin.runtime.advice_worker import AdviceWorker
 from floating_bridge_twin.runtime.advisor import SpeedAdvisor
+from floating_bridge_twin.runtime.health import Status, node_health
 from floating_bridge_twin.runtime.input_guard import InputGuard
 from floating_bridge_twin.runtime.log import LimitedLog, python_log
 from floating_bridge_twin.runtime.recording_sink import RecordingSink
 from floating_bridge_twin.runtime.tick_stats import TickStats
 from floating_bridge_twin.runtime.wave_detector import WaveDetector
 
-__all__ = ['Twin', 'TickResult', 'Outputs', 'WaveWarning', 'Status', 'STALE', 'LEVEL_TEXT']
+__all__ = ['Twin', 'TickResult', 'Outputs', 'WaveWarning', 'STALE', 'LEVEL_TEXT']
 
 #: A tick does at most this many periods' worth of core steps; the rest is carried.
 MAX_CATCHUP_PERIODS = 5
@@ -76,25 +77,10 @@ ADVICE_HORIZON_S, ADVICE_DT_S, ADVICE_FLOOR_M_S = 3.0, 0.004, 1.0
 #: Level of a wave warning whose inputs are stale (diagnostic_msgs STALE).
 STALE = 3
 LEVEL_TEXT = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR', STALE: 'STALE'}
-#: How long (s of clock time) node health stays ERROR after a numerical error, and WARN
-#: after a rejected input.
-NUMERICAL_ERROR_HOLD_S = 5.0
-REJECTION_HOLD_S = 5.0
 #: Rejected inputs are logged at most this often (s; each is counted on diagnostics).
 REJECTION_LOG_EVERY_S = 5.0
 #: Tick times kept in Twin.tick_times_ns (the oldest half is dropped beyond it).
 TICK_TIMES_MAX = 100_000
-
-
-@dataclass
-class Status:
-    """A diagnostic status as plain data: level (OK 0, WARN 1, ERROR 2, STALE 3), name,
-    message and (key, value) strings (units in the keys)."""
-
-    name: str
-    level: int
-    message: str
-    values: list = field(default_factory=list)
 
 
 @dataclass
@@ -193,10 +179,10 @@ class Twin:
         self.tick_times_ns: list[int] = []      # clock time of each tick (for tests)
         self.rejected = {t: 0 for t in VEHICLE_INPUTS}
         self.received = {t: 0 for t in VEHICLE_INPUTS}
-        self._last_input_ns = {t: None for t in VEHICLE_INPUTS}
+        self.last_input_ns = {t: None for t in VEHICLE_INPUTS}
         self._first_tick_ns = None
         self._last_now_ns = None
-        self._last_numerical = None             # (clock ns, error text) of the last one
+        self.last_numerical = None             # (clock ns, error text) of the last one
         self._last_markers_ns = self._last_warning_ns = self._last_diag_ns = None
         self._last_level = None
         self.last_assessment = None
@@ -306,7 +292,7 @@ class Twin:
             self._log('warning', f'rejected {topic}: {err}', key='rejected by the tracker',
                       every_s=REJECTION_LOG_EVERY_S)
             return False
-        self._last_input_ns[topic] = t_ns
+        self.last_input_ns[topic] = t_ns
         if topic == TOPIC_POSITION:
             self._last_fix_ns = stamp_ns
         return True
@@ -385,7 +371,7 @@ class Twin:
             return res
         except BridgeTwinError as err:
             self.numerical_errors += 1
-            self._last_numerical = (now_ns, str(err))
+            self.last_numerical = (now_ns, str(err))
             self._log('error', f'core step failed ({err}); resetting the twin')
             self._reset_core()
             res.kind = 'failed'
@@ -419,7 +405,7 @@ class Twin:
         it would fail again)."""
         bad = self.state
         self.numerical_errors += 1
-        self._last_numerical = (now_ns, str(err))
+        self.last_numerical = (now_ns, str(err))
         self._log('error', f'numerical error ({err}); restarting from the unloaded '
                            'equilibrium')
         report = Status('twin: numerical health', ERROR,
@@ -467,9 +453,9 @@ class Twin:
         level = STALE if stale else a.level
         warning = None
         if periodic or level != self._last_level:
-            warning = WaveWarning(level, level != self._last_level and self._last_level is not None,
-                              self.advisor.keys(st.t), stale,
-                              self._stale_message(stale, now_ns, a) if stale else '')
+            changed = level != self._last_level and self._last_level is not None
+            warning = WaveWarning(level, changed, self.advisor.keys(st.t), stale,
+                                  self._stale_message(stale, now_ns, a) if stale else '')
             self._last_level = level
         markers = self._due('_last_markers_ns', now_ns, 1.0 / self.p['markers_hz'])
         health = self.health(now_ns) if self._due('_last_diag_ns', now_ns, 1.0) else None
@@ -487,7 +473,7 @@ class Twin:
         counted from the first tick when none has come yet."""
         out = []
         for t in (TOPIC_SPEED, TOPIC_POSITION):
-            since = self._last_input_ns[t]
+            since = self.last_input_ns[t]
             if since is None:
                 since = self._first_tick_ns
             if since is not None and (now_ns - since) * 1e-9 > self.p['stale_after_s']:
@@ -498,7 +484,7 @@ class Twin:
         """The STALE warning's message: the twin cannot know what the vehicle meets."""
         ages = []
         for t in stale:
-            last = self._last_input_ns[t]
+            last = self.last_input_ns[t]
             ages.append(f'{t} ' + ('never received' if last is None else
                                    f'{(now_ns - last) * 1e-9:.1f} s old'))
         return (f"STALE inputs ({', '.join(ages)}; limit {self.p['stale_after_s']:g} s); "
@@ -510,70 +496,8 @@ class Twin:
         return self.stats.mean_step_us
 
     def health(self, now_ns: int) -> Status:
-        """Node health at clock time ``now_ns`` (ns): counters, input ages, rejections,
-        numerical errors, advice and recording state; WARN on stale or rejected inputs or
-        a stopped advice process, ERROR after a numerical error or a failed recording."""
-        stale, kv = [], []
-        for t in VEHICLE_INPUTS:
-            last = self._last_input_ns[t]
-            age = math.nan if last is None else (now_ns - last) * 1e-9
-            kv.append((f'{t}_age_s', f'{age:.3f}'))
-            kv.append((f'{t}_rejected', str(self.rejected[t])))
-            if t != TOPIC_MASS and (last is None or age > self.p['stale_after_s']):
-                stale.append(t)
-        s, st = self.stats, self.state
-        pct = s.percentiles_us()
-        kv += [('step_time_us', f'{s.mean_step_us:.1f}'),
-               ('tick_time_max_us', f'{s.tick_us_max:.1f}'),
-               ('tick_time_p50_us', f'{pct[50]:.1f}'), ('tick_time_p99_us', f'{pct[99]:.1f}'),
-               ('ticks', str(self.ticks)), ('overruns', str(s.overruns)),
-               ('dropped_steps', str(self.dropped_steps)), ('late_ticks', str(s.late_ticks)),
-               ('lag_ms', f'{s.lag_ms:.3f}'), ('max_lag_ms', f'{s.max_lag_ms:.3f}'),
-               ('steps', str(st.steps)), ('sim_time_s', f'{st.t:.3f}'),
-               ('dropped_s', f'{self.dropped_steps * self.model.dt:.3f}'),
-               ('numerical_errors', str(self.numerical_errors)),
-               ('clock_jumps_back', str(self.clock_jumps_back))]
-        for (topic, reason), n in sorted(self.guard.counts.items()):
-            kv.append((f'{topic}_rejected_{reason}', str(n)))
-        rej = self.guard.last
-        if rej is not None:
-            kv.append(('last_rejection', f'{rej.topic}: {rej.reason}: {rej.detail}'))
-        if self._last_numerical is not None:
-            kv.append(('last_numerical_error', self._last_numerical[1]))
-        rec = self.recording
-        kv += rec.health_values()
-        aw = self.advisor.worker
-        kv.append(('advice_process', 'off' if aw is None else 'running' if aw.alive
-                   else 'stopped'))
-        kv.append(('advice_completed', str(self.advisor.completed)))
-        kv.append(('advice_errors', str(self.advisor.errors)))
-        if self.advisor.last_error:
-            kv.append(('last_advice_error', self.advisor.last_error))
-        rec_failed = rec.failed
-        if rec.recorder is not None or rec.error:
-            kv.append(('recording_failed', str(rec_failed or '')))
-        level, msgs = OK, []
-        if stale:
-            level = WARN
-            msgs.append('stale input: ' + ', '.join(stale))
-        if rej is not None and 0 <= (now_ns - rej.t_ns) * 1e-9 <= REJECTION_HOLD_S:
-            level = max(level, WARN)
-            msgs.append(f'rejected {rej.topic} ({rej.reason}): {rej.detail}')
-        if self.clock_jumps_back:
-            msgs.append(f'clock jumped back {self.clock_jumps_back} times (twin restarted)')
-        if s.overruns:
-            msgs.append(f'{s.overruns} overruns')
-        if aw is not None and not aw.alive:
-            level = max(level, WARN)
-            msgs.append('advice process stopped: no new speed advice')
-        if self._last_numerical is not None and \
-                0 <= (now_ns - self._last_numerical[0]) * 1e-9 <= NUMERICAL_ERROR_HOLD_S:
-            level = ERROR
-            msgs.append(f'numerical error ({self._last_numerical[1]}); restarted')
-        if rec_failed:
-            level = ERROR
-            msgs.append(f'recording failed: {rec_failed}; twin keeps running unrecorded')
-        return Status('twin: node health', level, '; '.join(msgs) or 'running', kv)
+        """Node health at clock time ``now_ns`` (ns): see :func:`runtime.health.node_health`."""
+        return node_health(self, now_ns)
 
     def _on_record_error(self, _err) -> None:
         self._last_diag_ns = None       # report the ERROR on the next tick

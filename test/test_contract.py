@@ -1,0 +1,123 @@
+"""The topic contract (io/contract.py) is the one place: topics.yaml, the README table, the
+node's real publishers and subscriptions, the player, and the parameter files agree with it."""
+
+import ast
+import os
+import random
+import re
+from pathlib import Path
+
+import pytest
+import yaml
+
+from floating_bridge_twin.io import contract
+from floating_bridge_twin.runtime.params import PARAMS
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_topics_yaml_is_the_generated_contract():
+    """msg_config/topics.yaml is exactly what ``python -m floating_bridge_twin.io.contract
+    --yaml`` prints, and as YAML it gives every topic's type, frame, QoS and depth."""
+    text = (ROOT / 'msg_config' / 'topics.yaml').read_text()
+    assert text == contract.topics_yaml()
+    data = yaml.safe_load(text)
+    assert data['frame_id'] == contract.FRAME_ID == 'bridge'
+    assert data['input_depth_default'] == contract.INPUT_DEPTH == 1000
+    got = {**data['inputs'], **data['outputs']}
+    assert set(got) == set(contract.TOPICS)
+    for name, t in contract.TOPICS.items():
+        assert got[name]['type'] == t.type and got[name]['frame_id'] == t.frame_id
+        assert got[name]['qos'] == {'reliability': t.qos.reliability,
+                                    'durability': t.qos.durability,
+                                    'history': t.qos.history, 'depth': t.qos.depth}
+
+
+def test_readme_topic_table_is_the_generated_contract():
+    """The README's topic table (between its markers) is contract.readme_table()."""
+    text = (ROOT / 'README.md').read_text()
+    m = re.search(r'<!-- topic table: generated -->\n(.*?)<!-- end of topic table -->', text,
+                  re.S)
+    assert m, 'README has no generated topic table'
+    assert m.group(1) == contract.readme_table()
+
+
+def test_parameter_file_and_readme_name_every_parameter():
+    """msg_config/twin_params.yaml sets every parameter but config (read-only start-up
+    choice) with the default of runtime/params.py (vehicle_mass: the bundled scenario's
+    50 t); the README's parameter table lists every parameter."""
+    p = yaml.safe_load((ROOT / 'msg_config' / 'twin_params.yaml').read_text())
+    p = p['twin']['ros__parameters']
+    want = {x.name: x.default for x in PARAMS if x.name != 'config'}
+    want['vehicle_mass'] = 50_000.0
+    assert {k: v for k, v in p.items() if k != 'use_sim_time'} == want
+    readme = (ROOT / 'README.md').read_text()
+    rows = set(re.findall(r'^\| `(\w+)` \|', readme, re.M))
+    assert {x.name for x in PARAMS} | {'use_sim_time'} <= rows
+
+
+def test_no_other_module_spells_the_contract():
+    """Topic names and the frame name appear as string literals (docstrings aside) only in
+    io/contract.py: the node, player, conversions, guard and demo import them. Not yet
+    checked: viz/ (replay and plots match recorded topics by name) and core/ (where
+    'bridge' is the scenario YAML's section, not the frame)."""
+    names = set(contract.TOPICS) | {contract.FRAME_ID}
+    offenders = []
+    for f in (ROOT / 'floating_bridge_twin').rglob('*.py'):
+        rel = f.relative_to(ROOT / 'floating_bridge_twin')
+        if rel.parts[0] in ('viz', 'core') or rel.name == 'contract.py':
+            continue
+        tree = ast.parse(f.read_text())
+        docs = {id(n.body[0].value) for n in ast.walk(tree)
+                if isinstance(n, (ast.Module, ast.ClassDef, ast.FunctionDef))
+                and n.body and isinstance(n.body[0], ast.Expr)}
+        offenders += [f'{rel}:{n.lineno}: {n.value!r}' for n in ast.walk(tree)
+                      if isinstance(n, ast.Constant) and isinstance(n.value, str)
+                      and id(n) not in docs and (n.value in names or n.value.lstrip('/') in names)]
+    assert not offenders, offenders
+
+
+rclpy = pytest.importorskip('rclpy')
+
+
+def test_node_endpoints_use_the_contract_qos():
+    """A running TwinNode's publishers and input subscriptions have exactly the contract's
+    type, reliability, durability and depth (inputs: input_depth)."""
+    from rclpy.parameter import Parameter
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+    from floating_bridge_twin.ros.node import TwinNode
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=random.randint(1, 101))
+    node = None
+    try:
+        node = TwinNode(context=ctx, parameter_overrides=[
+            Parameter('advice_process', value=False), Parameter('input_depth', value=321)])
+        rel = {'reliable': ReliabilityPolicy.RELIABLE,
+               'best_effort': ReliabilityPolicy.BEST_EFFORT}
+        dur = {'volatile': DurabilityPolicy.VOLATILE,
+               'transient_local': DurabilityPolicy.TRANSIENT_LOCAL}
+        # the graph (discovery) gives type, reliability and durability; the depth, which
+        # discovery does not carry, comes from the endpoint objects
+        subs = {s.topic_name: s for s in node.subscriptions}
+        for t in contract.OUTPUTS:
+            infos = [i for i in node.get_publishers_info_by_topic('/' + t.name)
+                     if i.node_name == 'twin']
+            assert len(infos) == 1 and infos[0].topic_type == t.type, t.name
+            q = infos[0].qos_profile
+            assert (q.reliability, q.durability) == (rel[t.qos.reliability],
+                                                     dur[t.qos.durability]), t.name
+            assert node.pubs[t.name].qos_profile.depth == t.qos.depth
+        for name in contract.VEHICLE_INPUTS:
+            infos = [i for i in node.get_subscriptions_info_by_topic('/' + name)
+                     if i.node_name == 'twin']
+            assert len(infos) == 1 and infos[0].topic_type == contract.TOPIC_TYPES[name]
+            q = infos[0].qos_profile
+            assert (q.reliability, q.durability) == (ReliabilityPolicy.RELIABLE,
+                                                     DurabilityPolicy.VOLATILE), name
+            assert subs['/' + name].qos_profile.depth == 321
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.shutdown(context=ctx)
