@@ -158,6 +158,7 @@ def test_node_advisor_and_warning_keys():
     """The node's path without spinning: the advisor returns the current speed until an
     advice exists and with no vehicle, then the advice (never above the current speed);
     the warning message carries the prediction keys and the speed / wave-speed ratio."""
+    from floating_bridge_twin.ros import convert as rc
     from floating_bridge_twin.runtime.wave_detector import WaveDetector
     m = BridgeModel.from_yaml(REF).replace(pontoons=6)
     st = equilibrium_state(m, vehicle_x=-2.0, vehicle_speed=8.0)

@@ -30,6 +30,9 @@ import numpy as np
 from floating_bridge_twin.core.errors import InputError
 from floating_bridge_twin.io.contract import TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED
 
+__all__ = ['DEFAULT_BRIDGE_LENGTH_M', 'VehicleProfile', 'constant_speed', 'realistic_crossing',
+           'SensorSeries', 'SensorMessage', 'SensorMessages', 'sample_sensors']
+
 #: Default bridge: 15 ribbon pontoons x 6.7 m.
 DEFAULT_BRIDGE_LENGTH_M = 15 * 6.7
 

@@ -1,6 +1,9 @@
-"""The twin as a running program, without ROS: clock catch-up and lag, inputs through the
-input guard, detector and advisor scheduling (in the tick or in a worker process), and the
-health counters.
+"""The twin as a running program, without ROS: ``twin`` (the :class:`Twin`: clock catch-up and
+lag, vehicle inputs through the input guard and tracker, detector and advisor scheduling,
+what each tick publishes), ``params`` (the parameter table and its rule), ``health`` and
+``tick_stats`` (the health counters), ``recording_sink`` (recordings to the writer thread),
+``advisor`` / ``advice_worker`` (the speed advice, in the tick or a child process),
+``input_guard``, ``wave_detector`` and ``log``.
 
 Imports ``core``, ``analysis`` and ``io``; never rclpy, so all of it is testable without ROS.
 """
