@@ -38,6 +38,8 @@ from floating_bridge_twin.core.config import config_dir
 from floating_bridge_twin.core.errors import BagError, InputError
 from floating_bridge_twin.core.model import BridgeModel
 from floating_bridge_twin.analysis.simulate import simulate
+from floating_bridge_twin.io.contract import (TOPIC_ADVISED, TOPIC_CLOCK, TOPIC_DISP, TOPIC_POSES,
+                                              TOPIC_WARNING)
 
 __all__ = ['main', 'run_twin_demo', 'summarize_recording']
 
@@ -67,6 +69,7 @@ def run_twin_demo(bag: Path, out: Path, *, duration_s: float | None = None,
 
     from floating_bridge_twin.io.bag_input import read_vehicle_bag
     from floating_bridge_twin.ros.node import TwinNode
+    from floating_bridge_twin.ros.qos import topic_qos
 
     inputs = read_vehicle_bag(bag)
     start_ns, end_ns = inputs.start_ns, inputs.end_ns
@@ -88,10 +91,11 @@ def run_twin_demo(bag: Path, out: Path, *, duration_s: float | None = None,
             Parameter('record_path', value=str(rec)),
             Parameter('record_overwrite', value=True)])
         driver = rclpy.create_node('demo_clock', context=ctx)
-        pub = driver.create_publisher(Clock, '/clock', 10)
+        pub = driver.create_publisher(Clock, TOPIC_CLOCK, topic_qos(TOPIC_CLOCK))
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(twin)
         ex.add_node(driver)
+        rt = twin.runtime                   # the node's Twin: state and counters
         period_ns = int(round(1e9 / twin.get_parameter('rate_hz').value))
         n_ticks = int(math.ceil(span_ns / period_ns)) + 1
         wall0 = time.perf_counter()
@@ -99,12 +103,12 @@ def run_twin_demo(bag: Path, out: Path, *, duration_s: float | None = None,
             t_ns = start_ns + k * period_ns
             c = Clock()
             c.clock.sec, c.clock.nanosec = divmod(t_ns, 1_000_000_000)
-            before = twin.ticks
+            before = rt.ticks
             pub.publish(c)
             deadline = time.perf_counter() + TICK_TIMEOUT_S
-            while twin.ticks == before and time.perf_counter() < deadline:
+            while rt.ticks == before and time.perf_counter() < deadline:
                 ex.spin_once(timeout_sec=0.05)
-            if twin.ticks == before:
+            if rt.ticks == before:
                 stalls += 1
                 if stalls >= 3:
                     raise BagError(f'the twin did not tick for {TICK_TIMEOUT_S:g} s of wall '
@@ -113,16 +117,16 @@ def run_twin_demo(bag: Path, out: Path, *, duration_s: float | None = None,
                 print(f'  sim {(t_ns - start_ns) * 1e-9:6.2f} s / {span_ns * 1e-9:.2f} s, '
                       f'wall {time.perf_counter() - wall0:6.1f} s', flush=True)
         wall_s = time.perf_counter() - wall0
-        health = {'ticks': twin.ticks, 'steps': twin.state.steps,
-                  'sim_time_s': twin.state.steps * twin.model.dt, 'wall_s': wall_s,
-                  'real_time_factor': twin.state.steps * twin.model.dt / wall_s,
-                  'mean_step_us': twin.mean_step_us, 'overruns': twin.overruns,
-                  'dropped_steps': twin.dropped_steps,
-                  'numerical_errors': twin.numerical_errors, 'clock_stalls': stalls,
-                  'rejected_inputs': dict(twin.rejected), 'received_inputs': dict(twin.received),
+        health = {'ticks': rt.ticks, 'steps': rt.state.steps,
+                  'sim_time_s': rt.state.steps * rt.model.dt, 'wall_s': wall_s,
+                  'real_time_factor': rt.state.steps * rt.model.dt / wall_s,
+                  'mean_step_us': rt.mean_step_us, 'overruns': rt.stats.overruns,
+                  'dropped_steps': rt.dropped_steps,
+                  'numerical_errors': rt.numerical_errors, 'clock_stalls': stalls,
+                  'rejected_inputs': dict(rt.rejected), 'received_inputs': dict(rt.received),
                   'rejected_by_reason': {f'{t}: {r}': n for (t, r), n in
-                                         sorted(twin.guard.counts.items())},
-                  'clock_jumps_back': twin.clock_jumps_back,
+                                         sorted(rt.guard.counts.items())},
+                  'clock_jumps_back': rt.clock_jumps_back,
                   'pontoons': twin.model.pontoons, 'dt_s': twin.model.dt,
                   'rate_hz': twin.get_parameter('rate_hz').value,
                   'warn_accumulation_m': twin.get_parameter('warn_accumulation_m').value,
@@ -171,7 +175,7 @@ def summarize_recording(path: Path, t0_ns: int) -> dict:
             counts.setdefault(conn.topic, 0)
         for conn, t, raw in reader.messages():
             counts[conn.topic] += 1
-            if conn.topic.endswith('bridge/wave_warning'):
+            if conn.topic.endswith(TOPIC_WARNING):
                 st = reader.deserialize(raw, conn.msgtype).status[0]
                 name = LEVELS[_level(st)] if _level(st) < len(LEVELS) else str(_level(st))
                 levels[name] = levels.get(name, 0) + 1
@@ -183,9 +187,9 @@ def summarize_recording(path: Path, t0_ns: int) -> dict:
                             'x_m': _float(kv, 'accumulation_x_m'),
                             'vehicle_x_m': _float(kv, 'vehicle_x_m'),
                             'level': name, 'message': st.message}
-            elif conn.topic.endswith('bridge/advised_speed'):
+            elif conn.topic.endswith(TOPIC_ADVISED):
                 advised.append(float(reader.deserialize(raw, conn.msgtype).data))
-            elif conn.topic.endswith('bridge/node_displacements'):
+            elif conn.topic.endswith(TOPIC_DISP):
                 d = np.asarray(reader.deserialize(raw, conn.msgtype).data, dtype=float)
                 finite = finite and bool(np.all(np.isfinite(d)))
                 disp_max = max(disp_max, float(np.max(d)))
@@ -255,7 +259,7 @@ def _twin_main(args) -> int:
     (out / 'summary.md').write_text(text)
     print(text)
     print(f'wrote {out / "twin.mcap"}, {out / "summary.md"}, {out / "summary.json"}')
-    ok = (rec['displacements_finite'] and rec['counts'].get('/bridge/pontoon_poses', 0) > 0
+    ok = (rec['displacements_finite'] and rec['counts'].get('/' + TOPIC_POSES, 0) > 0
           and health['numerical_errors'] == 0)
     return 0 if ok else 1
 
