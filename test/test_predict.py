@@ -158,8 +158,10 @@ def test_node_advisor_and_warning_keys():
     """The node's path without spinning: the advisor returns the current speed until an
     advice exists and with no vehicle, then the advice (never above the current speed);
     the warning message carries the prediction keys and the speed / wave-speed ratio."""
+    from floating_bridge_twin.core.engines.fast import warm_up
     from floating_bridge_twin.ros import convert as rc
     from floating_bridge_twin.runtime.wave_detector import WaveDetector
+    warm_up()    # a first step that compiles the kernels would set the job's mean step time
     m = BridgeModel.from_yaml(REF).replace(pontoons=6)
     st = equilibrium_state(m, vehicle_x=-2.0, vehicle_speed=8.0)
     adv = SpeedAdvisor(threshold_m=0.03, floor_m_s=2.0, horizon_s=0.6, dt_s=0.004)
