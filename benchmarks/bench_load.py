@@ -191,7 +191,7 @@ def main(argv=None) -> int:
         raise SystemExit(f'publisher failed ({pub.returncode})')
     published = json.loads(pub_json.read_text())
 
-    from floating_bridge_twin.io.recording import read_messages
+    from floating_bridge_twin.io.mcap_read import read_messages
     counts, in_lat, diag, got_i, pose_t = {}, [], None, set(), []
     for m in read_messages(rec):
         counts[m.topic] = counts.get(m.topic, 0) + 1

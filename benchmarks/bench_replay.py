@@ -36,7 +36,7 @@ print(json.dumps({'messages': s.messages, 'frames': s.frames, 'wall_s': wall,
 
 _CHILD_READ = r'''
 import json, resource, sys, time
-from floating_bridge_twin.io.recording import read_messages
+from floating_bridge_twin.io.mcap_read import read_messages
 t = time.perf_counter()
 n = sum(1 for m in read_messages(sys.argv[1]) if not m.topic.endswith('bridge/markers'))
 wall = time.perf_counter() - t

@@ -32,7 +32,7 @@ sys.path.insert(0, str(ROOT))
 from floating_bridge_twin.ros import convert as rc  # noqa: E402
 from floating_bridge_twin.core.kinematics import kinematics  # noqa: E402
 from floating_bridge_twin.core.model import BridgeModel  # noqa: E402
-from floating_bridge_twin.io.recording import McapRecorder  # noqa: E402
+from floating_bridge_twin.io.recorder import McapRecorder  # noqa: E402
 from floating_bridge_twin.core.state import equilibrium_node_height  # noqa: E402
 
 T0_NS = 1_735_689_600_000_000_000          # 2025-01-01T00:00:00Z, as the bundled bags

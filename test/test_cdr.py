@@ -1,7 +1,8 @@
 """The fast CDR encoders write what rclpy's serializer writes.
 
-rclpy leaves alignment padding bytes uninitialised, so the comparison is of length and
-of the message rclpy decodes from our bytes (field by field), not of every byte.
+rclpy leaves alignment padding bytes uninitialised, so the comparison is byte for byte
+except at bytes proved to be padding (cdr_helpers.assert_same_cdr), plus the message
+rclpy decodes from our bytes (field by field).
 """
 
 import math
@@ -12,14 +13,17 @@ import pytest
 from floating_bridge_twin.io.cdr import float64_multiarray_cdr, pose_array_cdr
 
 rclpy_ser = pytest.importorskip('rclpy.serialization')
+from cdr_helpers import assert_same_cdr  # noqa: E402
 from geometry_msgs.msg import Pose, PoseArray  # noqa: E402
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension  # noqa: E402
 
 
-@pytest.mark.parametrize('k,frame', [(0, 'bridge'), (1, 'b'), (15, 'bridge'), (1000, 'abcd')])
+@pytest.mark.parametrize('k,frame', [(0, 'bridge'), (0, 'b'), (0, ''), (1, 'b'), (15, 'bridge'),
+                                     (1000, 'abcd')])
 def test_pose_array_bytes_equal_rclpy(k, frame):
-    """Random poses, several frame-id lengths (alignment): the same length as rclpy's bytes
-    and rclpy decodes them to a message equal to the original."""
+    """Random poses, several frame-id lengths (alignment), empty arrays: rclpy's bytes
+    byte for byte (but padding), and rclpy decodes them to a message equal to the
+    original."""
     rng = np.random.default_rng(k)
     p = rng.normal(size=(k, 3)) * 50
     th = rng.uniform(-0.3, 0.3, k)
@@ -37,11 +41,14 @@ def test_pose_array_bytes_equal_rclpy(k, frame):
     raw = pose_array_cdr(t_ns, frame, p, q)
     assert len(raw) == len(rclpy_ser.serialize_message(msg))
     assert rclpy_ser.deserialize_message(raw, PoseArray) == msg
+    assert_same_cdr(raw, rclpy_ser.serialize_message(msg), PoseArray)
 
 
-@pytest.mark.parametrize('label,k', [('node', 16), ('', 0), ('nodes', 1001)])
+@pytest.mark.parametrize('label,k', [('node', 16), ('', 0), ('nodes', 1001), ('node', 0),
+                                     ('abc', 1)])
 def test_multiarray_bytes_equal_rclpy(label, k):
-    """Node displacements with a one-dimension layout: same length, decodes equal."""
+    """Node displacements with a one-dimension layout (also empty): rclpy's bytes byte
+    for byte (but padding), decodes equal."""
     d = np.linspace(-1.0, 1.0, k) * math.pi
     msg = Float64MultiArray()
     msg.layout.dim = [MultiArrayDimension(label=label, size=k, stride=k)]
@@ -50,11 +57,13 @@ def test_multiarray_bytes_equal_rclpy(label, k):
     raw = float64_multiarray_cdr(d, label)
     assert len(raw) == len(rclpy_ser.serialize_message(msg))
     assert rclpy_ser.deserialize_message(raw, Float64MultiArray) == msg
+    assert_same_cdr(raw, rclpy_ser.serialize_message(msg), Float64MultiArray)
 
 
 def test_node_messages_fast_path_equals_message_path():
     """ros_convert's CDR fast path for poses and displacements decodes to exactly the
-    messages its object path builds (N = 15 and N = 150, a bent bridge)."""
+    messages its object path builds, and equals rclpy's serialisation of them byte for
+    byte but padding (N = 15 and N = 150, a bent bridge)."""
     from floating_bridge_twin.ros import convert as rc
     from floating_bridge_twin.core.model import BridgeModel
     from floating_bridge_twin.core.state import equilibrium_state
@@ -67,6 +76,11 @@ def test_node_messages_fast_path_equals_message_path():
             rc.pontoon_poses(m, q, t)
         assert rclpy_ser.deserialize_message(rc.displacements_cdr(m, q), Float64MultiArray) \
             == rc.displacements_msg(m, q)
+        assert_same_cdr(rc.pontoon_poses_cdr(m, q, t),
+                        rclpy_ser.serialize_message(rc.pontoon_poses(m, q, t)), PoseArray)
+        assert_same_cdr(rc.displacements_cdr(m, q),
+                        rclpy_ser.serialize_message(rc.displacements_msg(m, q)),
+                        Float64MultiArray)
 
 
 def test_long_bridge_markers_are_one_cube_list():
@@ -89,7 +103,9 @@ def test_markers_cdr_decodes_to_markers_msg():
     """ros_convert.markers_cdr (numpy points spliced into the CUBE_LIST above
     MARKER_CUBES_MAX pontoons, plain rclpy serialisation below) decodes to the message
     markers_msg builds: N = 15, 101 and 1000, bent bridges, vehicle on and off, every
-    warning level, and with ChainGeometry in place of Kinematics."""
+    warning level, and with ChainGeometry in place of Kinematics; and equals rclpy's
+    serialisation of that message byte for byte but padding (below MARKER_CUBES_MAX the
+    bytes are rclpy's own, so their padding need not be zero)."""
     from floating_bridge_twin.ros import convert as rc
     from floating_bridge_twin.core.kinematics import chain_geometry
     from floating_bridge_twin.core.model import BridgeModel
@@ -108,3 +124,7 @@ def test_markers_cdr_decodes_to_markers_msg():
                 got = rclpy_ser.deserialize_message(
                     rc.markers_cdr(m, q, vx, has, t, level, kin), MarkerArray)
                 assert got == want, (n, vx, level)
+                assert_same_cdr(rc.markers_cdr(m, q, vx, has, t, level, kin),
+                                rclpy_ser.serialize_message(
+                                    rc.markers_msg(m, q, vx, has, t, level)),
+                                MarkerArray, zero_padding=False)

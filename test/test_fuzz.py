@@ -2,7 +2,7 @@
 
 MCAP: the bundled vehicle bags and a file written by :class:`McapRecorder`, mutated by
 bit flips, truncation, inserted garbage and overwritten ranges, go through
-``bag_input.read_vehicle_bag``, ``recording.read_messages`` and ``recording.recover``
+``bag_input.read_vehicle_bag``, ``mcap_read.read_messages`` and ``recover.recover``
 (with and without ``--out``).  Each may succeed (a mutation in a payload can still
 decode) or raise BagError; any other exception fails the test, as does an example that
 takes longer than the hypothesis deadline.  Memory: the process's peak RSS may not grow
@@ -34,7 +34,9 @@ from hypothesis import strategies as st  # noqa: E402
 from floating_bridge_twin.io.bag_input import read_vehicle_bag  # noqa: E402
 from floating_bridge_twin.core.errors import BagError, ConfigError  # noqa: E402
 from floating_bridge_twin.core.model import BridgeModel  # noqa: E402
-from floating_bridge_twin.io.recording import McapRecorder, read_messages, recover  # noqa: E402
+from floating_bridge_twin.io.mcap_read import read_messages  # noqa: E402
+from floating_bridge_twin.io.recorder import McapRecorder  # noqa: E402
+from floating_bridge_twin.io.recover import recover  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 BAGS = ROOT / 'bags'
@@ -49,7 +51,10 @@ _WORK = Path(tempfile.mkdtemp(prefix='fuzz_'))
 
 
 def _recorder_file() -> bytes:
-    """A small finished recording with two topics and four chunks."""
+    """A small finished recording with two topics and four chunks (rclpy-serialised)."""
+    from geometry_msgs.msg import PointStamped
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64
     path = _WORK / 'recorder_src.mcap'
     if not path.exists():
         with McapRecorder(path, chunk_size=512) as rec:
@@ -57,11 +62,13 @@ def _recorder_file() -> bytes:
             rec.register('/vehicle/position', 'geometry_msgs/msg/PointStamped')
             for i in range(60):
                 t = 1_000_000_000 + i * 10_000_000
-                rec.write('/bridge/advised_speed', {'data': 3.0 + i}, log_time_ns=t)
-                rec.write('/vehicle/position', {
-                    'header': {'stamp': {'sec': 1, 'nanosec': i * 10_000_000},
-                               'frame_id': 'bridge'},
-                    'point': {'x': 0.5 * i, 'y': 0.0, 'z': 0.0}}, log_time_ns=t)
+                rec.write('/bridge/advised_speed', serialize_message(Float64(data=3.0 + i)),
+                          log_time_ns=t)
+                pos = PointStamped()
+                pos.header.stamp.sec, pos.header.stamp.nanosec = 1, i * 10_000_000
+                pos.header.frame_id = 'bridge'
+                pos.point.x = 0.5 * i
+                rec.write('/vehicle/position', serialize_message(pos), log_time_ns=t)
     return path.read_bytes()
 
 

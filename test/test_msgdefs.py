@@ -1,10 +1,11 @@
 """Tests of floating_bridge_twin.io.msgdefs: the bundled ROS 2 message definitions.
 
-The definitions must parse with two independent parsers (rosbags and
-mcap_ros2), encode to identical CDR with both, round-trip dicts through
-mcap_ros2's encoder/decoder, and (when the ROS 2 wheels are importable) give
-byte-identical CDR to rclpy's compiled type support.  The sample builder here
-is also used by test_recording.py.
+The definitions must parse with two independent parsers (rosbags and mcap_ros2),
+decode with the readers' decoder (mcap_ros2's DecoderFactory, built from the text)
+what rosbags and rclpy encode, and match rclpy's compiled type support: the same CDR
+as rosbags' serializer byte for byte except in the alignment padding rclpy leaves
+uninitialised.  The sample builders here (plain dicts, and rclpy messages from them)
+are also used by test_recording.py.
 """
 
 from __future__ import annotations
@@ -21,7 +22,6 @@ import numpy as np
 import pytest
 from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
-from mcap_ros2._dynamic import serialize_dynamic
 from rosbags.interfaces import Nodetype
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
@@ -153,14 +153,43 @@ def to_plain(obj):
     raise TypeError(f'cannot convert {type(obj)!r} to plain data')
 
 
-def mcap_ros2_codec(msg_type: str):
-    """(encode, decode) functions built by mcap_ros2 from the bundled text."""
-    text = MSGDEFS[msg_type]
-    encode = serialize_dynamic(msg_type, text)[msg_type]
-    schema = Schema(id=1, name=msg_type, encoding='ros2msg', data=text.encode())
+def shared_decoder(msg_type: str):
+    """The decoder every project reader uses (mcap_ros2's DecoderFactory) for the text."""
+    schema = Schema(id=1, name=msg_type, encoding='ros2msg', data=MSGDEFS[msg_type].encode())
     decode = DecoderFactory().decoder_for('cdr', schema)
     assert decode is not None
-    return encode, decode
+    return decode
+
+
+def rosbags_cdr(msg_type: str, plain: dict) -> bytes:
+    """CDR of a plain-dict message from rosbags' serializer (independent of rclpy)."""
+    store = rosbags_typestore(msg_type)
+    return bytes(store.serialize_cdr(to_rosbags(store, msg_type, plain), msg_type))
+
+
+def to_rclpy(msg_type: str, plain: dict, types: dict | None = None):
+    """The rclpy message object for a plain dict (for rclpy's serialize_message)."""
+    types = types if types is not None else typesdict(msg_type)
+    msg = _rclpy_class(msg_type)()
+    for fname, desc in types[msg_type][1]:
+        setattr(msg, fname, _to_rclpy_field(desc, plain[fname], types))
+    return msg
+
+
+def _to_rclpy_field(desc, value, types: dict):
+    kind, spec = desc
+    if kind == Nodetype.BASE:
+        return bytes([value]) if spec[0] == 'byte' else value       # byte is bytes(1)
+    if kind == Nodetype.NAME:
+        return to_rclpy(spec, value, types)
+    inner, _ = spec
+    return [_to_rclpy_field(inner, v, types) for v in value]
+
+
+def rclpy_cdr(msg_type: str, plain: dict) -> bytes:
+    """CDR of a plain-dict message from rclpy's serialize_message (skips without rclpy)."""
+    serialization = pytest.importorskip('rclpy.serialization')
+    return serialization.serialize_message(to_rclpy(msg_type, plain))
 
 
 def _rclpy_class(msg_type: str):
@@ -212,23 +241,27 @@ def test_definition_parses_with_rosbags(msg_type):
 
 
 @pytest.mark.parametrize('msg_type', ALL_TYPES)
-def test_dict_round_trip_through_mcap_ros2(msg_type):
-    """A non-default dict survives mcap_ros2 encode -> decode unchanged."""
-    encode, decode = mcap_ros2_codec(msg_type)
+def test_round_trip_through_the_shared_decoder(msg_type):
+    """A non-default message encoded by rosbags decodes unchanged with the decoder every
+    project reader uses (mcap_ros2's DecoderFactory built from the bundled text)."""
+    decode = shared_decoder(msg_type)
     for seed in (1, 2, 5):
         plain = sample_message(msg_type, seed)
-        assert to_plain(decode(encode(plain))) == plain
+        assert to_plain(decode(rosbags_cdr(msg_type, plain))) == plain
 
 
 @pytest.mark.parametrize('msg_type', ALL_TYPES)
-def test_mcap_ros2_and_rosbags_agree_on_cdr(msg_type):
-    """Both independent serializers produce the same CDR bytes for the same message."""
-    encode, _ = mcap_ros2_codec(msg_type)
+def test_rclpy_and_rosbags_agree_on_cdr(msg_type):
+    """Two independent serializers (rclpy's compiled type support and rosbags from the
+    bundled text) give the same CDR for the same message: byte for byte except in the
+    alignment padding rclpy leaves uninitialised (each such byte proved to be padding)."""
+    from cdr_helpers import assert_same_cdr
+    cls = _rclpy_class(msg_type)
     store = rosbags_typestore(msg_type)
     plain = sample_message(msg_type, 3)
-    ours = encode(plain)
-    theirs = bytes(store.serialize_cdr(to_rosbags(store, msg_type, plain), msg_type))
-    assert ours == theirs
+    ours = rclpy_cdr(msg_type, plain)
+    theirs = rosbags_cdr(msg_type, plain)
+    assert_same_cdr(theirs, ours, cls)
     assert to_plain(store.deserialize_cdr(ours, msg_type)) == plain
 
 
@@ -242,11 +275,12 @@ def test_definitions_match_compiled_rclpy_types(msg_type):
     pytest.importorskip('rclpy')
     serialization = pytest.importorskip('rclpy.serialization')
     cls = _rclpy_class(msg_type)
-    encode, decode = mcap_ros2_codec(msg_type)
+    decode = shared_decoder(msg_type)
     plain = sample_message(msg_type, 4)
-    cdr = encode(plain)
+    cdr = rosbags_cdr(msg_type, plain)
     msg = serialization.deserialize_message(cdr, cls)
     assert to_plain(msg) == plain
+    assert to_plain(to_rclpy(msg_type, plain)) == plain
     theirs = serialization.serialize_message(msg)
     assert len(theirs) == len(cdr)
     assert theirs[:4] == cdr[:4] == b'\x00\x01\x00\x00'     # CDR little-endian header

@@ -258,7 +258,7 @@ def test_recording_has_every_topic(tmp_path):
     assert expected <= set(counts), sorted(counts)
     for t in expected:
         assert counts[t] > 0, f'{t}: no messages ({counts})'
-    from floating_bridge_twin.io.recording import read_metadata
+    from floating_bridge_twin.io.mcap_read import read_metadata
     meta = read_metadata(path)
     assert meta['floating_bridge_twin.parameters']['record_path'] == str(path)
     assert meta['floating_bridge_twin.model']['bridge.pontoons'] == '15'

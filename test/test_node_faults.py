@@ -239,7 +239,7 @@ def test_numerical_guard_reports_records_and_restarts(tmp_path):
     core's step raise NumericalError; the node publishes and records an ERROR diagnostic
     holding that state (q, dq), restarts from the unloaded equilibrium at the same time,
     keeps stepping, never publishes a non-finite pose, and its health is ERROR."""
-    from floating_bridge_twin.io.recording import read_messages
+    from floating_bridge_twin.io.mcap_read import read_messages
     from floating_bridge_twin.core.state import equilibrium_state
     rec = tmp_path / 'num.mcap'
     rig = LockStep([Parameter('record_path', value=str(rec))])

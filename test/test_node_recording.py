@@ -79,7 +79,7 @@ def test_sigkilled_recording_recovers_up_to_about_the_last_second(killed_run, tm
     from mcap_ros2.reader import read_ros2_messages
     from rosbags.highlevel import AnyReader
 
-    from floating_bridge_twin.io.recording import recover
+    from floating_bridge_twin.io.recover import recover
     rec, kill_ns = killed_run
     out = tmp_path / 'recovered.mcap'
     s = recover(rec, out)
@@ -124,7 +124,7 @@ def test_sigkilled_recording_counts_match_the_bag_and_the_rates(killed_run):
     median interval within 10 %, at least half the ticks of the span), markers at
     markers_hz (10 Hz: median interval within 15 %) and diagnostics at 1 Hz over the
     recovered span."""
-    from floating_bridge_twin.io.recording import read_messages
+    from floating_bridge_twin.io.mcap_read import read_messages
     rec, _kill_ns = killed_run
     got = {t: [] for t in TOPICS}
     for m in read_messages(rec):

@@ -155,7 +155,7 @@ def test_relative_record_path_is_written_under_record_dir(tmp_path):
 def _read_rotated(paths):
     from rosbags.highlevel import AnyReader
 
-    from floating_bridge_twin.io.recording import read_messages
+    from floating_bridge_twin.io.mcap_read import read_messages
     per_file = []
     for p in paths:
         msgs = [(m.topic, m.log_time_ns) for m in read_messages(p, allow_truncated=False)]
@@ -288,7 +288,7 @@ def test_full_disk_stops_recording_with_error_while_twin_keeps_publishing(tmp_pa
     the limit and recover() reads it back (the messages the recorder counted, minus at
     most the chunk being written), node health turns ERROR 'recording failed', and the
     twin keeps ticking and publishing finite poses (>= 100 after the failure)."""
-    from floating_bridge_twin.io.recording import recover
+    from floating_bridge_twin.io.recover import recover
     limit = 150_000
     rec = tmp_path / 'full.mcap'
     env = dict(os.environ, PYTHONPATH=str(ROOT), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',

@@ -6,17 +6,21 @@ import pytest
 
 from floating_bridge_twin.core.errors import RecordingError
 from floating_bridge_twin.io.record_writer import RecordWriter
-from floating_bridge_twin.io.recording import McapRecorder, read_messages
+from floating_bridge_twin.io.mcap_read import read_messages
+from floating_bridge_twin.io.recorder import McapRecorder
 
 
 def _cdr_float64(v):
-    import struct
-    return b'\x00\x01\x00\x00' + struct.pack('<d', v)
+    """CDR of a std_msgs/Float64 from rclpy (what the node hands the writer)."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64
+    return serialize_message(Float64(data=float(v)))
 
 
 def test_all_messages_written_in_order(tmp_path):
     """5000 messages put from the caller's thread are all in the file after close, in the
-    order and with the log times they were put (read back by the recorder's reader)."""
+    order and with the log times they were put (read back by the project's reader and by
+    rosbags)."""
     p = tmp_path / 'w.mcap'
     rec = McapRecorder(p)
     rec.register('x', 'std_msgs/msg/Float64')
@@ -29,6 +33,11 @@ def test_all_messages_written_in_order(tmp_path):
     got = list(read_messages(p))
     assert [m.log_time_ns for m in got] == list(range(1000, 6000))
     assert [m.message.data for m in got] == [float(i) for i in range(5000)]
+    from rosbags.highlevel import AnyReader
+    with AnyReader([p]) as reader:
+        theirs = [(t, reader.deserialize(raw, c.msgtype).data)
+                  for c, t, raw in reader.messages()]
+    assert theirs == [(1000 + i, float(i)) for i in range(5000)]
     assert (w.written, w.dropped) == (5000, 0)
     assert not w.put('x', _cdr_float64(0.0), 1)      # closed: refused and counted
     assert w.dropped == 1

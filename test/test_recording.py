@@ -1,10 +1,11 @@
-"""Tests of floating_bridge_twin.io.recording: the MCAP recorder and its readers.
+"""Tests of floating_bridge_twin.io.recorder (McapRecorder), with recover and read_messages.
 
-Files written by McapRecorder are read back by independent readers (rosbags'
-AnyReader and mcap_ros2's read_ros2_messages), and the failure paths (existing
-file, path traversal, unwritable directory, disk full, SIGKILL, truncated and
-garbage files) are exercised for real: subprocesses are SIGKILLed or run with a
-file-size limit.  No rclpy is needed except in the one test that uses it.
+Messages are real: rclpy messages serialised with serialize_message, or the numpy
+encoders of io.cdr (the recorder takes CDR bytes only).  Files written by McapRecorder
+are read back by independent readers (rosbags' AnyReader and mcap_ros2's
+read_ros2_messages), and the failure paths (existing file, path traversal, unwritable
+directory, disk full, SIGKILL) are exercised for real: subprocesses are SIGKILLed or run
+with a file-size limit.  Bad and damaged files are in test_mcap_read.py.
 """
 
 from __future__ import annotations
@@ -30,13 +31,14 @@ from rosbags.highlevel import AnyReader
 
 from floating_bridge_twin.core.errors import BagError, InputError, RecordingError
 from floating_bridge_twin.io.msgdefs import MSGDEFS
-from floating_bridge_twin.io.recording import (
-    DEFAULT_CHUNK_SIZE,
-    McapRecorder,
-    read_messages,
-    read_metadata,
-    recover,
-)
+from floating_bridge_twin.io.cdr import float64_multiarray_cdr, pose_array_cdr
+from floating_bridge_twin.io.mcap_read import read_messages, read_metadata
+from floating_bridge_twin.io.recorder import DEFAULT_CHUNK_SIZE, McapRecorder
+from floating_bridge_twin.io.recover import recover
+
+serialization = pytest.importorskip('rclpy.serialization')
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from std_msgs.msg import Float64  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 MAGIC = b'\x89MCAP0\r\n'
@@ -74,6 +76,16 @@ def rosbags_read(path):
     return out
 
 
+def f64(value) -> bytes:
+    """CDR of a std_msgs/Float64 from rclpy."""
+    return serialization.serialize_message(Float64(data=float(value)))
+
+
+def f64_array(values) -> bytes:
+    """CDR of a std_msgs/Float64MultiArray from the numpy encoder."""
+    return float64_multiarray_cdr(np.asarray(values, dtype=float))
+
+
 def child_env():
     env = dict(os.environ)
     env['PYTHONPATH'] = str(REPO) + os.pathsep + env.get('PYTHONPATH', '')
@@ -88,19 +100,21 @@ def write_simple(path, n=50, topics=('a', 'b'), **kwargs):
             rec.register(topic, 'std_msgs/msg/Float64')
         for i in range(n):
             for topic in topics:
-                assert rec.write(topic, {'data': float(i)}, T0 + i * 10 * MS)
+                assert rec.write(topic, f64(i), T0 + i * 10 * MS)
     return rec
 
 
 # ============================================================================ round trips
 def test_every_type_round_trips_through_independent_readers(tmp_path):
-    """Each bundled type, written as dicts, reads back equal via rosbags and mcap_ros2.
+    """Each bundled type, written as rclpy-serialised messages, reads back equal via
+    rosbags and mcap_ros2.
 
     Counts per topic, decoded values, message types and monotonic log times all
     agree; the file carries the ros2 profile and ros2msg / cdr encodings.
     """
     path = tmp_path / 'all.mcap'
     expected: dict[str, list[dict]] = {}
+    types = {f'/twin/t{k:02d}': t for k, t in enumerate(sorted(MSGDEFS))}
     with McapRecorder(path, metadata={'params': {'rate_hz': '100.0'}}) as rec:
         for k, msg_type in enumerate(sorted(MSGDEFS)):
             topic = f'/twin/t{k:02d}'
@@ -109,11 +123,10 @@ def test_every_type_round_trips_through_independent_readers(tmp_path):
         step = 0
         for i in range(4):
             for topic, samples in expected.items():
-                assert rec.write(topic, samples[i], T0 + step * MS)
+                assert rec.write(topic, H.rclpy_cdr(types[topic], samples[i]), T0 + step * MS)
                 step += 1
     assert rec.counts == {t: 4 for t in expected}
     assert rec.paths == [path]
-    types = {f'/twin/t{k:02d}': t for k, t in enumerate(sorted(MSGDEFS))}
 
     got = rosbags_read(path)
     assert len(got) == 4 * len(expected)
@@ -253,7 +266,7 @@ def test_rotation_by_size(tmp_path):
         rec.register('quiet', 'std_msgs/msg/Float64')
         rec.add_metadata('params', {'rate_hz': '100.0'})
         for i in range(600):
-            assert rec.write('nodes', {'data': [float(i)] * 16}, T0 + i * 10 * MS)
+            assert rec.write('nodes', f64_array([float(i)] * 16), T0 + i * 10 * MS)
     paths = rec.paths
     assert len(paths) >= 4
     assert paths[0] == path
@@ -281,8 +294,10 @@ def test_rotation_by_duration(tmp_path):
         rec.register('clock', 'rosgraph_msgs/msg/Clock')
         for i in range(350):                                  # 3.5 s at 100 Hz
             t = T0 + i * 10 * MS
-            rec.write('speed', {'data': i * 0.5}, t)
-            rec.write('clock', {'clock': {'sec': t // 10**9, 'nanosec': t % 10**9}}, t)
+            rec.write('speed', f64(i * 0.5), t)
+            clock = Clock()
+            clock.clock.sec, clock.clock.nanosec = divmod(t, 10**9)
+            rec.write('clock', serialization.serialize_message(clock), t)
     assert len(rec.paths) == 4
     counts = {'speed': 0, 'clock': 0}
     for p in rec.paths:
@@ -305,7 +320,7 @@ def test_unwritable_directory_raises_once_then_writes_return_false(tmp_path):
         rec.open()
     assert isinstance(info.value.__cause__, OSError)
     assert rec.failed and 'not_a_dir' in rec.failed
-    assert rec.write('speed', {'data': 1.0}, T0) is False
+    assert rec.write('speed', f64(1.0), T0) is False
     assert rec.add_metadata('params', {'a': 'b'}) is False
     assert rec.counts == {'speed': 0}
     rec.close()
@@ -324,7 +339,7 @@ def test_read_only_directory(tmp_path):  # pragma: no cover - CI runs as root he
         with pytest.raises(RecordingError, match='run.mcap'):
             rec.open()
         assert rec.failed
-        assert rec.write('speed', {'data': 1.0}, T0) is False
+        assert rec.write('speed', f64(1.0), T0) is False
     finally:
         ro.chmod(0o700)
 
@@ -336,14 +351,16 @@ def test_disk_full_at_open():
     rec.register('speed', 'std_msgs/msg/Float64')
     with pytest.raises(RecordingError, match='/dev/full'):
         rec.open()
-    assert rec.write('speed', {'data': 1.0}, T0) is False
+    assert rec.write('speed', f64(1.0), T0) is False
     rec.close()
 
 
 _RLIMIT_CHILD = r'''
 import json, resource, signal, sys
 from floating_bridge_twin.core.errors import RecordingError
-from floating_bridge_twin.io.recording import McapRecorder
+import numpy as np
+from floating_bridge_twin.io.cdr import float64_multiarray_cdr
+from floating_bridge_twin.io.recorder import McapRecorder
 signal.signal(signal.SIGXFSZ, signal.SIG_IGN)          # get EFBIG instead of a signal
 soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
 resource.setrlimit(resource.RLIMIT_FSIZE, (int(sys.argv[2]), hard))
@@ -352,12 +369,12 @@ rec.register('nodes', 'std_msgs/msg/Float64MultiArray')
 written, error = 0, None
 for i in range(100000):
     try:
-        assert rec.write('nodes', {'data': [float(i)] * 32}, 10**18 + i * 10**7)
+        assert rec.write('nodes', float64_multiarray_cdr(np.full(32, float(i))), 10**18 + i * 10**7)
     except RecordingError as err:
         error = f'{type(err.__cause__).__name__}: {err}'
         break
     written += 1
-after = [rec.write('nodes', {'data': [0.0]}, 2 * 10**18) for _ in range(3)]
+after = [rec.write('nodes', float64_multiarray_cdr(np.zeros(1)), 2 * 10**18) for _ in range(3)]
 rec.close()
 print(json.dumps({'written': written, 'error': error, 'after': after,
                   'failed': rec.failed, 'count': rec.counts['nodes']}))
@@ -390,24 +407,28 @@ def test_write_error_mid_recording_marks_failed_and_file_stays_recoverable(tmp_p
 
 
 def test_bad_inputs_raise_input_error_naming_the_problem(tmp_path):
-    """Timestamps must be non-negative int ns; topics registered; payloads encodable."""
+    """Timestamps must be non-negative int ns; topics registered; payloads CDR bytes (a
+    dict or an unserialised rclpy message is refused, naming the topic and its type)."""
+    geometry_msgs = pytest.importorskip('geometry_msgs.msg')
     with McapRecorder(tmp_path / 'x.mcap') as rec:
         rec.register('speed', 'std_msgs/msg/Float64')
         for bad in (1.5, -1, True, '10', None, 2**64, np.float64(3.0)):
             with pytest.raises(InputError, match='log_time_ns'):
-                rec.write('speed', {'data': 1.0}, bad)
+                rec.write('speed', f64(1.0), bad)
         with pytest.raises(InputError, match='publish_time_ns'):
-            rec.write('speed', {'data': 1.0}, T0, publish_time_ns=0.5)
-        assert rec.write('speed', {'data': 1.0}, np.int64(T0))          # numpy ints are fine
+            rec.write('speed', f64(1.0), T0, publish_time_ns=0.5)
+        assert rec.write('speed', f64(1.0), np.int64(T0))          # numpy ints are fine
         with pytest.raises(InputError, match="'nope' is not registered"):
-            rec.write('nope', {'data': 1.0}, T0)
+            rec.write('nope', f64(1.0), T0)
         with pytest.raises(InputError, match="'speed'.*std_msgs/msg/Float64"):
             rec.write('speed', {'data': 'fast'}, T0)
         rec.register('poses', 'geometry_msgs/msg/PoseArray')
-        with pytest.raises(InputError, match=r"poses\.poses\[1\]\.position.*no field.*'yy'"):
+        with pytest.raises(InputError, match=r"'poses'.*PoseArray.*must be CDR bytes.*dict"):
             rec.write('poses', {'poses': [{}, {'position': {'x': 1.0, 'yy': 2.0}}]}, T0)
-        with pytest.raises(InputError, match=r"speed.*'dta'"):
-            rec.write('speed', {'dta': 1.0}, T0)
+        with pytest.raises(InputError, match=r"'poses'.*must be CDR bytes.*got PoseArray"):
+            rec.write('poses', geometry_msgs.PoseArray(), T0)
+        with pytest.raises(InputError, match=r"speed.*must be CDR bytes.*got Float64"):
+            rec.write('speed', Float64(data=1.0), T0)
         with pytest.raises(InputError, match='CDR encapsulation'):
             rec.write('speed', b'\xff\xff\x00\x00abcdefgh', T0)
         with pytest.raises(InputError, match='nav_msgs/msg/Odometry'):
@@ -421,22 +442,25 @@ def test_bad_inputs_raise_input_error_naming_the_problem(tmp_path):
     assert rec.counts == {'speed': 1, 'poses': 0}
 
 
-def test_numpy_arrays_and_tuples_in_dict_messages(tmp_path):
-    """Dict messages may hold numpy arrays and tuples; they are stored as their values."""
+def test_numpy_encoded_messages_read_back_as_their_values(tmp_path):
+    """Messages from the numpy encoders (io.cdr: float64_multiarray_cdr, pose_array_cdr)
+    record as they are and read back through rosbags as the arrays they were built from."""
     path = tmp_path / 'np.mcap'
     values = np.linspace(0.0, 1.0, 7)
     with McapRecorder(path) as rec:
         rec.register('nodes', 'std_msgs/msg/Float64MultiArray')
         rec.register('poses', 'geometry_msgs/msg/PoseArray')
-        layout = {'dim': ({'label': 'node', 'size': 7, 'stride': 7},), 'data_offset': 0}
-        assert rec.write('nodes', {'layout': layout, 'data': values}, T0)
-        poses = tuple({'position': {'x': x, 'y': np.float32(0.5)}} for x in values[:3])
-        assert rec.write('poses', {'poses': poses}, T0 + 1)
+        assert rec.write('nodes', float64_multiarray_cdr(values, 'node'), T0)
+        xyz = np.stack([values[:3], np.full(3, np.float32(0.5)), np.zeros(3)], axis=1)
+        quat = np.tile([0.0, 0.0, 0.0, 1.0], (3, 1))
+        assert rec.write('poses', pose_array_cdr(T0, 'bridge', xyz, quat), T0 + 1)
     got = rosbags_read(path)
     assert got[0][3]['data'] == values.tolist()
     assert got[0][3]['layout']['dim'][0]['label'] == 'node'
+    assert got[0][3]['layout']['dim'][0]['size'] == 7
     assert [p['position']['x'] for p in got[1][3]['poses']] == values[:3].tolist()
     assert got[1][3]['poses'][0]['position']['y'] == 0.5
+    assert got[1][3]['header']['frame_id'] == 'bridge'
 
 
 def test_lifecycle_open_close_idempotent(tmp_path):
@@ -446,22 +470,22 @@ def test_lifecycle_open_close_idempotent(tmp_path):
     rec = McapRecorder(path)
     rec.register('speed', 'std_msgs/msg/Float64')
     with pytest.raises(RecordingError, match='not open'):
-        rec.write('speed', {'data': 1.0}, T0)
+        rec.write('speed', f64(1.0), T0)
     assert rec.open() is rec.open()
-    assert rec.write('speed', {'data': 1.0}, T0)
+    assert rec.write('speed', f64(1.0), T0)
     rec.finish()
     rec.finish()
     rec.close()
     assert rec.closed and not rec.is_open
     with pytest.raises(RecordingError, match='closed'):
-        rec.write('speed', {'data': 1.0}, T0)
+        rec.write('speed', f64(1.0), T0)
     with pytest.raises(RecordingError, match='closed'):
         rec.open()
     path2 = tmp_path / 'raised.mcap'
     with pytest.raises(ZeroDivisionError):
         with McapRecorder(path2) as rec2:
             rec2.register('speed', 'std_msgs/msg/Float64')
-            rec2.write('speed', {'data': 2.0}, T0)
+            rec2.write('speed', f64(2.0), T0)
             1 / 0
     assert recover(path2).complete
     assert [m.message.data for m in read_messages(path2, allow_truncated=False)] == [2.0]
@@ -486,7 +510,7 @@ def test_concurrent_writers_are_serialised(tmp_path):
 
         def work(k):
             for i in range(250):
-                rec.write(f't{k}', {'data': float(i)}, T0 + i * MS)
+                rec.write(f't{k}', f64(i), T0 + i * MS)
 
         threads = [threading.Thread(target=work, args=(k,)) for k in range(4)]
         for t in threads:
@@ -508,7 +532,7 @@ def test_chunks_reach_the_disk_while_recording(tmp_path):
     rec = McapRecorder(path).open()
     rec.register('speed', 'std_msgs/msg/Float64')
     for i in range(120):                                       # 1.2 s of 100 Hz log time
-        rec.write('speed', {'data': float(i)}, T0 + i * 10 * MS)
+        rec.write('speed', f64(i), T0 + i * 10 * MS)
     seen = recover(path)
     assert not seen.complete
     assert 100 <= seen.message_count <= 120
@@ -520,7 +544,7 @@ def test_chunks_reach_the_disk_while_recording(tmp_path):
                         compression='none').open()
     rec2.register('speed', 'std_msgs/msg/Float64')
     for i in range(400):                                       # ~16 kB of records
-        rec2.write('speed', {'data': float(i)}, T0 + i)
+        rec2.write('speed', f64(i), T0 + i)
     seen2 = recover(path2).message_count
     assert 400 - 4096 // 30 <= seen2 < 400
     rec2.close()
@@ -529,7 +553,9 @@ def test_chunks_reach_the_disk_while_recording(tmp_path):
 
 _SIGKILL_CHILD = r'''
 import sys, time
-from floating_bridge_twin.io.recording import McapRecorder
+import numpy as np
+from floating_bridge_twin.io.cdr import float64_multiarray_cdr
+from floating_bridge_twin.io.recorder import McapRecorder
 rec = McapRecorder(sys.argv[1], metadata={'params': {'rate_hz': '100.0'}}).open()
 topics = ['t%02d' % k for k in range(12)]
 for t in topics:
@@ -539,7 +565,7 @@ i = 0
 while True:
     log_time = 10**18 + i * 10**7                              # synthetic 100 Hz log time
     for t in topics:
-        rec.write(t, {'data': [float(i)] * 8}, log_time)
+        rec.write(t, float64_multiarray_cdr(np.full(8, float(i))), log_time)
     i += 1
     print(i * len(topics), flush=True)
     delay = start + i * 0.01 - time.monotonic()                # real 100 Hz pacing

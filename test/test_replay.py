@@ -305,7 +305,7 @@ def test_deck_points_agree_with_the_core_kinematics(recording):
     displacement + unloaded equilibrium height), at the material point s = x - k l of
     physics.md section 4, to 1e-9 m, at every pose frame."""
     from floating_bridge_twin.core.kinematics import kinematics, point_world
-    from floating_bridge_twin.io.recording import read_metadata
+    from floating_bridge_twin.io.mcap_read import read_metadata
     from floating_bridge_twin.viz.replay import deck_points, model_from_metadata, \
         theta_from_quaternions
     from floating_bridge_twin.core.state import equilibrium_node_height

@@ -134,7 +134,7 @@ def test_recovered_counts_agree_with_the_rates_and_the_bag(killed_runs):
     and each input topic a prefix
     of the bag's messages shifted by one common offset (the node feeds the bag by node
     time), read with the project's reader from the truncated original."""
-    from floating_bridge_twin.io.recording import read_messages
+    from floating_bridge_twin.io.mcap_read import read_messages
     bag = _bag_log_times()
     checked = 0
     for run in killed_runs:

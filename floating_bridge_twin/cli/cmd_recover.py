@@ -1,7 +1,7 @@
 """``floating-bridge-twin recover RECORDING.mcap [--out FIXED.mcap]``: salvage a recording.
 
 Reads a twin recording that may have been cut short (SIGKILL, power loss, full disk)
-with :func:`floating_bridge_twin.io.recording.recover`, which streams it up to its last
+with :func:`floating_bridge_twin.io.recover.recover`, which streams it up to its last
 complete chunk, and prints a JSON summary: per-topic counts, first and last log time
 (ns), whether the file was finished, why reading stopped, skipped chunks, topics and
 types.  With ``--out`` the recovered data is written to a new, finished MCAP file that
@@ -21,7 +21,7 @@ __all__ = ['summary_dict']
 
 
 def summary_dict(s) -> dict:
-    """The JSON-able form of a :class:`~floating_bridge_twin.io.recording.RecoverySummary`."""
+    """The JSON-able form of a :class:`~floating_bridge_twin.io.recover.RecoverySummary`."""
     span = None
     if s.first_log_time_ns is not None and s.last_log_time_ns is not None:
         span = (s.last_log_time_ns - s.first_log_time_ns) * 1e-9
@@ -42,7 +42,7 @@ def summary_dict(s) -> dict:
 
 
 def _cmd_recover(args) -> int:
-    from floating_bridge_twin.io.recording import recover
+    from floating_bridge_twin.io.recover import recover
     s = recover(args.recording, args.out, overwrite=args.overwrite)
     json.dump(summary_dict(s), sys.stdout, indent=2)
     sys.stdout.write('\n')

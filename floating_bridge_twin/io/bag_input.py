@@ -1,9 +1,10 @@
 """Vehicle input bags (MCAP) to numpy arrays, input events and a vehicle tracker.
 
-No rclpy: a bag is read with the ``mcap`` stream reader (one linear pass, so
-a file cut short by a crash gives back everything up to its last complete
-chunk) and the CDR payloads of the contract topics are decoded with the
-``rosbags`` Kilted typestore.
+No rclpy: a bag is read through the one MCAP reading path
+(:mod:`floating_bridge_twin.io.mcap_read`: one linear pass, so a file cut short by a
+crash gives back everything up to its last complete chunk; a corrupt chunk is a
+BagError) and the CDR payloads of the contract topics are decoded by its decoder
+with the bundled definitions of the contract types.
 
 Topic contract (see ``bags/README.md``):
 
@@ -22,7 +23,6 @@ from __future__ import annotations
 
 import math
 import os
-import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -31,7 +31,7 @@ from typing import Iterable, Iterator, Mapping, NamedTuple, Sequence
 import numpy as np
 
 from floating_bridge_twin.core.errors import BagError, InputError
-from floating_bridge_twin.io.recording import BoundedStream
+from floating_bridge_twin.io.mcap_read import Decoders, McapScan
 from floating_bridge_twin.io.vehicle_profiles import (POSITION_FRAME_ID, TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED,
                                TOPIC_TYPES)
 
@@ -170,9 +170,14 @@ def _full_names(name: str, namespace: str) -> set[str]:
     return {full, full.lstrip('/')}
 
 
-def _typestore():
-    from rosbags.typesys import Stores, get_typestore
-    return get_typestore(Stores.ROS2_KILTED)
+def _contract_schema(msg_type: str):
+    """The bundled ros2msg definition of a contract type, as an MCAP schema record (the
+    decoder caches by schema id, so each type gets its own)."""
+    from mcap.records import Schema
+
+    from floating_bridge_twin.io.msgdefs import MSGDEFS
+    return Schema(id=1 + sorted(MSGDEFS).index(msg_type), name=msg_type, encoding='ros2msg',
+                  data=MSGDEFS[msg_type].encode('utf-8'))
 
 
 def _normalize_type(name: str) -> str:
@@ -182,99 +187,26 @@ def _normalize_type(name: str) -> str:
     return name
 
 
-class _Raw(NamedTuple):
-    log_ns: int
-    data: bytes
-
-
-def _scan(path: Path) -> tuple[dict[int, object], dict[int, object], dict[int, list[_Raw]],
+def _scan(path: Path) -> tuple[dict[int, object], dict[int, object], dict[int, list],
                                dict[str, dict[str, str]], bool]:
-    """One linear pass: schemas, channels, raw messages per channel, metadata, truncated."""
-    from mcap.exceptions import EndOfFile, InvalidMagic, McapError
-    from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
-    from mcap.stream_reader import StreamReader, breakup_chunk
-    from zstandard import ZstdError
-
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
-    messages: dict[int, list[_Raw]] = {}
-    metadata: dict[str, dict[str, str]] = {}
-    truncated = False
-    saw_footer = False
-    try:
-        with open(path, 'rb') as f:
-            try:
-                # No read past the end of the file (a record claiming more is truncation,
-                # never an allocation of the claimed size); chunks are opened here so
-                # their claimed uncompressed size can be checked before decompressing.
-                stream = BoundedStream(f, os.fstat(f.fileno()).st_size)
-                for record in _records(StreamReader(stream, validate_crcs=True,
-                                                    emit_chunks=True,
-                                                    record_size_limit=None).records,
-                                       path, Chunk, breakup_chunk):
-                    if isinstance(record, Message):
-                        if record.log_time > _INT64_MAX:
-                            raise BagError(
-                                f'{path} is corrupt: message log_time {record.log_time} ns on '
-                                f'channel {record.channel_id} does not fit in int64')
-                        messages.setdefault(record.channel_id, []).append(
-                            _Raw(int(record.log_time), bytes(record.data)))
-                    elif isinstance(record, Channel):
-                        channels[record.id] = record
-                    elif isinstance(record, Schema):
-                        schemas[record.id] = record
-                    elif isinstance(record, Metadata):
-                        metadata[record.name] = dict(record.metadata)
-                    elif isinstance(record, Footer):
-                        saw_footer = True
-            except BagError:
-                raise
-            except InvalidMagic as err:
-                # Raised for the opening magic, or for the closing one after a Footer
-                # (then every record was read and the data is complete).
-                if not saw_footer:
-                    raise BagError(f'{path} is not an MCAP file (bad magic bytes)') from err
-            except EndOfFile as err:
-                if f.tell() <= 8 and not (messages or channels or schemas):
-                    raise BagError(f'{path} is not an MCAP file (empty or shorter than '
-                                   f'the 8-byte magic)') from err
-                truncated = not saw_footer
-            except (McapError, ValueError, struct.error, OSError, MemoryError, OverflowError,
-                    IndexError, KeyError, EOFError, ZstdError, RuntimeError) as err:
-                # (ZstdError: a damaged zstd chunk; RuntimeError: a damaged lz4 one.)
-                # What a parser meets in a damaged file (lengths, strings, compression).
+    """One pass of the shared reader: schemas, channels, Message records per channel id,
+    metadata, truncated.  A skipped chunk or unreadable data is a BagError (the reader's
+    policy for callers that hand data on); a cut tail is kept as ``truncated``."""
+    messages: dict[int, list] = {}
+    with McapScan(path) as scan:
+        for _, channel, message in scan.messages():
+            if message.log_time > _INT64_MAX:
                 raise BagError(
-                    f'{path} is corrupt: {type(err).__name__}: {err} (after '
-                    f'{sum(len(v) for v in messages.values())} readable messages)') from err
-    except FileNotFoundError as err:
-        raise BagError(f'bag file {path} does not exist') from err
-    except IsADirectoryError as err:
-        raise BagError(f'bag path {path} is a directory, expected an .mcap file') from err
-    except PermissionError as err:
-        raise BagError(f'bag file {path} is not readable: {err}') from err
+                    f'{path} is corrupt: message log_time {message.log_time} ns on '
+                    f'{channel.topic!r} does not fit in int64')
+            messages.setdefault(channel.id, []).append(message)
+        scan.status.raise_if_damaged()
+    truncated = not scan.status.complete
     if truncated and not messages:
         raise BagError(
             f'{path} is truncated (no MCAP footer) and holds no complete chunk or message '
-            f'to recover')
-    return schemas, channels, messages, metadata, truncated
-
-
-#: Largest uncompressed chunk a vehicle bag may have (bytes); bounds memory on a
-#: corrupt or hostile file (rosbag2 writes chunks of under 1 MiB by default).
-MAX_CHUNK_BYTES = 256 * 1024 * 1024
-
-
-def _records(outer, path: Path, chunk_type, breakup):
-    """Records of a stream with chunks opened in place, refusing oversized chunks."""
-    for record in outer:
-        if isinstance(record, chunk_type):
-            if record.uncompressed_size > MAX_CHUNK_BYTES:
-                raise BagError(
-                    f'{path} is corrupt: a chunk claims {record.uncompressed_size} '
-                    f'uncompressed bytes, over the {MAX_CHUNK_BYTES}-byte limit')
-            yield from breakup(record, validate_crc=True)
-        else:
-            yield record
+            f'to recover ({scan.status.diagnostic})')
+    return scan.schemas, scan.channels, messages, scan.metadata_dict, truncated
 
 
 def _resolve_path(path: str | os.PathLike) -> Path:
@@ -342,23 +274,18 @@ def read_vehicle_bag(path: str | os.PathLike, *, namespace: str = '/',
             f'{p}: missing required topic(s) {", ".join(missing)} (namespace {namespace!r}); '
             f'topics in the bag: {present or "none"}')
 
-    ts = _typestore()
+    decoders = Decoders(p)
     out_of_order, nonfinite, invalid = {}, {}, {}
     series = {}
     for name in TOPIC_TYPES:
-        recs = [r for cid in chan_of[name] for r in raw.get(cid, [])]
+        recs = [(channels[cid], r) for cid in chan_of[name] for r in raw.get(cid, [])]
         # Several channels may carry one topic: disorder is counted per channel.
-        log = np.array([r.log_ns for r in recs], dtype=np.int64)
+        log = np.array([r.log_time for _, r in recs], dtype=np.int64)
         values = np.empty(len(recs))
         stamps = np.empty(len(recs), dtype=np.int64)
-        msgtype = TOPIC_TYPES[name]
-        for i, r in enumerate(recs):
-            try:
-                msg = ts.deserialize_cdr(r.data, msgtype)
-            except Exception as err:  # rosbags raises assorted errors on bad CDR
-                raise BagError(
-                    f'{p}: message {i} on {found_topic[name]!r} could not be decoded as '
-                    f'{msgtype}: {type(err).__name__}: {err}') from err
+        schema = _contract_schema(TOPIC_TYPES[name])
+        for i, (channel, r) in enumerate(recs):
+            msg = decoders.decode(schema, channel, r)
             if name == TOPIC_POSITION:
                 if msg.header.frame_id != POSITION_FRAME_ID:
                     raise BagError(
@@ -368,7 +295,7 @@ def read_vehicle_bag(path: str | os.PathLike, *, namespace: str = '/',
                     msg.header.stamp.nanosec)
                 values[i] = msg.point.x
             else:
-                stamps[i] = r.log_ns
+                stamps[i] = r.log_time
                 values[i] = msg.data
         key = stamps
         disorder = 0

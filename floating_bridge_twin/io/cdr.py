@@ -4,9 +4,9 @@ Building a ``geometry_msgs/PoseArray`` of 1000 poses from rclpy message objects
 costs ~20 ms and serialising it again ~4 ms: more than a 100 Hz tick. These
 functions write the same bytes (XCDR1, little endian, the encoding rclpy and
 rosbag2 use) straight from numpy arrays in microseconds; the node publishes them
-with ``Publisher.publish(bytes)`` and records them as they are. A test checks that
-rclpy decodes them to the same message (rclpy's own bytes differ only in the
-uninitialised alignment padding, which ours sets to zero).
+with ``Publisher.publish(bytes)`` and records them as they are. test_cdr.py checks
+them against rclpy's serialize_message byte for byte (rclpy leaves alignment padding
+uninitialised; ours is zero, and the test proves each differing byte is padding).
 """
 
 from __future__ import annotations
@@ -72,7 +72,8 @@ def pose_array_cdr(t_ns: int, frame_id: str, position_m: np.ndarray,
     w = _Writer()
     w.header(t_ns, frame_id)
     w.u32(p.shape[0])
-    w.f64_array(np.concatenate([p, q], axis=1))
+    if p.shape[0]:      # a sequence of structs aligns at its first double: none if empty
+        w.f64_array(np.concatenate([p, q], axis=1))
     return w.bytes()
 
 
@@ -86,5 +87,5 @@ def float64_multiarray_cdr(data: np.ndarray, label: str = '') -> bytes:
     w.u32(d.size)               # stride
     w.u32(0)                    # layout.data_offset
     w.u32(d.size)
-    w.f64_array(d)
+    w.f64_array(d)              # a double sequence aligns to 8 even when empty, as rclpy
     return w.bytes()

@@ -3,7 +3,7 @@
 Closing, compressing and flushing an MCAP chunk takes up to tens of milliseconds;
 done inside a 10 ms tick it costs overruns. The node hands each serialised message
 to :class:`RecordWriter` (microseconds) and a daemon thread writes it to the
-:class:`~floating_bridge_twin.io.recording.McapRecorder`. The queue is bounded
+:class:`~floating_bridge_twin.io.recorder.McapRecorder`. The queue is bounded
 (``max_items``): if the disk stalls that long, new messages are dropped and
 counted (``dropped``) rather than growing memory or blocking the twin. ``close``
 drains what is queued, so a clean stop loses nothing; a SIGKILL loses at most

@@ -849,7 +849,7 @@ class TwinNode(Node):
         record_overwrite) or bad rotation limits stop the start (a configuration error);
         a path outside record_dir or a file that cannot be created leaves the twin running
         unrecorded, with ``recording_error`` reported as ERROR on diagnostics."""
-        from floating_bridge_twin.io.recording import McapRecorder
+        from floating_bridge_twin.io.recorder import McapRecorder
         max_bytes = self.get_parameter('record_max_bytes').value
         max_dur_s = self.get_parameter('record_max_duration_s').value
         if isinstance(max_bytes, bool) or not isinstance(max_bytes, int) or max_bytes < 0:

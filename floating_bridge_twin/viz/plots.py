@@ -94,7 +94,7 @@ def _load_csv(p: Path, config) -> History:
 
 
 def _load_mcap(p: Path, config) -> History:
-    from floating_bridge_twin.io.recording import read_messages, read_metadata
+    from floating_bridge_twin.io.mcap_read import read_messages, read_metadata
     from floating_bridge_twin.viz.replay import model_from_metadata
     model = model_from_metadata(read_metadata(p)) or _default_model(config)
     t_d, d, t_x, x = [], [], [], []

@@ -55,7 +55,7 @@ import rerun.blueprint as rrb
 
 from floating_bridge_twin.core.errors import BagError, BridgeTwinError, InputError
 from floating_bridge_twin.core.model import BridgeModel
-from floating_bridge_twin.io.recording import read_messages, read_metadata
+from floating_bridge_twin.io.mcap_read import read_messages, read_metadata
 
 __all__ = ['APP_ID', 'DEFAULT_NODES', 'STOP_TOLERANCE_RAD', 'ReplaySummary', 'blueprint',
            'box_centers', 'deck_points', 'hinge_points', 'model_from_metadata', 'replay',
