@@ -4,36 +4,28 @@ Messages are real: rclpy messages serialised with serialize_message, or the nump
 encoders of io.cdr (the recorder takes CDR bytes only).  Files written by McapRecorder
 are read back by independent readers (rosbags' AnyReader and mcap_ros2's
 read_ros2_messages), and the failure paths (existing file, path traversal, unwritable
-directory, disk full, SIGKILL) are exercised for real: subprocesses are SIGKILLed or run
-with a file-size limit.  Bad and damaged files are in test_mcap_read.py.
+directory, disk full at open) are exercised for real.  A full disk mid-run and SIGKILL
+are in test_recording_crash.py, bad and damaged files in test_mcap_read.py.
 """
 
 from __future__ import annotations
 
 import importlib.util
-import json
 import os
-import signal
-import struct
-import subprocess
-import sys
 import threading
-import time
-import tracemalloc
 import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 from mcap.reader import make_reader
-from mcap.writer import Writer as RawMcapWriter
 from rosbags.highlevel import AnyReader
 
-from floating_bridge_twin.core.errors import BagError, InputError, RecordingError
+from floating_bridge_twin.core.errors import InputError, RecordingError
 from floating_bridge_twin.io.msgdefs import MSGDEFS
 from floating_bridge_twin.io.cdr import float64_multiarray_cdr, pose_array_cdr
 from floating_bridge_twin.io.mcap_read import read_messages, read_metadata
-from floating_bridge_twin.io.recorder import DEFAULT_CHUNK_SIZE, McapRecorder
+from floating_bridge_twin.io.recorder import McapRecorder
 from floating_bridge_twin.io.recover import recover
 
 serialization = pytest.importorskip('rclpy.serialization')
@@ -41,7 +33,6 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
-MAGIC = b'\x89MCAP0\r\n'
 T0 = 1_700_000_000_000_000_000          # a plausible wall-clock epoch, ns
 MS = 1_000_000
 
@@ -84,13 +75,6 @@ def f64(value) -> bytes:
 def f64_array(values) -> bytes:
     """CDR of a std_msgs/Float64MultiArray from the numpy encoder."""
     return float64_multiarray_cdr(np.asarray(values, dtype=float))
-
-
-def child_env():
-    env = dict(os.environ)
-    env['PYTHONPATH'] = str(REPO) + os.pathsep + env.get('PYTHONPATH', '')
-    env['PYTHONDONTWRITEBYTECODE'] = '1'
-    return env
 
 
 def write_simple(path, n=50, topics=('a', 'b'), **kwargs):
@@ -355,57 +339,6 @@ def test_disk_full_at_open():
     rec.close()
 
 
-_RLIMIT_CHILD = r'''
-import json, resource, signal, sys
-from floating_bridge_twin.core.errors import RecordingError
-import numpy as np
-from floating_bridge_twin.io.cdr import float64_multiarray_cdr
-from floating_bridge_twin.io.recorder import McapRecorder
-signal.signal(signal.SIGXFSZ, signal.SIG_IGN)          # get EFBIG instead of a signal
-soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
-resource.setrlimit(resource.RLIMIT_FSIZE, (int(sys.argv[2]), hard))
-rec = McapRecorder(sys.argv[1], chunk_size=4096, compression='none').open()
-rec.register('nodes', 'std_msgs/msg/Float64MultiArray')
-written, error = 0, None
-for i in range(100000):
-    try:
-        assert rec.write('nodes', float64_multiarray_cdr(np.full(32, float(i))), 10**18 + i * 10**7)
-    except RecordingError as err:
-        error = f'{type(err.__cause__).__name__}: {err}'
-        break
-    written += 1
-after = [rec.write('nodes', float64_multiarray_cdr(np.zeros(1)), 2 * 10**18) for _ in range(3)]
-rec.close()
-print(json.dumps({'written': written, 'error': error, 'after': after,
-                  'failed': rec.failed, 'count': rec.counts['nodes']}))
-'''
-
-
-def test_write_error_mid_recording_marks_failed_and_file_stays_recoverable(tmp_path):
-    """A real EFBIG mid-run (file-size rlimit in a child) raises RecordingError once.
-
-    Later writes return False and the process carries on; the messages in the
-    chunks that reached the disk are recovered from the partial file.
-    """
-    path = tmp_path / 'limited.mcap'
-    limit = 150_000
-    proc = subprocess.run([sys.executable, '-c', _RLIMIT_CHILD, str(path), str(limit)],
-                          capture_output=True, text=True, timeout=60, env=child_env())
-    assert proc.returncode == 0, proc.stderr
-    result = json.loads(proc.stdout)
-    assert result['error'] and 'limited.mcap' in result['error']
-    assert 'OSError' in result['error'] or 'Error' in result['error']
-    assert result['after'] == [False, False, False]
-    assert result['failed'] and result['count'] == result['written']
-    assert path.stat().st_size <= limit
-    summary = recover(path)
-    assert not summary.complete
-    per_chunk = 4096 // 300 + 2
-    assert result['written'] - 2 * per_chunk <= summary.message_count <= result['written']
-    values = [int(m.message.data[0]) for m in read_messages(path)]
-    assert values == list(range(summary.message_count))
-
-
 def test_bad_inputs_raise_input_error_naming_the_problem(tmp_path):
     """Timestamps must be non-negative int ns; topics registered; payloads CDR bytes (a
     dict or an unserialised rclpy message is refused, naming the topic and its type)."""
@@ -519,223 +452,3 @@ def test_concurrent_writers_are_serialised(tmp_path):
             t.join()
     assert rec.counts == {f't{k}': 250 for k in range(4)}
     assert len(rosbags_read(path)) == 1000
-
-
-# ============================================================================ crash safety
-def test_chunks_reach_the_disk_while_recording(tmp_path):
-    """While still open, the file already holds everything but the chunk in progress.
-
-    With the default 0.5 s flush interval (log time), messages older than ~0.5 s
-    are on disk; with a size-only policy a 4 KiB chunk is flushed once full.
-    """
-    path = tmp_path / 'open.mcap'
-    rec = McapRecorder(path).open()
-    rec.register('speed', 'std_msgs/msg/Float64')
-    for i in range(120):                                       # 1.2 s of 100 Hz log time
-        rec.write('speed', f64(i), T0 + i * 10 * MS)
-    seen = recover(path)
-    assert not seen.complete
-    assert 100 <= seen.message_count <= 120
-    rec.close()
-    assert recover(path).message_count == 120
-
-    path2 = tmp_path / 'size.mcap'
-    rec2 = McapRecorder(path2, chunk_size=4096, flush_interval_ns=None,
-                        compression='none').open()
-    rec2.register('speed', 'std_msgs/msg/Float64')
-    for i in range(400):                                       # ~16 kB of records
-        rec2.write('speed', f64(i), T0 + i)
-    seen2 = recover(path2).message_count
-    assert 400 - 4096 // 30 <= seen2 < 400
-    rec2.close()
-    assert DEFAULT_CHUNK_SIZE == 64 * 1024
-
-
-_SIGKILL_CHILD = r'''
-import sys, time
-import numpy as np
-from floating_bridge_twin.io.cdr import float64_multiarray_cdr
-from floating_bridge_twin.io.recorder import McapRecorder
-rec = McapRecorder(sys.argv[1], metadata={'params': {'rate_hz': '100.0'}}).open()
-topics = ['t%02d' % k for k in range(12)]
-for t in topics:
-    rec.register(t, 'std_msgs/msg/Float64MultiArray')
-start = time.monotonic()
-i = 0
-while True:
-    log_time = 10**18 + i * 10**7                              # synthetic 100 Hz log time
-    for t in topics:
-        rec.write(t, float64_multiarray_cdr(np.full(8, float(i))), log_time)
-    i += 1
-    print(i * len(topics), flush=True)
-    delay = start + i * 0.01 - time.monotonic()                # real 100 Hz pacing
-    if delay > 0:
-        time.sleep(delay)
-'''
-
-
-def test_sigkill_loses_at_most_the_last_chunk(tmp_path, capsys):
-    """A recorder SIGKILLed after ~1.5 s at 100 Hz x 12 topics keeps all but < 1 s of data.
-
-    Summary-based readers fail on the truncated file; recover() and read_messages()
-    stream it, and recover(out_path=...) rewrites a finished file that rosbags opens.
-    """
-    path = tmp_path / 'killed.mcap'
-    proc = subprocess.Popen([sys.executable, '-c', _SIGKILL_CHILD, str(path)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=child_env())
-    written = 0
-    deadline = time.monotonic() + 30
-    try:
-        for line in proc.stdout:
-            written = int(line)
-            if written >= 12 * 150 or time.monotonic() > deadline:
-                break
-        os.kill(proc.pid, signal.SIGKILL)
-    finally:
-        proc.kill()
-        proc.wait(timeout=10)
-        proc.stdout.close()
-        stderr = proc.stderr.read()
-        proc.stderr.close()
-    assert proc.returncode == -signal.SIGKILL, stderr
-    assert written >= 12 * 150, stderr
-
-    with pytest.raises(Exception):
-        with AnyReader([path]) as reader:
-            list(reader.messages())
-
-    summary = recover(path)
-    one_second = 12 * 100
-    lost = written - summary.message_count
-    with capsys.disabled():
-        print(f'\n[sigkill] written before kill: {written}, recovered: '
-              f'{summary.message_count}, lost: {lost} messages = {lost / 12 / 100:.2f} s')
-    assert not summary.complete
-    assert summary.message_count >= written - one_second
-    assert summary.message_count <= written + 2 * 12          # the child ran on for a tick
-    assert summary.metadata == {'params': {'rate_hz': '100.0'}}
-    assert set(summary.counts) == {f't{k:02d}' for k in range(12)}
-    assert summary.topics['t00'] == 'std_msgs/msg/Float64MultiArray'
-    ticks = -(-summary.message_count // 12)            # a chunk may end inside a tick
-    assert summary.last_log_time_ns == 10**18 + (ticks - 1) * 10**7
-
-    msgs = list(read_messages(path))
-    assert len(msgs) == summary.message_count
-    assert [m.log_time_ns for m in msgs] == sorted(m.log_time_ns for m in msgs)
-    assert all(m.message.data[0] == (m.log_time_ns - 10**18) // 10**7 for m in msgs)
-    with pytest.raises(BagError, match='not a finished MCAP'):
-        list(read_messages(path, allow_truncated=False))
-
-    clean = tmp_path / 'clean.mcap'
-    again = recover(path, clean)
-    assert again.out_path == clean.resolve()
-    assert recover(clean).complete
-    got = rosbags_read(clean)
-    assert len(got) == summary.message_count
-    assert read_metadata(clean) == {'params': {'rate_hz': '100.0'}}
-    with pytest.raises(RecordingError, match='already exists'):
-        recover(path, clean)
-
-
-# ============================================================================ bad files
-def test_truncated_files_recover_up_to_the_cut(tmp_path):
-    """Cutting a finished file anywhere after the header recovers a prefix of its messages;
-    cutting inside the magic or header is a BagError."""
-    src = tmp_path / 'full.mcap'
-    write_simple(src, n=200, topics=('a',), chunk_size=1024, compression='none')
-    data = src.read_bytes()
-    header_end = 8 + 9 + struct.unpack('<Q', data[9:17])[0]     # magic + Header record
-    previous = 0
-    for cut in range(header_end, len(data), max(1, len(data) // 40)):
-        part = tmp_path / f'cut_{cut}.mcap'
-        part.write_bytes(data[:cut])
-        summary = recover(part)
-        assert summary.message_count >= previous       # more bytes never give fewer messages
-        previous = summary.message_count
-        values = [m.message.data for m in read_messages(part)]
-        assert values == [float(i) for i in range(len(values))]
-    assert previous >= 190
-    for cut in (0, 3, 8, 12, header_end - 1):
-        part = tmp_path / f'head_{cut}.mcap'
-        part.write_bytes(data[:cut])
-        with pytest.raises(BagError, match='head_'):
-            recover(part)
-        with pytest.raises(BagError):
-            list(read_messages(part))
-
-
-@pytest.mark.parametrize('content,match', [
-    (b'', 'empty'),
-    (b'hello, this is not a bag at all\n' * 10, 'not an MCAP file'),
-    (bytes(range(256)) * 8, 'not an MCAP file'),
-    (MAGIC + b'\x01' + struct.pack('<Q', 2**62) + b'junk', 'truncated before its MCAP header'),
-    (MAGIC + b'\x0f' + struct.pack('<Q', 4) + bytes(4), 'does not start with an MCAP header'),
-    (MAGIC + bytes(np.random.default_rng(7).integers(0, 256, 4000, dtype=np.uint8)),
-     'MCAP'),
-])
-def test_garbage_files_raise_bag_error_with_bounded_memory(tmp_path, content, match):
-    """Non-MCAP or garbage files give a BagError (no raw traceback, no huge allocation)."""
-    path = tmp_path / 'garbage.mcap'
-    path.write_bytes(content)
-    tracemalloc.start()
-    try:
-        with pytest.raises(BagError, match=match):
-            recover(path)
-        with pytest.raises(BagError, match=match):
-            list(read_messages(path))
-        peak = tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
-    assert peak < 20 * 2**20
-
-
-def test_missing_path_and_directory_raise_bag_error(tmp_path):
-    """A missing file or a directory is reported as BagError naming it."""
-    with pytest.raises(BagError, match='does not exist'):
-        recover(tmp_path / 'nope.mcap')
-    with pytest.raises(BagError, match='directory'):
-        list(read_messages(tmp_path))
-
-
-def test_corrupt_chunk_is_skipped_by_recover_and_reported_by_read_messages(tmp_path):
-    """A flipped byte inside one chunk loses only that chunk in recover(); read_messages
-    raises BagError instead of returning silently incomplete data."""
-    src = tmp_path / 'flip.mcap'
-    write_simple(src, n=300, topics=('a',), chunk_size=1024, compression='none')
-    data = bytearray(src.read_bytes())
-    data[len(data) // 3] ^= 0xFF
-    bad = tmp_path / 'flipped.mcap'
-    bad.write_bytes(bytes(data))
-    summary = recover(bad)
-    assert summary.skipped_chunks == 1
-    assert 300 - 1024 // 30 - 5 <= summary.message_count < 300
-    with pytest.raises(BagError, match='flipped.mcap'):
-        list(read_messages(bad))
-
-
-def _foreign_mcap(path, schema_encoding, schema_data, message_encoding, payload):
-    with open(path, 'wb') as f:
-        writer = RawMcapWriter(f)
-        writer.start(profile='ros2', library='test')
-        schema_id = writer.register_schema('custom/msg/Thing', schema_encoding, schema_data)
-        channel_id = writer.register_channel('thing', message_encoding, schema_id)
-        writer.add_message(channel_id, T0, payload, T0)
-        writer.finish()
-
-
-@pytest.mark.parametrize('schema_encoding,schema_data,message_encoding,match', [
-    ('jsonschema', b'{"type": "object"}', 'json', 'only cdr \\+ ros2msg'),
-    ('ros2msg', b'float64 x\nthis is { not a field ]\n', 'cdr', 'could not be parsed'),
-    ('ros2msg', b'float64 x\n', 'cdr', 'does not decode'),
-])
-def test_unknown_or_broken_schema_raises_bag_error(tmp_path, schema_encoding, schema_data,
-                                                   message_encoding, match):
-    """Files whose schema cannot be decoded (foreign encoding, broken text, short payload)
-    give BagError naming the topic, from both read_messages and recover."""
-    path = tmp_path / 'foreign.mcap'
-    _foreign_mcap(path, schema_encoding, schema_data, message_encoding, b'\x00\x01\x00\x00')
-    with pytest.raises(BagError, match=match):
-        list(read_messages(path))
-    with pytest.raises(BagError, match="'thing'"):
-        recover(path)

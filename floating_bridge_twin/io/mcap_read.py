@@ -12,8 +12,9 @@ Damage policy (the same for every caller; what was found is in :class:`ReadStatu
   claims more than :data:`MAX_CHUNK_BYTES` uncompressed bytes is skipped and counted
   (``corrupt_chunks``); the scan goes on with the next record.  Messages whose channel
   was defined only in a skipped chunk are counted in ``lost_messages``.
-- Data that does not parse as MCAP records outside a chunk, or a data-section CRC
-  mismatch, ends the scan (``unreadable``).
+- Data that does not parse as MCAP records outside a chunk ends the scan
+  (``unreadable``); so does a data-section CRC mismatch that no skipped chunk explains
+  (damage outside the chunks, which their own CRCs do not cover).
 - A file that ends inside a record or without a footer (SIGKILLed writer) ends the scan
   there (``truncated``); what came before is kept.
 - Callers that hand data on (:func:`read_messages`, ``read_vehicle_bag``) call
@@ -236,12 +237,19 @@ class McapScan:
                         '(truncated, e.g. by SIGKILL)')
                 break
             except CRCValidationError as err:
-                if isinstance(err.record, DataEnd):
+                if not isinstance(err.record, DataEnd):     # not raised with emit_chunks
+                    st.unreadable = True
+                    st.note(f'CRC mismatch: {err}')
+                    break
+                # Every data record was read (the writer finished the file); only the
+                # summary, an index, is left unread.  A skipped chunk explains the
+                # mismatch; otherwise bytes outside the chunks were damaged.
+                st.complete = True
+                if not st.corrupt_chunks:
                     st.unreadable = True
                     st.note(f'data section CRC mismatch ({err}): bytes outside the chunks '
                             'are damaged')
-                    break
-                raise
+                break
             except _PARSE_ERRORS as err:
                 if first:
                     raise BagError(

@@ -453,7 +453,8 @@ class McapRecorder:
         self._paths.append(path)
         try:
             writer = _McapWriter(sink, chunk_size=self._chunk_size,
-                                 compression=self._compression, enable_crcs=True)
+                                 compression=self._compression, enable_crcs=True,
+                                 enable_data_crcs=True)    # readers check both (mcap_read)
             writer.start(profile='ros2', library=LIBRARY)
             opened = _OpenFile(path, sink, writer, {}, last_flush_wall=time.monotonic())
             for name, record in self._metadata:

@@ -110,7 +110,8 @@ class _RecoveryWriter:
         except OSError as err:
             raise RecordingError(f'recover(): cannot create {str(self.path)!r}: {err}') from err
         self._sink = CountingSink(self._f)
-        self._writer = _McapWriter(self._sink, chunk_size=DEFAULT_CHUNK_SIZE * 16)
+        self._writer = _McapWriter(self._sink, chunk_size=DEFAULT_CHUNK_SIZE * 16,
+                                   enable_crcs=True, enable_data_crcs=True)
         self._schemas: dict[int, int] = {}      # source schema id -> output schema id
         self._channels: dict[int, int] = {}     # source channel id -> output channel id
         self._done = False
