@@ -2,5 +2,5 @@
 path (used by bag input, recovery and replay), recovery of truncated recordings, vehicle bag
 input, message definitions and CDR encoders, and the topic contract (``contract``).
 
-Imports ``core``, mcap, mcap-ros2-support and rosbags; never rclpy.
+Imports ``core``, mcap and mcap-ros2-support; never rclpy (nor rosbags, kept for tests).
 """

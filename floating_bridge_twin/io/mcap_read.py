@@ -83,7 +83,7 @@ class ReadStatus:
     path: Path
     size_bytes: int                 #: file size, bytes
     bytes_read: int = 0             #: bytes consumed by the scan
-    messages: int = 0               #: messages handed to the caller
+    messages: int = 0               #: readable messages found (before any topic filter)
     complete: bool = False          #: the footer was reached (the file was finished)
     truncated: bool = False         #: the file ends inside a record or without a footer
     unreadable: bool = False        #: the scan stopped at data that is not MCAP records
