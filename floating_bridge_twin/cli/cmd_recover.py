@@ -3,11 +3,12 @@
 Reads a twin recording that may have been cut short (SIGKILL, power loss, full disk)
 with :func:`floating_bridge_twin.io.recover.recover`, which streams it up to its last
 complete chunk, and prints a JSON summary: per-topic counts, first and last log time
-(ns), whether the file was finished, why reading stopped, skipped chunks, topics and
-types.  With ``--out`` the recovered data is written to a new, finished MCAP file that
-every reader (rosbags, mcap_ros2, ``ros2 bag``, Foxglove) opens.  A file that is not an
-MCAP recording at all, or an existing ``--out`` (without ``--overwrite``), is a
-one-line error with exit status 2.
+(ns), whether the file was finished, why reading stopped, whether it was cut or damaged,
+skipped chunks and the messages lost with them, topics and types (the fields of
+:class:`~floating_bridge_twin.io.mcap_read.ReadStatus`).  With ``--out`` the recovered
+data is written to a new, finished MCAP file that every reader (rosbags, mcap_ros2,
+``ros2 bag``, Foxglove) opens.  A file that is not an MCAP recording at all, or an
+existing ``--out`` (without ``--overwrite``), is a one-line error with exit status 2.
 """
 
 from __future__ import annotations
@@ -34,7 +35,10 @@ def summary_dict(s) -> dict:
         'last_log_time_ns': s.last_log_time_ns,
         'span_s': span,
         'stopped_because': s.error,
+        'truncated': s.status.truncated,
+        'damaged': s.status.damaged,
         'skipped_chunks': s.skipped_chunks,
+        'lost_messages': s.status.lost_messages,
         'topics': dict(sorted(s.topics.items())),
         'metadata_records': sorted(s.metadata),
         'out': str(s.out_path) if s.out_path is not None else None,
