@@ -267,6 +267,33 @@ def test_one_corrupt_chunk_policy_for_bag_input_recover_and_replay(tmp_path, kin
         read_vehicle_bag(bad)
 
 
+
+def test_channels_of_a_skipped_chunk_come_from_the_summary(tmp_path):
+    """The recorder defines its channels in the first chunk.  With that chunk corrupt, a
+    finished file still gives every other message (its channels come from the summary,
+    which repeats them; rosbags reads recover's rewrite with the same count); cut short
+    (no summary), those messages are counted as lost, not silently dropped."""
+    good = vehicle_recording(tmp_path / 'good.mcap')
+    total = rosbags_count(good)
+    index = chunk_indexes(good)[0]
+    data = bytearray(good.read_bytes())
+    data[index.chunk_start_offset + index.chunk_length // 2] ^= 0xFF
+    bad = tmp_path / 'first_chunk.mcap'
+    bad.write_bytes(bytes(data))
+    s = recover(bad, tmp_path / 'out.mcap')
+    assert s.skipped_chunks == 1 and s.status.lost_messages == 0
+    assert 0 < s.message_count < total
+    assert rosbags_count(tmp_path / 'out.mcap') == s.message_count
+    assert set(s.topics) == {'/vehicle/speed', '/vehicle/position'}
+    cut = tmp_path / 'first_chunk_cut.mcap'
+    cut.write_bytes(bytes(data[:len(data) // 2]))
+    s = recover(cut)
+    assert s.skipped_chunks == 1 and s.message_count == 0 and s.status.lost_messages > 0
+    assert 'skipped' in s.error and not s.complete
+    with pytest.raises(BagError, match='first_chunk_cut.*corrupt'):
+        list(read_messages(cut))
+
+
 def test_truncated_file_policy_for_bag_input_recover_and_replay(tmp_path):
     """The same recording cut at 60 %: read_messages yields a prefix of the full file's
     messages (and refuses with allow_truncated=False, naming the file); recover reports

@@ -217,3 +217,61 @@ def test_sigkill_loses_at_most_the_last_chunk(tmp_path, capsys):
     assert read_metadata(clean) == {'params': {'rate_hz': '100.0'}}
     with pytest.raises(RecordingError, match='already exists'):
         recover(path, clean)
+
+
+_CUT_CHILD = r'''
+import json, resource, signal, sys
+import numpy as np
+from floating_bridge_twin.core.errors import RecordingError
+from floating_bridge_twin.io.cdr import float64_multiarray_cdr
+from floating_bridge_twin.io.recorder import McapRecorder
+path, limit = sys.argv[1], int(sys.argv[2])
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)          # get EFBIG instead of a signal
+if limit:
+    resource.setrlimit(resource.RLIMIT_FSIZE,
+                       (limit, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
+rec = McapRecorder(path, chunk_size=4096, compression='none', flush_interval_ns=None).open()
+rec.register('nodes', 'std_msgs/msg/Float64MultiArray')
+written = 0
+for i in range(400):
+    try:
+        if not rec.write('nodes', float64_multiarray_cdr(np.full(32, float(i))),
+                         10**18 + i * 10**7):
+            break
+    except RecordingError:
+        break
+    written += 1
+rec.close()
+print(json.dumps({'written': written, 'count': rec.counts['nodes']}))
+'''
+
+
+def test_failed_write_leaves_only_messages_counted_as_written(tmp_path):
+    """A size limit just past the end of chunk 3 (inside the message index written with
+    it): the write that closes chunk 3 fails although the whole chunk, with the message
+    whose write raised, reached the disk.  The recorder cuts the file back to the end of
+    chunk 2, so recover finds exactly the messages of chunks 0-2, never more than the
+    recorder counted as written.  (Chunks close on size only, so the layout is the same
+    as in an unlimited reference run.)"""
+    from mcap.reader import make_reader
+    ref = tmp_path / 'ref.mcap'
+    proc = subprocess.run([sys.executable, '-c', _CUT_CHILD, str(ref), '0'],
+                          capture_output=True, text=True, timeout=60, env=child_env())
+    assert proc.returncode == 0, proc.stderr
+    with open(ref, 'rb') as f:
+        reader = make_reader(f)
+        chunks = sorted(reader.get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+        times = [m.log_time for _, _, m in reader.iter_messages()]
+    per_chunk = [sum(1 for t in times if c.message_start_time <= t <= c.message_end_time)
+                 for c in chunks[:4]]
+    limit = chunks[3].chunk_start_offset + chunks[3].chunk_length + 5
+    path = tmp_path / 'cut.mcap'
+    proc = subprocess.run([sys.executable, '-c', _CUT_CHILD, str(path), str(limit)],
+                          capture_output=True, text=True, timeout=60, env=child_env())
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout)
+    assert result['written'] == result['count'] == sum(per_chunk) - 1
+    assert path.stat().st_size == chunks[3].chunk_start_offset
+    summary = recover(path)
+    assert summary.message_count == sum(per_chunk[:3]) <= result['written']
+    assert summary.status.truncated and not summary.status.damaged

@@ -11,7 +11,8 @@ Damage policy (the same for every caller; what was found is in :class:`ReadStatu
 - A chunk that fails its CRC, does not decompress, has unreadable inner records, or
   claims more than :data:`MAX_CHUNK_BYTES` uncompressed bytes is skipped and counted
   (``corrupt_chunks``); the scan goes on with the next record.  Messages whose channel
-  was defined only in a skipped chunk are counted in ``lost_messages``.
+  was defined only in a skipped chunk take it from the summary of a finished file; in a
+  truncated one they are counted in ``lost_messages``.
 - Data that does not parse as MCAP records outside a chunk ends the scan
   (``unreadable``); so does a data-section CRC mismatch that no skipped chunk explains
   (damage outside the chunks, which their own CRCs do not cover).
@@ -20,15 +21,19 @@ Damage policy (the same for every caller; what was found is in :class:`ReadStatu
 - Callers that hand data on (:func:`read_messages`, ``read_vehicle_bag``) call
   :meth:`ReadStatus.raise_if_damaged`: a skipped chunk or unreadable data is a
   :class:`~floating_bridge_twin.core.errors.BagError` naming the file, what was wrong and
-  where, pointing to ``recover``.  :func:`~floating_bridge_twin.io.recover.recover`
-  salvages what is readable and reports the same status.
+  where, pointing to ``recover`` (read_messages raises after yielding what it read,
+  read_vehicle_bag before returning anything).  A cut tail is not an error for them
+  (``allow_truncated``; ``VehicleInputs.truncated``).
+  :func:`~floating_bridge_twin.io.recover.recover` salvages what is readable and
+  reports the same status.
 - Problems before the first record (missing, empty, not MCAP, cut inside the header) are
   always a BagError.
 
 Decoding: one decoder for every reader, mcap_ros2's ``DecoderFactory`` (public API),
 built from the ``ros2msg`` schema text.  It decodes any self-describing ROS 2 MCAP
-without a type store, and its objects are what replay and plots consume; rosbags stays a
-test-side, independent reader.
+without a type store, and its objects are what replay and plots consume (bag input
+gives it the bundled definitions of the contract types instead of the file's text);
+rosbags stays a test-side, independent reader.
 """
 
 from __future__ import annotations
@@ -184,6 +189,7 @@ class McapScan:
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
         self.metadata: list[Metadata] = []
+        self._summary_cache: tuple[list, dict, dict] | None = None
 
     def __enter__(self) -> McapScan:
         return self
@@ -301,6 +307,8 @@ class McapScan:
         for number, item in self._records(chunks):
             if isinstance(item, Message):
                 channel = self.channels.get(item.channel_id)
+                if channel is None and st.corrupt_chunks:   # defined in a skipped chunk:
+                    channel = self._from_summary(item.channel_id)  # the summary repeats it
                 schema = None
                 if channel is not None and channel.schema_id:
                     schema = self.schemas.get(channel.schema_id)
@@ -359,35 +367,59 @@ class McapScan:
         while heap:
             yield heapq.heappop(heap)[2]
 
-    def _chunk_start_minima(self) -> list[int] | None:
-        """For chunk k (file order), the least message_start_time of chunks k, k+1, ...;
-        None when the file has no readable chunk index."""
+    def _from_summary(self, channel_id: int) -> Channel | None:
+        """The channel (and its schema) from the summary section of a finished file, for
+        messages whose Channel record was in a skipped chunk."""
+        _, schemas, channels = self._summary()
+        channel = channels.get(channel_id)
+        if channel is not None:
+            self.channels[channel.id] = channel
+            if channel.schema_id in schemas:
+                self.schemas.setdefault(channel.schema_id, schemas[channel.schema_id])
+        return channel
+
+    def _summary(self) -> tuple[list[ChunkIndex], dict[int, Schema], dict[int, Channel]]:
+        """Chunk indexes, schemas and channels of the summary section (read once; empty
+        when the file has no readable footer and summary, e.g. truncated)."""
+        if self._summary_cache is not None:
+            return self._summary_cache
+        indexes: list[ChunkIndex] = []
+        schemas: dict[int, Schema] = {}
+        channels: dict[int, Channel] = {}
+        self._summary_cache = (indexes, schemas, channels)
         size = self.status.size_bytes
         if size < 8 + _FOOTER_BYTES + 8:
-            return None
+            return self._summary_cache
+        position = self._f.tell()
         try:
             self._f.seek(size - 8 - _FOOTER_BYTES)
             tail = self._f.read(_FOOTER_BYTES + 8)
-            if tail[-8:] != MAGIC or tail[0] != 0x02:
-                return None
             summary_start = struct.unpack_from('<Q', tail, 9)[0]
-            if not 8 < summary_start < size - 8 - _FOOTER_BYTES:
-                return None
-            self._f.seek(summary_start)
-            stream = BoundedStream(self._f, size - 8 - _FOOTER_BYTES - summary_start)
-            indexes = []
-            reader = StreamReader(stream, skip_magic=True, record_size_limit=None)
-            with contextlib.suppress(EndOfFile):
-                for record in reader.records:
-                    if isinstance(record, ChunkIndex):
-                        indexes.append(record)
+            if tail[-8:] == MAGIC and tail[0] == 0x02 and (
+                    8 < summary_start < size - 8 - _FOOTER_BYTES):
+                self._f.seek(summary_start)
+                stream = BoundedStream(self._f, size - 8 - _FOOTER_BYTES - summary_start)
+                reader = StreamReader(stream, skip_magic=True, record_size_limit=None)
+                with contextlib.suppress(EndOfFile):
+                    for record in reader.records:
+                        if isinstance(record, ChunkIndex):
+                            indexes.append(record)
+                        elif isinstance(record, Schema):
+                            schemas[record.id] = record
+                        elif isinstance(record, Channel):
+                            channels[record.id] = record
         except (OSError, *_PARSE_ERRORS):
-            return None
+            pass                        # a damaged summary is only a missing index
         finally:
-            self._f.seek(0)
+            self._f.seek(position)
+        return self._summary_cache
+
+    def _chunk_start_minima(self) -> list[int] | None:
+        """For chunk k (file order), the least message_start_time of chunks k, k+1, ...;
+        None when the file has no readable chunk index."""
+        indexes = sorted(self._summary()[0], key=lambda c: c.chunk_start_offset)
         if not indexes:
             return None
-        indexes.sort(key=lambda c: c.chunk_start_offset)
         minima = [0] * len(indexes)
         low = None
         for k in range(len(indexes) - 1, -1, -1):

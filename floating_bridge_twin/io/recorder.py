@@ -16,7 +16,8 @@ such a truncated file back and can rewrite it as a finished MCAP.
 Failure policy: an ``OSError`` while writing (disk full, unwritable directory)
 raises :class:`~floating_bridge_twin.core.errors.RecordingError` once and marks the
 recorder ``failed``; later writes are no-ops returning ``False`` so the node
-keeps running.
+keeps running.  The file is cut back to the end of the last complete write, so it
+holds only messages counted as written (less the chunk that was being written).
 """
 
 from __future__ import annotations
@@ -576,6 +577,15 @@ class McapRecorder:
         current, self._file = self._file, None
         if current is not None:
             close_quietly(current.sink)
+            # Cut the file back to the end of the last write that fully succeeded: a write
+            # that failed part-way may still have put a whole chunk (with the message whose
+            # write raised) on disk, and the file must hold only messages counted as
+            # written.  Shrinking a file works on a full disk and past a size limit.
+            try:
+                if current.path.stat().st_size > current.bytes_at_last_write:
+                    os.truncate(current.path, current.bytes_at_last_write)
+            except OSError:
+                pass
         raise RecordingError(
             f'{self.failed}; recording stopped, later writes are ignored') from err
 
