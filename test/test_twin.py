@@ -343,7 +343,7 @@ def test_recording_batches_a_tick_and_refuses_paths_outside_record_dir(tmp_path)
     """The recording sink writes what it is given (outside a tick at once, inside a tick
     in one batch at its end) to a finished MCAP; a record_path outside record_dir is
     refused: the twin runs unrecorded and its health is ERROR 'record_path refused'."""
-    from floating_bridge_twin.io.recording import read_messages
+    from floating_bridge_twin.io.mcap_read import read_messages
     tw = _twin()
     rec = tw.recording
     rec.open(str(tmp_path / 'r.mcap'), record_dir='', overwrite=False, max_bytes=0,

@@ -1,13 +1,14 @@
 """``floating-bridge-twin recover RECORDING.mcap [--out FIXED.mcap]``: salvage a recording.
 
 Reads a twin recording that may have been cut short (SIGKILL, power loss, full disk)
-with :func:`floating_bridge_twin.io.recording.recover`, which streams it up to its last
+with :func:`floating_bridge_twin.io.recover.recover`, which streams it up to its last
 complete chunk, and prints a JSON summary: per-topic counts, first and last log time
-(ns), whether the file was finished, why reading stopped, skipped chunks, topics and
-types.  With ``--out`` the recovered data is written to a new, finished MCAP file that
-every reader (rosbags, mcap_ros2, ``ros2 bag``, Foxglove) opens.  A file that is not an
-MCAP recording at all, or an existing ``--out`` (without ``--overwrite``), is a
-one-line error with exit status 2.
+(ns), whether the file was finished, why reading stopped, whether it was cut or damaged,
+skipped chunks and the messages lost with them, topics and types (the fields of
+:class:`~floating_bridge_twin.io.mcap_read.ReadStatus`).  With ``--out`` the recovered
+data is written to a new, finished MCAP file that every reader (rosbags, mcap_ros2,
+``ros2 bag``, Foxglove) opens.  A file that is not an MCAP recording at all, or an
+existing ``--out`` (without ``--overwrite``), is a one-line error with exit status 2.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ __all__ = ['summary_dict']
 
 
 def summary_dict(s) -> dict:
-    """The JSON-able form of a :class:`~floating_bridge_twin.io.recording.RecoverySummary`."""
+    """The JSON-able form of a :class:`~floating_bridge_twin.io.recover.RecoverySummary`."""
     span = None
     if s.first_log_time_ns is not None and s.last_log_time_ns is not None:
         span = (s.last_log_time_ns - s.first_log_time_ns) * 1e-9
@@ -34,7 +35,10 @@ def summary_dict(s) -> dict:
         'last_log_time_ns': s.last_log_time_ns,
         'span_s': span,
         'stopped_because': s.error,
+        'truncated': s.status.truncated,
+        'damaged': s.status.damaged,
         'skipped_chunks': s.skipped_chunks,
+        'lost_messages': s.status.lost_messages,
         'topics': dict(sorted(s.topics.items())),
         'metadata_records': sorted(s.metadata),
         'out': str(s.out_path) if s.out_path is not None else None,
@@ -42,7 +46,7 @@ def summary_dict(s) -> dict:
 
 
 def _cmd_recover(args) -> int:
-    from floating_bridge_twin.io.recording import recover
+    from floating_bridge_twin.io.recover import recover
     s = recover(args.recording, args.out, overwrite=args.overwrite)
     json.dump(summary_dict(s), sys.stdout, indent=2)
     sys.stdout.write('\n')

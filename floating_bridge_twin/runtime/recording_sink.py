@@ -1,6 +1,6 @@
 """Where the twin's recorded messages go: the MCAP recorder, its writer thread, one batch per tick.
 
-:class:`RecordingSink` opens the :class:`~floating_bridge_twin.io.recording.McapRecorder`
+:class:`RecordingSink` opens the :class:`~floating_bridge_twin.io.recorder.McapRecorder`
 under ``record_dir`` and hands serialised messages (bytes) to the
 :class:`~floating_bridge_twin.io.record_writer.RecordWriter` thread: inside a tick they are
 collected and handed over in one batch at the tick's end, so the writer's Python work
@@ -39,7 +39,7 @@ class RecordingSink:
         (without ``overwrite``) stops the start (RecordingError); a path outside
         ``record_dir`` or a file that cannot be created leaves the twin running
         unrecorded, with :attr:`error` (or the recorder's ``failed``) reported."""
-        from floating_bridge_twin.io.recording import McapRecorder
+        from floating_bridge_twin.io.recorder import McapRecorder
         raw = Path(record_path).expanduser()
         if record_dir:
             root = Path(record_dir).expanduser().resolve()

@@ -1,7 +1,7 @@
 """Offline replay of a twin recording (MCAP) into rerun, on the recording's own time line.
 
 :func:`replay` reads a recording written by the ``twin`` node (see
-:mod:`floating_bridge_twin.io.recording`) message by message and logs it to a
+:mod:`floating_bridge_twin.io.mcap_read`) message by message and logs it to a
 :class:`rerun.RecordingStream` (never the global one):
 
 ``bridge/pontoons``
@@ -53,7 +53,7 @@ import rerun as rr
 
 from floating_bridge_twin.core.errors import BagError, BridgeTwinError, InputError
 from floating_bridge_twin.core.model import BridgeModel
-from floating_bridge_twin.io.recording import read_messages, read_metadata
+from floating_bridge_twin.io.mcap_read import read_messages, read_metadata
 from floating_bridge_twin.viz.csv_replay import is_csv, replay_csv
 from floating_bridge_twin.viz.scene import DEFAULT_NODES, MARKERS_TOPIC, Scene, blueprint
 from floating_bridge_twin.viz.summary import Progress, ReplaySummary
