@@ -12,6 +12,7 @@ import statistics
 import time
 
 import pytest
+from offline_helpers import offline_q
 
 os.environ['ROS_DOMAIN_ID'] = str(random.randint(1, 101))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -302,31 +303,6 @@ def _sim_clock_feeder(rig, factor, t_start_ns=1_000_000_000_000, warmup_s=1.0):
     return tick
 
 
-def _offline_q(bag, model, vmass, steps, t0, offset):
-    """q after ``steps`` steps of an offline simulate() fed the bag's inputs by the node's
-    rule (events at log time + offset, queried at t0 + k dt)."""
-    from floating_bridge_twin.io.bag_input import VehicleTracker, read_vehicle_bag
-    from floating_bridge_twin.analysis.simulate import simulate
-    events = read_vehicle_bag(bag).schedule()
-    tracker = VehicleTracker(default_mass_kg=vmass)
-    dt_ns = int(round(model.dt * 1e9))
-    it = {'i': 0, 'k': 0}
-
-    def schedule(_t):
-        t_ns = t0 + it['k'] * dt_ns
-        it['k'] += 1
-        while it['i'] < len(events) and events[it['i']].t_ns + offset <= t_ns:
-            e = events[it['i']]
-            tracker.update(e._replace(t_ns=e.t_ns + offset, stamp_ns=e.stamp_ns + offset))
-            it['i'] += 1
-        e = tracker.estimate(t_ns)
-        return (e.x_m, e.speed_m_s, e.mass_kg) if e.has_position else None
-    res = simulate(model, speed_m_s=0.0, mass_kg=0.0, start_x_m=-1.0e6,
-                   duration_s=steps * model.dt, schedule=schedule, keep_history=False)
-    assert res.final_state.steps == steps
-    return res.final_state.q
-
-
 def test_input_bag_matches_offline_simulate_to_the_step():
     """With input_bag = bags/crossing_50t_15ms.mcap (under use_sim_time), the node's
     coordinates after K steps equal an offline simulate() of the same inputs (the same
@@ -349,7 +325,7 @@ def test_input_bag_matches_offline_simulate_to_the_step():
     finally:
         rig.close()
     assert steps > 3000 and offset is not None
-    np.testing.assert_array_equal(_offline_q(bag, model, vmass, steps, t0, offset), q_node)
+    np.testing.assert_array_equal(offline_q(bag, model, vmass, steps, t0, offset), q_node)
 
 
 def _stall_once(rig, at_s, stall_s):
@@ -403,7 +379,7 @@ def test_stall_is_caught_up_not_dropped_and_bag_run_stays_exact():
     finally:
         rig.close()
     assert steps > 2000
-    np.testing.assert_array_equal(_offline_q(bag, model, vmass, steps, t0, offset), q_node)
+    np.testing.assert_array_equal(offline_q(bag, model, vmass, steps, t0, offset), q_node)
 
 
 def test_stall_longer_than_max_lag_drops_and_counts_an_overrun():

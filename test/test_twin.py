@@ -14,12 +14,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from offline_helpers import offline_q
 
 from floating_bridge_twin.analysis.detector import ERROR, WARN
 from floating_bridge_twin.core.config import config_dir
 from floating_bridge_twin.core.model import BridgeModel
 from floating_bridge_twin.core.state import equilibrium_state
-from floating_bridge_twin.io.bag_input import VehicleTracker, read_vehicle_bag
+from floating_bridge_twin.io.bag_input import read_vehicle_bag
 from floating_bridge_twin.io.contract import TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED
 from floating_bridge_twin.runtime import tick_stats
 from floating_bridge_twin.runtime import twin as twin_mod
@@ -142,29 +143,7 @@ def test_stall_is_caught_up_not_dropped_and_bag_run_stays_exact():
     steps = tw.state.steps
     assert steps == (d.t_ns - PERIOD - tw.t0_ns) // 1_000_000    # on the clock again
     np.testing.assert_array_equal(
-        _offline_q(tw.model, 50_000.0, steps, tw.t0_ns, tw.bag_offset_ns), tw.state.q)
-
-
-def _offline_q(model, vmass, steps, t0, offset):
-    """q after ``steps`` steps of an offline simulate() fed the bag by the twin's rule."""
-    from floating_bridge_twin.analysis.simulate import simulate
-    events = read_vehicle_bag(BAG).schedule()
-    tracker = VehicleTracker(default_mass_kg=vmass)
-    dt_ns = int(round(model.dt * 1e9))
-    it = {'i': 0, 'k': 0}
-
-    def schedule(_t):
-        t_ns = t0 + it['k'] * dt_ns
-        it['k'] += 1
-        while it['i'] < len(events) and events[it['i']].t_ns + offset <= t_ns:
-            e = events[it['i']]
-            tracker.update(e._replace(t_ns=e.t_ns + offset, stamp_ns=e.stamp_ns + offset))
-            it['i'] += 1
-        e = tracker.estimate(t_ns)
-        return (e.x_m, e.speed_m_s, e.mass_kg) if e.has_position else None
-    res = simulate(model, speed_m_s=0.0, mass_kg=0.0, start_x_m=-1.0e6,
-                   duration_s=steps * model.dt, schedule=schedule, keep_history=False)
-    return res.final_state.q
+        offline_q(BAG, tw.model, 50_000.0, steps, tw.t0_ns, tw.bag_offset_ns), tw.state.q)
 
 
 def test_stall_longer_than_max_lag_drops_and_counts_an_overrun():
