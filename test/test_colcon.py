@@ -68,6 +68,7 @@ def workspace(tmp_path_factory):
         [colcon, 'build', '--base-paths', 'src', '--event-handlers', 'console_direct-'],
         cwd=ws, env=env, capture_output=True, text=True, timeout=180)
     assert build.returncode == 0, build.stdout + build.stderr
+    _seed_kernel_cache(ws)
     # The environment of `. install/setup.bash`, as a user's shell would have it.
     dump = subprocess.run(
         ['bash', '-c', f'export AMENT_PREFIX_PATH="{VENV}"; . install/setup.bash && env -0'],
@@ -75,6 +76,23 @@ def workspace(tmp_path_factory):
     assert dump.returncode == 0, dump.stderr.decode()
     ros_env = dict(item.split('=', 1) for item in dump.stdout.decode().split('\0') if '=' in item)
     return ws, ros_env
+
+
+def _seed_kernel_cache(ws: Path) -> None:
+    """Copy the source tree's numba cache of the fast kernels next to the installed ones.
+
+    numba accepts a cached kernel only if its source file's mtime and size are those it
+    was compiled from; copytree and colcon's install both keep mtimes, so the installed
+    twin loads the kernels (under a second) instead of compiling them (~35 s of CPU).
+    Where the stamps do not match numba simply compiles: nothing stale can load."""
+    cache = ROOT / PKG / 'core' / 'engines' / '__pycache__'
+    if not cache.is_dir():
+        return
+    for engines in (ws / 'install' / PKG).glob(f'lib/python*/site-packages/{PKG}/core/engines'):
+        dest = engines / '__pycache__'
+        dest.mkdir(exist_ok=True)
+        for f in list(cache.glob('fast_*.nb[ic]')) + list(cache.glob('*.sha256')):
+            shutil.copy2(f, dest / f.name)
 
 
 def _ros2_run_path(ros_env, ws, exe: str) -> Path:
