@@ -5,7 +5,7 @@ Two kinds of output are recorded in ``test/data/golden.json``:
 - the ``simulate`` summary of every bundled scenario (``msg_config/reference_*.yaml``),
   with the wall-clock fields (``wall_time_s``, ``real_time_factor``) removed;
 - the bag-fed twin: the ROS node run in lock-step sim time on the bundled default bag
-  (``make demo``'s run), its ``bridge/node_displacements`` read back from the MCAP
+  (``make demo``'s run, on ``TWIN_BAG``), its ``bridge/node_displacements`` read back from the MCAP
   recording with rosbags: count, shape, SHA-256 of the float64 bytes, min and max (m).
 
 Regenerate only when a change of the physics is intended, and say so in the commit:
@@ -26,6 +26,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 GOLDEN = Path(__file__).resolve().parent / 'data' / 'golden.json'
 SCENARIOS = ('reference_50t.yaml', 'reference_135t.yaml')
+#: The bag the twin is fed: the fast heavy crossing (hinges at their stops, WARN), 12 s of sim time.
+TWIN_BAG = 'crossing_50t_15ms.mcap'
 WALL_KEYS = ('wall_time_s', 'real_time_factor')
 
 
@@ -52,7 +54,7 @@ def twin_displacements(bag: Path | None = None) -> dict:
     """Displacement digest (m) of the lock-step bag-fed twin, read back with rosbags."""
     from rosbags.highlevel import AnyReader
     from floating_bridge_twin.cli import demo
-    bag = Path(bag) if bag is not None else ROOT / 'bags' / 'realistic_crossing_50t.mcap'
+    bag = Path(bag) if bag is not None else ROOT / 'bags' / TWIN_BAG
     with tempfile.TemporaryDirectory() as tmp:
         health = demo.run_twin_demo(bag, Path(tmp))
         rows = []
