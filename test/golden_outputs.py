@@ -53,10 +53,10 @@ def simulate_summaries() -> dict:
 def twin_displacements(bag: Path | None = None) -> dict:
     """Displacement digest (m) of the lock-step bag-fed twin, read back with rosbags."""
     from rosbags.highlevel import AnyReader
-    from floating_bridge_twin.cli import demo
+    from floating_bridge_twin.ros import lockstep
     bag = Path(bag) if bag is not None else ROOT / 'bags' / TWIN_BAG
     with tempfile.TemporaryDirectory() as tmp:
-        health = demo.run_twin_demo(bag, Path(tmp))
+        health = lockstep.run_lockstep(bag, Path(tmp))
         rows = []
         with AnyReader([Path(health['recording'])]) as reader:
             conns = [c for c in reader.connections if c.topic.endswith('bridge/node_displacements')]

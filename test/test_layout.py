@@ -34,8 +34,8 @@ LAYERS = {
 }
 #: Third-party packages the physics layers never import (ROS, MCAP, bags, viewers, plots).
 NOT_IN_CORE_OR_ANALYSIS = ('rclpy', 'mcap', 'mcap_ros2', 'rosbags', 'rerun', 'matplotlib')
-#: Layers that must run without a ROS installation.
-NO_RCLPY = ('core', 'analysis', 'io', 'runtime', 'viz')
+#: Layers that import no rclpy (cli reaches ROS only through ros/).
+NO_RCLPY = ('core', 'analysis', 'io', 'runtime', 'viz', 'cli')
 #: Longest hand-written module (lines); generated modules say so in their first line.
 MAX_LINES = 600
 
@@ -120,9 +120,9 @@ def test_core_and_analysis_import_no_ros_mcap_rosbags_rerun_or_matplotlib():
     assert not bad, '\n'.join(bad)
 
 
-def test_only_ros_and_cli_import_rclpy():
-    """core/, analysis/, io/, runtime/ and viz/ import no rclpy anywhere, so all of them run
-    and are tested without a ROS installation."""
+def test_only_ros_imports_rclpy():
+    """core/, analysis/, io/, runtime/, viz/ and cli/ import no rclpy anywhere (cli reaches
+    ROS only through ros/), so all of them but ros/ run and are tested without ROS."""
     bad = []
     for path in _modules():
         if _layer(path) in NO_RCLPY:

@@ -177,7 +177,7 @@ def test_sigkilled_recording_counts_match_the_bag_and_the_rates(killed_run):
 
 
 def test_demo_runs_the_twin_on_a_bag_and_summarizes_its_recording(tmp_path):
-    """demo.run_twin_demo on the 15 m/s, 50 t bag for 6 s of sim time: one tick per 10 ms
+    """The demo (ros.lockstep.run_lockstep) on the 15 m/s, 50 t bag for 6 s of sim time: one tick per 10 ms
     of /clock (601 ticks, 6000 steps, nothing dropped), the recording read back holds one
     pose and one displacement per tick and exactly the bag's input messages up to the end
     of the run; the fast heavy crossing raises WARN; the summary files say so; a second
