@@ -89,7 +89,9 @@ def killed_runs(tmp_path_factory):
     rng = random.Random(SEED)
     delays = [rng.uniform(0.05, 2.0) for _ in range(RUNS)]
     base = tmp_path_factory.mktemp('sigkill')
-    with ThreadPoolExecutor(max_workers=2) as pool:
+    # one run at a time: a second twin starting up (or recovering) beside a running one
+    # takes its CPU for the whole of a short run, which is not what the rates check
+    with ThreadPoolExecutor(max_workers=1) as pool:
         futures = [pool.submit(_kill_once, base / f'run{i:02d}', d)
                    for i, d in enumerate(delays)]
         return [f.result() for f in futures]
