@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 import pytest
+from tree_helpers import copy_sources
 
 ROOT = Path(__file__).resolve().parent.parent
 PKG = 'floating_bridge_twin'
@@ -53,13 +54,7 @@ def workspace(tmp_path_factory):
     ws = tmp_path_factory.mktemp('ws')
     src = ws / 'src' / PKG
     src.mkdir(parents=True)
-    ignore = shutil.ignore_patterns('__pycache__', '*.pyc', '*.egg-info')
-    for name in SOURCES:
-        p = ROOT / name
-        if p.is_dir():
-            shutil.copytree(p, src / name, ignore=ignore)
-        else:
-            shutil.copy2(p, src / name)
+    copy_sources(SOURCES, src)
     env = dict(os.environ, VIRTUAL_ENV=str(VENV),
                PATH=f"{VENV / 'bin'}{os.pathsep}{os.environ.get('PATH', '')}")
     env.pop('PYTHONPATH', None)

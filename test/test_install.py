@@ -30,7 +30,6 @@ import json
 import os
 import random
 import re
-import shutil
 import signal
 import subprocess
 import sys
@@ -42,6 +41,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from tree_helpers import copy_sources
 from packaging.requirements import Requirement
 from packaging.utils import canonicalize_name
 
@@ -84,13 +84,7 @@ def wheel(tmp_path_factory) -> Path:
     tmp = tmp_path_factory.mktemp('build')
     src = tmp / 'src'
     src.mkdir()
-    ignore = shutil.ignore_patterns('__pycache__', '*.pyc', '*.egg-info')
-    for name in SOURCES:
-        p = ROOT / name
-        if p.is_dir():
-            shutil.copytree(p, src / name, ignore=ignore)
-        else:
-            shutil.copy2(p, src / name)
+    copy_sources(SOURCES, src)
     _pip('wheel', '--no-deps', '--no-build-isolation', '--no-index', '-q',
          '-w', str(tmp / 'dist'), str(src))
     (whl,) = (tmp / 'dist').glob(f'{PKG}-*.whl')

@@ -31,16 +31,9 @@ from floating_bridge_twin.io.recover import recover
 
 serialization = pytest.importorskip('rclpy.serialization')
 from geometry_msgs.msg import PointStamped  # noqa: E402
-from std_msgs.msg import Float64  # noqa: E402
+from record_helpers import MS, T0, f64, write_simple  # noqa: E402
 
 MAGIC = b'\x89MCAP0\r\n'
-T0 = 1_700_000_000_000_000_000          # a plausible wall-clock epoch, ns
-MS = 1_000_000
-
-
-def f64(value) -> bytes:
-    """CDR of a std_msgs/Float64 from rclpy."""
-    return serialization.serialize_message(Float64(data=float(value)))
 
 
 def position(stamp_ns: int, x_m: float, frame: str = 'bridge') -> bytes:
@@ -50,17 +43,6 @@ def position(stamp_ns: int, x_m: float, frame: str = 'bridge') -> bytes:
     msg.header.frame_id = frame
     msg.point.x = float(x_m)
     return serialization.serialize_message(msg)
-
-
-def write_simple(path, n=50, topics=('a', 'b'), **kwargs):
-    """Record n Float64 messages per topic at 100 Hz log time; return the recorder."""
-    with McapRecorder(path, **kwargs) as rec:
-        for topic in topics:
-            rec.register(topic, 'std_msgs/msg/Float64')
-        for i in range(n):
-            for topic in topics:
-                assert rec.write(topic, f64(i), T0 + i * 10 * MS)
-    return rec
 
 
 def vehicle_recording(path, n=300):

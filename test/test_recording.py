@@ -31,10 +31,9 @@ from floating_bridge_twin.io.recover import recover
 serialization = pytest.importorskip('rclpy.serialization')
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
+from record_helpers import MS, T0, f64, write_simple  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
-T0 = 1_700_000_000_000_000_000          # a plausible wall-clock epoch, ns
-MS = 1_000_000
 
 
 def _load_helpers():
@@ -67,25 +66,9 @@ def rosbags_read(path):
     return out
 
 
-def f64(value) -> bytes:
-    """CDR of a std_msgs/Float64 from rclpy."""
-    return serialization.serialize_message(Float64(data=float(value)))
-
-
 def f64_array(values) -> bytes:
     """CDR of a std_msgs/Float64MultiArray from the numpy encoder."""
     return float64_multiarray_cdr(np.asarray(values, dtype=float))
-
-
-def write_simple(path, n=50, topics=('a', 'b'), **kwargs):
-    """Record n Float64 messages per topic at 100 Hz log time; return the recorder."""
-    with McapRecorder(path, **kwargs) as rec:
-        for topic in topics:
-            rec.register(topic, 'std_msgs/msg/Float64')
-        for i in range(n):
-            for topic in topics:
-                assert rec.write(topic, f64(i), T0 + i * 10 * MS)
-    return rec
 
 
 # ============================================================================ round trips

@@ -25,16 +25,9 @@ from floating_bridge_twin.io.recorder import DEFAULT_CHUNK_SIZE, McapRecorder
 from floating_bridge_twin.io.recover import recover
 
 serialization = pytest.importorskip('rclpy.serialization')
-from std_msgs.msg import Float64  # noqa: E402
+from record_helpers import MS, T0, f64  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
-T0 = 1_700_000_000_000_000_000          # a plausible wall-clock epoch, ns
-MS = 1_000_000
-
-
-def f64(value) -> bytes:
-    """CDR of a std_msgs/Float64 from rclpy."""
-    return serialization.serialize_message(Float64(data=float(value)))
 
 
 def rosbags_read(path):
