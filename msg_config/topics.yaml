@@ -66,3 +66,28 @@ outputs:
     rate: '1 Hz'
     meaning: 'node health: `step_time_us`, `tick_time_max_us`, `tick_time_p50_us` / `tick_time_p99_us` (last 1000 ticks), `ticks`, `overruns` (ticks longer than the period, plus ticks that dropped steps), `dropped_steps`, `dropped_s`, `late_ticks` (ticks that ended more than a period behind the clock), `lag_ms` / `max_lag_ms`, input ages (s) and rejected counts, `numerical_errors`, recording state'
     qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 10}
+services:
+  '~/reset':
+    type: std_srvs/srv/Trigger
+    node: both
+    meaning: 'restart the twin from its unloaded equilibrium with no vehicle (an input bag plays again from its start); the recording, counters and parameters stay; published and recorded on `diagnostics` as `<node>: reset`; refused while not configured'
+  '~/get_state':
+    type: lifecycle_msgs/srv/GetState
+    node: managed
+    meaning: 'the lifecycle state (unconfigured, inactive, active, finalized)'
+  '~/change_state':
+    type: lifecycle_msgs/srv/ChangeState
+    node: managed
+    meaning: 'a transition: configure, activate, deactivate, cleanup, shutdown (`floating-bridge-twin lifecycle set`)'
+  '~/get_available_states':
+    type: lifecycle_msgs/srv/GetAvailableStates
+    node: managed
+    meaning: 'every state of the lifecycle'
+  '~/get_available_transitions':
+    type: lifecycle_msgs/srv/GetAvailableTransitions
+    node: managed
+    meaning: 'the transitions possible from the current state'
+  '~/get_transition_graph':
+    type: lifecycle_msgs/srv/GetAvailableTransitions
+    node: managed
+    meaning: 'every transition of the lifecycle'

@@ -24,4 +24,8 @@ twin:
     error_accumulation_m: 0.15   # m, ... raising ERROR (must be > warn)
     lookahead_m: 30.0            # m, window ahead of the vehicle
     stale_after_s: 2.0           # s, input age reported as stale on diagnostics
+    frame_id: bridge             # frame of every published message and marker; one per bridge (read-only)
+    foxglove_port: 0             # TCP port of the Foxglove live view (WebSocket); 0 = off (read-only)
+    foxglove_host: 127.0.0.1     # address it listens on; 127.0.0.1 = this machine only (read-only)
+    rerun_connect: ''            # rerun viewer URL for a live view, e.g. rerun+http://127.0.0.1:9876/proxy; '' = off (read-only)
     use_sim_time: false          # true: follow /clock (e.g. from `play`)

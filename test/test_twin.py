@@ -276,7 +276,7 @@ def test_numerical_error_reports_restarts_and_keeps_going():
     steps = tw.state.steps
     res = d.tick(1)
     assert res.kind == 'numerical' and res.numerical.level == ERROR
-    assert res.numerical.name == 'twin: numerical health'
+    assert res.numerical.name == 'numerical health'
     np.testing.assert_array_equal(
         np.array([float(v) for v in dict(res.numerical.values)['dq'].split(',')]), bad_dq)
     assert tw.numerical_errors == 1 and tw.state.steps == steps and tw.ticks == 51

@@ -16,7 +16,9 @@ from dataclasses import dataclass
 __all__ = ['FRAME_ID', 'INPUT_DEPTH', 'OUTPUT_DEPTH', 'Qos', 'Topic', 'TOPICS', 'INPUTS',
            'OUTPUTS', 'VEHICLE_INPUTS', 'TOPIC_TYPES', 'TOPIC_SPEED', 'TOPIC_POSITION',
            'TOPIC_MASS', 'TOPIC_CLOCK', 'TOPIC_POSES', 'TOPIC_DISP', 'TOPIC_MARKERS',
-           'TOPIC_WARNING', 'TOPIC_ADVISED', 'TOPIC_DIAG', 'topics_yaml', 'readme_table']
+           'TOPIC_WARNING', 'TOPIC_ADVISED', 'TOPIC_DIAG', 'Service', 'SERVICES',
+           'SERVICE_RESET', 'SERVICE_GET_STATE', 'SERVICE_CHANGE_STATE', 'topics_yaml',
+           'readme_table', 'services_table']
 
 #: ``header.frame_id`` of every stamped message of the contract (x along the bridge axis
 #: from its left end, y across, z up; m).
@@ -109,6 +111,40 @@ OUTPUTS = (
           'recording state'),
 )
 TOPICS = {t.name: t for t in INPUTS + OUTPUTS}
+
+
+@dataclass(frozen=True)
+class Service:
+    """One service of the node: name (``~/`` = under the node's name: ``/twin/reset``,
+    ``/<ns>/twin/reset``), type, which node offers it (``both`` or ``managed``) and meaning."""
+
+    name: str
+    type: str
+    node: str
+    meaning: str
+
+
+SERVICE_RESET = '~/reset'
+SERVICE_GET_STATE = '~/get_state'
+SERVICE_CHANGE_STATE = '~/change_state'
+SERVICES = (
+    Service(SERVICE_RESET, 'std_srvs/srv/Trigger', 'both',
+            'restart the twin from its unloaded equilibrium with no vehicle (an input bag '
+            'plays again from its start); the recording, counters and parameters stay; '
+            'published and recorded on `diagnostics` as `<node>: reset`; refused while not '
+            'configured'),
+    Service(SERVICE_GET_STATE, 'lifecycle_msgs/srv/GetState', 'managed',
+            'the lifecycle state (unconfigured, inactive, active, finalized)'),
+    Service(SERVICE_CHANGE_STATE, 'lifecycle_msgs/srv/ChangeState', 'managed',
+            'a transition: configure, activate, deactivate, cleanup, shutdown '
+            '(`floating-bridge-twin lifecycle set`)'),
+    Service('~/get_available_states', 'lifecycle_msgs/srv/GetAvailableStates', 'managed',
+            'every state of the lifecycle'),
+    Service('~/get_available_transitions', 'lifecycle_msgs/srv/GetAvailableTransitions',
+            'managed', 'the transitions possible from the current state'),
+    Service('~/get_transition_graph', 'lifecycle_msgs/srv/GetAvailableTransitions',
+            'managed', 'every transition of the lifecycle'),
+)
 #: The vehicle inputs (also the topics of a vehicle bag), in this order.
 VEHICLE_INPUTS = (TOPIC_SPEED, TOPIC_POSITION, TOPIC_MASS)
 #: Message type of each vehicle input.
@@ -135,6 +171,10 @@ def topics_yaml() -> str:
                       f'    meaning: {_yaml_str(t.meaning)}',
                       f'    qos: {{reliability: {q.reliability}, durability: {q.durability}, '
                       f'history: {q.history}, depth: {q.depth}}}']
+    lines.append('services:')
+    for v in SERVICES:
+        lines += [f"  '{v.name}':", f'    type: {v.type}', f'    node: {v.node}',
+                  f'    meaning: {_yaml_str(v.meaning)}']
     return '\n'.join(lines) + '\n'
 
 
@@ -161,14 +201,25 @@ def readme_table() -> str:
     return '\n'.join(rows) + '\n'
 
 
+def services_table() -> str:
+    """The README's service table (markdown), generated from the contract."""
+    rows = ['| service | type | node | meaning |', '|---|---|---|---|']
+    for v in SERVICES:
+        pkg, _, name = v.type.split('/')
+        rows.append(f'| `{v.name}` | {pkg}/{name} | {v.node} | {v.meaning} |')
+    return '\n'.join(rows) + '\n'
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='python -m floating_bridge_twin.io.contract',
                                  description='print the topic contract')
     g = ap.add_mutually_exclusive_group(required=True)
     g.add_argument('--yaml', action='store_true', help='msg_config/topics.yaml')
     g.add_argument('--readme', action='store_true', help="the README's topic table")
+    g.add_argument('--services', action='store_true', help="the README's service table")
     args = ap.parse_args(argv)
-    sys.stdout.write(topics_yaml() if args.yaml else readme_table())
+    sys.stdout.write(topics_yaml() if args.yaml else services_table() if args.services
+                     else readme_table())
     return 0
 
 

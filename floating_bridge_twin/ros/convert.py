@@ -1,6 +1,7 @@
 """Pure conversions from the twin's plain data to ROS 2 messages (no node, no spinning).
 
-Frames and conventions (frame ``bridge``, SI units):
+Frames and conventions (frame ``bridge``, the node's ``frame_id`` parameter: every
+function takes ``frame_id``, default the contract's ``FRAME_ID``; SI units):
 
 - x along the bridge axis from the left end (node 0), y across, z up; the still
   water line is z = 0 (the unloaded nodes sit at ``hinge_height - draft``).
@@ -49,9 +50,9 @@ def stamp_from_ns(t_ns: int) -> TimeMsg:
     return TimeMsg(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
 
 
-def header(t_ns: int) -> Header:
-    """Header stamped ``t_ns`` (ns) in the contract's frame."""
-    return Header(stamp=stamp_from_ns(t_ns), frame_id=FRAME_ID)
+def header(t_ns: int, frame_id: str = FRAME_ID) -> Header:
+    """Header stamped ``t_ns`` (ns) in frame ``frame_id``."""
+    return Header(stamp=stamp_from_ns(t_ns), frame_id=frame_id)
 
 
 #: Above this many pontoons the markers draw the pontoons as one CUBE_LIST.
@@ -63,13 +64,14 @@ def _quat_y(theta: float):
     return 0.0, math.sin(h), 0.0, math.cos(h)
 
 
-def pontoon_poses(model, q: np.ndarray, t_ns: int, kin=None) -> PoseArray:
+def pontoon_poses(model, q: np.ndarray, t_ns: int, kin=None,
+                  frame_id: str = FRAME_ID) -> PoseArray:
     """PoseArray of the N pontoon centroids, frame ``bridge``, rotated about y by theta_k."""
     kin = kinematics(q, np.zeros_like(q), model.pontoon_length) if kin is None else kin
     c = model.centroid_in_pontoon
     idx = np.arange(model.pontoons)
     x, z = point_world(kin, idx, c[0], c[2])
-    msg = PoseArray(header=header(t_ns))
+    msg = PoseArray(header=header(t_ns, frame_id))
     poses = []
     for k in range(model.pontoons):
         p = Pose()
@@ -81,7 +83,8 @@ def pontoon_poses(model, q: np.ndarray, t_ns: int, kin=None) -> PoseArray:
     return msg
 
 
-def pontoon_poses_cdr(model, q: np.ndarray, t_ns: int, kin=None) -> bytes:
+def pontoon_poses_cdr(model, q: np.ndarray, t_ns: int, kin=None,
+                      frame_id: str = FRAME_ID) -> bytes:
     """The same PoseArray as :func:`pontoon_poses`, as CDR bytes built from numpy (fast at
     N = 1000: microseconds instead of tens of milliseconds of message objects)."""
     kin = kinematics(q, np.zeros_like(q), model.pontoon_length) if kin is None else kin
@@ -91,7 +94,7 @@ def pontoon_poses_cdr(model, q: np.ndarray, t_ns: int, kin=None) -> bytes:
     h = 0.5 * kin.theta
     pos = np.stack([x, zeros, z], axis=1)
     quat = np.stack([zeros, np.sin(h), zeros, np.cos(h)], axis=1)
-    return pose_array_cdr(t_ns, FRAME_ID, pos, quat)
+    return pose_array_cdr(t_ns, frame_id, pos, quat)
 
 
 def displacements_cdr(model, q: np.ndarray) -> bytes:
@@ -110,13 +113,14 @@ def displacements_msg(model, q: np.ndarray) -> Float64MultiArray:
 
 
 def markers_msg(model, q: np.ndarray, vehicle_x_m: float, has_vehicle: bool, t_ns: int,
-                level: int = OK, kin=None, _cube_points=None) -> MarkerArray:
+                level: int = OK, kin=None, _cube_points=None,
+                frame_id: str = FRAME_ID) -> MarkerArray:
     """Pontoon CUBEs (ns 'pontoons', id k), the water line (ns 'water') and the vehicle
     (ns 'vehicle'; DELETE when no position is known). Pontoon colour follows ``level``.
     (``_cube_points``: for :func:`markers_cdr`, the CUBE_LIST's points instead of the
     pontoon centres.)"""
     kin = kinematics(q, np.zeros_like(q), model.pontoon_length) if kin is None else kin
-    hdr = header(t_ns)
+    hdr = header(t_ns, frame_id)
     l, B, D = model.pontoon_length, model.pontoon_width, model.pontoon_depth
     zc = 0.5 * D - model.hinge_height       # box centre in frame k
     idx = np.arange(model.pontoons)
@@ -184,7 +188,7 @@ def _points_len_offset(raw: bytes, i: int, two: bytes) -> int:
 
 
 def markers_cdr(model, q: np.ndarray, vehicle_x_m: float, has_vehicle: bool, t_ns: int,
-                level: int = OK, kin=None) -> bytes:
+                level: int = OK, kin=None, frame_id: str = FRAME_ID) -> bytes:
     """The same MarkerArray as :func:`markers_msg`, as CDR bytes. Above
     ``MARKER_CUBES_MAX`` pontoons the CUBE_LIST's points are written from numpy into the
     rclpy serialisation of the message with one placeholder point (1.5 ms of Point
@@ -193,17 +197,19 @@ def markers_cdr(model, q: np.ndarray, vehicle_x_m: float, has_vehicle: bool, t_n
     markers_msg."""
     if model.pontoons <= MARKER_CUBES_MAX:
         return serialize_message(markers_msg(model, q, vehicle_x_m, has_vehicle, t_ns,
-                                             level, kin))
+                                             level, kin, frame_id=frame_id))
     kin = kinematics(q, np.zeros_like(q), model.pontoon_length) if kin is None else kin
     sx, sy, sz = _SENTINEL_XYZ
     raw = serialize_message(markers_msg(model, q, vehicle_x_m, has_vehicle, t_ns, level, kin,
-                                        _cube_points=[Point(x=sx, y=sy, z=sz)]))
+                                        _cube_points=[Point(x=sx, y=sy, z=sz)],
+                                        frame_id=frame_id))
     i = raw.find(_SENTINEL_BYTES)
     k = _POINTS_LEN_AT.get(i)
     if k is None:
         two = serialize_message(markers_msg(
             model, q, vehicle_x_m, has_vehicle, t_ns, level, kin,
-            _cube_points=[Point(x=sx, y=sy, z=sz), Point(x=sx, y=sy, z=sz)]))
+            _cube_points=[Point(x=sx, y=sy, z=sz), Point(x=sx, y=sy, z=sz)],
+            frame_id=frame_id))
         k = _POINTS_LEN_AT[i] = _points_len_offset(raw, i, two)
     l, D = model.pontoon_length, model.pontoon_depth
     x, z = point_world(kin, np.arange(model.pontoons), 0.5 * l, 0.5 * D - model.hinge_height)
@@ -230,10 +236,12 @@ def _kv(key: str, value) -> KeyValue:
 
 def wave_warning_msg(a: Assessment, t_ns: int, name: str = 'twin: wave accumulation',
                      advised_speed_m_s: float | None = None,
-                     extra: dict | None = None) -> DiagnosticArray:
-    """DiagnosticArray with one status; key names carry their units (``_m``, ``_percent``)."""
+                     extra: dict | None = None, frame_id: str = FRAME_ID,
+                     hardware_id: str = FRAME_ID) -> DiagnosticArray:
+    """DiagnosticArray with one status named ``name`` (``<node name>: <task>``, the
+    diagnostic_updater convention); key names carry their units (``_m``, ``_percent``)."""
     st = DiagnosticStatus(level=_LEVEL_BYTES[a.level], name=name, message=a.message,
-                          hardware_id='floating_bridge')
+                          hardware_id=hardware_id)
     vals = [_kv('level', LEVEL_NAMES[a.level]),
             _kv('accumulation_m', a.accumulation_m),
             _kv('accumulation_x_m', a.accumulation_x_m),
@@ -252,7 +260,7 @@ def wave_warning_msg(a: Assessment, t_ns: int, name: str = 'twin: wave accumulat
     for key, value in (extra or {}).items():
         vals.append(_kv(key, value))
     st.values = vals
-    return DiagnosticArray(header=header(t_ns), status=[st])
+    return DiagnosticArray(header=header(t_ns, frame_id), status=[st])
 
 
 def mark_stale(w: DiagnosticArray, stale: list, message: str) -> None:
@@ -269,21 +277,25 @@ def mark_stale(w: DiagnosticArray, stale: list, message: str) -> None:
     st.values.append(KeyValue(key='assessed_level', value=_LEVEL_TEXT.get(assessed, '?')))
 
 
-def status_msg(status, t_ns: int, hardware_id: str = 'twin') -> DiagnosticArray:
-    """DiagnosticArray of one :class:`~floating_bridge_twin.runtime.twin.Status`."""
-    st = DiagnosticStatus(level=_LEVEL_BYTES[status.level], name=status.name,
+def status_msg(status, t_ns: int, hardware_id: str = FRAME_ID, node_name: str = '',
+               frame_id: str = FRAME_ID) -> DiagnosticArray:
+    """DiagnosticArray of one :class:`~floating_bridge_twin.runtime.health.Status`, named
+    ``<node_name>: <status.name>`` (the diagnostic_updater convention; the status name
+    alone without ``node_name``)."""
+    name = f'{node_name}: {status.name}' if node_name else status.name
+    st = DiagnosticStatus(level=_LEVEL_BYTES[status.level], name=name,
                           hardware_id=hardware_id, message=status.message,
                           values=[KeyValue(key=k, value=v) for k, v in status.values])
-    return DiagnosticArray(header=header(t_ns), status=[st])
+    return DiagnosticArray(header=header(t_ns, frame_id), status=[st])
 
 
-def input_msg(topic: str, value: float, stamp_ns: int):
-    """The message of one vehicle input (PointStamped in the contract's frame for
+def input_msg(topic: str, value: float, stamp_ns: int, frame_id: str = FRAME_ID):
+    """The message of one vehicle input (PointStamped in frame ``frame_id`` for
     ``vehicle/position``, else Float64)."""
     if topic == TOPIC_POSITION:
         msg = PointStamped()
         msg.header.stamp = stamp_from_ns(stamp_ns)
-        msg.header.frame_id = FRAME_ID
+        msg.header.frame_id = frame_id
         msg.point.x = float(value)
         return msg
     return Float64(data=float(value))

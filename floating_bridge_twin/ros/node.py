@@ -9,6 +9,14 @@ works: the clock is ``self.get_clock()``) to the twin and converts (``ros/conver
 and publishes what the twin returns. Clock catch-up, input checks, the detector, the
 speed advice, health and recording are the twin's (``runtime/``); topics and their
 meaning are in the contract and the README.
+
+The node's life is four steps, :meth:`TwinNode.configure_twin` (model, twin, publishers,
+subscriptions, recording, live views), :meth:`~TwinNode.activate_twin` (the timer),
+:meth:`~TwinNode.deactivate_twin` and :meth:`~TwinNode.cleanup_twin`: the plain node
+(the default) runs the first two in its constructor; the managed node
+(:mod:`floating_bridge_twin.ros.lifecycle`, ``twin --managed``) runs each on its
+lifecycle transition. Services (``~/reset``): :mod:`floating_bridge_twin.ros.services`.
+Statuses are named ``<node name>: <task>`` with ``hardware_id`` = ``frame_id``.
 """
 
 from __future__ import annotations
@@ -38,8 +46,10 @@ from floating_bridge_twin.io.contract import (OUTPUTS, TOPIC_ADVISED, TOPIC_DIAG
 from floating_bridge_twin.ros import convert as rc
 from floating_bridge_twin.ros.params import declare_all
 from floating_bridge_twin.ros.qos import topic_qos
-from floating_bridge_twin.runtime.params import MUTABLE, NUMERIC, PARAMS, validate
+from floating_bridge_twin.ros.services import add_services
+from floating_bridge_twin.runtime.params import CHECKED_TEXT, MUTABLE, NUMERIC, PARAMS, validate
 from floating_bridge_twin.runtime.twin import LEVEL_TEXT, TickResult, Twin
+from floating_bridge_twin.viz.live import LiveViews, status_fields
 
 __all__ = ['TwinNode', 'main']
 
@@ -52,28 +62,55 @@ _MSG = {'std_msgs/msg/Float64': Float64, 'geometry_msgs/msg/PointStamped': Point
 
 class TwinNode(Node):
     """The floating-bridge digital twin node (name ``twin``); ``runtime`` is its
-    :class:`~floating_bridge_twin.runtime.twin.Twin` (state, counters, health)."""
+    :class:`~floating_bridge_twin.runtime.twin.Twin` (state, counters, health; None while
+    not configured)."""
+
+    #: Managed (lifecycle) node: the constructor only declares; transitions do the rest.
+    MANAGED = False
 
     def __init__(self, *, context=None, **kwargs):
         super().__init__('twin', context=context, **kwargs)
-        declare_all(self, {'config': str(config_dir() / 'reference_50t.yaml')}, ('config',))
+        declare_all(self, {'config': str(config_dir() / 'reference_50t.yaml')},
+                    [p.name for p in PARAMS if p.name != 'vehicle_mass'])
+        self.runtime = self.model = self.live = self._timer = None
+        self.pubs, self._subs, self._in_names = {}, [], {}
+        self.frame_id = self._value('frame_id')
+        self._resume = False
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self.reset_service = add_services(self)
+        if not self.MANAGED:
+            self.configure_twin()
+            self.activate_twin()
+
+    # ------------------------------------------------------------------ life cycle
+    def configure_twin(self) -> None:
+        """Load the model, build the twin, its publishers, subscriptions (or input bag),
+        recording and live views. Raises BridgeTwinError (one line) on a bad value; what
+        was built is then released (:meth:`cleanup_twin`)."""
+        try:
+            self._configure()
+        except BaseException:
+            self.cleanup_twin()
+            raise
+
+    def _configure(self) -> None:
         cfg = self._value('config')
         self.model = m = BridgeModel.from_yaml(cfg)
         declare_all(self, {'vehicle_mass': float(m.vehicle_mass)})
-        bad = validate({n: self._value(n) for n in NUMERIC})
+        bad = validate({n: self._value(n) for n in NUMERIC + CHECKED_TEXT})
         if bad:
             raise InputError(f'twin: invalid parameter: {bad}')
-        self.add_on_set_parameters_callback(self._check_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
-
+        self.frame_id = self._value('frame_id')
         bag = self._value('input_bag')
         inputs = read_vehicle_bag(bag) if bag else None
         events = inputs.schedule() if inputs else None
         self.runtime = rt = Twin(
             m, {n: self._value(n) for n in MUTABLE}, sim_time=bool(self._value('use_sim_time')),
-            input_events=events, input_start_ns=inputs.start_ns if inputs else 0, log=self._log)
+            input_events=events, input_start_ns=inputs.start_ns if inputs else 0, log=self._log,
+            frame_id=self.frame_id)
         # publishers only now: they appear once the twin is ready (warmed up)
-        self.pubs = {t.name: self.create_publisher(_MSG[t.type], t.name, topic_qos(t.name))
+        self.pubs = {t.name: self._publisher(_MSG[t.type], t.name, topic_qos(t.name))
                      for t in OUTPUTS}
         if inputs:
             self._in_names = {t: self.resolve_topic_name(t) for t in VEHICLE_INPUTS}
@@ -83,22 +120,61 @@ class TwinNode(Node):
             subs = {t: self.create_subscription(
                 _MSG[TOPICS[t].type], t, lambda msg, t=t: self._on_input(t, msg),
                 topic_qos(t, depth)) for t in VEHICLE_INPUTS}
+            self._subs = list(subs.values())
             self._in_names = {t: s.topic_name for t, s in subs.items()}
         record_path = self._value('record_path')
         if record_path:
             self._open_recording(record_path)
         rt.start(bool(self._value('advice_process')))
+        port, url = self._value('foxglove_port'), self._value('rerun_connect')
+        if port or url:
+            self.live = LiveViews(m, frame_id=self.frame_id, name=self.get_fully_qualified_name(),
+                                  foxglove_port=port, foxglove_host=self._value('foxglove_host'),
+                                  rerun_connect=url, log=self._log)
         # real-time hygiene: what is alive after start-up leaves the garbage collector's
         # generations, so a full collection never walks the whole heap inside a tick
         gc.collect()
         gc.freeze()
-        self._timer = None
-        self._make_timer()
         rec = rt.recording.recorder
         self.get_logger().info(
             f'twin {__version__}: {m.pontoons} pontoons, dt {m.dt * 1e3:g} ms, '
-            f"{rt.p['rate_hz']:g} Hz, config {cfg}"
+            f"{rt.p['rate_hz']:g} Hz, frame {self.frame_id}, config {cfg}"
             + (f', recording to {rec.path}' if rec is not None else ''))
+
+    def _publisher(self, msg_type, name: str, qos):
+        return self.create_publisher(msg_type, name, qos)
+
+    def _drop_publisher(self, pub) -> None:
+        self.destroy_publisher(pub)
+
+    def activate_twin(self) -> None:
+        """Start the timer: the twin runs and publishes (after a pause the paused clock
+        time is skipped, see :meth:`Twin.resume`)."""
+        self._resume = True
+        self._make_timer()
+
+    def deactivate_twin(self) -> None:
+        """Stop the timer: the twin pauses (state, recording and live views stay)."""
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+            self._timer = None
+
+    def cleanup_twin(self) -> None:
+        """Release what :meth:`configure_twin` built: timer, publishers, subscriptions,
+        live views, the advice process; the recording is finished (idempotent)."""
+        self.deactivate_twin()
+        for pub in self.pubs.values():
+            self._drop_publisher(pub)
+        for sub in self._subs:
+            self.destroy_subscription(sub)
+        self.pubs, self._subs = {}, []
+        live, self.live = self.live, None
+        if live is not None:
+            live.close()
+        rt, self.runtime = self.runtime, None
+        if rt is not None:
+            rt.close()
+        gc.unfreeze()
 
     def _value(self, name: str):
         return self.get_parameter(name).value
@@ -107,7 +183,9 @@ class TwinNode(Node):
     def _check_parameters(self, params) -> SetParametersResult:
         """On-set callback, validation only: the changed values together with the others
         must pass :func:`runtime.params.validate` (rclpy has checked type and range)."""
-        new = {**self.runtime.p, **{p.name: p.value for p in params if p.name in MUTABLE}}
+        base = self.runtime.p if self.runtime is not None else {
+            n: self._value(n) for n in MUTABLE if self.has_parameter(n)}
+        new = {**base, **{p.name: p.value for p in params if p.name in MUTABLE}}
         reason = validate(new)
         if reason:
             self.get_logger().warning(f'parameter change rejected: {reason}')
@@ -118,7 +196,7 @@ class TwinNode(Node):
         """Post-set callback, the side effects: the twin takes the new values (a new
         rate_hz remakes the timer at the next tick)."""
         changed = {p.name: p.value for p in params if p.name in MUTABLE}
-        if changed:
+        if changed and self.runtime is not None:
             self.runtime.set_params(changed)
 
     def parameter_snapshot(self) -> dict:
@@ -131,11 +209,20 @@ class TwinNode(Node):
             self.destroy_timer(self._timer)
         self._timer = self.create_timer(self.runtime.apply_rate(), self._on_tick)
 
+    def status_msg(self, status, t_ns: int):
+        """The DiagnosticArray of a runtime Status: ``<node name>: <task>``, hardware_id
+        and frame ``frame_id``."""
+        return rc.status_msg(status, t_ns, hardware_id=self.frame_id,
+                             node_name=self.get_name(), frame_id=self.frame_id)
+
     def _on_tick(self):
         rt = self.runtime
         now_ns = self.get_clock().now().nanoseconds
         if now_ns > 0 and rt.rate_pending:
             self._make_timer()
+        if now_ns > 0 and self._resume:
+            self._resume = False
+            rt.resume(now_ns)
         rt.recording.begin_tick()   # the tick's recordings go to the writer at its end
         try:
             res = rt.tick(now_ns)
@@ -147,35 +234,46 @@ class TwinNode(Node):
 
     def _publish(self, res: TickResult):
         """Convert, publish and record what one tick of the twin returned."""
-        m, now = self.model, res.now_ns
+        m, now, fid = self.model, res.now_ns, self.frame_id
         for e in res.inputs:                        # bag inputs fed in this tick
-            self._record(self._in_names[e.topic], rc.input_msg(e.topic, e.value, e.stamp_ns),
-                         e.t_ns)
+            self._record(self._in_names[e.topic],
+                         rc.input_msg(e.topic, e.value, e.stamp_ns, fid), e.t_ns)
+        live = self.live if self.live is not None and self.live.active else None
         if res.numerical is not None:               # the state that failed, first
-            self._send(TOPIC_DIAG, rc.status_msg(res.numerical, now), now)
+            msg = self.status_msg(res.numerical, now)
+            self._send(TOPIC_DIAG, msg, now)
+            if live is not None:
+                live.event(now, status_fields(msg.status[0]))
         o = res.outputs
         if o is None:
             return
         # the two per-tick messages go out as CDR built from numpy (io/cdr.py): message
         # objects for 1000 pontoons cost more than a tick
-        self._send(TOPIC_POSES, rc.pontoon_poses_cdr(m, o.q, now, o.kin), now)
+        self._send(TOPIC_POSES, rc.pontoon_poses_cdr(m, o.q, now, o.kin, fid), now)
         self._send(TOPIC_DISP, rc.displacements_cdr(m, o.q), now)
         w = o.warning
+        warning = health = None
         if w is not None:
             msg = rc.wave_warning_msg(o.assessment, now, advised_speed_m_s=o.advised_speed_m_s,
-                                      extra=w.extra)
+                                      extra=w.extra, name=f'{self.get_name()}: wave accumulation',
+                                      frame_id=fid, hardware_id=fid)
             if w.stale:
                 rc.mark_stale(msg, w.stale, w.stale_message)
             self._send(TOPIC_WARNING, msg, now)
+            warning = status_fields(msg.status[0]) if live is not None else None
             if w.changed:
                 self.get_logger().info(f'wave warning {LEVEL_TEXT[w.level]}: '
                                        f'{msg.status[0].message}')
             self._send(TOPIC_ADVISED, Float64(data=float(o.advised_speed_m_s)), now)
         if o.markers:
             self._send(TOPIC_MARKERS, rc.markers_cdr(m, o.q, o.vehicle_x_m, o.has_vehicle, now,
-                                                     o.assessment.level, o.kin), now)
+                                                     o.assessment.level, o.kin, fid), now)
         if o.health is not None:
-            self._send(TOPIC_DIAG, rc.status_msg(o.health, now), now)
+            msg = self.status_msg(o.health, now)
+            self._send(TOPIC_DIAG, msg, now)
+            health = status_fields(msg.status[0]) if live is not None else None
+        if live is not None:
+            live.tick(now, o, warning, health)
 
     def _send(self, topic: str, msg, t_ns: int):
         pub = self.pubs[topic]
@@ -237,7 +335,10 @@ class TwinNode(Node):
             self.get_logger().info(text)
 
     def destroy_node(self):
-        rt = getattr(self, 'runtime', None)     # None: the constructor failed part-way
+        live = getattr(self, 'live', None)      # None: the constructor failed part-way
+        if live is not None:
+            live.close()
+        rt = getattr(self, 'runtime', None)
         if rt is not None:
             rt.close()
         return super().destroy_node()
@@ -246,6 +347,7 @@ class TwinNode(Node):
 def main(argv=None) -> int:
     """Entry point: ``twin [--ros-args ...]`` (argv[0] is the program name)."""
     argv = list(sys.argv if argv is None else argv)
+    managed = _pop_flag(argv, '--managed')     # before --ros-args: the lifecycle node
     # rclpy.init installs SIGINT and SIGTERM handlers (SignalHandlerOptions.ALL): either
     # shuts the context down, spin raises ExternalShutdownException and the recorder is
     # finished in destroy_node.
@@ -253,7 +355,11 @@ def main(argv=None) -> int:
     try:
         with rclpy.init(args=argv):
             try:
-                node = TwinNode()
+                if managed:
+                    from floating_bridge_twin.ros.lifecycle import ManagedTwinNode
+                    node = ManagedTwinNode()
+                else:
+                    node = TwinNode()
             except BridgeTwinError as err:
                 print(f'twin: error: {err}', file=sys.stderr)
                 return 2
@@ -277,6 +383,15 @@ def main(argv=None) -> int:
         print(f'twin: error: ROS 2 could not start: {err}', file=sys.stderr)
         return 2
     return 0
+
+
+def _pop_flag(argv: list, flag: str) -> bool:
+    """Remove ``flag`` from ``argv`` if it comes before ``--ros-args``; whether it did."""
+    end = argv.index('--ros-args') if '--ros-args' in argv else len(argv)
+    if flag in argv[1:end]:
+        argv.remove(flag)
+        return True
+    return False
 
 
 if __name__ == '__main__':  # pragma: no cover

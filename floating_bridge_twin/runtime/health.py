@@ -21,8 +21,10 @@ REJECTION_HOLD_S = 5.0
 
 @dataclass
 class Status:
-    """A diagnostic status as plain data: level (OK 0, WARN 1, ERROR 2, STALE 3), name,
-    message and (key, value) strings (units in the keys)."""
+    """A diagnostic status as plain data: level (OK 0, WARN 1, ERROR 2, STALE 3), name
+    (the task, e.g. ``node health``: the node publishes it as ``<node name>: <task>``,
+    the diagnostic_updater convention), message and (key, value) strings (units in the
+    keys)."""
 
     name: str
     level: int
@@ -54,7 +56,7 @@ def node_health(tw, now_ns: int) -> Status:
            ('steps', str(st.steps)), ('sim_time_s', f'{st.t:.3f}'),
            ('dropped_s', f'{tw.dropped_steps * tw.model.dt:.3f}'),
            ('numerical_errors', str(tw.numerical_errors)),
-           ('clock_jumps_back', str(tw.clock_jumps_back))]
+           ('clock_jumps_back', str(tw.clock_jumps_back)), ('resets', str(tw.resets))]
     for (topic, reason), n in sorted(tw.guard.counts.items()):
         kv.append((f'{topic}_rejected_{reason}', str(n)))
     rej = tw.guard.last
@@ -95,4 +97,4 @@ def node_health(tw, now_ns: int) -> Status:
     if rec_failed:
         level = ERROR
         msgs.append(f'recording failed: {rec_failed}; twin keeps running unrecorded')
-    return Status('twin: node health', level, '; '.join(msgs) or 'running', kv)
+    return Status('node health', level, '; '.join(msgs) or 'running', kv)

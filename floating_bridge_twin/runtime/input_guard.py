@@ -12,7 +12,8 @@ Rules (SI units):
   (``out_of_range``).
 - ``vehicle/mass``: finite; ``0 < m <= MAX_MASS_KG`` = 500 t (``out_of_range``).
 - ``vehicle/position``:
-  - ``header.frame_id`` is ``'bridge'`` or empty (``wrong_frame``);
+  - ``header.frame_id`` is the twin's ``frame_id`` (default ``'bridge'``) or empty
+    (``wrong_frame``);
   - ``point.x`` finite; within ``OFF_BRIDGE_MARGIN_M`` = 200 m of the bridge
     (``-200 m <= x <= L + 200 m``; ``out_of_range``);
   - stamp not later than the node clock + ``MAX_FUTURE_S`` = 0.5 s
@@ -64,10 +65,12 @@ class InputGuard:
 
     :param bridge_length_m: deck length (m), for the off-bridge rule.
     :param stale_after_s: a track older than this (s) is restarted by the next fix.
+    :param frame_id: the frame positions must be in (or empty).
     """
 
     bridge_length_m: float
     stale_after_s: float
+    frame_id: str = FRAME_ID
     counts: dict = field(default_factory=dict)      #: (topic, reason) -> rejections
     last: Rejection | None = None
 
@@ -108,9 +111,9 @@ class InputGuard:
             fix (None: none yet) and ``predicted_x_m`` the tracker's dead-reckoned
             position at ``stamp_ns`` (m; NaN when no track).
         """
-        if frame_id not in ('', FRAME_ID):
+        if frame_id not in ('', self.frame_id):
             return self._reject(topic, 'wrong_frame',
-                                f'frame {frame_id!r}, expected {FRAME_ID!r}', now_ns)
+                                f'frame {frame_id!r}, expected {self.frame_id!r}', now_ns)
         if not math.isfinite(x_m):
             return self._reject(topic, 'nonfinite', f'x {x_m!r} m', now_ns)
         lo, hi = -OFF_BRIDGE_MARGIN_M, self.bridge_length_m + OFF_BRIDGE_MARGIN_M

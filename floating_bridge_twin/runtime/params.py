@@ -8,12 +8,13 @@ and every change with :func:`validate`.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 
-from floating_bridge_twin.io.contract import INPUT_DEPTH
+from floating_bridge_twin.io.contract import FRAME_ID, INPUT_DEPTH
 from floating_bridge_twin.runtime.input_guard import MAX_MASS_KG
 
-__all__ = ['Param', 'PARAMS', 'MUTABLE', 'NUMERIC', 'validate']
+__all__ = ['Param', 'PARAMS', 'MUTABLE', 'NUMERIC', 'CHECKED_TEXT', 'validate']
 
 INT64_MAX = 2**63 - 1
 
@@ -85,12 +86,23 @@ PARAMS = (
           0.0, math.inf, lo_open=True),
     Param('stale_after_s', 2.0, 's', 'an input older than this is reported stale on '
           'diagnostics', 0.0, math.inf, lo_open=True),
+    Param('frame_id', FRAME_ID, '', 'frame of every stamped message and marker the twin '
+          'publishes, the hardware_id of its diagnostics, and the frame vehicle/position must '
+          'be in (or empty): give each of several bridges its own', read_only=True),
+    Param('foxglove_port', 0, 'TCP port', 'serve the Foxglove live view (WebSocket) on this '
+          'port of foxglove_host (0 = off)', 0, 65535, read_only=True),
+    Param('foxglove_host', '127.0.0.1', 'address', 'address the Foxglove server listens on '
+          '(127.0.0.1: this machine only; 0.0.0.0: every interface)', read_only=True),
+    Param('rerun_connect', '', 'URL', 'stream a live rerun view to the viewer at this URL, '
+          "e.g. rerun+http://127.0.0.1:9876/proxy ('' = off)", read_only=True),
 )
 BY_NAME = {p.name: p for p in PARAMS}
 #: Parameters that may change while the twin runs.
 MUTABLE = tuple(p.name for p in PARAMS if not p.read_only)
 #: Parameters with a numeric range.
 NUMERIC = tuple(p.name for p in PARAMS if p.lo is not None)
+#: Text parameters whose form validate() checks.
+CHECKED_TEXT = ('frame_id', 'foxglove_host', 'rerun_connect')
 
 
 def _check(p: Param, v) -> str:
@@ -106,15 +118,41 @@ def _check(p: Param, v) -> str:
     return ''
 
 
+#: A frame name as tf2 takes it: segments of letters, digits and _ joined by /, no
+#: leading / (tf2 strips it and warns), at most 256 characters.
+FRAME_RE = re.compile(r'[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*')
+#: The schemes rerun's gRPC sink accepts.
+RERUN_SCHEMES = ('rerun+http://', 'rerun+https://', 'rerun://')
+
+
+def _check_text(name: str, v) -> str:
+    if name == 'frame_id':
+        if not isinstance(v, str) or len(v) > 256 or not FRAME_RE.fullmatch(v):
+            return (f'frame_id must be a frame name (letters, digits and _ in segments '
+                    f"joined by /, no leading /, e.g. 'bridge1'), got {v!r}")
+    elif name == 'rerun_connect':
+        if not isinstance(v, str) or (v and not v.startswith(RERUN_SCHEMES)):
+            return (f"rerun_connect must be '' or a rerun viewer URL such as "
+                    f'rerun+http://127.0.0.1:9876/proxy, got {v!r}')
+    elif name == 'foxglove_host':
+        if not isinstance(v, str) or not v or any(c.isspace() for c in v):
+            return f"foxglove_host must be an address such as '127.0.0.1', got {v!r}"
+    return ''
+
+
 def validate(values: dict) -> str:
-    """'' if ``values`` (name -> value; the numeric parameters among them are checked) are
-    valid together, else the reason, naming the parameter, its range and unit."""
+    """'' if ``values`` (name -> value; the numeric parameters and the text ones with a
+    form among them are checked) are valid together, else the reason, naming the
+    parameter, its range and unit."""
     for name, v in values.items():
         p = BY_NAME.get(name)
         if p is not None and p.lo is not None:
             reason = _check(p, v)
             if reason:
                 return reason
+        reason = _check_text(name, v)
+        if reason:
+            return reason
     w, e = values.get('warn_accumulation_m'), values.get('error_accumulation_m')
     if w is not None and e is not None and not w < e:
         return f'warn_accumulation_m ({w:g} m) must be < error_accumulation_m ({e:g} m)'

@@ -145,14 +145,17 @@ class Twin:
         Python logging); rejected inputs are logged at most every REJECTION_LOG_EVERY_S.
     :param wall_s: wall clock (s) for the tick budgets; :param mono_ns: monotonic clock
         (ns) for the overrun log (injectable for tests).
+    :param frame_id: the bridge's frame (the node's ``frame_id`` parameter): vehicle
+        positions must be in it (or in no frame).
     """
 
     def __init__(self, model, params: dict, *, sim_time: bool = False,
                  input_events: Sequence[InputEvent] | None = None, input_start_ns: int = 0,
                  log: Callable[[str, str], None] = python_log,
                  wall_s: Callable[[], float] = time.perf_counter,
-                 mono_ns: Callable[[], int] = time.monotonic_ns):
+                 mono_ns: Callable[[], int] = time.monotonic_ns, frame_id: str = FRAME_ID):
         self.model = model
+        self.frame_id = frame_id
         self.p = dict(params)
         self.sim_time = bool(sim_time)
         self._log, self._wall, self._mono = LimitedLog(log), wall_s, mono_ns
@@ -167,12 +170,13 @@ class Twin:
         self._bag_start_ns = int(input_start_ns)
         self._reset_core()
         self._warm_up()
-        self.guard = InputGuard(model.bridge_length, self.p['stale_after_s'])
+        self.guard = InputGuard(model.bridge_length, self.p['stale_after_s'], frame_id=frame_id)
         self.recording = RecordingSink(self._log, self._on_record_error)
         self.stats = TickStats()
         self.period_s = 1.0 / self.p['rate_hz']
         self.rate_pending = False
         self.clock_jumps_back = 0
+        self.resets = 0
         self.numerical_errors = 0
         self.dropped_steps = 0
         self.ticks = 0
@@ -247,6 +251,44 @@ class Twin:
         self.rate_pending = False
         return self.period_s
 
+    def reset(self, now_ns: int, reason: str) -> Status:
+        """Restart from the unloaded equilibrium with no vehicle (the ``reset`` service):
+        the core's time starts again at the next tick's clock time ``>= now_ns`` (ns), an
+        input bag plays again from its start, the vehicle track is forgotten; counters,
+        the recording and the parameters stay. Returns the report to publish (and so
+        record) on ``diagnostics``; ``reason`` (who asked) goes into it and the log."""
+        st = self.state
+        self.resets += 1
+        self._log('warning', f'reset to the unloaded equilibrium ({reason}; reset '
+                             f'{self.resets}, at sim time {st.t:.3f} s)')
+        report = Status('reset', OK, f'reset to the unloaded equilibrium: {reason}', [
+            ('resets', str(self.resets)), ('t_s', f'{st.t:.6f}'), ('steps', str(st.steps)),
+            ('vehicle_x_m', repr(float(st.vehicle_x)) if self.has_vehicle else 'nan'),
+            ('clock_ns', str(int(now_ns)))])
+        self._reset_core()
+        self.last_input_ns = {t: None for t in VEHICLE_INPUTS}     # stale from the reset on
+        self._last_now_ns = None            # the next tick starts the core's time again
+        self._first_tick_ns = None
+        self._last_level = None
+        return report
+
+    def resume(self, now_ns: int) -> int:
+        """After a pause (the managed node deactivated, then activated again): skip the
+        clock time the twin did not run, so the next tick steps one period, not the whole
+        pause (neither caught up nor counted as dropped); an input bag resumes where it
+        stopped. Returns the skipped time (ns; 0 before the first tick)."""
+        last = self._last_now_ns
+        if self.t0_ns is None or last is None or now_ns <= last:
+            return 0
+        gap = now_ns - last - int(round(self.period_s * 1e9))
+        if gap <= 0:
+            return 0
+        self.t0_ns += gap
+        if self.bag_offset_ns is not None:
+            self.bag_offset_ns += gap
+        self._log('info', f'resumed after a pause of {gap * 1e-9:.3f} s (skipped)')
+        return gap
+
     def close(self) -> None:
         """Finish the recording and stop the advice's child process (idempotent)."""
         self.recording.finish()
@@ -255,10 +297,12 @@ class Twin:
 
     # ------------------------------------------------------------------ inputs
     def on_input(self, topic: str, t_ns: int, value: float, stamp_ns: int,
-                 frame_id: str = FRAME_ID) -> bool:
+                 frame_id: str | None = None) -> bool:
         """One vehicle input received at clock time ``t_ns`` (ns; ``stamp_ns`` its
-        measurement time): checked by the :class:`InputGuard` (rules in input_guard.py) and
-        fed to the tracker; a rejected input is dropped, counted and reported (False)."""
+        measurement time; ``frame_id`` its frame, None: the twin's own): checked by the
+        :class:`InputGuard` (rules in input_guard.py) and fed to the tracker; a rejected
+        input is dropped, counted and reported (False)."""
+        frame_id = self.frame_id if frame_id is None else frame_id
         self.received[topic] += 1
         g = self.guard
         if topic == TOPIC_MASS:
@@ -408,7 +452,7 @@ class Twin:
         self.last_numerical = (now_ns, str(err))
         self._log('error', f'numerical error ({err}); restarting from the unloaded '
                            'equilibrium')
-        report = Status('twin: numerical health', ERROR,
+        report = Status('numerical health', ERROR,
                         f'numerical error: {err}; restarted from the unloaded equilibrium', [
                             ('t_s', repr(float(bad.t))), ('steps', str(bad.steps)),
                             ('vehicle_x_m', repr(float(bad.vehicle_x))),

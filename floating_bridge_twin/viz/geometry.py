@@ -11,11 +11,29 @@ import numpy as np
 
 from floating_bridge_twin.core.model import BridgeModel
 
-__all__ = ['STOP_TOLERANCE_RAD', 'box_centers', 'deck_points', 'hinge_points',
-           'poses_from_node_heights', 'rot_y', 'stops_from_theta', 'theta_from_quaternions']
+__all__ = ['HILL_MIN_M', 'LEVEL_COLORS', 'STOP_TOLERANCE_RAD', 'VEHICLE_SIZE_M', 'box_centers',
+           'centroids_from_chain', 'deck_points', 'hill_top', 'hinge_points',
+           'poses_from_node_heights', 'rot_y', 'stops_from_theta', 'theta_from_quaternions',
+           'vehicle_box']
 
 #: A hinge counts as at its stop when |relative angle| >= hinge_play - this (rad).
 STOP_TOLERANCE_RAD = 1.0e-6
+#: Vehicle box (m): length (at least the footprint), width, height.
+VEHICLE_SIZE_M = (4.0, 2.5, 2.0)
+#: Smallest accumulation marked by the hill arrow (m).
+HILL_MIN_M = 0.01
+#: RGB (0..255) of the warning levels OK, WARN, ERROR.
+LEVEL_COLORS = {0: (90, 180, 90), 1: (240, 180, 20), 2: (230, 40, 25)}
+
+
+def centroids_from_chain(model: BridgeModel, kin) -> np.ndarray:
+    """Pontoon centroids (N, 3) m of the twin's chain geometry ``kin``
+    (:func:`~floating_bridge_twin.core.kinematics.chain_geometry`: node positions, pitch),
+    the points the node publishes on ``bridge/pontoon_poses``."""
+    from floating_bridge_twin.core.kinematics import point_world
+    c = model.centroid_in_pontoon
+    x, z = point_world(kin, np.arange(model.pontoons), c[0], c[2])
+    return np.stack([x, np.zeros_like(x), z], axis=1)
 
 
 def theta_from_quaternions(quat_xyzw: np.ndarray) -> np.ndarray:
@@ -88,3 +106,28 @@ def stops_from_theta(model: BridgeModel, theta_rad: np.ndarray) -> np.ndarray:
     if model.hinge_play is None:
         return np.zeros(rel.shape, dtype=bool)
     return np.abs(rel) >= model.hinge_play - STOP_TOLERANCE_RAD
+
+
+def vehicle_box(model: BridgeModel, centroids_m: np.ndarray, theta_rad: np.ndarray,
+                x_m: float) -> tuple[np.ndarray, float, tuple[float, float, float]]:
+    """The vehicle's box at deck abscissa ``x_m`` (m) on one pose frame: centre (3,) m
+    (on the deck, tilted with the pontoon under it; off the bridge level at x), pitch
+    (rad) and size (length, width, height) m."""
+    p, th = deck_points(model, centroids_m, theta_rad, x_m)
+    on = 0.0 <= x_m <= model.bridge_length
+    tilt = float(th[0]) if on else 0.0
+    centre = p[0] + rot_y(np.array(tilt), 0.0, 0.5 * VEHICLE_SIZE_M[2])
+    if not on:
+        centre[0] = x_m
+    size = (max(model.vehicle_footprint, VEHICLE_SIZE_M[0]), VEHICLE_SIZE_M[1],
+            VEHICLE_SIZE_M[2])
+    return centre, tilt, size
+
+
+def hill_top(model: BridgeModel, centroids_m: np.ndarray, theta_rad: np.ndarray,
+             x_acc_m: float) -> np.ndarray:
+    """The deck point (3,) m above the accumulation at ``x_acc_m`` (m): the height of the
+    nearest node plus the deck's height in the pontoon frame."""
+    j = min(max(int(round(x_acc_m / model.pontoon_length)), 0), model.pontoons)
+    top = hinge_points(model, centroids_m, theta_rad)[j]
+    return np.array([x_acc_m, 0.0, top[2] + model.deck_z_in_pontoon])

@@ -19,8 +19,10 @@ import rerun.blueprint as rrb
 
 from floating_bridge_twin.core.errors import BagError, InputError
 from floating_bridge_twin.core.model import BridgeModel
-from floating_bridge_twin.viz.geometry import (box_centers, deck_points, hinge_points, rot_y,
-                                               stops_from_theta, theta_from_quaternions)
+from floating_bridge_twin.viz.geometry import (HILL_MIN_M, LEVEL_COLORS, VEHICLE_SIZE_M,
+                                               box_centers, hill_top, hinge_points,
+                                               stops_from_theta, theta_from_quaternions,
+                                               vehicle_box)
 from floating_bridge_twin.viz.summary import ReplaySummary
 
 __all__ = ['DEFAULT_NODES', 'HILL_MIN_M', 'MARKERS_TOPIC', 'Scene', 'VEHICLE_SIZE_M',
@@ -28,11 +30,7 @@ __all__ = ['DEFAULT_NODES', 'HILL_MIN_M', 'MARKERS_TOPIC', 'Scene', 'VEHICLE_SIZ
 
 #: Nodes whose displacement series are visible by default (the source's nodes 3 and 6).
 DEFAULT_NODES = (3, 6)
-#: Smallest accumulation marked by the hill arrow (m).
-HILL_MIN_M = 0.01
-#: Vehicle box (m): length (at least the footprint), width, height.
-VEHICLE_SIZE_M = (4.0, 2.5, 2.0)
-_LEVEL_COLORS = {0: (90, 180, 90), 1: (240, 180, 20), 2: (230, 40, 25)}
+_LEVEL_COLORS = LEVEL_COLORS
 _LEVEL_NAMES = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
 _LEVEL_TEXT = {0: rr.TextLogLevel.INFO, 1: rr.TextLogLevel.WARN, 2: rr.TextLogLevel.ERROR,
                3: rr.TextLogLevel.WARN}
@@ -273,13 +271,7 @@ class Scene:
         self.series('timeseries/vehicle/position', t_ns, x_m)
         if self.centroids is None or not math.isfinite(x_m):
             return
-        m = self.model
-        p, th = deck_points(m, self.centroids, self.theta, x_m)
-        on = 0.0 <= x_m <= m.bridge_length
-        tilt = float(th[0]) if on else 0.0
-        centre = p[0] + rot_y(np.array(tilt), 0.0, 0.5 * VEHICLE_SIZE_M[2])
-        if not on:
-            centre[0] = x_m
+        centre, tilt, _ = vehicle_box(self.model, self.centroids, self.theta, x_m)
         col = self.cols.get('vehicle')
         if col is None:
             col = self.cols['vehicle'] = _Columns(
@@ -313,10 +305,7 @@ class Scene:
         """The hill arrow at the current time (x_acc m, acc m; Clear below HILL_MIN_M)."""
         if self.centroids is not None and math.isfinite(acc) and acc >= HILL_MIN_M \
                 and math.isfinite(x_acc):
-            j = int(round(x_acc / self.model.pontoon_length))
-            j = min(max(j, 0), self.n)
-            top = hinge_points(self.model, self.centroids, self.theta)[j]
-            top = np.array([x_acc, 0.0, top[2] + self.model.deck_z_in_pontoon])
+            top = hill_top(self.model, self.centroids, self.theta, x_acc)
             label = f'hill {100 * acc:.1f} cm' + (
                 f', {ahead:.1f} m ahead' if math.isfinite(ahead) else '')
             self.rec.log('bridge/hill', rr.Arrows3D(
