@@ -35,6 +35,9 @@ INSTALL_REQUIRES = [
     'ros-rcl-interfaces~=2.3.0',
     'ros-rosgraph-msgs~=2.3.0',
     'ros-ament-index-python~=1.11.0',
+    'ros-std-srvs~=5.5.1',
+    'ros-lifecycle-msgs~=2.3.0',
+    'foxglove-sdk>=0.30.3,<0.31',     # the live view's WebSocket server (viz/foxglove_live.py)
 ]
 
 setup(

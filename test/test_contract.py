@@ -42,6 +42,19 @@ def test_readme_topic_table_is_the_generated_contract():
     assert m.group(1) == contract.readme_table()
 
 
+def test_readme_service_table_is_the_generated_contract():
+    """The README's service table (between its markers) is contract.services_table(), and
+    topics.yaml lists the same services."""
+    text = (ROOT / 'README.md').read_text()
+    m = re.search(r'<!-- service table: generated -->\n(.*?)<!-- end of service table -->',
+                  text, re.S)
+    assert m, 'README has no generated service table'
+    assert m.group(1) == contract.services_table()
+    data = yaml.safe_load((ROOT / 'msg_config' / 'topics.yaml').read_text())
+    assert {k: v['type'] for k, v in data['services'].items()} == \
+        {v.name: v.type for v in contract.SERVICES}
+
+
 def test_parameter_file_and_readme_name_every_parameter():
     """msg_config/twin_params.yaml sets every parameter but config (read-only start-up
     choice) with the default of runtime/params.py (vehicle_mass: the bundled scenario's

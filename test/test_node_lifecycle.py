@@ -121,9 +121,9 @@ def _transition(s, label):
     return ok, s.call(GetState, '/twin/get_state').current_state.label
 
 
-def _lifecycle(capsys, *args):
-    """The CLI command in this process: (exit status, its one line)."""
-    code = cli.main(['lifecycle', *args, '--node', '/twin'])
+def _cli(capsys, *args):
+    """A CLI command in this process: (exit status, its one line)."""
+    code = cli.main([*args, '--node', '/twin'])
     out = capsys.readouterr()
     return code, (out.out + out.err).strip()
 
@@ -173,11 +173,13 @@ def test_foxglove_layout_file_is_the_generated_one():
 
 def test_managed_node_lifecycle_reset_frame_and_diagnostic_names(tmp_path, capsys):
     """The managed twin starts unconfigured (no publishers, no twin); the shipped client
-    reads its state and refuses a transition that is not possible; configure builds the
-    twin (inactive: no ticks); activate runs it: poses, markers and diagnostics are in
-    the frame_id parameter's frame, statuses are named '<node name>: <task>' with
-    hardware_id = frame_id; ~/reset restarts from equilibrium (steps start again) and is
-    published as 'twin: reset'; deactivate pauses (no ticks) and a later activate resumes
+    (floating-bridge-twin lifecycle) reads its state and refuses a transition that is
+    not possible; configure builds the twin (inactive: no ticks); activate runs it:
+    poses, markers and diagnostics are in the frame_id parameter's frame, statuses are
+    named '<node name>: <task>' with hardware_id = frame_id; ~/reset (floating-bridge-twin
+    reset) restarts from equilibrium (the core's time starts again at the reset, no
+    vehicle) and is published as 'twin: reset'; the standard ChangeState service
+    refuses cleanup from active; deactivate pauses (no ticks) and a later activate resumes
     without dropping the paused time; cleanup finishes the recording, which holds the
     reset; shutdown finalizes. A configure with a bad frame_id fails and stays
     unconfigured."""
@@ -187,10 +189,10 @@ def test_managed_node_lifecycle_reset_frame_and_diagnostic_names(tmp_path, capsy
     try:
         tw = s.twin
         assert tw.runtime is None and tw.pubs == {}
-        assert _lifecycle(capsys, 'get') == (0, '/twin: unconfigured')
-        code, line = _lifecycle(capsys, 'set', 'activate')
+        assert _cli(capsys, 'lifecycle', 'get') == (0, '/twin: unconfigured')
+        code, line = _cli(capsys, 'lifecycle', 'set', 'activate')
         assert code == 1 and 'not possible from unconfigured' in line and 'configure' in line
-        assert _lifecycle(capsys, 'set', 'configure') == (0, '/twin: unconfigured -> inactive')
+        assert _cli(capsys, 'lifecycle', 'set', 'configure') == (0, '/twin: unconfigured -> inactive')
         assert tw.runtime is not None and set(tw.pubs) and tw._timer is None
         time.sleep(0.3)
         assert tw.runtime.ticks == 0                      # inactive: not running
@@ -198,7 +200,7 @@ def test_managed_node_lifecycle_reset_frame_and_diagnostic_names(tmp_path, capsy
         poses = s.listen('bridge/pontoon_poses', PoseArray)
         markers = s.listen('bridge/markers', MarkerArray)
         warn = s.listen('bridge/wave_warning', DiagnosticArray)
-        assert _lifecycle(capsys, 'set', 'activate') == (0, '/twin: inactive -> active')
+        assert _cli(capsys, 'lifecycle', 'set', 'activate') == (0, '/twin: inactive -> active')
         _wait(lambda: diag and markers and warn and len(poses) > 5, 10, 'outputs')
         for m in diag + poses[:3] + warn:
             assert m.header.frame_id == 'bridge_a'
@@ -210,8 +212,8 @@ def test_managed_node_lifecycle_reset_frame_and_diagnostic_names(tmp_path, capsy
         rt = tw.runtime
         _wait(lambda: rt.state.steps > 40, 10, 'steps')
         before = rt.state.steps
-        res = s.call(Trigger, '/twin/reset')
-        assert res.success and 'unloaded equilibrium' in res.message
+        code, line = _cli(capsys, 'reset')
+        assert code == 0 and 'reset to the unloaded equilibrium' in line
         assert rt.resets == 1
         _wait(lambda: any(d.status[0].name == 'twin: reset' for d in diag), 5, 'reset status')
         reset_st = [d.status[0] for d in diag if d.status[0].name == 'twin: reset'][0]
@@ -408,3 +410,14 @@ def test_foxglove_and_rerun_live_views(tmp_path):
                                                  for p in pa.poses], rtol=1e-6, atol=1e-5)
             hits += 1
     assert hits >= 5
+
+
+def test_managed_flag_is_taken_before_ros_args_only():
+    """``twin --managed`` selects the managed node and is removed from the arguments rclpy
+    sees; after ``--ros-args`` it is left to rclpy (a ROS argument, not ours)."""
+    from floating_bridge_twin.ros.node import _pop_flag
+    argv = ['twin', '--managed', '--ros-args', '-p', 'rate_hz:=50.0']
+    assert _pop_flag(argv, '--managed') and argv == ['twin', '--ros-args', '-p', 'rate_hz:=50.0']
+    argv = ['twin', '--ros-args', '--managed']
+    assert not _pop_flag(argv, '--managed') and argv == ['twin', '--ros-args', '--managed']
+    assert not _pop_flag(['twin'], '--managed')

@@ -16,24 +16,27 @@ and does the work on the transitions:
 
 The wheels have no ``ros2 lifecycle``: :func:`lifecycle_client` (the command
 ``floating-bridge-twin lifecycle get|set TRANSITION [--node NAME]``) calls the standard
-``lifecycle_msgs`` services GetState, GetAvailableTransitions and ChangeState.
+``lifecycle_msgs`` services GetState, GetAvailableTransitions and ChangeState;
+:func:`reset_client` (``floating-bridge-twin reset [--node NAME]``) the twin's ``~/reset``.
 """
 
 from __future__ import annotations
 
 import os
+from contextlib import contextmanager
 
 import rclpy
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetAvailableTransitions, GetState
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+from std_srvs.srv import Trigger
 
 from floating_bridge_twin.core.errors import BridgeTwinError, InputError
-from floating_bridge_twin.io.contract import SERVICE_CHANGE_STATE, SERVICE_GET_STATE
+from floating_bridge_twin.io.contract import SERVICE_CHANGE_STATE, SERVICE_GET_STATE, SERVICE_RESET
 from floating_bridge_twin.ros.node import TwinNode
 
-__all__ = ['ManagedTwinNode', 'TRANSITIONS', 'lifecycle_client']
+__all__ = ['ManagedTwinNode', 'TRANSITIONS', 'lifecycle_client', 'reset_client']
 
 #: The transitions the client asks for, by their rcl_lifecycle label.
 TRANSITIONS = ('configure', 'activate', 'deactivate', 'cleanup', 'shutdown')
@@ -100,8 +103,8 @@ def _call(executor, node, srv_type, name: str, request, timeout_s: float,
     cli = node.create_client(srv_type, name)
     try:
         if not cli.wait_for_service(timeout_sec=timeout_s):
-            raise InputError(f'no service {name} within {timeout_s:g} s: is a managed twin '
-                             f'(twin --managed) running under that name, on this '
+            raise InputError(f'no service {name} within {timeout_s:g} s: is a twin (for '
+                             'lifecycle: twin --managed) running under that name, on this '
                              f"ROS_DOMAIN_ID ({os.environ.get('ROS_DOMAIN_ID', '0')})?")
         future = cli.call_async(request)
         executor.spin_until_future_complete(future, timeout_sec=answer_s)
@@ -128,14 +131,7 @@ def lifecycle_client(action: str, transition: str | None = None, *, node: str = 
     if not (isinstance(timeout_s, (int, float)) and timeout_s > 0):
         raise InputError(f'lifecycle: --timeout must be > 0 s, got {timeout_s!r}')
     node = node if node.startswith('/') else '/' + node
-    ctx = rclpy.Context()
-    rclpy.init(args=None, context=ctx)
-    client = ex = None
-    try:
-        client = rclpy.create_node(f'twin_lifecycle_client_{os.getpid()}', context=ctx,
-                                   start_parameter_services=False)
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(client)
+    with _session() as (ex, client):
         state = _call(ex, client, GetState, _service(node, SERVICE_GET_STATE),
                       GetState.Request(), timeout_s).current_state.label
         if action == 'get':
@@ -154,6 +150,32 @@ def lifecycle_client(action: str, transition: str | None = None, *, node: str = 
         if not res.success:
             return 1, f'{node}: {transition} failed, now {after} (the node logs why)'
         return 0, f'{node}: {state} -> {after}'
+
+
+def reset_client(*, node: str = '/twin', timeout_s: float = 5.0) -> tuple[int, str]:
+    """Call the twin ``node``'s ``~/reset`` (std_srvs/Trigger): (0 reset, or 1 refused;
+    and the node's answer). InputError when no such service answers."""
+    if not (isinstance(timeout_s, (int, float)) and timeout_s > 0):
+        raise InputError(f'reset: --timeout must be > 0 s, got {timeout_s!r}')
+    node = node if node.startswith('/') else '/' + node
+    with _session() as (ex, client):
+        res = _call(ex, client, Trigger, _service(node, SERVICE_RESET), Trigger.Request(),
+                    timeout_s)
+    return (0 if res.success else 1), f'{node}: {res.message}'
+
+
+@contextmanager
+def _session():
+    """A private context with one client node and its executor (torn down after)."""
+    ctx = rclpy.Context()
+    rclpy.init(args=None, context=ctx)
+    client = ex = None
+    try:
+        client = rclpy.create_node(f'twin_client_{os.getpid()}', context=ctx,
+                                   start_parameter_services=False)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(client)
+        yield ex, client
     finally:
         if ex is not None:
             ex.shutdown()
