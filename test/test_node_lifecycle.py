@@ -261,6 +261,38 @@ def _free_port() -> int:
         return so.getsockname()[1]
 
 
+def _reachable(port: int) -> bool:
+    try:
+        with socket.create_connection(('127.0.0.1', port), timeout=0.5):
+            return True
+    except OSError:
+        return False
+
+
+def test_a_live_view_that_cannot_start_is_one_error_and_the_twin_runs_on():
+    """A rerun URL where no viewer listens, and a Foxglove port already taken, each give
+    one error line (logged and kept in ``errors``) and no view; ticks go on without
+    them (LiveViews.tick with no view is a no-op)."""
+    from floating_bridge_twin.core.model import BridgeModel
+    from floating_bridge_twin.viz.live import LiveViews
+    logged = []
+    with socket.socket() as taken:
+        taken.bind(('127.0.0.1', 0))
+        taken.listen()
+        busy = taken.getsockname()[1]
+        free = _free_port()
+        lv = LiveViews(BridgeModel(), frame_id='bridge', name='/twin', foxglove_port=busy,
+                       rerun_connect=f'rerun+http://127.0.0.1:{free}/proxy',
+                       log=lambda level, text: logged.append((level, text)))
+    assert lv.views == [] and not lv.active and len(lv.errors) == 2
+    assert [lv_ for lv_, _ in logged] == ['error', 'error']
+    assert 'Foxglove live view not started' in lv.errors[0]
+    assert f'no rerun viewer at rerun+http://127.0.0.1:{free}/proxy' in lv.errors[1]
+    assert all('\n' not in e for e in lv.errors)
+    lv.tick(1, None)
+    lv.close()
+
+
 def _proto_class(channel: dict, name: str):
     """The protobuf message class of an advertised channel, from its own schema (a
     base64 FileDescriptorSet, as the Foxglove app reads it)."""
@@ -305,6 +337,7 @@ def test_foxglove_and_rerun_live_views(tmp_path):
          '127.0.0.1', '--save', str(rrd)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     s = None
     try:
+        _wait(lambda: _reachable(rr_port), 30, 'the rerun viewer')
         s = Spinning(TwinNode, {'advice_process': False, 'input_bag': str(BAG),
                                 'frame_id': 'bridge_b', 'foxglove_port': port,
                                 'rerun_connect': f'rerun+http://127.0.0.1:{rr_port}/proxy'})

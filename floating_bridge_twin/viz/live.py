@@ -90,13 +90,13 @@ class LiveViews:
         try:
             view = make()
         except Exception as err:        # noqa: BLE001 - a view never stops the twin
-            self._fail(what, err)
+            self._fail(what, err, 'not started')
             return
         self.views.append(view)
         self._log('info', f'{what} live view: {view.describe()}')
 
-    def _fail(self, what: str, err: Exception) -> None:
-        text = f'{what} live view stopped: {type(err).__name__}: {err}'
+    def _fail(self, what: str, err: Exception, how: str = 'stopped') -> None:
+        text = f'{what} live view {how}: {type(err).__name__}: {err}'
         self.errors.append(text)
         self._log('error', text + '; the twin runs on without it')
 

@@ -7,13 +7,22 @@ replay's blueprint, and feeds the replay's :class:`~floating_bridge_twin.viz.sce
 (same entities, colours and time lines ``time`` / ``t``) from the live frames: pontoon
 boxes and hinges, node displacements, the vehicle, the warning (series, text log, the
 hill arrow) and node health. Frames are sent at the markers rate, one batch each.
+
+rerun's gRPC sink keeps whatever it cannot deliver in memory, so the view checks the
+viewer's port: at start (unreachable: the view does not start) and every
+``WATCH_EVERY_S`` from a thread; unreachable for ``UNREACHABLE_STOP_S`` and the view
+stops (the node logs it), which bounds what is held to that many seconds of data.
 """
 
 from __future__ import annotations
 
 import math
+import socket
+import threading
+import time
 import uuid
 from types import SimpleNamespace
+from urllib.parse import urlsplit
 
 import numpy as np
 import rerun as rr
@@ -22,10 +31,43 @@ from floating_bridge_twin.viz.replay import APP_ID
 from floating_bridge_twin.viz.scene import DEFAULT_NODES, Scene, blueprint
 from floating_bridge_twin.viz.summary import ReplaySummary
 
-__all__ = ['RerunLive', 'CLOSE_TIMEOUT_S']
+__all__ = ['RerunLive', 'CLOSE_TIMEOUT_S', 'UNREACHABLE_STOP_S', 'WATCH_EVERY_S']
 
 #: Longest wait (s) for the viewer to take the last data when the view closes.
 CLOSE_TIMEOUT_S = 2.0
+#: The viewer's port is probed this often (s); unreachable this long (s), the view stops.
+WATCH_EVERY_S = 2.0
+UNREACHABLE_STOP_S = 10.0
+#: Port of a rerun URL without one (the viewer's default).
+DEFAULT_PORT = 9876
+
+
+def _address(url: str) -> tuple[str, int]:
+    """(host, port) of a rerun gRPC URL such as ``rerun+http://127.0.0.1:9876/proxy``."""
+    parts = urlsplit(url.replace('rerun+', '', 1))
+    return parts.hostname or '127.0.0.1', parts.port or DEFAULT_PORT
+
+
+def _reachable(address: tuple[str, int], timeout_s: float = 1.0) -> bool:
+    try:
+        with socket.create_connection(address, timeout=timeout_s):
+            return True
+    except OSError:
+        return False
+
+
+class _Watch(threading.Thread):
+    """Probes the viewer's TCP port every WATCH_EVERY_S; ``last_ok`` (monotonic s)."""
+
+    def __init__(self, address: tuple[str, int]):
+        super().__init__(name='rerun-live-watch', daemon=True)
+        self.address, self.last_ok = address, time.monotonic()
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        while not self.stop.wait(WATCH_EVERY_S):
+            if _reachable(self.address):
+                self.last_ok = time.monotonic()
 
 
 def _status(fields: dict) -> SimpleNamespace:
@@ -44,6 +86,14 @@ class RerunLive:
     def __init__(self, model, url: str | None, *, name: str = 'twin', sink=None,
                  nodes=DEFAULT_NODES):
         self.model, self.url = model, url
+        self._watch = None
+        if sink is None:
+            address = _address(url)
+            if not _reachable(address):
+                raise ConnectionError(f'no rerun viewer at {url} (start one: rerun, or '
+                                      'floating-bridge-twin replay --spawn)')
+            self._watch = _Watch(address)
+            self._watch.start()
         self.rec = rr.RecordingStream(f'{APP_ID}_live', recording_id=uuid.uuid4())
         nodes = tuple(j for j in nodes if j <= model.pontoons)
         self.rec.set_sinks(sink if sink is not None else rr.GrpcSink(url),
@@ -61,7 +111,14 @@ class RerunLive:
             self._t0 = t_ns
             self.view_scene.start(t_ns)
 
+    def _check(self) -> None:
+        w = self._watch
+        if w is not None and time.monotonic() - w.last_ok > UNREACHABLE_STOP_S:
+            raise ConnectionError(f'the rerun viewer at {self.url} has been unreachable for '
+                                  f'over {UNREACHABLE_STOP_S:g} s')
+
     def scene(self, frame, level) -> None:
+        self._check()
         t = frame.t_ns
         self._start(t)
         s = self.view_scene
@@ -83,7 +140,8 @@ class RerunLive:
 
     def warning(self, t_ns: int, fields: dict) -> None:
         self._start(t_ns)
-        self.view_scene.handle('bridge/wave_warning', t_ns, SimpleNamespace(status=[_status(fields)]))
+        self.view_scene.handle('bridge/wave_warning', t_ns,
+                               SimpleNamespace(status=[_status(fields)]))
 
     def health(self, t_ns: int, fields: dict) -> None:
         self._start(t_ns)
@@ -92,6 +150,8 @@ class RerunLive:
     def close(self) -> None:
         """Send what is buffered (waiting at most ``CLOSE_TIMEOUT_S``) and disconnect; an
         unreachable viewer is not an error here (idempotent)."""
+        if self._watch is not None:
+            self._watch.stop.set()
         try:
             self.view_scene.flush()
             self.rec.flush(timeout_sec=CLOSE_TIMEOUT_S)
