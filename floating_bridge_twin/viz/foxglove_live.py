@@ -100,7 +100,7 @@ class FoxgloveLive:
 
     def __init__(self, model, *, frame_id: str, name: str, host: str = '127.0.0.1',
                  port: int = 8765):
-        self.model, self.frame_id = model, frame_id
+        self.model, self.frame_id, self.host = model, frame_id, host
         self.ctx = foxglove.Context()
         self.scene_channel = SceneUpdateChannel(SCENE_TOPIC, context=self.ctx)
         self.status_channels = {
@@ -115,13 +115,8 @@ class FoxgloveLive:
         return self.server.port
 
     def describe(self) -> str:
-        return (f'ws://{self._host()}:{self.port} (foxglove.sdk.v1; open it in Foxglove with '
+        return (f'ws://{self.host}:{self.port} (foxglove.sdk.v1; open it in Foxglove with '
                 'msg_config/foxglove_layout.json)')
-
-    def _host(self) -> str:
-        url = self.server.app_url() or ''
-        return url.split('ds.url=ws%3A%2F%2F')[-1].split('%3A')[0] if 'ds.url' in url \
-            else '127.0.0.1'
 
     # ---------------------------------------------------------------- channels
     def warning(self, t_ns: int, fields: dict) -> None:

@@ -9,11 +9,19 @@ and every key/value, so fields added to the warning reach the views unchanged). 
 views draw at the markers rate (``outputs.markers``) from :class:`LiveFrame`, one pose
 frame in the geometry of :mod:`floating_bridge_twin.viz.geometry` (the same as the
 rerun replay's). No rclpy here; each view's library is imported only when it is asked for.
+
+The tick only computes the frame (~0.1 ms at N = 15, 0.2 ms at N = 1000) and queues it:
+the views build and send their messages in a worker thread (building a SceneUpdate of
+1000 cubes or a rerun frame costs milliseconds, ``benchmarks/bench_live.py``), from a
+queue of at most ``QUEUE_MAX`` items; when it is full (views slower than the ticks) new
+items are dropped and counted (``dropped``).
 """
 
 from __future__ import annotations
 
 import math
+import queue
+import threading
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -22,7 +30,10 @@ import numpy as np
 from floating_bridge_twin.core.state import node_displacements
 from floating_bridge_twin.viz.geometry import centroids_from_chain
 
-__all__ = ['LiveFrame', 'LiveViews', 'live_frame', 'status_fields']
+__all__ = ['LiveFrame', 'LiveViews', 'QUEUE_MAX', 'live_frame', 'status_fields']
+
+#: Items (one per tick with something to show) the views' worker may lag behind.
+QUEUE_MAX = 50
 
 
 @dataclass(frozen=True)
@@ -85,6 +96,12 @@ class LiveViews:
         if rerun_connect:
             self._start('rerun', lambda: _rerun(model, frame_id, name, rerun_connect))
         self._level = None
+        self.dropped = 0
+        self._queue: queue.Queue = queue.Queue(QUEUE_MAX)
+        self._worker = None
+        if self.views:
+            self._worker = threading.Thread(target=self._work, name='live-views', daemon=True)
+            self._worker.start()
 
     def _start(self, what: str, make: Callable[[], Any]) -> None:
         try:
@@ -107,37 +124,55 @@ class LiveViews:
     def tick(self, t_ns: int, outputs: Any, warning: dict | None = None,
              health: dict | None = None) -> None:
         """One tick: the warning and health when published (fields of
-        :func:`status_fields`), the scene when the markers are due."""
+        :func:`status_fields`), the scene when the markers are due (queued for the views)."""
         if not self.views or outputs is None:
             return
         frame = live_frame(self.model, outputs, t_ns) if outputs.markers else None
         if warning is not None:
             self._level = warning['level']
-        for view in list(self.views):
-            try:
-                if warning is not None:
-                    view.warning(t_ns, warning)
-                if health is not None:
-                    view.health(t_ns, health)
-                if frame is not None:
-                    view.scene(frame, self._level)
-            except Exception as err:    # noqa: BLE001 - a view never stops the twin
-                self.views.remove(view)
-                self._fail(type(view).__name__, err)
-                _close(view)
+        if frame is not None or warning is not None or health is not None:
+            self._put((t_ns, frame, self._level, warning, health))
 
     def event(self, t_ns: int, status: dict) -> None:
         """A one-off status (a reset, a numerical error): shown as health."""
-        for view in list(self.views):
-            try:
-                view.health(t_ns, status)
-            except Exception as err:    # noqa: BLE001
-                self.views.remove(view)
-                self._fail(type(view).__name__, err)
-                _close(view)
+        if self.views:
+            self._put((t_ns, None, self._level, None, status))
 
-    def close(self) -> None:
-        """Stop every view (idempotent)."""
+    def _put(self, item) -> None:
+        try:
+            self._queue.put_nowait(item)
+        except queue.Full:
+            self.dropped += 1
+
+    def _work(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            t_ns, frame, level, warning, health = item
+            for view in list(self.views):
+                try:
+                    if warning is not None:
+                        view.warning(t_ns, warning)
+                    if health is not None:
+                        view.health(t_ns, health)
+                    if frame is not None:
+                        view.scene(frame, level)
+                except Exception as err:    # noqa: BLE001 - a view never stops the twin
+                    self.views.remove(view)
+                    self._fail(type(view).__name__, err)
+                    _close(view)
+
+    def close(self, timeout_s: float = 5.0) -> None:
+        """Let the worker send what is queued (at most ``timeout_s``), then stop every
+        view (idempotent)."""
+        worker, self._worker = self._worker, None
+        if worker is not None:
+            try:
+                self._queue.put(None, timeout=timeout_s)
+            except queue.Full:
+                pass
+            worker.join(timeout=timeout_s)
         views, self.views = self.views, []
         for view in views:
             _close(view)

@@ -6,7 +6,9 @@ the address of ``rerun`` or of ``floating-bridge-twin replay --spawn``'s viewer)
 replay's blueprint, and feeds the replay's :class:`~floating_bridge_twin.viz.scene.Scene`
 (same entities, colours and time lines ``time`` / ``t``) from the live frames: pontoon
 boxes and hinges, node displacements, the vehicle, the warning (series, text log, the
-hill arrow) and node health. Frames are sent at the markers rate, one batch each.
+hill arrow) and node health. Frames are sent in batches of ``BATCH_FRAMES`` (0.5 s at
+the default 10 Hz markers rate: one ``send_columns`` per entity costs ~1.5 ms, so one
+per frame would cost ~8 ms a frame, ``benchmarks/bench_live.py``).
 
 rerun's gRPC sink keeps whatever it cannot deliver in memory, so the view checks the
 viewer's port: at start (unreachable: the view does not start) and every
@@ -38,6 +40,8 @@ CLOSE_TIMEOUT_S = 2.0
 #: The viewer's port is probed this often (s); unreachable this long (s), the view stops.
 WATCH_EVERY_S = 2.0
 UNREACHABLE_STOP_S = 10.0
+#: Pose frames per send_columns batch.
+BATCH_FRAMES = 5
 #: Port of a rerun URL without one (the viewer's default).
 DEFAULT_PORT = 9876
 
@@ -99,7 +103,7 @@ class RerunLive:
         self.rec.set_sinks(sink if sink is not None else rr.GrpcSink(url),
                            default_blueprint=blueprint(nodes))
         self.rec.send_recording_name(f'{name} (live)')
-        self.view_scene = Scene(self.rec, model, nodes, 1, ReplaySummary(path=None))
+        self.view_scene = Scene(self.rec, model, nodes, BATCH_FRAMES, ReplaySummary(path=None))
         self.frames = 0
         self._t0 = None
 
@@ -135,7 +139,7 @@ class RerunLive:
         s.at(t)
         s.hill(frame.accumulation_m, frame.accumulation_x_m, frame.accumulation_ahead_m, level)
         self.frames += 1
-        if self.frames % 10 == 0:
+        if self.frames % BATCH_FRAMES == 0:
             s.flush()
 
     def warning(self, t_ns: int, fields: dict) -> None:
