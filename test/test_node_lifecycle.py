@@ -296,9 +296,13 @@ def test_a_live_view_that_cannot_start_is_one_error_and_the_twin_runs_on():
 def _proto_class(channel: dict, name: str):
     """The protobuf message class of an advertised channel, from its own schema (a
     base64 FileDescriptorSet, as the Foxglove app reads it)."""
-    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
     assert channel['encoding'] == 'protobuf' and channel['schemaEncoding'] == 'protobuf'
-    fds = descriptor_pb2.FileDescriptorSet.FromString(base64.b64decode(channel['schema']))
+    return _proto_from_fds(base64.b64decode(channel['schema']), name)
+
+
+def _proto_from_fds(data: bytes, name: str):
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+    fds = descriptor_pb2.FileDescriptorSet.FromString(data)
     pool = descriptor_pool.DescriptorPool()
     for f in fds.file:
         pool.Add(f)
@@ -454,3 +458,33 @@ def test_managed_flag_is_taken_before_ros_args_only():
     argv = ['twin', '--ros-args', '--managed']
     assert not _pop_flag(argv, '--managed') and argv == ['twin', '--ros-args', '--managed']
     assert not _pop_flag(['twin'], '--managed')
+
+
+def test_large_bridge_scene_is_one_line_through_the_nodes():
+    """Above SCENE_CUBES_MAX pontoons (N = 200) the scene's pontoons are one line whose
+    points are the core's node positions (chain geometry, to 1e-9 m), as thick as a
+    pontoon is deep; with no vehicle and no hill those two entities are deleted."""
+    from types import SimpleNamespace
+
+    from floating_bridge_twin.core.kinematics import chain_geometry
+    from floating_bridge_twin.core.model import BridgeModel
+    from floating_bridge_twin.core.state import equilibrium_state
+    from floating_bridge_twin.viz.foxglove_live import SCENE_CUBES_MAX, scene_update
+    from floating_bridge_twin.viz.live import live_frame
+    m = BridgeModel(pontoons=200)
+    assert m.pontoons > SCENE_CUBES_MAX
+    st = equilibrium_state(m, vehicle_x=-1e6, vehicle_speed=0.0, vehicle_mass=0.0)
+    st.q[0] += 0.01                     # a pitched first pontoon: not a flat line
+    kin = chain_geometry(st.q, m.pontoon_length)
+    a = SimpleNamespace(accumulation_m=0.0, accumulation_x_m=math.nan, vehicle_x_m=math.nan)
+    out = SimpleNamespace(q=st.q, kin=kin, vehicle_x_m=math.nan, has_vehicle=False,
+                          assessment=a, markers=True)
+    fx = scene_update(m, 'bridge', live_frame(m, out, 5), 0)
+    su = _proto_from_fds(fx.get_schema().data, 'foxglove.SceneUpdate').FromString(fx.encode())
+    ents = {e.id: e for e in su.entities}
+    (line,) = ents['pontoons'].lines
+    assert not ents['pontoons'].cubes and line.thickness == m.pontoon_depth
+    got = np.array([(p.x, p.y, p.z) for p in line.points])
+    want = np.stack([kin.node_x, np.zeros_like(kin.node_x), kin.node_z], axis=1)
+    np.testing.assert_allclose(got, want, atol=1e-9)
+    assert sorted(d.id for d in su.deletions) == ['hill', 'vehicle']

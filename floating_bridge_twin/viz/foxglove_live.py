@@ -5,7 +5,9 @@
 
 ``/bridge/scene`` (``foxglove.SceneUpdate``, protobuf; at the markers rate)
     entity ``pontoons`` (one cube per pontoon at its hull-box centre, pitched by theta_k,
-    coloured by the warning level), ``water`` (the line z = 0 beyond both ends),
+    coloured by the warning level; above ``SCENE_CUBES_MAX`` pontoons one line through
+    the nodes, as thick as a pontoon is deep: a cube object per pontoon costs ~50 ms a
+    scene at N = 1000, ``benchmarks/bench_live.py``), ``water`` (the line z = 0 beyond both ends),
     ``vehicle`` (a box on the deck; deleted while no vehicle is known) and ``hill`` (an
     arrow down onto the accumulation ahead of the vehicle with its height in cm; deleted
     below ``HILL_MIN_M``). Geometry: :mod:`floating_bridge_twin.viz.geometry`, the same
@@ -31,16 +33,18 @@ from foxglove import messages as fm
 from foxglove.channels import SceneUpdateChannel
 
 from floating_bridge_twin.viz.geometry import (HILL_MIN_M, LEVEL_COLORS, box_centers,
-                                               hill_top, vehicle_box)
+                                               hill_top, hinge_points, vehicle_box)
 
-__all__ = ['FoxgloveLive', 'SCENE_TOPIC', 'WARNING_TOPIC', 'HEALTH_TOPIC', 'STATUS_SCHEMA',
-           'layout', 'json_fields']
+__all__ = ['FoxgloveLive', 'SCENE_CUBES_MAX', 'SCENE_TOPIC', 'WARNING_TOPIC', 'HEALTH_TOPIC',
+           'STATUS_SCHEMA', 'layout', 'json_fields', 'scene_update']
 
 SCENE_TOPIC = '/bridge/scene'
 WARNING_TOPIC = '/bridge/wave_warning'
 HEALTH_TOPIC = '/diagnostics'
 _LEVEL_NAMES = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
 _STALE_RGB = (150, 150, 165)
+#: Above this many pontoons the scene draws them as one line through the nodes.
+SCENE_CUBES_MAX = 100
 
 
 def _schema(title: str) -> dict:
@@ -138,54 +142,70 @@ class FoxgloveLive:
         self.scenes += 1
 
     def scene_update(self, frame, level: int | None) -> fm.SceneUpdate:
-        """The bridge at ``frame`` as a SceneUpdate (entities pontoons, water, vehicle, hill)."""
-        m, fid, stamp = self.model, self.frame_id, _stamp(frame.t_ns)
-        rgb = LEVEL_COLORS.get(level, _STALE_RGB)
-        size = fm.Vector3(x=m.pontoon_length, y=m.pontoon_width, z=m.pontoon_depth)
-        centres = box_centers(m, frame.centroids_m, frame.theta_rad)
-        cubes = [fm.CubePrimitive(pose=_pose(*c, theta=th), size=size, color=_color(rgb))
-                 for c, th in zip(centres, frame.theta_rad)]
-        L = m.bridge_length
-        entities = [
-            fm.SceneEntity(timestamp=stamp, frame_id=fid, id='pontoons', cubes=cubes),
-            fm.SceneEntity(timestamp=stamp, frame_id=fid, id='water', lines=[fm.LinePrimitive(
-                pose=_pose(0.0, 0.0, 0.0), thickness=0.05, color=_color((40, 110, 200), 0.8),
-                points=[fm.Point3(x=-0.1 * L), fm.Point3(x=1.1 * L)])])]
-        deletions = []
-        if math.isfinite(frame.vehicle_x_m):
-            c, tilt, (lx, wy, hz) = vehicle_box(m, frame.centroids_m, frame.theta_rad,
-                                                frame.vehicle_x_m)
-            entities.append(fm.SceneEntity(
-                timestamp=stamp, frame_id=fid, id='vehicle', cubes=[fm.CubePrimitive(
-                    pose=_pose(*c, theta=tilt), size=fm.Vector3(x=lx, y=wy, z=hz),
-                    color=_color((40, 170, 60)))]))
-        else:
-            deletions.append(fm.SceneEntityDeletion(timestamp=stamp, id='vehicle'))
-        acc, x_acc = frame.accumulation_m, frame.accumulation_x_m
-        if math.isfinite(acc) and acc >= HILL_MIN_M and math.isfinite(x_acc):
-            top = hill_top(m, frame.centroids_m, frame.theta_rad, x_acc)
-            ahead = frame.accumulation_ahead_m
-            label = f'hill {100 * acc:.1f} cm' + (
-                f', {ahead:.1f} m ahead' if math.isfinite(ahead) else '')
-            hrgb = LEVEL_COLORS.get(level, (200, 200, 200))
-            entities.append(fm.SceneEntity(
-                timestamp=stamp, frame_id=fid, id='hill',
-                # an arrow along its pose's +x: pitched by +90 deg about y it points down
-                arrows=[fm.ArrowPrimitive(pose=_pose(top[0], 0.0, top[2] + 4.0,
-                                                     theta=0.5 * math.pi),
-                                          shaft_length=3.0, shaft_diameter=0.24,
-                                          head_length=0.8, head_diameter=0.6,
-                                          color=_color(hrgb))],
-                texts=[fm.TextPrimitive(pose=_pose(top[0], 0.0, top[2] + 4.6), billboard=True,
-                                        font_size=14.0, scale_invariant=True,
-                                        color=_color(hrgb), text=label)]))
-        else:
-            deletions.append(fm.SceneEntityDeletion(timestamp=stamp, id='hill'))
-        return fm.SceneUpdate(deletions=deletions, entities=entities)
+        return scene_update(self.model, self.frame_id, frame, level)
 
     def close(self) -> None:
         """Stop the server (idempotent)."""
         self.server.stop()
+
+
+def scene_update(model, frame_id: str, frame, level: int | None) -> fm.SceneUpdate:
+    """The bridge at ``frame`` (a :class:`~floating_bridge_twin.viz.live.LiveFrame`) as a
+    SceneUpdate in ``frame_id``: entities pontoons, water, vehicle, hill (see the module
+    docstring); ``level`` colours the pontoons and the hill.
+    """
+    m, fid, stamp = model, frame_id, _stamp(frame.t_ns)
+    rgb = LEVEL_COLORS.get(level, _STALE_RGB)
+    if m.pontoons <= SCENE_CUBES_MAX:
+        size = fm.Vector3(x=m.pontoon_length, y=m.pontoon_width, z=m.pontoon_depth)
+        centres = box_centers(m, frame.centroids_m, frame.theta_rad)
+        pontoons = fm.SceneEntity(timestamp=stamp, frame_id=fid, id='pontoons', cubes=[
+            fm.CubePrimitive(pose=_pose(*c, theta=th), size=size, color=_color(rgb))
+            for c, th in zip(centres, frame.theta_rad)])
+    else:
+        nodes = hinge_points(m, frame.centroids_m, frame.theta_rad)
+        pontoons = fm.SceneEntity(timestamp=stamp, frame_id=fid, id='pontoons', lines=[
+            fm.LinePrimitive(pose=_pose(0.0, 0.0, 0.0), thickness=m.pontoon_depth,
+                             color=_color(rgb), points=[fm.Point3(x=float(x), y=float(y),
+                                                                  z=float(z))
+                                                        for x, y, z in nodes])])
+    L = m.bridge_length
+    entities = [
+        pontoons,
+        fm.SceneEntity(timestamp=stamp, frame_id=fid, id='water', lines=[fm.LinePrimitive(
+            pose=_pose(0.0, 0.0, 0.0), thickness=0.05, color=_color((40, 110, 200), 0.8),
+            points=[fm.Point3(x=-0.1 * L), fm.Point3(x=1.1 * L)])])]
+    deletions = []
+    if math.isfinite(frame.vehicle_x_m):
+        c, tilt, (lx, wy, hz) = vehicle_box(m, frame.centroids_m, frame.theta_rad,
+                                            frame.vehicle_x_m)
+        entities.append(fm.SceneEntity(
+            timestamp=stamp, frame_id=fid, id='vehicle', cubes=[fm.CubePrimitive(
+                pose=_pose(*c, theta=tilt), size=fm.Vector3(x=lx, y=wy, z=hz),
+                color=_color((40, 170, 60)))]))
+    else:
+        deletions.append(fm.SceneEntityDeletion(timestamp=stamp, id='vehicle'))
+    acc, x_acc = frame.accumulation_m, frame.accumulation_x_m
+    if math.isfinite(acc) and acc >= HILL_MIN_M and math.isfinite(x_acc):
+        top = hill_top(m, frame.centroids_m, frame.theta_rad, x_acc)
+        ahead = frame.accumulation_ahead_m
+        label = f'hill {100 * acc:.1f} cm' + (
+            f', {ahead:.1f} m ahead' if math.isfinite(ahead) else '')
+        hrgb = LEVEL_COLORS.get(level, (200, 200, 200))
+        entities.append(fm.SceneEntity(
+            timestamp=stamp, frame_id=fid, id='hill',
+            # an arrow along its pose's +x: pitched by +90 deg about y it points down
+            arrows=[fm.ArrowPrimitive(pose=_pose(top[0], 0.0, top[2] + 4.0,
+                                                 theta=0.5 * math.pi),
+                                      shaft_length=3.0, shaft_diameter=0.24,
+                                      head_length=0.8, head_diameter=0.6,
+                                      color=_color(hrgb))],
+            texts=[fm.TextPrimitive(pose=_pose(top[0], 0.0, top[2] + 4.6), billboard=True,
+                                    font_size=14.0, scale_invariant=True,
+                                    color=_color(hrgb), text=label)]))
+    else:
+        deletions.append(fm.SceneEntityDeletion(timestamp=stamp, id='hill'))
+    return fm.SceneUpdate(deletions=deletions, entities=entities)
 
 
 def layout() -> str:
