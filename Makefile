@@ -23,9 +23,10 @@ venv: $(STAMP)
 demo: $(STAMP)
 	$(PY) -m floating_bridge_twin.cli.demo --out out/demo
 
-## Run the full test suite.
+## Run the full test suite: two xdist workers, then the wall-clock-timed tests alone.
 test: $(STAMP)
-	$(PY) -m pytest -q test
+	$(PY) -m pytest -q -p no:cacheprovider -n 2 -m 'not serial' test
+	$(PY) -m pytest -q -p no:cacheprovider -m serial test
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_step.py

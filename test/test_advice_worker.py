@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 import pytest
-from proc_helpers import sigkill
+from proc_helpers import sigkill, ros_domain
 
 from floating_bridge_twin.runtime.advice_worker import AdviceWorker
 from floating_bridge_twin.core.errors import BridgeTwinError
@@ -89,6 +89,7 @@ def test_close_is_idempotent_and_the_child_exits_with_its_pipe(bridge):
         os.kill(pid, 0)
 
 
+@pytest.mark.serial
 def test_speed_advisor_with_a_worker_never_blocks_and_discards_stale_answers(bridge):
     """SpeedAdvisor(worker=...) hands the worker the state and returns at once; the
     finished advice appears in a later tick; an answer to a request made before reset()
@@ -150,13 +151,12 @@ def test_sigkilled_twin_leaves_no_advice_process(tmp_path):
     within a few seconds (no orphan keeps a core busy). The child is usually computing
     at the kill, so this covers its exit on the failed send; the exit on a closed pipe
     while idle is test_close_is_idempotent_and_the_child_exits_with_its_pipe."""
-    import random
     import signal
     import subprocess
     import sys
     from pathlib import Path
     root = Path(__file__).resolve().parents[1]
-    env = dict(os.environ, PYTHONPATH=str(root), ROS_DOMAIN_ID=str(random.randint(1, 101)),
+    env = dict(os.environ, PYTHONPATH=str(root), ROS_DOMAIN_ID=str(ros_domain()),
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     proc = subprocess.Popen(
         [sys.executable, '-m', 'floating_bridge_twin.cli', 'twin', '--ros-args',

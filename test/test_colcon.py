@@ -18,7 +18,6 @@ twin's outputs in a private rclpy context on the same domain.
 
 import math
 import os
-import random
 import shutil
 import signal
 import statistics
@@ -28,6 +27,7 @@ import time
 from pathlib import Path
 
 import pytest
+from proc_helpers import ros_domain
 from tree_helpers import copy_sources
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -129,6 +129,7 @@ def _level(status) -> int:
     return lv[0] if isinstance(lv, (bytes, bytearray)) else int(lv)
 
 
+@pytest.mark.serial
 def test_installed_twin_fed_by_installed_play(workspace, tmp_path):
     """``ros2 run floating_bridge_twin twin --ros-args --params-file <share>/twin_params.yaml``
     (resolved through the ament index) and ``ros2 run floating_bridge_twin play`` of the
@@ -147,7 +148,7 @@ def test_installed_twin_fed_by_installed_play(workspace, tmp_path):
     WARNING_QOS = topic_qos('bridge/wave_warning')
 
     ws, ros_env = workspace
-    domain = random.randint(1, 101)
+    domain = ros_domain()
     env = dict(ros_env, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                PYTHONUNBUFFERED='1')
     share = ws / 'install' / PKG / 'share' / PKG

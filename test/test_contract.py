@@ -3,11 +3,11 @@ node's real publishers and subscriptions, the player, and the parameter files ag
 
 import ast
 import os
-import random
 import re
 from pathlib import Path
 
 import pytest
+from proc_helpers import ros_domain
 import yaml
 
 from floating_bridge_twin.io import contract
@@ -89,7 +89,7 @@ def test_node_endpoints_use_the_contract_qos():
     from floating_bridge_twin.ros.node import TwinNode
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=random.randint(1, 101))
+    rclpy.init(context=ctx, domain_id=ros_domain())
     node = None
     try:
         node = TwinNode(context=ctx, parameter_overrides=[

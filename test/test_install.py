@@ -28,7 +28,6 @@ import email.parser
 import importlib.metadata as md
 import json
 import os
-import random
 import re
 import signal
 import subprocess
@@ -41,6 +40,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from proc_helpers import ros_domain
 from tree_helpers import copy_sources
 from packaging.requirements import Requirement
 from packaging.utils import canonicalize_name
@@ -221,7 +221,7 @@ def _venv_env(venv: Path) -> dict:
     env['PATH'] = os.pathsep.join([str(venv / 'bin')] + strip('PATH'))
     env['LD_LIBRARY_PATH'] = os.pathsep.join(strip('LD_LIBRARY_PATH'))
     env.update(VIRTUAL_ENV=str(venv), PYTHONNOUSERSITE='1', PYTHONUNBUFFERED='1',
-               ROS_DOMAIN_ID=str(random.randint(1, 101)),
+               ROS_DOMAIN_ID=str(ros_domain()),
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     if not FULL:
         env['NUMBA_DISABLE_JIT'] = '1'
@@ -365,7 +365,7 @@ def test_installed_console_scripts(venv, tmp_path):
     reader = threading.Thread(target=lambda: lines.extend(twin.stdout), daemon=True)
     reader.start()
     play = _start(venv, tmp_path, 'play', str(bag), '--rate', '40',
-                  ROS_DOMAIN_ID=str(random.randint(1, 101)))
+                  ROS_DOMAIN_ID=str(ros_domain()))
     procs = [twin, play]
     try:
         sim = _start(venv, tmp_path, 'floating-bridge-twin', 'simulate',

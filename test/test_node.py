@@ -7,14 +7,14 @@ kept on this machine on a random domain id (set before the first init).
 
 import math
 import os
-import random
 import statistics
 import time
 
 import pytest
+from proc_helpers import ros_domain
 from offline_helpers import offline_q
 
-os.environ['ROS_DOMAIN_ID'] = str(random.randint(1, 101))
+os.environ['ROS_DOMAIN_ID'] = str(ros_domain())
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
 rclpy = pytest.importorskip('rclpy')
@@ -97,6 +97,7 @@ def _drive(rig, speed, mass, start_x):
     return feed
 
 
+@pytest.mark.serial
 def test_poses_at_configured_rate():
     """Fed by a test publisher (speed + position), the node publishes PoseArrays of N
     finite pontoon poses in frame 'bridge' at rate_hz (100 Hz: median stamp interval
@@ -134,6 +135,7 @@ def test_poses_at_configured_rate():
         rig.close()
 
 
+@pytest.mark.serial
 def test_advice_from_the_child_process_under_the_wall_clock():
     """Wall clock, advice_process true (the default): the speed advice comes from the
     child process (diagnostics: advice_process 'running', advice_completed >= 1) and
@@ -342,6 +344,7 @@ def _stall_once(rig, at_s, stall_s):
     return state
 
 
+@pytest.mark.serial
 def test_stall_is_caught_up_not_dropped_and_bag_run_stays_exact():
     """A 60 ms stall of the executor (a callback that sleeps once) on a wall-clock twin
     reading bags/crossing_50t_15ms.mcap: no step is dropped, the backlog is carried and
@@ -382,6 +385,7 @@ def test_stall_is_caught_up_not_dropped_and_bag_run_stays_exact():
     np.testing.assert_array_equal(offline_q(bag, model, vmass, steps, t0, offset), q_node)
 
 
+@pytest.mark.serial
 def test_stall_longer_than_max_lag_drops_and_counts_an_overrun():
     """A stall longer than runtime.twin.MAX_LAG_S (0.7 s against 0.5 s) is not caught up: the
     backlog beyond one period is dropped once (dropped_steps, an overrun, logged in
@@ -439,6 +443,7 @@ def test_player_drives_twin_with_clock():
         rig.close()
 
 
+@pytest.mark.serial
 def test_separate_processes_play_then_sigterm(tmp_path):
     """`floating-bridge-twin twin` (via the CLI module) and the `play` executable run as
     separate processes on this test's random domain: the twin follows play's /clock,

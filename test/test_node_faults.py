@@ -8,11 +8,11 @@ each test is deterministic in sim time whatever the machine's load.
 
 import math
 import os
-import random
 import time
 
 import numpy as np
 import pytest
+from proc_helpers import ros_domain
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 rclpy = pytest.importorskip('rclpy')
@@ -44,7 +44,7 @@ class LockStep:
 
     def __init__(self, params=()):
         self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx, domain_id=random.randint(1, 101))
+        rclpy.init(context=self.ctx, domain_id=ros_domain())
         self.twin = self.drv = None
         try:
             self.twin = TwinNode(context=self.ctx, parameter_overrides=[

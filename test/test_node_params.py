@@ -4,10 +4,10 @@ service, as ``ros2 param describe`` does), refused start values, and the on-set 
 
 import math
 import os
-import random
 import time
 
 import pytest
+from proc_helpers import ros_domain
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 rclpy = pytest.importorskip('rclpy')
@@ -24,7 +24,7 @@ from floating_bridge_twin.runtime.params import PARAMS  # noqa: E402
 @pytest.fixture
 def rig():
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=random.randint(1, 101))
+    rclpy.init(context=ctx, domain_id=ros_domain())
     nodes = []
     try:
         twin = TwinNode(context=ctx, parameter_overrides=[
@@ -91,7 +91,7 @@ def test_bad_start_value_is_an_input_error_naming_the_parameter(name, value):
     """A start value outside the range (refused by rclpy from the descriptor, or by the
     node's own rule for open ends) or of the wrong type is an InputError naming it."""
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=random.randint(1, 101))
+    rclpy.init(context=ctx, domain_id=ros_domain())
     try:
         with pytest.raises(InputError, match=name):
             TwinNode(context=ctx, parameter_overrides=[Parameter(name, value=value)])

@@ -12,7 +12,6 @@ mcap_ros2 on the rewritten one).
 """
 
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -21,7 +20,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from proc_helpers import sigkill
+from proc_helpers import sigkill, ros_domain
+
+pytestmark = pytest.mark.serial   # rates and kill instants in wall-clock time
 
 ROOT = Path(__file__).resolve().parent.parent
 BAG = ROOT / 'bags' / 'realistic_crossing_50t.mcap'
@@ -46,7 +47,7 @@ def killed_run(tmp_path_factory):
     """Run the twin recording, SIGKILL it ~4 s after its first chunk; (path, kill time ns)."""
     tmp = tmp_path_factory.mktemp('kill')
     rec = tmp / 'killed.mcap'
-    env = dict(os.environ, PYTHONPATH=str(ROOT), ROS_DOMAIN_ID=str(random.randint(1, 101)),
+    env = dict(os.environ, PYTHONPATH=str(ROOT), ROS_DOMAIN_ID=str(ros_domain()),
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     proc = subprocess.Popen(
         [sys.executable, '-m', 'floating_bridge_twin.cli', 'twin', '--ros-args',
@@ -227,7 +228,7 @@ def test_existing_record_path_is_refused_unless_overwrite(tmp_path):
     path = tmp_path / 'old.mcap'
     path.write_bytes(b'precious')
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=random.randint(1, 101))
+    rclpy.init(context=ctx, domain_id=ros_domain())
     try:
         with pytest.raises(RecordingError, match='record_overwrite'):
             TwinNode(context=ctx, parameter_overrides=[

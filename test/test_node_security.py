@@ -18,13 +18,13 @@ on the wall clock; every wait is on a condition with a generous bounded timeout.
 import json
 import math
 import os
-import random
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
+from proc_helpers import ros_domain
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 rclpy = pytest.importorskip('rclpy')
@@ -51,7 +51,7 @@ class Harness:
 
     def __init__(self, params):
         self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx, domain_id=random.randint(1, 101))
+        rclpy.init(context=self.ctx, domain_id=ros_domain())
         self.twin = self.lst = None
         try:
             self.twin = TwinNode(context=self.ctx, parameter_overrides=[
@@ -227,7 +227,7 @@ def test_bad_rotation_limits_and_depth_stop_the_start(tmp_path, name, value):
     [1, 100000], is a configuration error at start (InputError naming the parameter)
     and no file is created."""
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=random.randint(1, 101))
+    rclpy.init(context=ctx, domain_id=ros_domain())
     try:
         with pytest.raises(InputError, match=name):
             TwinNode(context=ctx, parameter_overrides=[
@@ -239,7 +239,7 @@ def test_bad_rotation_limits_and_depth_stop_the_start(tmp_path, name, value):
 
 
 _DISK_FULL_CHILD = r'''
-import json, math, random, resource, signal, sys, time
+import json, math, resource, signal, sys, time
 signal.signal(signal.SIGXFSZ, signal.SIG_IGN)      # a write past the limit fails: EFBIG
 limit = int(sys.argv[2])
 resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
@@ -250,7 +250,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from floating_bridge_twin.ros.node import TwinNode
 ctx = rclpy.Context()
-rclpy.init(context=ctx, domain_id=random.randint(1, 101))
+rclpy.init(context=ctx)           # ROS_DOMAIN_ID from the environment
 twin = TwinNode(context=ctx, parameter_overrides=[
     Parameter('input_bag', value=sys.argv[3]), Parameter('record_path', value=sys.argv[1])])
 lst = rclpy.create_node('listener', context=ctx)
@@ -292,6 +292,7 @@ def test_full_disk_stops_recording_with_error_while_twin_keeps_publishing(tmp_pa
     limit = 150_000
     rec = tmp_path / 'full.mcap'
     env = dict(os.environ, PYTHONPATH=str(ROOT), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               ROS_DOMAIN_ID=str(ros_domain()),
                FASTDDS_BUILTIN_TRANSPORTS='UDPv4', ROS_LOG_DIR=str(tmp_path / 'log'))
     res = subprocess.run([sys.executable, '-c', _DISK_FULL_CHILD, str(rec), str(limit),
                           str(BAG)], env=env, cwd=tmp_path, capture_output=True, text=True,
@@ -325,7 +326,7 @@ def _write_custom_type_bag(path: Path, topic: str) -> None:
 
 
 def _cli(args, cwd, timeout=60):
-    env = dict(os.environ, PYTHONPATH=str(ROOT), ROS_DOMAIN_ID=str(random.randint(1, 101)),
+    env = dict(os.environ, PYTHONPATH=str(ROOT), ROS_DOMAIN_ID=str(ros_domain()),
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     return subprocess.run([sys.executable, '-m', 'floating_bridge_twin.cli', *args], env=env,
                           cwd=cwd, capture_output=True, text=True, timeout=timeout)
@@ -373,7 +374,7 @@ def test_security_enforce_without_keys_refuses_to_start(tmp_path):
     """ROS_SECURITY_ENABLE=true with ROS_SECURITY_STRATEGY=Enforce and a keystore that
     has no enclave for the node: rcl refuses to initialise and the twin exits 2 with
     one line naming the missing enclave directory (no traceback, no unsecured start)."""
-    env = dict(os.environ, PYTHONPATH=str(ROOT), ROS_DOMAIN_ID=str(random.randint(1, 101)),
+    env = dict(os.environ, PYTHONPATH=str(ROOT), ROS_DOMAIN_ID=str(ros_domain()),
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_SECURITY_ENABLE='true',
                ROS_SECURITY_STRATEGY='Enforce', ROS_SECURITY_KEYSTORE=str(tmp_path / 'keys'))
     res = subprocess.run([sys.executable, '-m', 'floating_bridge_twin.cli', 'twin',

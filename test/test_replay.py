@@ -8,7 +8,6 @@ of bag time, which raises wave warnings. The recording is read back independentl
 """
 
 import os
-import random
 import subprocess
 import sys
 import time
@@ -16,8 +15,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from proc_helpers import ros_domain
 
-os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(1, 101)))
+os.environ.setdefault('ROS_DOMAIN_ID', str(ros_domain()))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
 import floating_bridge_twin.cli.main as cli  # noqa: E402

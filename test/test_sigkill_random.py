@@ -25,7 +25,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from proc_helpers import sigkill
+from proc_helpers import sigkill, ros_domain
+
+pytestmark = pytest.mark.serial   # rates and kill instants in wall-clock time
 
 ROOT = Path(__file__).resolve().parent.parent
 BAG = ROOT / 'bags' / 'realistic_crossing_50t.mcap'
@@ -38,7 +40,7 @@ MAX_LOSS_S = 1.2
 
 
 def _env():
-    return dict(os.environ, PYTHONPATH=str(ROOT), ROS_DOMAIN_ID=str(random.randint(1, 101)),
+    return dict(os.environ, PYTHONPATH=str(ROOT), ROS_DOMAIN_ID=str(ros_domain()),
                 ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
 
 
