@@ -145,6 +145,7 @@ def _children(pid):
     return out
 
 
+@pytest.mark.serial
 def test_sigkilled_twin_leaves_no_advice_process(tmp_path):
     """The twin executable (wall clock, inputs from a bag, advice_process true) has its
     advice child; SIGKILL the twin and the child, whose pipe has closed, exits by itself
