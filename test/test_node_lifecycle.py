@@ -14,7 +14,6 @@ import base64
 import json
 import math
 import os
-import random
 import socket
 import subprocess
 import sys
@@ -24,8 +23,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from proc_helpers import ros_domain
 
-os.environ['ROS_DOMAIN_ID'] = str(random.randint(1, 101))
+os.environ['ROS_DOMAIN_ID'] = str(ros_domain())
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
 rclpy = pytest.importorskip('rclpy')
@@ -171,6 +171,7 @@ def test_foxglove_layout_file_is_the_generated_one():
     assert kinds['RawMessages']['config']['topicPath'] == WARNING_TOPIC
 
 
+@pytest.mark.serial          # a machine stall over MAX_LAG_S would drop steps too
 def test_managed_node_lifecycle_reset_frame_and_diagnostic_names(tmp_path, capsys):
     """The managed twin starts unconfigured (no publishers, no twin); the shipped client
     (floating-bridge-twin lifecycle) reads its state and refuses a transition that is
