@@ -4,7 +4,8 @@
 namespaced): restart the twin from its unloaded equilibrium with no vehicle
 (:meth:`~floating_bridge_twin.runtime.twin.Twin.reset`), keeping the recording, the
 counters and the parameters. The reset is logged and published (and so recorded) on
-``diagnostics`` as the status ``<node name>: reset``; the response says what was done.
+``diagnostics`` as the status ``<node name>: reset`` (while the managed node is
+inactive: recorded and logged, not published); the response says what was done.
 Refused (``success`` false) while the managed node is not configured.
 """
 
@@ -26,7 +27,10 @@ def reset_twin(node, reason: str) -> tuple[bool, str]:
     now = node.get_clock().now().nanoseconds
     report = rt.reset(now, reason)
     msg = node.status_msg(report, now)
-    node._send(TOPIC_DIAG, msg, now)
+    if node._timer is not None:         # running: published and recorded
+        node._send(TOPIC_DIAG, msg, now)
+    else:                               # inactive (paused): recorded only, no publishing
+        node._record(node.pubs[TOPIC_DIAG].topic_name, msg, now)
     if node.live is not None and node.live.active:
         node.live.event(now, status_fields(msg.status[0]))
     return True, report.message
