@@ -181,8 +181,8 @@ def test_managed_node_lifecycle_reset_frame_and_diagnostic_names(tmp_path, capsy
     reset) restarts from equilibrium (the core's time starts again at the reset, no
     vehicle) and is published as 'twin: reset'; the standard ChangeState service
     refuses cleanup from active; deactivate pauses (no ticks) and a later activate resumes
-    without dropping the paused time; cleanup finishes the recording, which holds the
-    reset; shutdown finalizes. A configure with a bad frame_id fails and stays
+    without dropping the paused time; a reset while inactive is recorded, not published;
+    cleanup finishes the recording, which holds both resets; shutdown finalizes. A configure with a bad frame_id fails and stays
     unconfigured."""
     rec = tmp_path / 'run.mcap'
     s = Spinning(ManagedTwinNode, {'advice_process': False, 'frame_id': 'bridge_a',
@@ -236,6 +236,10 @@ def test_managed_node_lifecycle_reset_frame_and_diagnostic_names(tmp_path, capsy
         assert rt.state.t < t_paused + 0.6      # ... nor simulated
         assert _transition(s, 'cleanup') == (False, 'active')     # rcl: only from inactive
         assert _transition(s, 'deactivate') == (True, 'inactive')
+        assert _cli(capsys, 'reset')[0] == 0     # while inactive: recorded, not published
+        assert rt.resets == 2
+        time.sleep(0.3)
+        assert sum(d.status[0].name == 'twin: reset' for d in diag) == 1
         assert _transition(s, 'cleanup') == (True, 'unconfigured')
         assert tw.runtime is None and tw.pubs == {}
         res = s.call(Trigger, '/twin/reset')
@@ -246,7 +250,7 @@ def test_managed_node_lifecycle_reset_frame_and_diagnostic_names(tmp_path, capsy
     from mcap_ros2.reader import read_ros2_messages
     names = [m.ros_msg.status[0].name for m in read_ros2_messages(str(rec))
              if m.channel.topic == '/diagnostics']
-    assert 'twin: reset' in names and 'twin: node health' in names
+    assert names.count('twin: reset') == 2 and 'twin: node health' in names
     # a bad frame_id: configure fails with a logged reason, the node stays unconfigured
     s = Spinning(ManagedTwinNode, {'advice_process': False, 'frame_id': '/no good'})
     try:
