@@ -236,7 +236,7 @@ def test_managed_node_lifecycle_reset_frame_and_diagnostic_names(tmp_path, capsy
         assert rt.state.t < t_paused + 0.6      # ... nor simulated
         assert _transition(s, 'cleanup') == (False, 'active')     # rcl: only from inactive
         assert _transition(s, 'deactivate') == (True, 'inactive')
-        assert _cli(capsys, 'reset')[0] == 0     # while inactive: recorded, not published
+        assert s.call(Trigger, '/twin/reset').success  # inactive: recorded, not published
         assert rt.resets == 2
         time.sleep(0.3)
         assert sum(d.status[0].name == 'twin: reset' for d in diag) == 1
