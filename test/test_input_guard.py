@@ -96,3 +96,42 @@ def test_no_message_of_the_bundled_bags_is_rejected(bag):
             tr.update_position(e.stamp_ns, e.value)
             last_fix = e.stamp_ns
     assert g.total == 0
+
+
+def test_fix_stamped_far_behind_the_node_clock_is_rejected_not_dead_reckoned():
+    """A fix stamped more than stale_after_s (2 s) behind the node clock is 'stale_stamp'
+    (the README's case: a bag's 2025 stamps played to a wall-clock twin in 2026, which
+    dead-reckoned at 10 m/s would put the vehicle ~6e8 m away); at the limit it is
+    accepted; the limit follows stale_after_s; an input before the clock runs is
+    'no_clock'."""
+    g = _guard()
+
+    def chk(stamp, now):
+        return g.check_position(TOPIC_POSITION, 10.0, 'bridge', stamp, now, last_fix_ns=None,
+                                predicted_x_m=math.nan)
+    assert chk(T0 - 2 * S, T0) == ''
+    assert chk(T0 - 2 * S - 1_000, T0) == 'stale_stamp'
+    bag_2025, now_2026 = 1_735_689_600 * S, 1_797_000_000 * S
+    assert chk(bag_2025, now_2026) == 'stale_stamp'
+    assert 'stamp 6.13104e+07 s behind the node clock' in g.last.detail, g.last.detail
+    g.stale_after_s = 10.0
+    assert chk(T0 - 9 * S, T0) == ''
+    assert g.check_clock(TOPIC_SPEED, 0) == 'no_clock' and g.check_clock(TOPIC_SPEED, 1) == ''
+    assert g.counts == {(TOPIC_POSITION, 'stale_stamp'): 2, (TOPIC_SPEED, 'no_clock'): 1}
+
+
+def test_a_jump_from_off_the_deck_to_off_the_deck_restarts_the_track():
+    """A looped bag (105.4 m past the right end, then -19.7 m on the approach 10 ms
+    later) is accepted: both fixes are off the 100.5 m deck, so no vehicle is on it on
+    either side of the jump; the same jump onto the deck (to 5 m) or from it (from 95 m)
+    is still 'jump'."""
+    g = _guard()
+
+    def chk(x, last_x, pred):
+        return g.check_position(TOPIC_POSITION, x, 'bridge', T0 + S // 100, T0 + S // 100,
+                                last_fix_ns=T0, predicted_x_m=pred, last_fix_x_m=last_x)
+    assert chk(-19.7, 105.4, 105.5) == ''
+    assert chk(5.0, 105.4, 105.5) == 'jump'
+    assert chk(-19.7, 95.0, 95.1) == 'jump'
+    assert chk(101.0, -0.5, -0.4) == ''          # over the whole deck in 10 ms: both off
+    assert g.counts == {(TOPIC_POSITION, 'jump'): 2}

@@ -429,7 +429,7 @@ def test_player_drives_twin_with_clock():
         assert tw.runtime.received['vehicle/mass'] > 0
         assert sum(tw.runtime.rejected.values()) == 0
         now = tw.get_clock().now().nanoseconds
-        assert abs(now - player.bag_time_ns()) < 0.2e9
+        assert abs(now - player.clock_ns()) < 0.2e9
         e = tw.runtime.tracker.estimate(now)
         assert e.has_position and e.mass_kg == 50000.0
         assert tw.runtime.state.steps > 1000

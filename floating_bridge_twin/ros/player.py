@@ -1,13 +1,25 @@
 """``play``: publish a vehicle bag's topics in real time, with ``/clock``.
 
-    play BAG.mcap [--rate FACTOR] [--loop] [--namespace NS] [--clock-hz HZ] [--ros-args ...]
+    play BAG.mcap [--rate FACTOR] [--loop] [--namespace NS] [--clock-hz HZ]
+                  [--time wall|bag] [--ros-args ...]
 
 Reads the bag with :func:`~floating_bridge_twin.io.bag_input.read_vehicle_bag` and
 publishes ``vehicle/speed`` (std_msgs/Float64), ``vehicle/position``
-(geometry_msgs/PointStamped, original ``header.stamp``) and ``vehicle/mass``
-(relative names, so ``--ros-args -r __ns:=/truck1`` namespaces them) at their
-log times, scaled by ``--rate``, plus ``/clock`` (rosgraph_msgs/Clock, bag time)
-at ``--clock-hz``. Run the twin with ``use_sim_time:=true`` to follow it.
+(geometry_msgs/PointStamped) and ``vehicle/mass`` (relative names, so
+``--ros-args -r __ns:=/truck1`` namespaces them) at their log times, scaled by
+``--rate``, plus ``/clock`` (rosgraph_msgs/Clock) at ``--clock-hz``.
+
+**Time** (``--time``). ``wall`` (the default) re-stamps: the bag's time is shifted so
+that its first message falls on the wall clock (system time) when playing starts;
+``header.stamp`` and ``/clock`` carry that shifted time (the bag's latencies and
+spacing kept). At ``--rate 1`` it stays on the wall clock, so a twin on the wall
+clock (the default, ``use_sim_time:=false``) and one following ``/clock``
+(``use_sim_time:=true``) both place the vehicle right. At another rate only a twin
+with ``use_sim_time:=true`` can follow (a wall-clock twin rejects the fixes as
+``future_stamp`` / ``stale_stamp`` and reports STALE). ``bag`` publishes the
+recorded stamps and ``/clock`` in bag time (for a ``use_sim_time`` twin that must
+see the original times); a wall-clock twin refuses them (``stale_stamp``), it does
+not dead-reckon the vehicle over the months between the recording and now.
 
 ``--loop`` replays the bag again and again with time continuing forward: each
 pass is shifted by the bag's duration plus one clock period, stamps included,
@@ -34,7 +46,9 @@ from floating_bridge_twin.io.contract import TOPIC_CLOCK, TOPIC_POSITION, VEHICL
 from floating_bridge_twin.ros.convert import input_msg
 from floating_bridge_twin.ros.qos import topic_qos
 
-__all__ = ['BagPlayer', 'main', 'build_parser']
+__all__ = ['BagPlayer', 'main', 'build_parser', 'TIME_BASES']
+
+TIME_BASES = ('wall', 'bag')
 
 
 def _split(t_ns: int):
@@ -45,12 +59,18 @@ class BagPlayer(Node):
     """Publishes a vehicle bag on a wall-clock timer (name ``vehicle_player``)."""
 
     def __init__(self, bag: str, *, rate: float = 1.0, loop: bool = False,
-                 namespace: str = '/', clock_hz: float = 100.0, context=None):
+                 namespace: str = '/', clock_hz: float = 100.0, time_base: str = 'wall',
+                 context=None):
         super().__init__('vehicle_player', context=context)
         if not rate > 0.0:
             raise ValueError(f'--rate must be > 0, got {rate!r}')
         if not clock_hz > 0.0:
             raise ValueError(f'--clock-hz must be > 0 Hz, got {clock_hz!r}')
+        if time_base not in TIME_BASES:
+            raise ValueError(f'--time must be one of {TIME_BASES}, got {time_base!r}')
+        self.time_base = time_base
+        #: published time - bag time (ns): set when playing starts (0 with --time bag)
+        self.offset_ns = 0
         self.inputs = read_vehicle_bag(bag, namespace=namespace)
         self.events = self.inputs.schedule()
         self.start_ns = self.inputs.start_ns
@@ -70,18 +90,24 @@ class BagPlayer(Node):
         self._timer = self.create_timer(1.0 / clock_hz, self._on_timer)
         self.get_logger().info(
             f'playing {bag}: {len(self.events)} messages, {self.duration_ns * 1e-9:.2f} s, '
-            f'rate x{self.rate:g}' + (', looping' if self.loop else ''))
+            f'rate x{self.rate:g}, {time_base} time' + (', looping' if self.loop else ''))
 
     def bag_time_ns(self) -> int:
         """Current playback time in bag time (ns, shifted by the loop passes)."""
         el = time.monotonic_ns() - self._wall0
         return self.start_ns + int(el * self.rate)
 
+    def clock_ns(self) -> int:
+        """The time published on ``/clock`` now (ns): bag time plus :attr:`offset_ns`."""
+        return self.bag_time_ns() + self.offset_ns
+
     def _on_timer(self):
         if self.done:
             return
         if self._wall0 is None:
             self._wall0 = time.monotonic_ns()
+            if self.time_base == 'wall':
+                self.offset_ns = time.time_ns() - self.start_ns
         now = self.bag_time_ns()
         ev = self.events
         while True:
@@ -101,11 +127,12 @@ class BagPlayer(Node):
             if ev[0].t_ns + self._shift_ns > now:
                 break
         c = Clock()
-        c.clock.sec, c.clock.nanosec = _split(now)
+        c.clock.sec, c.clock.nanosec = _split(now + self.offset_ns)
         self.pub_clock.publish(c)
 
     def _publish(self, e):
-        self.pubs[e.topic].publish(input_msg(e.topic, e.value, e.stamp_ns + self._shift_ns))
+        self.pubs[e.topic].publish(input_msg(e.topic, e.value,
+                                                  e.stamp_ns + self._shift_ns + self.offset_ns))
         self.published[e.topic] += 1
 
 
@@ -116,6 +143,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--loop', action='store_true', help='replay forever, time moving forward')
     p.add_argument('--namespace', default='/', help="namespace of the topics in the bag ('/')")
     p.add_argument('--clock-hz', type=float, default=100.0, help='/clock rate, Hz (100)')
+    p.add_argument('--time', choices=TIME_BASES, default='wall',
+                   help='wall (default): stamps and /clock shifted to start at the wall '
+                        'clock, for a twin on the wall clock or on /clock; bag: the '
+                        "recorded times (a twin must use_sim_time)")
     return p
 
 
@@ -126,7 +157,8 @@ def main(argv=None) -> int:
         with rclpy.init(args=argv):
             try:
                 node = BagPlayer(args.bag, rate=args.rate, loop=args.loop,
-                                 namespace=args.namespace, clock_hz=args.clock_hz)
+                                 namespace=args.namespace, clock_hz=args.clock_hz,
+                                 time_base=args.time)
             except (BridgeTwinError, ValueError) as err:
                 print(f'play: error: {err}', file=sys.stderr)
                 return 2

@@ -16,8 +16,10 @@ Rules (SI units):
   - ``point.x`` finite; within ``OFF_BRIDGE_MARGIN_M`` = 200 m of the bridge
     (``-200 m <= x <= L + 200 m``; ``out_of_range``);
   - stamp not later than the node clock + ``MAX_FUTURE_S`` = 0.5 s
-    (``future_stamp``; not checked while the node clock is 0, i.e. under
-    ``use_sim_time`` before the first ``/clock``);
+    (``future_stamp``) and not older than the node clock - ``stale_after_s``
+    (``stale_stamp``: a fix stamped on another clock, e.g. a bag's recorded time
+    played to a wall-clock twin, would be dead-reckoned over the difference: 2 years
+    at 10 m/s put the vehicle 6e8 m away);
   - stamp not earlier than the last accepted fix's (``out_of_order``; a stamp
     equal to it is accepted);
   - while the track is fresh (last accepted fix less than ``stale_after_s`` before
@@ -26,7 +28,13 @@ Rules (SI units):
     the time since the last fix: 2 m of slack (GNSS noise is ~0.05 m) plus 5 m/s
     of unexplained speed (``jump``). After ``stale_after_s`` without an accepted
     fix the next one restarts the track (a relocated or new vehicle is followed
-    again, not rejected for ever).
+    again, not rejected for ever), and so does a fix off the deck (``x < 0`` or
+    ``x > L``) after an accepted fix off the deck: a vehicle that has left the bridge
+    and the next one on the approach, or a looped bag (``play --loop``) starting
+    over; no vehicle is on the deck on either side of that jump, so restarting there
+    cannot misplace a load.
+- any input received while the node clock is 0 (``use_sim_time`` before the first
+  ``/clock``): ``no_clock`` (the twin cannot place it in time).
 """
 
 from __future__ import annotations
@@ -45,7 +53,8 @@ OFF_BRIDGE_MARGIN_M = 200.0
 MAX_FUTURE_S = 0.5
 JUMP_TOL_M = 2.0
 JUMP_SPEED_M_S = 5.0
-REASONS = ('nonfinite', 'out_of_range', 'wrong_frame', 'future_stamp', 'out_of_order', 'jump')
+REASONS = ('nonfinite', 'out_of_range', 'wrong_frame', 'future_stamp', 'stale_stamp',
+           'out_of_order', 'jump', 'no_clock')
 
 
 @dataclass(frozen=True)
@@ -80,6 +89,13 @@ class InputGuard:
     def total(self) -> int:
         return sum(self.counts.values())
 
+    def check_clock(self, topic: str, t_ns: int) -> str:
+        """'' if the node clock runs (``t_ns`` > 0 ns), else ``no_clock`` (counted)."""
+        if t_ns <= 0:
+            return self._reject(topic, 'no_clock', 'received before the node clock runs '
+                                '(use_sim_time and no /clock yet)', t_ns)
+        return ''
+
     def check_speed(self, topic: str, v_m_s: float, t_ns: int) -> str:
         """'' if the speed (m/s) is accepted, else the reason (counted)."""
         if not math.isfinite(v_m_s):
@@ -100,13 +116,14 @@ class InputGuard:
 
     def check_position(self, topic: str, x_m: float, frame_id: str, stamp_ns: int,
                        now_ns: int, *, last_fix_ns: int | None,
-                       predicted_x_m: float) -> str:
+                       predicted_x_m: float, last_fix_x_m: float = math.nan) -> str:
         """'' if the fix is accepted, else the reason (counted).
 
         :param x_m: ``point.x`` (m along the deck); ``stamp_ns`` its header stamp and
             ``now_ns`` the node clock (ns); ``last_fix_ns`` the stamp of the last accepted
             fix (None: none yet) and ``predicted_x_m`` the tracker's dead-reckoned
-            position at ``stamp_ns`` (m; NaN when no track).
+            position at ``stamp_ns`` (m; NaN when no track); ``last_fix_x_m`` the last
+            accepted fix's x (m; NaN: unknown).
         """
         if frame_id not in ('', FRAME_ID):
             return self._reject(topic, 'wrong_frame',
@@ -122,13 +139,19 @@ class InputGuard:
             return self._reject(topic, 'future_stamp',
                                 f'stamp {ahead_s:.3f} s ahead of the node clock '
                                 f'(limit {MAX_FUTURE_S:g} s)', now_ns)
+        if now_ns > 0 and -ahead_s > self.stale_after_s:
+            return self._reject(topic, 'stale_stamp',
+                                f'stamp {-ahead_s:.6g} s behind the node clock (limit '
+                                f'stale_after_s = {self.stale_after_s:g} s; a bag played '
+                                'with its own time to a wall-clock twin?)', now_ns)
         if last_fix_ns is None:
             return ''
         dt_s = (stamp_ns - last_fix_ns) * 1e-9
         if dt_s < 0.0:
             return self._reject(topic, 'out_of_order',
                                 f'stamp {-dt_s:.3f} s before the last accepted fix', now_ns)
-        if dt_s < self.stale_after_s and math.isfinite(predicted_x_m):
+        if dt_s < self.stale_after_s and math.isfinite(predicted_x_m) and not (
+                self._off_deck(x_m) and self._off_deck(last_fix_x_m)):
             err = abs(x_m - predicted_x_m)
             tol = JUMP_TOL_M + JUMP_SPEED_M_S * dt_s
             if err > tol:
@@ -137,3 +160,7 @@ class InputGuard:
                                     f'{predicted_x_m:.2f} m after {dt_s:.3f} s (limit '
                                     f'{tol:.2f} m)', now_ns)
         return ''
+
+    def _off_deck(self, x_m: float) -> bool:
+        """x (m) is a known position before the left end or past the right end."""
+        return math.isfinite(x_m) and (x_m < 0.0 or x_m > self.bridge_length_m)

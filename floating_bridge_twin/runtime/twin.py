@@ -45,10 +45,11 @@ from floating_bridge_twin.io.contract import (FRAME_ID, TOPIC_MASS, TOPIC_POSITI
 from floating_bridge_twin.runtime.advice_worker import AdviceWorker
 from floating_bridge_twin.runtime.advisor import SpeedAdvisor
 from floating_bridge_twin.runtime.health import Status, node_health
-from floating_bridge_twin.runtime.input_guard import InputGuard
+from floating_bridge_twin.runtime.input_guard import InputGuard, Rejection
 from floating_bridge_twin.runtime.log import LimitedLog, python_log
 from floating_bridge_twin.runtime.recording_sink import RecordingSink
 from floating_bridge_twin.runtime.tick_stats import TickStats
+from floating_bridge_twin.runtime.warning_gate import vehicle_state_problem
 from floating_bridge_twin.runtime.wave_detector import WaveDetector
 
 __all__ = ['Twin', 'TickResult', 'Outputs', 'WaveWarning', 'STALE', 'LEVEL_TEXT']
@@ -85,9 +86,11 @@ TICK_TIMES_MAX = 100_000
 
 @dataclass
 class WaveWarning:
-    """A wave warning due this tick: ``level`` (STALE when inputs are stale, else the
-    assessed one), whether it ``changed``, the advisor's key/values ``extra``, the
-    ``stale`` topics and, when stale, the ``stale_message`` replacing the assessment's."""
+    """A wave warning due this tick: ``level`` (STALE when inputs are stale or the
+    vehicle's state is unknown, rejected or implausible (``runtime/warning_gate.py``),
+    else the assessed one), whether it ``changed``, the advisor's key/values ``extra``,
+    the ``stale`` topics (never empty when STALE) and, when STALE, the
+    ``stale_message`` replacing the assessment's."""
 
     level: int
     changed: bool
@@ -180,6 +183,8 @@ class Twin:
         self.rejected = {t: 0 for t in VEHICLE_INPUTS}
         self.received = {t: 0 for t in VEHICLE_INPUTS}
         self.last_input_ns = {t: None for t in VEHICLE_INPUTS}
+        #: per input topic, the Rejection of its latest message (None: accepted / none)
+        self.last_rejected = {t: None for t in VEHICLE_INPUTS}
         self._first_tick_ns = None
         self._last_now_ns = None
         self.last_numerical = None             # (clock ns, error text) of the last one
@@ -211,6 +216,7 @@ class Twin:
         self.bag_offset_ns = None
         self.has_vehicle = False
         self._last_fix_ns = None
+        self._last_fix_x_m = math.nan
         self.detector.reset()
         self.advisor.reset()
 
@@ -261,7 +267,10 @@ class Twin:
         fed to the tracker; a rejected input is dropped, counted and reported (False)."""
         self.received[topic] += 1
         g = self.guard
-        if topic == TOPIC_MASS:
+        reason = g.check_clock(topic, t_ns)
+        if reason:
+            pass
+        elif topic == TOPIC_MASS:
             reason = g.check_mass(topic, value, t_ns)
         elif topic == TOPIC_SPEED:
             reason = g.check_speed(topic, value, t_ns)
@@ -273,9 +282,11 @@ class Twin:
                 except InputError:
                     pred = math.nan
             reason = g.check_position(topic, value, frame_id, stamp_ns, t_ns,
-                                      last_fix_ns=self._last_fix_ns, predicted_x_m=pred)
+                                      last_fix_ns=self._last_fix_ns, predicted_x_m=pred,
+                                      last_fix_x_m=self._last_fix_x_m)
         if reason:
             self.rejected[topic] += 1
+            self.last_rejected[topic] = g.last
             self._log('warning', f'rejected {topic} ({reason}): {g.last.detail} '
                                  f'({self.rejected[topic]} so far)', key='rejected',
                       every_s=REJECTION_LOG_EVERY_S)
@@ -289,12 +300,14 @@ class Twin:
                 self.tracker.update_mass(t_ns, value)
         except InputError as err:
             self.rejected[topic] += 1
+            self.last_rejected[topic] = Rejection(topic, 'tracker', str(err), int(t_ns))
             self._log('warning', f'rejected {topic}: {err}', key='rejected by the tracker',
                       every_s=REJECTION_LOG_EVERY_S)
             return False
         self.last_input_ns[topic] = t_ns
+        self.last_rejected[topic] = None
         if topic == TOPIC_POSITION:
-            self._last_fix_ns = stamp_ns
+            self._last_fix_ns, self._last_fix_x_m = stamp_ns, float(value)
         return True
 
     def _feed_bag(self, until_ns: int, fed: list | None) -> None:
@@ -434,7 +447,8 @@ class Twin:
         kin = chain_geometry(st.q, m.pontoon_length)
         has = self.has_vehicle
         vx = st.vehicle_x if has else math.nan
-        speed = self.tracker.estimate(now_ns).speed_m_s
+        est = self.tracker.estimate(now_ns)
+        speed = est.speed_m_s
         a = self.detector.update(m, st.q, st.stop_side, vx, has, kin, t_s=st.t,
                                  speed_m_s=speed)
         self.last_assessment = a
@@ -450,12 +464,19 @@ class Twin:
         adv = self.advisor.advised_speed(m, st, speed, has, adv_wall, adv_steps)
         periodic = self._due('_last_warning_ns', now_ns, 1.0 / self.p['markers_hz'])
         stale = self._stale_inputs(now_ns)
-        level = STALE if stale else a.level
+        # the gate: never OK (nor WARN/ERROR) on a vehicle state the twin cannot vouch for
+        problem = vehicle_state_problem(has_vehicle=est.has_position, x_m=est.x_m,
+                                        speed_m_s=speed,
+                                        bridge_length_m=m.bridge_length,
+                                        last_rejected=self.last_rejected)
+        topics = stale + ([problem[0]] if problem and problem[0] not in stale else [])
+        level = STALE if topics else a.level
         warning = None
         if periodic or level != self._last_level:
             changed = level != self._last_level and self._last_level is not None
-            warning = WaveWarning(level, changed, self.advisor.keys(st.t), stale,
-                                  self._stale_message(stale, now_ns, a) if stale else '')
+            warning = WaveWarning(level, changed, self.advisor.keys(st.t), topics,
+                                  self._stale_message(stale, problem, now_ns, a)
+                                  if topics else '')
             self._last_level = level
         markers = self._due('_last_markers_ns', now_ns, 1.0 / self.p['markers_hz'])
         health = self.health(now_ns) if self._due('_last_diag_ns', now_ns, 1.0) else None
@@ -480,15 +501,23 @@ class Twin:
                 out.append(t)
         return out
 
-    def _stale_message(self, stale: list, now_ns: int, a: Assessment) -> str:
-        """The STALE warning's message: the twin cannot know what the vehicle meets."""
-        ages = []
-        for t in stale:
-            last = self.last_input_ns[t]
-            ages.append(f'{t} ' + ('never received' if last is None else
-                                   f'{(now_ns - last) * 1e-9:.1f} s old'))
-        return (f"STALE inputs ({', '.join(ages)}; limit {self.p['stale_after_s']:g} s); "
-                f'simulating with the last known vehicle state; last assessment: {a.message}')
+    def _stale_message(self, stale: list, problem: tuple | None, now_ns: int,
+                       a: Assessment) -> str:
+        """The STALE warning's message: the twin cannot know what the vehicle meets
+        (``stale`` inputs with their ages, and/or the gate's ``problem`` (topic, reason))."""
+        why = []
+        if stale:
+            ages = []
+            for t in stale:
+                last = self.last_input_ns[t]
+                ages.append(f'{t} ' + ('never accepted' if last is None else
+                                       f'{(now_ns - last) * 1e-9:.1f} s old'))
+            why.append(f"STALE inputs ({', '.join(ages)}; limit "
+                       f"{self.p['stale_after_s']:g} s)")
+        if problem is not None:
+            why.append(f'STALE vehicle state: {problem[1]}')
+        return ('; '.join(why) + '; simulating with the last known vehicle state; '
+                f'last assessment: {a.message}')
 
     # ------------------------------------------------------------------ health
     @property
