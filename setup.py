@@ -58,8 +58,8 @@ setup(
     entry_points={
         'console_scripts': [
             'floating-bridge-twin = floating_bridge_twin.cli.main:main',
-            'twin = floating_bridge_twin.ros.node:main',
-            'play = floating_bridge_twin.ros.player:main',
+            'twin = floating_bridge_twin.ros.launch:twin_main',
+            'play = floating_bridge_twin.ros.launch:play_main',
             'replay = floating_bridge_twin.cli.cmd_replay:replay_main',
             'plot = floating_bridge_twin.cli.cmd_replay:plot_main',
         ],

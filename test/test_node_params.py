@@ -86,7 +86,8 @@ def test_descriptors_carry_ranges_units_and_read_only(rig):
 
 @pytest.mark.parametrize('name,value', [('rate_hz', -5.0), ('rate_hz', 2000.0),
                                         ('markers_hz', 0.0), ('vehicle_mass', 600_000.0),
-                                        ('input_depth', 0), ('rate_hz', 100)])
+                                        ('input_depth', 0), ('rate_hz', 'fast'),
+                                        ('input_depth', 10.5)])
 def test_bad_start_value_is_an_input_error_naming_the_parameter(name, value):
     """A start value outside the range (refused by rclpy from the descriptor, or by the
     node's own rule for open ends) or of the wrong type is an InputError naming it."""
@@ -95,6 +96,31 @@ def test_bad_start_value_is_an_input_error_naming_the_parameter(name, value):
     try:
         with pytest.raises(InputError, match=name):
             TwinNode(context=ctx, parameter_overrides=[Parameter(name, value=value)])
+    finally:
+        rclpy.shutdown(context=ctx)
+
+
+def test_integer_start_value_of_a_double_is_taken_as_the_double():
+    """`-p rate_hz:=50` and `rate_hz: 100` in a params file reach the node as INTEGER
+    overrides: they start the node with the double (50.0 Hz: a 20 ms timer), logged in one
+    line, not an rclpy type error; an integer outside the range is still refused by it
+    (rate_hz 5000), and a later set of an integer is refused by rclpy with a reason."""
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=random.randint(1, 101),
+               args=['twin', '--ros-args', '-p', 'rate_hz:=50', '-p', 'vehicle_mass:=40000',
+                     '-p', 'advice_process:=false'])
+    try:
+        twin = TwinNode(context=ctx)
+        try:
+            p = twin.get_parameter('rate_hz')
+            assert p.type_ == Parameter.Type.DOUBLE and p.value == 50.0
+            assert twin.runtime.period_s == 0.02 and twin.runtime.p['vehicle_mass'] == 40000.0
+            res = twin.set_parameters([Parameter('rate_hz', value=60)])[0]
+            assert not res.successful and twin.get_parameter('rate_hz').value == 50.0
+        finally:
+            twin.destroy_node()
+        with pytest.raises(InputError, match='rate_hz'):
+            TwinNode(context=ctx, parameter_overrides=[Parameter('rate_hz', value=5000)])
     finally:
         rclpy.shutdown(context=ctx)
 

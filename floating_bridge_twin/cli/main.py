@@ -88,8 +88,9 @@ def _load_extras() -> None:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv and argv[0] == 'twin':      # ROS arguments pass through untouched
-        from floating_bridge_twin.ros.node import main as twin_main
-        return twin_main(['twin'] + argv[1:]) or 0
+        # usage without ROS, and a clean stop on SIGINT / SIGTERM from here on
+        from floating_bridge_twin.ros.launch import twin_main
+        return twin_main(['twin'] + argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
