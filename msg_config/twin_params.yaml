@@ -1,7 +1,7 @@
 # Parameters of the `twin` node:
 #   ros2 run floating_bridge_twin twin --ros-args --params-file msg_config/twin_params.yaml
 #   floating-bridge-twin twin --ros-args --params-file msg_config/twin_params.yaml
-# Doubles must be written with a decimal point (1 is an int and is refused for a double).
+# An integer given for a double (rate_hz: 100) is taken as the double, with one info line.
 # `config` (scenario YAML, default msg_config/reference_50t.yaml of the package) is
 # read-only after start; set it here or with -p config:=/path/scenario.yaml.
 # Names, defaults, units and ranges come from floating_bridge_twin/runtime/params.py

@@ -71,3 +71,67 @@ def test_errors_are_one_line(tmp_path):
         r = _run('simulate', *args)
         assert r.returncode == 2
         assert needle in r.stderr and 'Traceback' not in r.stderr
+
+
+def _misuse_rows() -> list[tuple[str, int, str]]:
+    """The rows of the README's misuse table: (command, exit status, text of the line)."""
+    text = (ROOT / 'README.md').read_text()
+    body = text.split('<!-- misuse table: test/test_cli.py runs each row -->')[1]
+    body = body.split('<!-- end of misuse table -->')[0]
+    rows = []
+    for line in body.strip().splitlines()[2:]:
+        cmd, status, says = (c.strip() for c in line.strip('|').split('|'))
+        rows.append((cmd.strip('`'), int(status), says.strip('`')))
+    return rows
+
+
+def test_every_misuse_the_readme_lists_is_one_line_and_a_nonzero_exit(tmp_path, capfd):
+    """Each row of the README's misuse table, run as written through the executables'
+    own entry points (in this process: the same main functions the console scripts call;
+    `CUT.mcap` / `FLIPPED.mcap` made here from a bundled bag), exits with the status the
+    table gives, prints exactly one non-empty stderr line containing the table's text, and
+    no traceback; nothing the commands name is overwritten or created."""
+    import os
+    import random
+    import shlex
+    import signal
+
+    os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(1, 101)))
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    from floating_bridge_twin.cli.cmd_replay import plot_main, replay_main
+    from floating_bridge_twin.cli.main import main as fbt_main
+    from floating_bridge_twin.ros.launch import play_main, twin_main
+    raw = (ROOT / 'bags' / 'crossing_50t_10ms.mcap').read_bytes()
+    (tmp_path / 'CUT.mcap').write_bytes(raw[:len(raw) // 2])
+    flipped = bytearray(raw)
+    mid = len(raw) // 2
+    flipped[mid:mid + 64] = bytes(b ^ 0xFF for b in flipped[mid:mid + 64])
+    (tmp_path / 'FLIPPED.mcap').write_bytes(bytes(flipped))
+    entry = {'floating-bridge-twin': lambda a: fbt_main(a[1:]), 'twin': twin_main,
+             'play': play_main, 'replay': lambda a: replay_main(a[1:]),
+             'plot': lambda a: plot_main(a[1:])}
+    protected = {p: p.read_bytes() for p in (ROOT / 'bags').iterdir()}
+    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    rows = _misuse_rows()
+    assert len(rows) >= 12
+    cwd = os.getcwd()
+    try:
+        for cmd, status, says in rows:
+            argv = [a if a not in ('CUT.mcap', 'FLIPPED.mcap') else str(tmp_path / a)
+                    for a in shlex.split(cmd)]
+            os.chdir(ROOT)
+            try:
+                got = entry[argv[0]](argv)
+            except SystemExit as e:                       # argparse's own refusals
+                got = e.code
+            err = capfd.readouterr().err
+            lines = [ln for ln in err.splitlines() if ln.strip()]
+            assert got == status, (cmd, got, err)
+            assert len(lines) == 1 and says in lines[0], (cmd, err)
+            assert 'Traceback' not in err, (cmd, err)
+    finally:
+        os.chdir(cwd)
+        for s, h in old.items():
+            signal.signal(s, h)
+    assert {p: p.read_bytes() for p in (ROOT / 'bags').iterdir()} == protected
+    assert not Path('/tmp/fbt_plots').exists() or not any(Path('/tmp/fbt_plots').iterdir())

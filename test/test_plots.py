@@ -130,3 +130,79 @@ def test_missing_node_is_an_error(histories, tmp_path, capsys):
     assert cli.main(['plot', str(histories['crossing_50t_10ms'][0]), '--out', str(tmp_path),
                      '--nodes', '16']) == 2
     assert 'nodes 0..15' in capsys.readouterr().err
+
+
+def _twin_recording(path: Path, speed_of=lambda t: 10.0, n: int = 600) -> Path:
+    """A small twin-like recording (the project's recorder, 4 KiB chunks, uncompressed):
+    bridge/node_displacements (16 nodes, a bump moving with the vehicle) and
+    vehicle/position at 100 Hz, the vehicle moving at ``speed_of(t)`` m/s from x = 5 m."""
+    from geometry_msgs.msg import PointStamped
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64MultiArray
+
+    from floating_bridge_twin.io.recorder import McapRecorder
+    t0, x = 1_700_000_000_000_000_000, 5.0
+    with McapRecorder(path, chunk_size=4096, compression='none') as rec:
+        rec.register('/bridge/node_displacements', 'std_msgs/msg/Float64MultiArray')
+        rec.register('/vehicle/position', 'geometry_msgs/msg/PointStamped')
+        for i in range(n):
+            t = i * 0.01
+            x += speed_of(t) * 0.01
+            d = Float64MultiArray(data=[0.01 * np.exp(-((j * 6.7 - x - 10.0) / 5.0) ** 2)
+                                        for j in range(16)])
+            p = PointStamped()
+            p.header.frame_id = 'bridge'
+            p.point.x = x
+            t_ns = t0 + i * 10_000_000
+            assert rec.write('/bridge/node_displacements', serialize_message(d), t_ns)
+            assert rec.write('/vehicle/position', serialize_message(p), t_ns)
+    return path
+
+
+def test_plot_of_a_cut_or_corrupt_recording_says_what_is_wrong(tmp_path, capsys):
+    """A twin recording cut in half is plotted up to its last complete chunk with one
+    warning line saying it is truncated (exit 0); with 64 bytes inverted in the middle, up
+    to and past the corrupt chunk with one warning line saying that it is corrupt and
+    why (exit 1, as replay); the whole file has no problem to report."""
+    good = _twin_recording(tmp_path / 'run.mcap')
+    raw = good.read_bytes()
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(raw[:len(raw) // 2])
+    flip = bytearray(raw)
+    mid = len(raw) // 2
+    flip[mid:mid + 64] = bytes(b ^ 0xFF for b in flip[mid:mid + 64])
+    bad = tmp_path / 'flipped.mcap'
+    bad.write_bytes(bytes(flip))
+    from floating_bridge_twin.viz.plots import load_history
+    assert load_history(good).problem == '' and not load_history(good).damaged
+    h = load_history(cut)
+    assert 'is truncated' in h.problem and 'last complete chunk' in h.problem and not h.damaged
+    assert 0 < h.t.size < 600
+    # through the command (figures at 20 dpi: the check is the line and the status)
+    for path, status, says in ((cut, 0, 'is truncated'), (bad, 1, 'is corrupt (')):
+        rc = cli.main(['plot', str(path), '--out', str(tmp_path / path.stem), '--nodes', '3',
+                       '--dpi', '20'])
+        err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+        assert rc == status, (path.name, rc, err)
+        assert len(err) == 1 and err[0].startswith('plot: warning: ') and says in err[0], err
+        assert 'plotted' in err[0]
+        assert (tmp_path / path.stem / f'{path.stem}_node3_time.png').is_file()
+
+
+def test_label_of_a_varying_speed_crossing_is_its_speed_range(tmp_path):
+    """The plot label gives a crossing's speed range when its speed varies by more than
+    0.5 m/s (2 m/s accelerating to 8 m/s: '2.0-8.0 m/s', each end within 0.1 m/s, where the
+    median alone would say one speed), and one speed when it does not (10 m/s, fixes at
+    10 Hz with 0.05 m noise, interpolated to 100 Hz as in a recording: '10.0 m/s')."""
+    from floating_bridge_twin.viz.plots import History, _label, speed_range
+    t = np.arange(0.0, 20.0, 0.01)
+    v = np.clip(2.0 + 6.0 * (t - 4.0) / 8.0, 2.0, 8.0)          # 2 m/s, ramp 4..12 s, 8 m/s
+    x = 1.0 + np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * 0.01)])
+    h = History('ramp', t, x, np.zeros((t.size, 16)), 6.7, 15)
+    lo, hi = speed_range(h)
+    assert abs(lo - 2.0) < 0.1 and abs(hi - 8.0) < 0.1, (lo, hi)
+    assert _label(h) == 'ramp (2.0-8.0 m/s)'
+    rng = np.random.default_rng(3)
+    t_fix = t[::10]
+    x10 = np.interp(t, t_fix, 10.0 * t_fix + rng.normal(0.0, 0.05, t_fix.size))
+    assert _label(History('v10', t, x10, np.zeros((t.size, 16)), 6.7, 15)) == 'v10 (10.0 m/s)'

@@ -46,7 +46,13 @@ def summary_dict(s) -> dict:
 
 
 def _cmd_recover(args) -> int:
+    from pathlib import Path
+
+    from floating_bridge_twin.core.errors import InputError
     from floating_bridge_twin.io.recover import recover
+    if args.out is not None and Path(args.out).exists() and not args.overwrite:
+        # the library's refusal names its keyword (overwrite=True); here the flag
+        raise InputError(f'--out {args.out!r} exists; add --overwrite to replace it')
     s = recover(args.recording, args.out, overwrite=args.overwrite)
     json.dump(summary_dict(s), sys.stdout, indent=2)
     sys.stdout.write('\n')

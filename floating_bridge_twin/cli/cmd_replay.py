@@ -67,11 +67,17 @@ def _cmd_replay(args) -> int:
 
 def _cmd_plot(args) -> int:
     from floating_bridge_twin.viz.plots import plot_files
+    problems = []
+
+    def warn(text):
+        problems.append(text)
+        print(f'plot: warning: {text}', file=sys.stderr)
     written = plot_files(args.inputs, args.out, nodes=args.nodes, config=args.config,
-                         dpi=args.dpi)
+                         dpi=args.dpi, warn=warn)
     for p in written:
         print(p)
-    return 0
+    # as replay: a cut tail is a warning (0), plotted past damage is a partial result (1)
+    return 1 if any('is corrupt' in t for t in problems) else 0
 
 
 def _add(sub) -> None:

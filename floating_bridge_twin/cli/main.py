@@ -26,10 +26,34 @@ def register(adder: Callable[[argparse._SubParsersAction], None]) -> None:
     _EXTRA.append(adder)
 
 
+def _check_csv_path(csv: str) -> None:
+    """Refuse a ``--csv`` that cannot become a file, before the run (InputError)."""
+    from pathlib import Path
+
+    from floating_bridge_twin.core.errors import InputError
+    p = Path(csv)
+    if p.is_dir():
+        raise InputError(f'--csv {csv!r} is a directory; give a file, e.g. '
+                         f'--csv {str(p / "history.csv")!r}')
+    for parent in p.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise InputError(f'--csv {csv!r}: {str(parent)!r} is a file, not a directory')
+            break
+
+
 def _cmd_simulate(args) -> int:
+    from floating_bridge_twin.core.errors import InputError
     from floating_bridge_twin.core.model import BridgeModel
     from floating_bridge_twin.analysis.simulate import simulate, write_csv
+    if args.csv:
+        _check_csv_path(args.csv)
     model = BridgeModel.from_yaml(args.config)
+    speed = model.vehicle_speed if args.speed is None else args.speed
+    if speed == 0.0:
+        raise InputError(f'--speed must be > 0 m/s for a crossing, got {speed!r} m/s (the '
+                         'vehicle would stand at vehicle.start_x the whole run; a standing '
+                         'load is floating_bridge_twin.core.statics.static_equilibrium)')
     if args.dt is not None:
         model = model.replace(dt=args.dt)
     if args.vehicle_model is not None:
@@ -37,7 +61,11 @@ def _cmd_simulate(args) -> int:
     res = simulate(model, speed_m_s=args.speed, mass_kg=args.mass, duration_s=args.duration,
                    keep_history=args.csv is not None)
     if args.csv:
-        write_csv(res, args.csv)
+        try:
+            write_csv(res, args.csv)
+        except OSError as err:
+            raise InputError(f'--csv {args.csv!r}: cannot write the history: '
+                             f'{err.strerror or err}') from err
         res.summary['run']['csv'] = str(args.csv)
     res.summary['run']['config'] = str(args.config)
     json.dump(res.summary, sys.stdout, indent=2)
@@ -78,8 +106,8 @@ def _load_extras() -> None:
     import importlib
     import pkgutil
     from pathlib import Path
-    if _EXTRA:
-        return
+    # every module, even when one of them was imported (and registered) before: each
+    # registers once, at its first import
     for info in sorted(pkgutil.iter_modules([str(Path(__file__).parent)]), key=lambda i: i.name):
         if info.name.startswith('cmd_'):
             importlib.import_module(f'{__package__}.{info.name}')

@@ -20,6 +20,7 @@ on one plot, labelled by its speed.  Every figure is ``FIGSIZE_IN`` inches at ``
 from __future__ import annotations
 
 import csv
+import logging
 import math
 import os
 from collections.abc import Sequence
@@ -42,7 +43,9 @@ LOOKAHEAD_M = 30.0
 @dataclass(frozen=True)
 class History:
     """One crossing: t (K,) s, vehicle_x (K,) m along the deck (NaN: unknown), disp (K, N+1)
-    m node displacements (up positive); the bridge's pontoon length and count."""
+    m node displacements (up positive); the bridge's pontoon length and count; ``problem``:
+    what is wrong with the file it came from ('' = nothing), read up to that point, and
+    whether that is ``damaged`` data (a corrupt chunk, bit flips) rather than a cut tail."""
 
     name: str
     t: np.ndarray
@@ -52,6 +55,8 @@ class History:
     pontoons: int
     footprint: float = 0.0
     mass_kg: float | None = None
+    problem: str = ''
+    damaged: bool = False
 
     @property
     def bridge_length(self) -> float:
@@ -98,8 +103,9 @@ def _load_mcap(p: Path, config) -> History:
     from floating_bridge_twin.viz.replay import model_from_metadata
     model = model_from_metadata(read_metadata(p)) or _default_model(config)
     t_d, d, t_x, x = [], [], [], []
+    problem, damaged = '', False
     try:
-        for topic, t_ns, msg in read_messages(p):
+        for topic, t_ns, msg in read_messages(p, allow_truncated=False):
             if t_ns == 0:
                 continue
             if topic.endswith('bridge/node_displacements'):
@@ -108,9 +114,15 @@ def _load_mcap(p: Path, config) -> History:
             elif topic.endswith('vehicle/position'):
                 t_x.append(t_ns)
                 x.append(float(msg.point.x))
-    except BagError:
+    except BagError as err:
         if not t_d:
             raise
+        # plotted up to the damage or the cut: say so (the caller reports it)
+        damaged = 'is corrupt' in str(err)
+        problem = (f'{err}; plotted the {len(t_d)} readable node displacement messages'
+                   if damaged else f'{str(p)!r} is truncated (not a finished MCAP: a killed '
+                   f'recorder?); plotted up to its last complete chunk ({len(t_d)} node '
+                   'displacement messages)')
     if len(t_d) < 2:
         raise BagError(f'{str(p)!r} has {len(t_d)} bridge/node_displacements messages; '
                        'need at least 2 to plot (a twin recording?)')
@@ -131,7 +143,7 @@ def _load_mcap(p: Path, config) -> History:
     else:
         vx = np.full(t.shape, np.nan)
     return History(p.stem, t, vx, disp, model.pontoon_length, model.pontoons,
-                   model.vehicle_footprint)
+                   model.vehicle_footprint, problem=problem, damaged=damaged)
 
 
 def load_history(path: str | os.PathLike[str], config=None) -> History:
@@ -181,9 +193,39 @@ def deck_snapshot_index(h: History, lookahead_m: float = LOOKAHEAD_M) -> tuple[i
     return k, j, float(up[k, j])
 
 
+#: Speeds of a crossing within this much (m/s) of each other are labelled as one speed.
+SPEED_LABEL_SPREAD_M_S = 0.5
+
+
+def speed_range(h: History, window_s: float = 1.0) -> tuple[float, float]:
+    """(lowest, highest) vehicle speed (m/s) on the bridge, each the mean over ``window_s``
+    (s) of the position (so 0.05 m GNSS noise is 0.07 m/s, not 0.7 m/s over one 0.1 s fix
+    interval), within each stretch of samples with the vehicle on the bridge; (nan, nan)
+    if it is not on the bridge for a whole window."""
+    on = np.isfinite(h.vehicle_x) & (h.vehicle_x >= 0) & (h.vehicle_x <= h.bridge_length)
+    idx = np.nonzero(on)[0]
+    speeds = []
+    for run in np.split(idx, np.nonzero(np.diff(idx) > 1)[0] + 1):
+        if run.size < 2 or h.t[run[-1]] - h.t[run[0]] < window_s:
+            continue
+        t, xv = h.t[run], h.vehicle_x[run]
+        grid = np.arange(t[0], t[-1] - window_s + 1e-9, 0.5 * window_s)
+        speeds.append((np.interp(grid + window_s, t, xv) - np.interp(grid, t, xv)) / window_s)
+    v = np.concatenate(speeds) if speeds else np.zeros(0)
+    v = v[np.isfinite(v)]
+    return (float(v.min()), float(v.max())) if v.size else (math.nan, math.nan)
+
+
 def _label(h: History) -> str:
+    """The crossing's name and speed: one value (the median) if it crossed at one speed,
+    else the range ('2.0-8.0 m/s'), so a varying crossing is not labelled by its median."""
     v = speed_estimate(h)
-    return f'{h.name} ({v:.1f} m/s)' if math.isfinite(v) else h.name
+    if not math.isfinite(v):
+        return h.name
+    lo, hi = speed_range(h)
+    if math.isfinite(lo) and hi - lo > SPEED_LABEL_SPREAD_M_S:
+        return f'{h.name} ({max(lo, 0.0):.1f}-{hi:.1f} m/s)'
+    return f'{h.name} ({v:.1f} m/s)'
 
 
 def _figure():
@@ -275,10 +317,12 @@ def _deck_profile(h: History, path: Path, dpi: int) -> Path:
 
 def plot_files(inputs: Sequence[str | os.PathLike[str]], out_dir: str | os.PathLike[str], *,
                nodes: Sequence[int] | None = None, node: int | None = None, config=None,
-               dpi: int = 150) -> list[Path]:
+               dpi: int = 150, warn=None) -> list[Path]:
     """Write the figures of the module docstring for ``inputs`` into ``out_dir``.
 
     :param nodes: nodes of the history plots (default ``(node,)`` or the source's 3 and 6).
+    :param warn: ``warn(text)`` is told what is wrong with an input that was plotted only
+        in part (truncated or corrupt recording; default: Python logging's warning).
     :returns: the PNG paths written.
     :raises InputError / BagError: unreadable input, bad node, incompatible bridges.
     """
@@ -288,6 +332,9 @@ def plot_files(inputs: Sequence[str | os.PathLike[str]], out_dir: str | os.PathL
         raise InputError(f'--dpi must be an int in [20, 600], got {dpi!r}')
     nodes = tuple(nodes) if nodes is not None else ((node,) if node is not None else (3, 6))
     histories = [load_history(p, config) for p in inputs]
+    for h in histories:
+        if h.problem:
+            (warn or logging.getLogger(__name__).warning)(h.problem)
     n = histories[0].pontoons
     for j in nodes:
         if not isinstance(j, (int, np.integer)) or not 0 <= j <= n:
