@@ -57,3 +57,22 @@ def test_package_cache_is_stamped_with_todays_sources():
     src = Path(eng.__file__).resolve().parent
     stamp = src / '__pycache__' / kc.STAMP_NAME
     assert stamp.read_text() == kc.sources_digest(src)
+
+
+def test_cache_ready_only_with_todays_kernels_of_every_module(tmp_path):
+    """cache_ready (which decides the compile notice) is False with no stamp, with a stamp
+    of other sources, or with a module lacking a cached kernel for this Python; True once
+    the stamp is today's and every fast_*.py module has an index for this Python."""
+    import sys
+    src, cache = _tree(tmp_path)
+    assert kc.cache_ready(src, cache) is False                   # nothing cached
+    kc.drop_stale_cache(src, cache)                              # stamp of today's sources
+    tag = f'py{sys.version_info.major}{sys.version_info.minor}'
+    (cache / f'fast_a.a-1.{tag}.nbi').write_bytes(b'x')
+    assert kc.cache_ready(src, cache) is False                   # fast_b not cached
+    (cache / 'fast_b.b-1.py27.nbi').write_bytes(b'x')
+    assert kc.cache_ready(src, cache) is False                   # another Python's
+    (cache / f'fast_b.b-1.{tag}.nbi').write_bytes(b'x')
+    assert kc.cache_ready(src, cache) is True
+    (src / 'fast_b.py').write_text('def b():\n    return 4\n')
+    assert kc.cache_ready(src, cache) is False                   # edited since

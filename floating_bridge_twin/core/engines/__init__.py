@@ -6,9 +6,11 @@
 
 from __future__ import annotations
 
+import sys
+import time
 from importlib import import_module
 
-from floating_bridge_twin.core.engines.kernel_cache import drop_stale_cache
+from floating_bridge_twin.core.engines.kernel_cache import cache_ready, drop_stale_cache
 
 __all__ = ['step', 'commit', 'ENGINES']
 
@@ -19,10 +21,25 @@ _STEP: dict = {}
 drop_stale_cache()
 
 
+#: The notice printed (stderr) before the fast kernels compile on first use.
+COMPILE_NOTICE = ('floating_bridge_twin: compiling the fast engine (numba, first use after '
+                  'an install or an edit; 10-35 s, cached for later runs) ...')
+
+
 def _load(engine: str):
-    fn = import_module(f'{__name__}.{ENGINES[engine]}').step
-    _STEP[engine] = fn
-    return fn
+    mod = import_module(f'{__name__}.{ENGINES[engine]}')
+    if engine == 'fast' and cache_ready() is False:
+        # every kernel compiles now, in one go, under a one-line notice (stderr)
+        t0 = time.perf_counter()
+        sys.stderr.write(COMPILE_NOTICE)
+        sys.stderr.flush()
+        try:
+            mod.warm_up()
+        finally:
+            sys.stderr.write(f' done in {time.perf_counter() - t0:.1f} s\n')
+            sys.stderr.flush()
+    _STEP[engine] = mod.step
+    return mod.step
 
 
 def step(model, state, dt: float | None = None):

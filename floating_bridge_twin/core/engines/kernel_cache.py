@@ -5,15 +5,19 @@ kernels it calls from the other ``fast_*`` modules: after an edit of ``fast_swee
 the cached ``fast_qp`` kernels would still run the old sweep. :func:`drop_stale_cache`
 hashes all ``fast_*.py`` sources together and deletes every cached ``fast_*`` kernel
 when the hash differs from the one stored beside the cache, so an edit of any kernel
-module recompiles all of them. Imports no numba (the reference engine stays numba-free).
+module recompiles all of them. :func:`cache_ready` says whether the first fast step will
+load the kernels (about 0.6 s) or compile them (10-35 s: the engine then prints a
+one-line notice). Imports no numba (the reference engine stays numba-free).
 """
 
 from __future__ import annotations
 
 import hashlib
+import os
+import sys
 from pathlib import Path
 
-__all__ = ['drop_stale_cache', 'sources_digest', 'STAMP_NAME']
+__all__ = ['drop_stale_cache', 'sources_digest', 'cache_ready', 'STAMP_NAME']
 
 #: File (in the cache directory) holding the digest the cached kernels were built from.
 STAMP_NAME = 'fast_kernels.sources.sha256'
@@ -52,3 +56,24 @@ def drop_stale_cache(src_dir: Path | None = None, cache_dir: Path | None = None)
     except OSError:
         pass
     return dropped
+
+
+def cache_ready(src_dir: Path | None = None, cache_dir: Path | None = None) -> bool | None:
+    """True if numba's cache in ``cache_dir`` (default: the package's ``__pycache__``)
+    holds kernels of today's sources (the stamp matches) for every ``fast_*.py`` module,
+    for this Python (``.py311.nbi``): the first step loads them. False: it compiles.
+    None: unknown (``NUMBA_CACHE_DIR`` set, or a read-only install, where numba caches
+    in a directory of its own)."""
+    src_dir = Path(__file__).resolve().parent if src_dir is None else Path(src_dir)
+    if cache_dir is None:
+        if os.environ.get('NUMBA_CACHE_DIR') or not os.access(src_dir, os.W_OK):
+            return None
+        cache_dir = src_dir / '__pycache__'
+    cache_dir = Path(cache_dir)
+    try:
+        if (cache_dir / STAMP_NAME).read_text() != sources_digest(src_dir):
+            return False
+    except OSError:
+        return False
+    tag = f'py{sys.version_info.major}{sys.version_info.minor}'
+    return all(any(cache_dir.glob(f'{p.stem}.*.{tag}.nbi')) for p in src_dir.glob('fast_*.py'))
