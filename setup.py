@@ -26,6 +26,7 @@ INSTALL_REQUIRES = [
     'zstandard>=0.21',                 # imported by io/bag_input (also a dependency of mcap)
     'rosbags>=0.10,<1',
     'rerun-sdk>=0.41,<1',
+    'tqdm>=4.66,<5',
     'ros-rclpy[fastrtps]~=9.1.2',
     'ros-std-msgs~=5.5.1',
     'ros-geometry-msgs~=5.5.1',

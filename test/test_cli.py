@@ -135,3 +135,51 @@ def test_every_misuse_the_readme_lists_is_one_line_and_a_nonzero_exit(tmp_path, 
             signal.signal(s, h)
     assert {p: p.read_bytes() for p in (ROOT / 'bags').iterdir()} == protected
     assert not Path('/tmp/fbt_plots').exists() or not any(Path('/tmp/fbt_plots').iterdir())
+
+
+class _Terminal:
+    """A text stream that says it is a terminal (what tqdm draws on is kept)."""
+
+    def __init__(self):
+        import io
+        self.buf = io.StringIO()
+
+    def isatty(self):
+        return True
+
+    def write(self, s):
+        return self.buf.write(s)
+
+    def flush(self):
+        pass
+
+
+def test_progress_bars_on_a_terminal_only(tmp_path):
+    """simulate's bar: none when stderr is not a terminal; on a terminal a tqdm bar whose
+    count reaches exactly the run's simulated time (the callback's increments, every
+    1000 steps and at the end, add up to the duration: 2.5 s = 1250 steps of 2 ms); not drawn at all before its delay (5 s by
+    default). The replay bar (viz.summary.Progress) ends at the replayed time, with the
+    message count."""
+    import io
+
+    from floating_bridge_twin.analysis.simulate import simulate
+    from floating_bridge_twin.cli.main import _progress_bar
+    from floating_bridge_twin.core.model import BridgeModel
+    from floating_bridge_twin.viz.summary import Progress
+    with _progress_bar(1.0, 'simulate', stream=io.StringIO()) as bar:
+        assert bar is None
+    model = BridgeModel.from_yaml(_config(tmp_path))
+    term = _Terminal()
+    with _progress_bar(2.5, 'simulate', stream=term, delay_s=0.0) as bar:
+        simulate(model, duration_s=2.5, keep_history=False, progress=bar.update)
+        assert abs(bar.n - 2.5) < 1e-9
+    assert '100%' in term.buf.getvalue() and '2.5/2.5 s simulated' in term.buf.getvalue()
+    quiet = _Terminal()
+    with _progress_bar(1.0, 'simulate', stream=quiet) as bar:
+        simulate(model, duration_s=0.2, keep_history=False, progress=bar.update)
+    assert quiet.buf.getvalue() == ''
+    rep = _Terminal()
+    p = Progress(10.0, rep)
+    p.update(4.0, 100)
+    p.update(10.0, 250, final=True)
+    assert '10.0/10.0 s' in rep.buf.getvalue() and '250 messages' in rep.buf.getvalue()

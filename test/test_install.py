@@ -58,7 +58,8 @@ NO_ROSDEP_KEY = {'mcap', 'zstandard', 'rerun-sdk'}
 #: rosdep keys of the non-ROS requirements (ros-<pkg> wheels map to <pkg>).
 ROSDEP_KEY = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'numba': 'python3-numba',
               'pyyaml': 'python3-yaml', 'matplotlib': 'python3-matplotlib',
-              'mcap-ros2-support': 'mcap-ros2-support', 'rosbags': 'python3-rosbags-pip'}
+              'mcap-ros2-support': 'mcap-ros2-support', 'rosbags': 'python3-rosbags-pip',
+              'tqdm': 'python3-tqdm'}
 
 
 def _pip_env() -> dict:

@@ -25,7 +25,11 @@ from floating_bridge_twin.core.errors import InputError
 from floating_bridge_twin.core.engines import step
 from floating_bridge_twin.core.state import State, equilibrium_state, node_displacements
 
-__all__ = ['SimulationResult', 'simulate', 'default_duration', 'write_csv']
+__all__ = ['SimulationResult', 'simulate', 'default_duration', 'write_csv',
+           'PROGRESS_EVERY_STEPS']
+
+#: simulate() reports progress every this many steps.
+PROGRESS_EVERY_STEPS = 1000
 
 
 def default_duration(model, speed_m_s: float, start_x_m: float) -> float:
@@ -49,12 +53,15 @@ class SimulationResult:
 def simulate(model, *, speed_m_s: float | None = None, mass_kg: float | None = None,
              duration_s: float | None = None, start_x_m: float | None = None,
              schedule: Callable[[float], tuple[float, float, float] | None] | None = None,
-             keep_history: bool = True) -> SimulationResult:
+             keep_history: bool = True,
+             progress: Callable[[float], None] | None = None) -> SimulationResult:
     """Run one crossing with fixed steps of ``model.dt``.
 
     speed (m/s), mass (kg), start_x (m) default to the model's vehicle section;
     duration (s) to :func:`default_duration`. ``schedule(t)`` may return
     ``(x m, speed m/s, mass kg)`` to set the vehicle before each step (bag replay).
+    ``progress(dt_s)`` is told every ``PROGRESS_EVERY_STEPS`` steps (and at the end) how
+    much simulated time (s) has passed since its last call (a progress bar).
     """
     v = model.vehicle_speed if speed_m_s is None else float(speed_m_s)
     m = model.vehicle_mass if mass_kg is None else float(mass_kg)
@@ -79,6 +86,7 @@ def simulate(model, *, speed_m_s: float | None = None, mass_kg: float | None = N
     acc.update(disp, state.vehicle_x, 0.0)
     t_hist[0], x_hist[0], d_hist[0] = 0.0, state.vehicle_x, disp
     max_stops = 0
+    reported = 0
     wall0 = time.perf_counter()
     for i in range(1, n_steps + 1):
         if schedule is not None:
@@ -91,6 +99,9 @@ def simulate(model, *, speed_m_s: float | None = None, mass_kg: float | None = N
         max_stops = max(max_stops, int(np.count_nonzero(state.stop_side)))
         if keep_history:
             t_hist[i], x_hist[i], d_hist[i] = state.t, state.vehicle_x, disp
+        if progress is not None and (i % PROGRESS_EVERY_STEPS == 0 or i == n_steps):
+            progress((i - reported) * model.dt)
+            reported = i
     wall = time.perf_counter() - wall0
     if not keep_history:
         t_hist[0], x_hist[0], d_hist[0] = state.t, state.vehicle_x, disp

@@ -42,6 +42,25 @@ def _check_csv_path(csv: str) -> None:
             break
 
 
+#: A progress bar shows for a run still going after this long (s of wall time).
+PROGRESS_DELAY_S = 5.0
+
+
+def _progress_bar(total_s: float, desc: str, stream=None, delay_s: float = PROGRESS_DELAY_S):
+    """A context manager giving a tqdm bar over ``total_s`` s of simulated time, drawn on
+    ``stream`` (stderr) only if it is a terminal and only once the run has taken
+    ``delay_s`` (s, default ``PROGRESS_DELAY_S``); None (no bar) otherwise."""
+    import contextlib
+    stream = stream or sys.stderr
+    if not (hasattr(stream, 'isatty') and stream.isatty()):
+        return contextlib.nullcontext(None)
+    from tqdm import tqdm
+    return tqdm(total=float(total_s), desc=desc, unit='s', file=stream,
+                delay=delay_s, mininterval=0.25, dynamic_ncols=True,
+                bar_format='{desc} {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s simulated '
+                           '[{elapsed}<{remaining}]')
+
+
 def _cmd_simulate(args) -> int:
     from floating_bridge_twin.core.errors import InputError
     from floating_bridge_twin.core.model import BridgeModel
@@ -58,8 +77,13 @@ def _cmd_simulate(args) -> int:
         model = model.replace(dt=args.dt)
     if args.vehicle_model is not None:
         model = model.replace(vehicle_model=args.vehicle_model)
-    res = simulate(model, speed_m_s=args.speed, mass_kg=args.mass, duration_s=args.duration,
-                   keep_history=args.csv is not None)
+    from floating_bridge_twin.analysis.simulate import default_duration
+    total_s = args.duration if args.duration is not None else default_duration(
+        model, speed, model.vehicle_start_x)
+    with _progress_bar(total_s, 'simulate') as bar:
+        res = simulate(model, speed_m_s=args.speed, mass_kg=args.mass,
+                       duration_s=args.duration, keep_history=args.csv is not None,
+                       progress=bar.update if bar is not None else None)
     if args.csv:
         try:
             write_csv(res, args.csv)

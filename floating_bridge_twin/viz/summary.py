@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import sys
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -45,26 +44,25 @@ class ReplaySummary:
 
 
 class Progress:
-    """A one-line progress bar on a text stream (updates at most 4 times a second)."""
+    """The replay's progress bar (tqdm) on a text stream: replayed s of recording time out
+    of ``total_s`` (None: unknown, a counter), with the messages read; redrawn at most 4
+    times a second; closed by the ``final`` update."""
 
     def __init__(self, total_s: float | None, stream=None) -> None:
-        self.total_s, self.stream = total_s, stream or sys.stderr
-        self._last = 0.0
-        self._t0 = time.perf_counter()
+        from tqdm import tqdm
+        self._bar = tqdm(total=total_s if total_s and total_s > 0 else None,
+                         file=stream or sys.stderr, desc='replay', unit='s',
+                         mininterval=0.25, dynamic_ncols=True,
+                         bar_format='{desc} {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s '
+                                    '[{elapsed}<{remaining}]{postfix}'
+                         if total_s and total_s > 0 else
+                         '{desc} {n:.1f} s [{elapsed}]{postfix}')
 
     def update(self, t_s: float, messages: int, final: bool = False) -> None:
-        now = time.perf_counter()
-        if not final and now - self._last < 0.25:
-            return
-        self._last = now
-        rate = messages / max(now - self._t0, 1e-9)
-        if self.total_s and self.total_s > 0:
-            f = min(max(t_s / self.total_s, 0.0), 1.0)
-            bar = '#' * int(30 * f) + '-' * (30 - int(30 * f))
-            text = f'replay [{bar}] {100 * f:5.1f} % t = {t_s:8.1f} s'
-        else:
-            text = f'replay t = {t_s:8.1f} s'
-        self.stream.write(f'\r{text}, {messages} messages, {rate:,.0f} msg/s')
+        """Replayed up to ``t_s`` (s of recording time), ``messages`` read so far."""
+        b = self._bar
+        b.set_postfix_str(f'{messages} messages', refresh=False)
+        if t_s > b.n:
+            b.update(t_s - b.n)
         if final:
-            self.stream.write('\n')
-        self.stream.flush()
+            b.close()
