@@ -413,3 +413,14 @@ def test_replay_of_a_simulate_csv(tmp_path):
     assert any(o is not None for o in hill['Arrows3D:origins'])
     veh = _rrd_rows(out, '/bridge/vehicle')
     assert sum(t is not None for t in veh['t']) == len(frames)
+
+
+def test_spawn_finds_the_viewer_installed_beside_the_package_without_path(monkeypatch):
+    """`replay --spawn` hands rerun the viewer installed in this environment's bin/ (the
+    rerun-sdk wheel's `rerun` script beside sys.executable), found with a PATH that holds
+    only the system directories (no .venv/bin), so the spawn no longer depends on PATH."""
+    from floating_bridge_twin.viz.replay import viewer_executable
+    monkeypatch.setenv('PATH', '/usr/bin:/bin')
+    want = Path(sys.executable).parent / 'rerun'
+    assert want.is_file() and os.access(want, os.X_OK)
+    assert viewer_executable() == str(want)

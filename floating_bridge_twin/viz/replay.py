@@ -189,6 +189,23 @@ def replay_to_stream(path: str | os.PathLike[str], rec: rr.RecordingStream, *,
     return summary
 
 
+def viewer_executable() -> str | None:
+    """The rerun viewer installed beside this Python (the rerun-sdk wheel puts ``rerun`` in
+    the environment's scripts directory): ``bin/`` of ``sys.executable`` (not resolved:
+    a venv's python is a link), then ``sysconfig``'s scripts path, then ``PATH``; None if
+    none is found (rerun then searches ``PATH`` itself and says it is missing)."""
+    import shutil
+    import sys
+    import sysconfig
+    name = 'rerun.exe' if os.name == 'nt' else 'rerun'
+    for d in (Path(sys.executable).parent, sysconfig.get_path('scripts')):
+        if d:
+            cand = Path(d) / name
+            if cand.is_file() and os.access(cand, os.X_OK):
+                return str(cand)
+    return shutil.which('rerun')
+
+
 def replay(path: str | os.PathLike[str], *, rrd: str | os.PathLike[str] | None = None,
            spawn: bool = False, connect: str | None = None,
            nodes: Sequence[int] = DEFAULT_NODES, start_s: float | None = None,
@@ -219,7 +236,7 @@ def replay(path: str | os.PathLike[str], *, rrd: str | os.PathLike[str] | None =
             sinks.append(rr.FileSink(str(out)))
         try:
             if spawn:
-                rec.spawn(connect=False)
+                rr.spawn(connect=False, executable_path=viewer_executable(), recording=rec)
             if connect is not None or spawn or rrd is None:
                 sinks.append(rr.GrpcSink(connect) if connect else rr.GrpcSink())
             if len(sinks) == 1 and rrd is not None:
