@@ -147,3 +147,22 @@ def test_looped_bag_restarts_the_track_cleanly():
     assert len(passes) == 2 and max(e for _, e in errs) < 2.0, errs
     assert sum(1 for k, _ in errs if k == 1) >= 8, errs
     assert levels and STALE not in levels
+
+
+def test_inputs_before_the_clock_runs_are_taken_at_the_first_tick():
+    """Sim time before the first /clock (clock 0): a speed and a fix received then wait and
+    are taken at the first tick as received then, so no input is rejected, the first
+    warning is the assessed level (the fix placed the vehicle), and once the inputs go
+    stale the warning gives their age from the first tick (2.5 s, not the 1e9 s of
+    'received at time 0')."""
+    tw = _twin()
+    assert tw.on_input('vehicle/speed', 0, 5.0, 0) and tw.on_input(TOPIC_POSITION, 0, 10.0,
+                                                                    T0 - 1_000_000)
+    d = Driver(tw)
+    d.tick(1)
+    assert sum(tw.rejected.values()) == 0 and tw.last_input_ns['vehicle/speed'] == T0
+    assert _warnings(d)[0].level == OK
+    d.tick(250)
+    w = _warnings(d)[-1]
+    assert w.level == STALE and 'vehicle/speed 2.5 s old' in w.stale_message, w.stale_message
+    assert float(dict(tw.health(d.t_ns).values)['vehicle/speed_age_s']) < 3.0

@@ -33,8 +33,9 @@ Rules (SI units):
     and the next one on the approach, or a looped bag (``play --loop``) starting
     over; no vehicle is on the deck on either side of that jump, so restarting there
     cannot misplace a load.
-- any input received while the node clock is 0 (``use_sim_time`` before the first
-  ``/clock``): ``no_clock`` (the twin cannot place it in time).
+- an input received while the node clock is 0 (``use_sim_time`` before the first
+  ``/clock``) waits for the first tick and is taken as received then (up to
+  ``runtime.twin.PRE_CLOCK_MAX`` of them); beyond that it is ``no_clock``.
 """
 
 from __future__ import annotations

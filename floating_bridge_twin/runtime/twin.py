@@ -80,6 +80,9 @@ STALE = 3
 LEVEL_TEXT = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR', STALE: 'STALE'}
 #: Rejected inputs are logged at most this often (s; each is counted on diagnostics).
 REJECTION_LOG_EVERY_S = 5.0
+#: Inputs received before the clock runs (sim time, no /clock yet) that wait for the first
+#: tick; more are rejected (no_clock).
+PRE_CLOCK_MAX = 1000
 #: Tick times kept in Twin.tick_times_ns (the oldest half is dropped beyond it).
 TICK_TIMES_MAX = 100_000
 
@@ -185,6 +188,7 @@ class Twin:
         self.last_input_ns = {t: None for t in VEHICLE_INPUTS}
         #: per input topic, the Rejection of its latest message (None: accepted / none)
         self.last_rejected = {t: None for t in VEHICLE_INPUTS}
+        self._pre_clock: list = []      # inputs received before the clock ran (sim time)
         self._first_tick_ns = None
         self._last_now_ns = None
         self.last_numerical = None             # (clock ns, error text) of the last one
@@ -264,7 +268,14 @@ class Twin:
                  frame_id: str = FRAME_ID) -> bool:
         """One vehicle input received at clock time ``t_ns`` (ns; ``stamp_ns`` its
         measurement time): checked by the :class:`InputGuard` (rules in input_guard.py) and
-        fed to the tracker; a rejected input is dropped, counted and reported (False)."""
+        fed to the tracker; a rejected input is dropped, counted and reported (False).
+        An input received while the clock is not running (``t_ns`` <= 0: sim time before
+        the first ``/clock``) waits, up to ``PRE_CLOCK_MAX`` of them, and is taken at the
+        first tick as received then (its age is never counted from time 0); beyond that
+        it is rejected (``no_clock``)."""
+        if t_ns <= 0 and len(self._pre_clock) < PRE_CLOCK_MAX:
+            self._pre_clock.append((topic, value, stamp_ns, frame_id))
+            return True
         self.received[topic] += 1
         g = self.guard
         reason = g.check_clock(topic, t_ns)
@@ -337,6 +348,11 @@ class Twin:
         self._last_now_ns = now_ns
         if self._first_tick_ns is None:
             self._first_tick_ns = now_ns
+        if self._pre_clock:             # inputs that came before the clock ran: received now
+            held, self._pre_clock = self._pre_clock, []
+            for topic, value, stamp_ns, frame_id in held:
+                self.on_input(topic, now_ns, value, stamp_ns if stamp_ns > 0 else now_ns,
+                              frame_id)
         if self.t0_ns is None:
             self.t0_ns = now_ns
             if self._from_bag:
