@@ -82,13 +82,17 @@ def _drive(rig, speed, mass, start_x):
     p_pos = rig.test.create_publisher(PointStamped, 'vehicle/position', INPUT_QOS)
     p_mass = rig.test.create_publisher(Float64, 'vehicle/mass', INPUT_QOS)
     clock = rig.test.get_clock()
-    state = {'n': 0}
+    state = {'n': 0, 't0': None}
 
-    def feed(elapsed):
+    def feed(_elapsed):
+        # time since the feeder's first call (not since the spin_for call: a loop of
+        # spin_for calls must not send the vehicle back to start_x, a rejected jump)
+        now = time.monotonic()
+        state['t0'] = now if state['t0'] is None else state['t0']
         msg = PointStamped()
         msg.header.stamp = clock.now().to_msg()
         msg.header.frame_id = 'bridge'
-        msg.point.x = start_x + speed * elapsed
+        msg.point.x = start_x + speed * (now - state['t0'])
         p_speed.publish(Float64(data=float(speed)))
         p_pos.publish(msg)
         if mass is not None and state['n'] % 10 == 0:
@@ -177,7 +181,8 @@ def test_advice_from_the_child_process_under_the_wall_clock():
 def _max_level(speed, mass, start_x, sim_seconds, factor=0.4):
     """Run the twin under use_sim_time with a /clock this test publishes at ``factor`` x
     real time (so the core keeps up on a loaded machine), feeding a vehicle at constant
-    speed stamped in sim time; return the highest warning level and accumulation seen."""
+    speed stamped in sim time; return the highest non-STALE warning level and the largest
+    accumulation seen."""
     from rosgraph_msgs.msg import Clock
     rig = Rig([Parameter('use_sim_time', value=True)])
     try:
@@ -211,7 +216,11 @@ def _max_level(speed, mass, start_x, sim_seconds, factor=0.4):
         assert rig.twin.runtime.state.t >= 0.9 * sim_seconds, rig.twin.runtime.state.t
         acc = max(float({kv.key: kv.value for kv in s.values}['accumulation_m'])
                   for s in levels)
-        return max(_level(s) for s in levels), acc, rig.twin
+        # STALE (3) is not a wave level: the first ticks, before the first fix is taken,
+        # are STALE by design (vehicle state unknown); the highest assessed level counts
+        fresh = [s for s in levels if _level(s) != DiagnosticStatus.STALE[0]]
+        assert fresh, 'only STALE warnings'
+        return max(_level(s) for s in fresh), acc, rig.twin
     finally:
         rig.close()
 
@@ -452,29 +461,38 @@ def test_separate_processes_play_then_sigterm(tmp_path):
     root = Path(__file__).resolve().parent.parent
     rec = tmp_path / 'proc.mcap'
     env = dict(os.environ, PYTHONPATH=str(root))
+    log = open(tmp_path / 'twin.log', 'w+b')
     twin = subprocess.Popen(
         [sys.executable, '-m', 'floating_bridge_twin.cli', 'twin', '--ros-args',
          '--params-file', str(root / 'msg_config' / 'twin_params.yaml'),
          '-p', 'use_sim_time:=true', '-p', f'record_path:={rec}'],
-        env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        env=env, cwd=tmp_path, stdout=log, stderr=subprocess.STDOUT)
     play = None
     try:
-        time.sleep(1.5)
+        # the twin is up (its start line) before play starts: on a loaded machine the
+        # start-up can take seconds, and a SIGTERM during it is a clean stop, unrecorded
+        end = time.monotonic() + 60.0
+        while b'pontoons, dt' not in (tmp_path / 'twin.log').read_bytes():
+            assert twin.poll() is None and time.monotonic() < end, \
+                (tmp_path / 'twin.log').read_text()
+            time.sleep(0.1)
         play = subprocess.Popen(
             [sys.executable, '-c', 'import sys; from floating_bridge_twin.ros.player import main; '
              'sys.exit(main(sys.argv))', str(root / 'bags' / 'crossing_50t_15ms.mcap'),
              '--rate', '0.5'], env=env, cwd=tmp_path,
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         time.sleep(8.0)
-        assert twin.poll() is None, twin.communicate()[0].decode()
+        assert twin.poll() is None, (tmp_path / 'twin.log').read_text()
         twin.send_signal(signal.SIGTERM)
-        out = twin.communicate(timeout=15)[0].decode()
+        twin.wait(timeout=15)
+        out = (tmp_path / 'twin.log').read_text()
         assert twin.returncode == 0, out
     finally:
         for p in (twin, play):
             if p is not None and p.poll() is None:
                 p.kill()
                 p.communicate()
+        log.close()
     assert 'recording finished' in out, out
     with AnyReader([rec]) as reader:
         counts = {}

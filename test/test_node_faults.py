@@ -147,7 +147,8 @@ def _kv(status):
 
 
 def test_stale_inputs_make_the_warning_stale_not_ok():
-    """A vehicle fed at 10 Hz for 1 s, then nothing: once no input came for more than
+    """STALE before any input (the vehicle's state unknown); a vehicle fed at 10 Hz for
+    1 s: the assessed level; then nothing: once no input came for more than
     stale_after_s (2 s) the wave warning turns STALE (with the stale topics and the level
     the detector assessed), the twin keeps simulating (steps go on), and node health
     says 'stale input'; when inputs come back the warning leaves STALE."""
@@ -155,7 +156,9 @@ def test_stale_inputs_make_the_warning_stale_not_ok():
     try:
         rig.tick(100, _vehicle(rig))
         rig.settle()
-        assert rig.warnings and all(_lvl(s) != 3 for s in rig.warnings)
+        # the first tick (T_START, before any input): STALE, the vehicle's state unknown
+        assert _lvl(rig.warnings[0]) == 3 and 'vehicle state unknown' in rig.warnings[0].message
+        assert len(rig.warnings) > 1 and all(_lvl(s) != 3 for s in rig.warnings[1:])
         steps = rig.twin.runtime.state.steps
         rig.tick(180)                          # 1.9 s without inputs: not yet stale
         rig.settle()
