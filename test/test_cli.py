@@ -157,9 +157,9 @@ class _Terminal:
 def test_progress_bars_on_a_terminal_only(tmp_path):
     """simulate's bar: none when stderr is not a terminal; on a terminal a tqdm bar whose
     count reaches exactly the run's simulated time (the callback's increments, every
-    1000 steps and at the end, add up to the duration: 2.5 s = 1250 steps of 2 ms); not drawn at all before its delay (5 s by
-    default). The replay bar (viz.summary.Progress) ends at the replayed time, with the
-    message count."""
+    1000 steps and at the end, add up to the duration: 2.5 s = 1250 steps of 2 ms); not
+    drawn at all before its delay (5 s by default). The replay bar (viz.summary.Progress)
+    ends at the replayed time, with the message count."""
     import io
 
     from floating_bridge_twin.analysis.simulate import simulate

@@ -32,7 +32,8 @@ BIN = Path(sys.executable).parent
 ENV = dict(os.environ, PYTHONPATH=str(ROOT), ROS_DOMAIN_ID=DOMAIN,
            ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
 #: the README's pair: the wall-clock twin and the player, as the README writes them
-README_TWIN = '.venv/bin/floating-bridge-twin twin --ros-args --params-file msg_config/twin_params.yaml'
+README_TWIN = ('.venv/bin/floating-bridge-twin twin --ros-args --params-file '
+               'msg_config/twin_params.yaml')
 README_PLAY = '.venv/bin/play bags/crossing_50t_10ms.mcap --rate 1.0 --loop'
 L_M = 100.5
 
