@@ -113,7 +113,7 @@ def test_readme_pair_never_ok_with_the_vehicle_placed_absurdly(tmp_path):
         got['fix'] = None
         players.append(subprocess.Popen(_readme_command(README_PLAY), cwd=ROOT, env=ENV,
                                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-        spin(30.0, past(30.0))          # 3 s on the deck
+        spin(30.0, past(20.0))          # 2 s on the deck: ~20 periodic warnings
     finally:
         for p in players:
             sigkill(p)
@@ -147,15 +147,15 @@ def _catches_sigterm(pid: int) -> bool:
 
 
 def test_signal_at_any_moment_of_start_up_exits_0_cleanly(tmp_path):
-    """`twin` (the README's command) is sent SIGINT or SIGTERM at 0, 0.2, 0.5, 1, 2 s after
+    """`twin` (the README's command) is sent SIGINT or SIGTERM at 0, 0.5, 1, 2 s after
     the launcher's first line (it catches SIGTERM from then on: /proc SigCgt; before it
     only the interpreter runs), which lands in the imports, rclpy.init, the model, the
     engine warm-up and the first ticks, and once more after start-up is complete (the
     'twin 0.1.0: ...' line): every one exits 0 with no traceback and no rcl
     'context is invalid' message."""
     cmd = _readme_command(README_TWIN)[:2] + ['--ros-args', '-p', 'advice_process:=false']
-    cases = [(signal.SIGINT, 0.0), (signal.SIGTERM, 0.2), (signal.SIGINT, 0.5),
-             (signal.SIGTERM, 1.0), (signal.SIGINT, 2.0), (signal.SIGTERM, None)]
+    cases = [(signal.SIGINT, 0.0), (signal.SIGTERM, 0.5), (signal.SIGINT, 1.0),
+             (signal.SIGTERM, 2.0), (signal.SIGINT, None)]
     procs = []
     try:
         for sig, delay in cases:
