@@ -146,8 +146,9 @@ def _summary_md(health: dict, rec: dict) -> str:
               f"{health['rejected_by_reason'] or 'none'}), clock jumps back "
               f"{health['clock_jumps_back']}"]
     if rec['warning_levels'].get('STALE'):
-        lines.append('- STALE warnings at the end are expected: the bag is over and no input '
-                     'has come for longer than stale_after_s.')
+        lines.append('- STALE warnings are expected before the bag\'s first position fix '
+                     '(the vehicle\'s state is unknown) and at the end: the bag is over and '
+                     'no input has come for longer than stale_after_s.')
     lines.append('')
     return '\n'.join(lines)
 
