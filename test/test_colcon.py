@@ -216,8 +216,9 @@ def test_installed_twin_fed_by_installed_play(workspace, tmp_path):
         for p in m.poses:
             assert all(math.isfinite(v) for v in (p.position.x, p.position.z,
                                                   p.orientation.y, p.orientation.w))
-    levels = [_level(s) for s in warnings]
-    assert max(levels) >= warn, f'levels seen {sorted(set(levels))}\n{out}'
+    # STALE (3, before the first fix) is no wave level: the highest assessed one rises
+    levels = [_level(s) for s in warnings if _level(s) != 3]
+    assert levels and max(levels) >= warn, f'levels seen {sorted(set(levels))}\n{out}'
     with AnyReader([rec]) as reader:
         t_poses = [t for conn, t, _ in reader.messages()
                    if conn.topic == '/bridge/pontoon_poses']
