@@ -26,6 +26,7 @@ INSTALL_REQUIRES = [
     'zstandard>=0.21',                 # imported by io/bag_input (also a dependency of mcap)
     'rosbags>=0.10,<1',
     'rerun-sdk>=0.41,<1',
+    'tqdm>=4.66,<5',
     'ros-rclpy[fastrtps]~=9.1.2',
     'ros-std-msgs~=5.5.1',
     'ros-geometry-msgs~=5.5.1',
@@ -61,8 +62,8 @@ setup(
     entry_points={
         'console_scripts': [
             'floating-bridge-twin = floating_bridge_twin.cli.main:main',
-            'twin = floating_bridge_twin.ros.node:main',
-            'play = floating_bridge_twin.ros.player:main',
+            'twin = floating_bridge_twin.ros.launch:twin_main',
+            'play = floating_bridge_twin.ros.launch:play_main',
             'replay = floating_bridge_twin.cli.cmd_replay:replay_main',
             'plot = floating_bridge_twin.cli.cmd_replay:plot_main',
         ],
