@@ -92,11 +92,12 @@ def test_every_misuse_the_readme_lists_is_one_line_and_a_nonzero_exit(tmp_path, 
     table gives, prints exactly one non-empty stderr line containing the table's text, and
     no traceback; nothing the commands name is overwritten or created."""
     import os
-    import random
     import shlex
+
+    from proc_helpers import ros_domain
     import signal
 
-    os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(1, 101)))
+    os.environ.setdefault('ROS_DOMAIN_ID', str(ros_domain()))
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     from floating_bridge_twin.cli.cmd_replay import plot_main, replay_main
     from floating_bridge_twin.cli.main import main as fbt_main

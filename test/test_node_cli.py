@@ -5,7 +5,6 @@ rclpy. Kept few and short (they start real twins).
 """
 
 import os
-import random
 import re
 import shlex
 import signal
@@ -15,9 +14,9 @@ import time
 from pathlib import Path
 
 import pytest
-from proc_helpers import sigkill
+from proc_helpers import ros_domain, sigkill
 
-os.environ['ROS_DOMAIN_ID'] = DOMAIN = str(random.randint(1, 101))
+os.environ['ROS_DOMAIN_ID'] = DOMAIN = str(ros_domain())
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 rclpy = pytest.importorskip('rclpy')
 

@@ -106,7 +106,7 @@ def test_integer_start_value_of_a_double_is_taken_as_the_double():
     line, not an rclpy type error; an integer outside the range is still refused by it
     (rate_hz 5000), and a later set of an integer is refused by rclpy with a reason."""
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=random.randint(1, 101),
+    rclpy.init(context=ctx, domain_id=ros_domain(),
                args=['twin', '--ros-args', '-p', 'rate_hz:=50', '-p', 'vehicle_mass:=40000',
                      '-p', 'advice_process:=false'])
     try:
