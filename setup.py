@@ -35,6 +35,8 @@ INSTALL_REQUIRES = [
     'ros-rcl-interfaces~=2.3.0',
     'ros-rosgraph-msgs~=2.3.0',
     'ros-ament-index-python~=1.11.0',
+    'capytaine>=3.0,<4',               # BEM (analysis/bem, the hydro command)
+    'tqdm>=4.60,<5',                   # progress of the hydro command
 ]
 
 setup(
@@ -46,6 +48,7 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/msg_config', sorted(glob('msg_config/*.yaml'))),
         ('share/' + PACKAGE + '/bags', sorted(glob('bags/*.mcap'))),
+        ('share/' + PACKAGE + '/msg_config/hydro', sorted(glob('msg_config/hydro/*.npz'))),
     ],
     install_requires=INSTALL_REQUIRES,
     extras_require={'test': ['pytest']},

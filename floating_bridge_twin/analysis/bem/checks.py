@@ -1,0 +1,133 @@
+"""Symmetry and definiteness of the BEM matrices, and the repair of ``A_inf``.
+
+Potential-flow theory gives symmetric A(w) and B(w) (Green's theorem on the radiation
+potentials), B(w) positive semi-definite (the power radiated to infinity,
+``1/2 w^2 x^H B x``, is never negative) and A_inf positive definite (the kinetic
+energy of the fluid at infinite frequency). A panel method obeys the first two only
+to discretisation error (the indirect method gives ``A_ij != A_ji`` by about the mesh
+error), and a finite-depth solve has no infinite-frequency problem at all in
+Capytaine. The functions here measure both, and give ``A_inf`` two stated ways:
+
+* :func:`ogilvie_added_mass_inf`: Ogilvie's relation (Ogilvie 1964, the Kramers-Kronig
+  pair of Cummins' kernel), ``A_inf = A(w) + (1/w) int_0^inf K(t) sin(w t) dt`` with
+  ``K(t) = (2/pi) int_0^inf B(v) cos(v t) dv``. Exchanging the integrals gives the
+  same relation without a time grid, ``A_inf = A(w) + (2/pi) PV int_0^inf
+  B(v) / (w^2 - v^2) dv``, which is what is evaluated (B piecewise linear through the
+  samples, ``B(0) = 0``, ``B = 0`` beyond the last frequency), at every sampled w, and
+  then averaged over w.
+* :func:`nearest_positive_definite`: the nearest symmetric matrix, in the Frobenius
+  norm, whose eigenvalues are all at least ``floor`` (eigenvalue clipping; Higham 1988).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ['MatrixReport', 'matrix_report', 'symmetrised', 'nearest_positive_definite',
+           'ogilvie_added_mass_inf', 'ogilvie_estimates']
+
+
+@dataclass(frozen=True)
+class MatrixReport:
+    """Symmetry and definiteness of a stack of square matrices (K, n, n) or one (n, n).
+
+    ``asymmetry``: max over the stack of ``max|M - M^T| / max|M|`` (1);
+    ``min_eig_rel``: min over the stack of the smallest eigenvalue of ``(M + M^T)/2``
+    divided by its largest absolute eigenvalue (1; >= 0 means PSD).
+    """
+
+    asymmetry: float
+    min_eig_rel: float
+
+    def as_dict(self) -> dict:
+        return {'asymmetry': self.asymmetry, 'min_eig_rel': self.min_eig_rel}
+
+
+def matrix_report(m: np.ndarray) -> MatrixReport:
+    """The :class:`MatrixReport` of ``m``, (n, n) or (K, n, n)."""
+    m = np.asarray(m, dtype=float)
+    stack = m[None] if m.ndim == 2 else m
+    asym, mineig = 0.0, np.inf
+    for mk in stack:
+        scale = np.abs(mk).max()
+        if scale == 0.0:
+            continue
+        asym = max(asym, float(np.abs(mk - mk.T).max() / scale))
+        ev = np.linalg.eigvalsh(0.5 * (mk + mk.T))
+        mineig = min(mineig, float(ev[0] / np.abs(ev).max()))
+    return MatrixReport(asym, mineig if np.isfinite(mineig) else 0.0)
+
+
+def symmetrised(m: np.ndarray) -> np.ndarray:
+    """``(M + M^T) / 2`` over the last two axes."""
+    m = np.asarray(m, dtype=float)
+    return 0.5 * (m + np.swapaxes(m, -1, -2))
+
+
+def nearest_positive_definite(m: np.ndarray, *, floor_rel: float = 1e-6) -> tuple[np.ndarray, bool]:
+    """The symmetric matrix nearest to ``m`` with eigenvalues >= ``floor_rel * max|eig|``.
+
+    Returns ``(matrix, changed)``. ``changed`` is False (and ``m`` symmetrised is
+    returned as is) when every eigenvalue is already above the floor.
+    """
+    s = symmetrised(m)
+    w, v = np.linalg.eigh(s)
+    floor = floor_rel * np.abs(w).max()
+    if w[0] >= floor:
+        return s, False
+    wc = np.maximum(w, floor)
+    out = (v * wc) @ v.T
+    return symmetrised(out), True
+
+
+def _pv_integral(nu: np.ndarray, b: np.ndarray, w: float) -> np.ndarray:
+    """``PV int_0^inf b(v) / (w^2 - v^2) dv`` for b (M, ...) piecewise linear on nu (M,).
+
+    ``b`` is taken as 0 at v = 0 and beyond ``nu[-1]``. Written as the regular integral
+    of ``(b(v) - b(w)) / (w^2 - v^2)`` (finite at v = w) on a fine grid plus
+    ``b(w) PV int_0^inf dv / (w^2 - v^2) = 0``; the part of the latter beyond nu[-1]
+    (where b is 0, not b(w)) is added back in closed form.
+    """
+    grid = np.concatenate([[0.0], nu])
+    vals = np.concatenate([np.zeros((1,) + b.shape[1:]), b])
+    top = grid[-1]
+    fine = np.union1d(np.linspace(0.0, top, 20001), grid)
+    fine = fine[np.abs(fine - w) > 1e-9 * top]
+    flat = vals.reshape(len(grid), -1)
+    bf = np.stack([np.interp(fine, grid, flat[:, j]) for j in range(flat.shape[1])], axis=1)
+    bw = np.array([np.interp(w, grid, flat[:, j]) for j in range(flat.shape[1])])
+    integrand = (bf - bw) / (w * w - fine * fine)[:, None]
+    regular = np.trapezoid(integrand, fine, axis=0)
+    # beyond the top b = 0: int_top^inf (0 - b(w)) / (w^2 - v^2) dv = b(w) int dv/(v^2 - w^2)
+    tail = bw * np.log((top + w) / (top - w)) / (2.0 * w)
+    return (regular + tail).reshape(b.shape[1:])
+
+
+def ogilvie_estimates(omega: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``A(w_k) + (2/pi) PV int B(v) / (w_k^2 - v^2) dv`` at every w_k: (K, n, n) (SI).
+
+    Each slice is an estimate of A_inf; they agree where B is resolved and has decayed
+    by the last frequency (their spread measures that).
+    """
+    omega = np.asarray(omega, dtype=float)
+    return np.stack([a[k] + (2.0 / np.pi) * _pv_integral(omega, b, float(w))
+                     for k, w in enumerate(omega)])
+
+
+def ogilvie_added_mass_inf(omega: np.ndarray, a: np.ndarray, b: np.ndarray,
+                           *, fraction: float = 0.5) -> tuple[np.ndarray, float]:
+    """A_inf by Ogilvie's relation, averaged over the lowest ``fraction`` of the samples.
+
+    The estimates from the low frequencies are the most reliable (there the unresolved
+    tail of B above the last frequency weighs least, as ``1/v^2``), so the average is
+    taken over the lower part of the range. Returns ``(A_inf (n, n), spread)``, with
+    ``spread`` the max over the averaged slices of ``max|estimate - mean| / max|mean|``.
+    """
+    est = ogilvie_estimates(omega, a, b)
+    n_use = max(1, int(round(fraction * len(omega))))
+    sel = est[:n_use]
+    mean = symmetrised(sel.mean(axis=0))
+    spread = float(np.abs(sel - mean).max() / np.abs(mean).max())
+    return mean, spread
