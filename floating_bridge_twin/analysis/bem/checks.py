@@ -13,8 +13,8 @@ Capytaine. The functions here measure both, and give ``A_inf`` two stated ways:
   ``K(t) = (2/pi) int_0^inf B(v) cos(v t) dv``. Exchanging the integrals gives the
   same relation without a time grid, ``A_inf = A(w) + (2/pi) PV int_0^inf
   B(v) / (w^2 - v^2) dv``, which is what is evaluated (B piecewise linear through the
-  samples, ``B(0) = 0``, ``B = 0`` beyond the last frequency), at every sampled w, and
-  then averaged over w.
+  samples, constant below the first frequency, 0 beyond the last), at every sampled w, and
+  then the median over the lower half of the frequencies is taken.
 * :func:`nearest_positive_definite`: the nearest symmetric matrix, in the Frobenius
   norm, whose eigenvalues are all at least ``floor`` (eigenvalue clipping; Higham 1988).
 """
@@ -85,13 +85,13 @@ def nearest_positive_definite(m: np.ndarray, *, floor_rel: float = 1e-6) -> tupl
 def _pv_integral(nu: np.ndarray, b: np.ndarray, w: float) -> np.ndarray:
     """``PV int_0^inf b(v) / (w^2 - v^2) dv`` for b (M, ...) piecewise linear on nu (M,).
 
-    ``b`` is taken as 0 at v = 0 and beyond ``nu[-1]``. Written as the regular integral
+    ``b`` is taken as constant from v = 0 to ``nu[0]`` and 0 beyond ``nu[-1]``. Written as the regular integral
     of ``(b(v) - b(w)) / (w^2 - v^2)`` (finite at v = w) on a fine grid plus
     ``b(w) PV int_0^inf dv / (w^2 - v^2) = 0``; the part of the latter beyond nu[-1]
     (where b is 0, not b(w)) is added back in closed form.
     """
     grid = np.concatenate([[0.0], nu])
-    vals = np.concatenate([np.zeros((1,) + b.shape[1:]), b])
+    vals = np.concatenate([b[:1], b])
     top = grid[-1]
     fine = np.union1d(np.linspace(0.0, top, 20001), grid)
     fine = fine[np.abs(fine - w) > 1e-9 * top]
@@ -105,29 +105,34 @@ def _pv_integral(nu: np.ndarray, b: np.ndarray, w: float) -> np.ndarray:
     return (regular + tail).reshape(b.shape[1:])
 
 
-def ogilvie_estimates(omega: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``A(w_k) + (2/pi) PV int B(v) / (w_k^2 - v^2) dv`` at every w_k: (K, n, n) (SI).
+def ogilvie_estimates(omega: np.ndarray, a: np.ndarray, b: np.ndarray,
+                      count: int | None = None) -> np.ndarray:
+    """``A(w_k) + (2/pi) PV int B(v) / (w_k^2 - v^2) dv`` at w_k, k < K - 1: (K - 1, n, n).
 
-    Each slice is an estimate of A_inf; they agree where B is resolved and has decayed
-    by the last frequency (their spread measures that).
+    Each slice is an estimate of A_inf (SI); they agree where B is resolved and has
+    decayed by the last frequency (their spread measures that). The last frequency has
+    none (B's cut-off to 0 there makes the principal value diverge). ``count``: only
+    the first ``count`` estimates.
     """
     omega = np.asarray(omega, dtype=float)
-    return np.stack([a[k] + (2.0 / np.pi) * _pv_integral(omega, b, float(w))
-                     for k, w in enumerate(omega)])
+    ks = range(len(omega) - 1 if count is None else min(count, len(omega) - 1))
+    return np.stack([a[k] + (2.0 / np.pi) * _pv_integral(omega, b, float(omega[k])) for k in ks])
 
 
 def ogilvie_added_mass_inf(omega: np.ndarray, a: np.ndarray, b: np.ndarray,
                            *, fraction: float = 0.5) -> tuple[np.ndarray, float]:
-    """A_inf by Ogilvie's relation, averaged over the lowest ``fraction`` of the samples.
+    """A_inf by Ogilvie's relation: the median of the estimates of the lower frequencies.
 
-    The estimates from the low frequencies are the most reliable (there the unresolved
-    tail of B above the last frequency weighs least, as ``1/v^2``), so the average is
-    taken over the lower part of the range. Returns ``(A_inf (n, n), spread)``, with
-    ``spread`` the max over the averaged slices of ``max|estimate - mean| / max|mean|``.
+    The estimates from the lower frequencies are the most reliable (there the
+    unresolved tail of B above the last frequency weighs least, as ``1/v^2``), so the
+    lowest ``fraction`` of the samples is used; the element-wise median discards the
+    lowest one or two, which depend on B below the first sample (only extrapolated).
+    Returns ``(A_inf (n, n), spread)``, with ``spread`` the half inter-quartile range
+    of the used estimates over ``max|A_inf|`` (1).
     """
-    est = ogilvie_estimates(omega, a, b)
-    n_use = max(1, int(round(fraction * len(omega))))
-    sel = est[:n_use]
-    mean = symmetrised(sel.mean(axis=0))
-    spread = float(np.abs(sel - mean).max() / np.abs(mean).max())
-    return mean, spread
+    n_use = max(1, int(round(fraction * (len(omega) - 1))))
+    sel = ogilvie_estimates(omega, a, b, count=n_use)
+    mid = symmetrised(np.median(sel, axis=0))
+    q1, q3 = np.percentile(sel, [25, 75], axis=0)
+    spread = float(0.5 * np.abs(q3 - q1).max() / np.abs(mid).max())
+    return mid, spread

@@ -147,13 +147,24 @@ def _symmetric(cpt, verts, quads, name):
     return cpt.ReflectionSymmetricMesh(half, plane='xOz', name=name)
 
 
-def build_body(spec: HullSpec, *, lid: bool = True, symmetric: bool = True):
+#: Capytaine's panel quadrature for the hull (2 x 2 Gauss points per quad). With the
+#: default one-point rule the wave part of the Green function between the bottom
+#: panels, 2 T = 0.2 m from their free-surface images and 0.7 m wide, is integrated so
+#: badly that the 15-pontoon solution blows up above 3.5 rad/s (B x 10, A < 0; see
+#: docs/hydro_database.md); with this rule it is smooth and converges.
+QUADRATURE = 'Gauss-Legendre 2'
+
+
+def build_body(spec: HullSpec, *, lid: bool = False, symmetric: bool = True,
+               quadrature: str | None = QUADRATURE):
     """The Capytaine ``FloatingBody`` of the hull with the 2N generalised modes.
 
-    ``lid=True`` adds the interior free-surface lid that removes the irregular
-    frequencies (for a draft T they crowd just above ``sqrt(g/T)``, about 10 rad/s
-    at T = 0.098 m, inside the database's range). ``symmetric=False`` builds the
-    same panels as one plain mesh (for the check of the symmetric solve).
+    No lid by default: the irregular frequencies of a box of draft T all lie above
+    ``sqrt(g/T)`` (10 rad/s at T = 0.098 m; Capytaine's own estimate agrees), beyond the
+    database's range; ``lid=True`` adds the interior lid at z = 0 (it degrades the
+    solution at this draft, the lid being 0.1 m from the bottom panels).
+    ``symmetric=False`` builds the same panels as one plain mesh (for the check of the
+    symmetric solve). ``quadrature``: see :data:`QUADRATURE` (None: one point).
     """
     import capytaine as cpt
     from capytaine.bodies.dofs import DofOnSubmesh, RotationDof, TranslationDof
@@ -167,6 +178,8 @@ def build_body(spec: HullSpec, *, lid: bool = True, symmetric: bool = True):
     if not symmetric:
         mesh = mesh.merged()
         lid_mesh = lid_mesh.merged() if lid_mesh is not None else None
+    if quadrature is not None:
+        mesh = mesh.with_quadrature(quadrature)
     centres = mesh.faces_centers
     k_of_face = np.floor((centres[:, 0] + 0.5 * spec.bridge_length_m) / spec.pontoon_length_m)
     k_of_face = np.clip(k_of_face.astype(int), 0, spec.n_pontoons - 1)
