@@ -2,8 +2,9 @@
 
 Prints, per mesh (panels of the wetted half-sphere) and K R, Capytaine's mu and lambda
 (Hulme's scaling, see floating_bridge_twin.analysis.bem.hemisphere) and the relative
-error in %. The rows are those of the table below the first irregular frequency
-(K R < 2.5; no lid). Usage: python scripts/hulme_check.py [--fine]
+error in %. The rows are those of the table with K R <= 1.5: without a lid, the
+hemisphere's first irregular frequency (near K R = 2.5) already spoils lambda at
+K R = 2 (-4 % at 900 panels). Usage: python scripts/hulme_check.py [--fine]
 """
 
 import argparse
@@ -18,7 +19,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument('--fine', action='store_true', help='add the 40 x 80 mesh (1600 panels)')
     args = p.parse_args()
-    rows = HULME_HEAVE[HULME_HEAVE[:, 0] <= 2.0]
+    rows = HULME_HEAVE[HULME_HEAVE[:, 0] <= 1.5]
     meshes = [(12, 24), (20, 40), (30, 60)] + ([(40, 80)] if args.fine else [])
     for res in meshes:
         t0 = time.perf_counter()

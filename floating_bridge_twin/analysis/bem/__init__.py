@@ -1,10 +1,9 @@
-"""Frequency-domain hydrodynamics of the bridge hull by Capytaine (BEM).
-
-One concern per module: :mod:`.hull` (the wetted-hull mesh and its piecewise-rigid
-generalised modes), :mod:`.solve` (the radiation problems, one frequency at a time),
-:mod:`.checks` (symmetry and definiteness, and the repair of ``A_inf``),
-:mod:`.database` (the ``.npz`` file of the contract: write and strict check),
-:mod:`.hemisphere` (the published check against Hulme 1982) and
-:mod:`.convergence` (the mesh-convergence study). Only this subpackage imports
-capytaine; ``core`` reads the database with plain numpy.
+"""Frequency-domain hydrodynamics of the bridge hull by Capytaine (BEM), one concern per
+module: :mod:`.hull` (the wetted-hull mesh and its piecewise-rigid generalised modes),
+:mod:`.solve` (the radiation problems, one frequency at a time), :mod:`.checks`
+(symmetry, definiteness, the repairs of ``A_inf`` and B), :mod:`.database` (the
+``.npz`` of the contract: assemble, write, strict check), :mod:`.generate` (config to
+database fields) and :mod:`.hemisphere` (the published check against Hulme 1982). It
+imports core and capytaine (only this subpackage does; ``core.hydro_db`` reads the
+database with plain numpy) and, like all of analysis, no ROS, MCAP, rerun or matplotlib.
 """

@@ -19,7 +19,7 @@ import numpy as np
 from floating_bridge_twin.core.errors import ConfigError
 from floating_bridge_twin.analysis.bem.hull import HullSpec, build_body, dof_names
 
-__all__ = ['RawHydro', 'solve_frequency', 'solve_hull']
+__all__ = ['RawHydro', 'make_solver', 'solve_frequency', 'solve_hull']
 
 #: ``progress(i, n, omega_rad_s, seconds)`` after frequency i (0-based) of n.
 Progress = Callable[[int, int, float, float], None]
@@ -41,6 +41,15 @@ class RawHydro:
     seconds: np.ndarray
     n_panels: int
     capytaine_version: str
+
+
+def make_solver():
+    """Capytaine's solver: indirect method, Delhommeau Green function (its defaults), with
+    Nemoh's Fortran Prony decomposition for finite depth (Capytaine 3.0's default Python
+    one fails for k h <= 0.1, i.e. below 0.1 rad/s at 10 m; deep water is unaffected)."""
+    import capytaine as cpt
+    return cpt.BEMSolver(green_function=cpt.Delhommeau(
+        finite_depth_prony_decomposition_method='fortran'))
 
 
 def solve_frequency(body, solver, omega: float, *, rho: float, g: float, depth_m: float,
@@ -78,7 +87,7 @@ def solve_hull(spec: HullSpec, omega: np.ndarray, *, depth_m: float = math.inf,
         raise ConfigError(f'depth = {depth_m!r} m: expected > 0 or inf')
     body = build_body(spec, lid=False)
     names = dof_names(spec.n_pontoons)
-    solver = cpt.BEMSolver()
+    solver = make_solver()
     n = len(names)
     a = np.zeros((omega.size, n, n))
     b = np.zeros_like(a)
