@@ -24,6 +24,13 @@ ROOT = Path(__file__).resolve().parent.parent
 REF_YAML = ROOT / 'msg_config' / 'reference_50t.yaml'
 SHIPPED = ROOT / 'msg_config' / 'hydro' / 'reference_deep.npz'
 DRAFT = 5440.0 / (1025.0 * 8.1 * 6.7)
+#: Coarse (1.675 m) vs shipped (0.7 m) at 0.5 and 1.0 rad/s, relative; measured: A 3.9 %
+#: (Frobenius), 0.7-1.5 % (middle heave, neighbour); B 0.9-1.9 % (Frobenius), 0.6 %.
+REGEN_TOL_A = 0.06
+REGEN_TOL_B = 0.03
+#: Ogilvie's A_inf from the shipped A, B vs Capytaine's omega = inf, relative Frobenius;
+#: measured 1.4 % (B's tail above 6 rad/s, 3.7 % of its peak at 6 rad/s, is cut).
+OGILVIE_TOL = 0.03
 
 
 def _solve(spec, omega, *, symmetric=True, depth=math.inf):
@@ -228,7 +235,7 @@ def test_hydro_command_writes_a_valid_database_and_refuses_bad_input(tmp_path, c
 def test_shipped_database_is_valid_and_regenerates_at_coarse_resolution():
     """msg_config/hydro/reference_deep.npz is the reference bridge's database, and the BEM
     regenerates it: the same 15-pontoon hull on a 4x coarser mesh (panel 1.675 m, 4 per
-    pontoon along x) at two of its frequencies gives A and B within the coarse mesh's
+    pontoon along x) at 0.5 and 1.0 rad/s gives A and B within the coarse mesh's
     measured error of the shipped matrices (relative Frobenius norm over all 30 x 30,
     and the middle pontoon's heave added mass, neighbour coupling and heave damping).
 
@@ -242,12 +249,12 @@ def test_shipped_database_is_valid_and_regenerates_at_coarse_resolution():
     model = BridgeModel.from_yaml(REF_YAML)
     assert str(d['config_hash']) == config_hash(model) and int(d['n_pontoons']) == 15
     assert float(d['depth_m']) == math.inf and str(d['capytaine_version']) == '3.0.0'
-    k = np.searchsorted(d['omega'], [1.0, 2.5])
-    assert np.allclose(d['omega'][k], [1.0, 2.5])
+    k = np.searchsorted(d['omega'], [0.5, 1.0])
+    assert np.allclose(d['omega'][k], [0.5, 1.0])
     a_s, b_s = d['added_mass'][k], d['radiation_damping'][k]
     h = 14                                                       # heave_7
     assert np.all(a_s[:, h, h] > 15 * 5440.0) and np.all(a_s[:, h, h + 2] > 0.2 * a_s[:, h, h])
-    fields, _ = database_fields(model, omega=np.array([1.0, 2.5]), panel_size_m=1.675)
+    fields, _ = database_fields(model, omega=np.array([0.5, 1.0]), panel_size_m=1.675)
     a_c, b_c = fields['added_mass'], fields['radiation_damping']
     for ws, wc, tol in ((a_s, a_c, REGEN_TOL_A), (b_s, b_c, REGEN_TOL_B)):
         err = np.linalg.norm(wc - ws, axis=(1, 2)) / np.linalg.norm(ws, axis=(1, 2))

@@ -82,24 +82,31 @@ def nearest_positive_definite(m: np.ndarray, *, floor_rel: float = 1e-6) -> tupl
     return symmetrised(out), True
 
 
-def _pv_integral(nu: np.ndarray, b: np.ndarray, w: float) -> np.ndarray:
+def _pv_integral(nu: np.ndarray, b: np.ndarray, w: float, *, sub: int = 32) -> np.ndarray:
     """``PV int_0^inf b(v) / (w^2 - v^2) dv`` for b (M, ...) piecewise linear on nu (M,).
 
-    ``b`` is taken as constant from v = 0 to ``nu[0]`` and 0 beyond ``nu[-1]``. Written as the regular integral
-    of ``(b(v) - b(w)) / (w^2 - v^2)`` (finite at v = w) on a fine grid plus
-    ``b(w) PV int_0^inf dv / (w^2 - v^2) = 0``; the part of the latter beyond nu[-1]
-    (where b is 0, not b(w)) is added back in closed form.
+    ``b`` is taken as constant from v = 0 to ``nu[0]`` and 0 beyond ``nu[-1]``. Written
+    as the regular integral of ``(b(v) - b(w)) / (w^2 - v^2)`` (finite at v = w; the
+    trapezoidal rule on ``sub`` points per sample interval, the point v = w left out)
+    plus ``b(w) PV int_0^inf dv / (w^2 - v^2) = 0``; the part of the latter beyond
+    nu[-1] (where b is 0, not b(w)) is added back in closed form. ``w`` must be a
+    sample below ``nu[-1]``.
     """
     grid = np.concatenate([[0.0], nu])
-    vals = np.concatenate([b[:1], b])
-    top = grid[-1]
-    fine = np.union1d(np.linspace(0.0, top, 20001), grid)
-    fine = fine[np.abs(fine - w) > 1e-9 * top]
-    flat = vals.reshape(len(grid), -1)
-    bf = np.stack([np.interp(fine, grid, flat[:, j]) for j in range(flat.shape[1])], axis=1)
-    bw = np.array([np.interp(w, grid, flat[:, j]) for j in range(flat.shape[1])])
+    flat = np.concatenate([b[:1], b]).reshape(len(grid), -1)
+    t = np.arange(sub) / sub
+    fine = (grid[:-1, None] * (1 - t) + grid[1:, None] * t).ravel()
+    bf = (flat[:-1, None, :] * (1 - t)[None, :, None]
+          + flat[1:, None, :] * t[None, :, None]).reshape(-1, flat.shape[1])
+    fine = np.append(fine, grid[-1])
+    bf = np.vstack([bf, flat[-1:]])
+    kw = int(np.argmin(np.abs(grid - w)))
+    bw = flat[kw]
+    keep = np.abs(fine - w) > 1e-9 * grid[-1]
+    fine, bf = fine[keep], bf[keep]
     integrand = (bf - bw) / (w * w - fine * fine)[:, None]
     regular = np.trapezoid(integrand, fine, axis=0)
+    top = grid[-1]
     # beyond the top b = 0: int_top^inf (0 - b(w)) / (w^2 - v^2) dv = b(w) int dv/(v^2 - w^2)
     tail = bw * np.log((top + w) / (top - w)) / (2.0 * w)
     return (regular + tail).reshape(b.shape[1:])
