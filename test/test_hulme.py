@@ -20,8 +20,9 @@ def test_hemisphere_heave_matches_hulme():
 
     The coarse mesh is what fits a test (about a second). Its measured errors are
     mu +2.6, +2.8, +3.7 % and lambda +1.6, +1.0, +0.5 % at K R = 0.1, 0.4, 1.0; they
-    fall with refinement (scripts/hulme_check.py: 900 panels give mu within 2 % and
-    lambda within 1.2 %), so the tolerance is the coarse mesh's discretisation error,
+    fall with refinement (scripts/hulme_check.py: 900 panels give mu within 1.93 % and
+    lambda within 1.2 % up to K R = 1, 1600 panels mu within 1.64 % and lambda within
+    1.08 % up to K R = 1.4), so the tolerance is the coarse mesh's discretisation error,
     and a wrong scaling, sign or frequency (a factor omega, a 2 pi) fails by far more.
     """
     ref = HULME_HEAVE[KR_ROWS]

@@ -82,7 +82,7 @@ def nearest_positive_definite(m: np.ndarray, *, floor_rel: float = 1e-6) -> tupl
     return symmetrised(out), True
 
 
-def _pv_integral(nu: np.ndarray, b: np.ndarray, w: float, *, sub: int = 32) -> np.ndarray:
+def _pv_integral(nu: np.ndarray, b: np.ndarray, w: float, *, sub: int = 12) -> np.ndarray:
     """``PV int_0^inf b(v) / (w^2 - v^2) dv`` for b (M, ...) piecewise linear on nu (M,).
 
     ``b`` is taken as constant from v = 0 to ``nu[0]`` and 0 beyond ``nu[-1]``. Written
