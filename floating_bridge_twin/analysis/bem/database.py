@@ -39,7 +39,7 @@ from floating_bridge_twin.core.errors import ConfigError
 from floating_bridge_twin.analysis.bem.checks import (
     matrix_report, nearest_positive_definite, ogilvie_added_mass_inf, symmetrised)
 
-__all__ = ['KEYS', 'Assembled', 'config_hash', 'assemble', 'write_database', 'check_database',
+__all__ = ['KEYS', 'HASHED_KEYS', 'Assembled', 'config_hash', 'assemble', 'write_database', 'check_database',
            'SYMMETRY_RTOL', 'PSD_RTOL']
 
 #: Every key of the file and its kind: 'f' float64 array/scalar, 'i' integer, 's' string.
@@ -58,13 +58,24 @@ PSD_RTOL = 1e-10
 PD_FLOOR_REL = 1e-6
 
 
+#: The configuration keys (in their YAML sections) that fix the wetted hull.
+HASHED_KEYS = ('pontoons', 'pontoon_length', 'pontoon_width', 'pontoon_mass', 'density')
+
+
 def config_hash(model) -> str:
-    """sha256 of the canonical JSON of the hull-fixing keys of a ``BridgeModel``."""
-    obj = {'bridge': {'pontoons': int(model.pontoons),
-                      'pontoon_length': float(model.pontoon_length),
-                      'pontoon_width': float(model.pontoon_width),
-                      'pontoon_mass': float(model.pontoon_mass)},
-           'water': {'density': float(model.water_density)}}
+    """sha256 of the canonical JSON of the hull-fixing keys of a ``BridgeModel``.
+
+    The object hashed is the model's YAML form (``to_dict``) restricted to
+    :data:`HASHED_KEYS`, sections without any dropped: ``{'bridge': {'pontoon_length',
+    'pontoon_mass', 'pontoon_width', 'pontoons'}, 'water': {'density'}}``, the count an
+    int and the rest floats, dumped with ``sort_keys=True, separators=(',', ':')``.
+    """
+    obj = {}
+    for section, values in model.to_dict().items():
+        picked = {k: (int(v) if k == 'pontoons' else float(v))
+                  for k, v in values.items() if k in HASHED_KEYS}
+        if picked:
+            obj[section] = picked
     return hashlib.sha256(json.dumps(obj, sort_keys=True, separators=(',', ':')).encode()).hexdigest()
 
 

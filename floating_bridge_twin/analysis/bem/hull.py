@@ -189,4 +189,4 @@ def build_body(spec: HullSpec, *, lid: bool = False, symmetric: bool = True,
         dofs[f'heave_{k}'] = DofOnSubmesh(TranslationDof(direction=(0.0, 0.0, 1.0)), mask)
         dofs[f'pitch_{k}'] = DofOnSubmesh(
             RotationDof(rotation_center=(float(xc), 0.0, 0.0), direction=(0.0, 1.0, 0.0)), mask)
-    return cpt.FloatingBody(mesh=mesh, dofs=dofs, lid_mesh=lid_mesh, name='bridge')
+    return cpt.FloatingBody(mesh=mesh, dofs=dofs, lid_mesh=lid_mesh, name='bridge_hull')
