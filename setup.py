@@ -39,6 +39,7 @@ INSTALL_REQUIRES = [
     'ros-std-srvs~=5.5.1',
     'ros-lifecycle-msgs~=2.3.0',
     'foxglove-sdk>=0.30.3,<0.31',     # the live view's WebSocket server (viz/foxglove_live.py)
+    'capytaine>=3.0,<4',               # BEM (analysis/bem, the hydro command)
 ]
 
 setup(
@@ -50,6 +51,7 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/msg_config', sorted(glob('msg_config/*.yaml'))),
         ('share/' + PACKAGE + '/bags', sorted(glob('bags/*.mcap'))),
+        ('share/' + PACKAGE + '/msg_config/hydro', sorted(glob('msg_config/hydro/*.npz'))),
     ],
     install_requires=INSTALL_REQUIRES,
     extras_require={'test': ['pytest']},
