@@ -8,8 +8,8 @@
   <license>Apache-2.0</license>
 
   <!-- The rosdep keys of setup.py's install_requires (test/test_install.py holds them
-       equal). mcap, zstandard (both come with mcap-ros2-support) and rerun-sdk have no
-       rosdep key: pip install them. -->
+       equal). mcap, zstandard (both come with mcap-ros2-support), rerun-sdk, dask and
+       distributed have no rosdep key: pip install them. -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
@@ -26,6 +26,7 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>mcap-ros2-support</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

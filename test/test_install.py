@@ -54,11 +54,12 @@ FULL = os.environ.get('FBT_INSTALL_TEST_FULL') == '1'
 DEV_PREFIX = Path(sys.prefix)
 #: install_requires entries (canonical names) that have no rosdep key: a ROS install
 #: gets them with pip. Every other entry must be an exec_depend of package.xml.
-NO_ROSDEP_KEY = {'mcap', 'zstandard', 'rerun-sdk'}
+NO_ROSDEP_KEY = {'mcap', 'zstandard', 'rerun-sdk', 'dask', 'distributed'}
 #: rosdep keys of the non-ROS requirements (ros-<pkg> wheels map to <pkg>).
 ROSDEP_KEY = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'numba': 'python3-numba',
               'pyyaml': 'python3-yaml', 'matplotlib': 'python3-matplotlib',
-              'mcap-ros2-support': 'mcap-ros2-support', 'rosbags': 'python3-rosbags-pip'}
+              'mcap-ros2-support': 'mcap-ros2-support', 'rosbags': 'python3-rosbags-pip',
+              'tqdm': 'python3-tqdm'}
 
 
 def _pip_env() -> dict:

@@ -3,9 +3,10 @@
 Every grid point is one :func:`simulate.simulate` run (no history) of the same
 model, with the vehicle entering at ``vehicle.start_x``, for the time it takes
 to reach the far end plus ``tail_s`` (accumulation only counts nodes the vehicle
-has not reached, so nothing changes after it has crossed). Points run in a
-:class:`concurrent.futures.ProcessPoolExecutor` on the machine's cores; results
-come back in grid order and are independent of the number of workers.
+has not reached, so nothing changes after it has crossed). Points run on a compute
+back-end (:mod:`backends`): by default this machine's processes, or the workers of a
+Dask cluster; results come back in grid order and are the same, bit for bit, whatever
+the back-end and the number of workers (``wall_time_s`` aside).
 
 Outputs: rows (dicts, SI units in the keys), a CSV and a Markdown table; the plot of
 the rows is :func:`floating_bridge_twin.viz.sweep_plot.write_plot`.
@@ -15,10 +16,9 @@ from __future__ import annotations
 
 import csv
 import math
-import os
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from floating_bridge_twin.analysis.backends import LocalBackend
 from floating_bridge_twin.core.errors import InputError
 from floating_bridge_twin.analysis.simulate import simulate
 
@@ -68,8 +68,13 @@ def _values(values, name: str, unit: str, lo: float, hi: float) -> list[float]:
 
 
 def sweep(model, speeds_m_s, masses_kg, *, node: int = 6, tail_s: float = 0.5,
-          workers: int | None = None) -> list[dict]:
-    """Rows for every (mass, speed) pair, masses outer, speeds inner, in that order."""
+          workers: int | None = None, backend=None, progress: bool | None = None
+          ) -> list[dict]:
+    """Rows for every (mass, speed) pair, masses outer, speeds inner, in that order.
+
+    ``backend``: a :class:`backends.Backend` to run the points on (the caller closes
+    it); default: :class:`backends.LocalBackend` with ``workers`` processes (all cores
+    by default). ``progress``: a progress bar on stderr (None: on a terminal)."""
     speeds = _values(speeds_m_s, 'speeds', 'm/s', 0.0, 100.0)
     masses = _values(masses_kg, 'masses', 'kg', 0.0, 1.0e7)
     if isinstance(node, bool) or not isinstance(node, int) or not 0 <= node <= model.pontoons:
@@ -78,11 +83,14 @@ def sweep(model, speeds_m_s, masses_kg, *, node: int = 6, tail_s: float = 0.5,
         raise InputError(f'grid of {len(speeds) * len(masses)} points is too large (max 10000)')
     jobs = [(model, v, m, node, crossing_duration(model, v, tail_s))
             for m in masses for v in speeds]
-    n = workers or os.cpu_count() or 1
-    if n <= 1 or len(jobs) == 1:
-        return [_run(j) for j in jobs]
-    with ProcessPoolExecutor(max_workers=min(n, len(jobs))) as ex:
-        return list(ex.map(_run, jobs))
+    if backend is not None and workers is not None:
+        raise InputError(f'workers: {workers!r} is for the default local back-end; '
+                         f'the given {backend.name} back-end has its own workers')
+    run = dict(warm_up=model.engine == 'fast', desc='sweep', progress=progress)
+    if backend is not None:
+        return backend.map(_run, jobs, **run)
+    with LocalBackend(workers) as local:
+        return local.map(_run, jobs, **run)
 
 
 def write_csv(rows: list[dict], path: str | Path) -> Path:

@@ -5,8 +5,11 @@ descending; damped beside them), mode shapes and deflection-wave speed about the
 unloaded equilibrium, hinges free and all locked (see :mod:`linear`).
 
 ``floating-bridge-twin sweep CONFIG.yaml --speeds 3,6,9 --masses 50000,135000
-[--node 6] [--out DIR] [--workers N] [--dt S] [--vehicle-model M]``: the grid in
-parallel, written to ``DIR/sweep.csv``, ``DIR/sweep.md`` and ``DIR/sweep.png``.
+[--node 6] [--out DIR] [--workers N] [--dt S] [--vehicle-model M]
+[--backend local|dask] [--address HOST:PORT] [--cache-dir DIR] [--progress auto|on|off]``:
+the grid in parallel on a compute back-end (:mod:`analysis.backends`: this machine's
+processes, a Dask LocalCluster, or the Dask scheduler at ``--address``), written to
+``DIR/sweep.csv``, ``DIR/sweep.md`` and ``DIR/sweep.png``.
 """
 
 from __future__ import annotations
@@ -72,11 +75,15 @@ def _floats(text: str, name: str) -> list[float]:
 def _cmd_sweep(args) -> int:
     from pathlib import Path
 
+    from floating_bridge_twin.analysis.backends import make_backend
     from floating_bridge_twin.analysis.sweep import sweep, write_csv, write_markdown
     from floating_bridge_twin.viz.sweep_plot import write_plot
     model = _model(args)
-    rows = sweep(model, _floats(args.speeds, 'speeds'), _floats(args.masses, 'masses'),
-                 node=args.node, workers=args.workers)
+    speeds, masses = _floats(args.speeds, 'speeds'), _floats(args.masses, 'masses')
+    with make_backend(args.backend, address=args.address, workers=args.workers,
+                      cache_dir=args.cache_dir) as backend:
+        rows = sweep(model, speeds, masses, node=args.node, backend=backend,
+                     progress=PROGRESS[args.progress])
     out = Path(args.out)
     paths = [write_csv(rows, out / 'sweep.csv'), write_markdown(rows, out / 'sweep.md'),
              write_plot(rows, out / 'sweep.png')]
@@ -84,6 +91,27 @@ def _cmd_sweep(args) -> int:
               sys.stdout, indent=1)
     sys.stdout.write('\n')
     return 0
+
+
+#: ``--progress`` -> the ``progress`` argument of the back-ends (None: on a terminal).
+PROGRESS = {'auto': None, 'on': True, 'off': False}
+
+
+def add_backend_arguments(parser) -> None:
+    """``--backend``, ``--address``, ``--workers``, ``--cache-dir`` and ``--progress`` of
+    :func:`analysis.backends.make_backend` (also used by scripts/validation.py)."""
+    parser.add_argument('--backend', choices=['local', 'dask'], default='local',
+                        help='where the runs go: local processes (default) or Dask')
+    parser.add_argument('--address', metavar='HOST:PORT',
+                        help='with --backend dask: attach to this running Dask scheduler '
+                             '(default: start a LocalCluster here)')
+    parser.add_argument('--workers', type=int,
+                        help='local processes, or LocalCluster workers (default: all cores)')
+    parser.add_argument('--cache-dir', metavar='DIR',
+                        help="the workers' numba cache directory (NUMBA_CACHE_DIR), shared "
+                             'by the workers that see it (default: numba\'s own)')
+    parser.add_argument('--progress', choices=sorted(PROGRESS), default='auto',
+                        help='progress bar on stderr (auto: on a terminal)')
 
 
 def _add(sub) -> None:
@@ -95,13 +123,14 @@ def _add(sub) -> None:
     m.add_argument('--damping-model', choices=['critical_fraction', 'per_unit_mass'],
                    help='override hydro.damping_model')
     m.set_defaults(func=_cmd_modes)
-    s = sub.add_parser('sweep', help='accumulation over a speed x mass grid, in parallel')
+    s = sub.add_parser('sweep', help='accumulation over a speed x mass grid, in parallel '
+                                     '(local processes or a Dask cluster)')
     s.add_argument('config', help='scenario YAML')
     s.add_argument('--speeds', required=True, help='comma-separated speeds, m/s')
     s.add_argument('--masses', required=True, help='comma-separated vehicle masses, kg')
     s.add_argument('--node', type=int, default=6, help='node whose accumulation is tabled')
     s.add_argument('--out', default='out/sweep', help='output directory')
-    s.add_argument('--workers', type=int, help='processes (default: all cores)')
+    add_backend_arguments(s)
     s.add_argument('--dt', type=float, help='override solver.dt, s')
     s.add_argument('--vehicle-model', choices=['moving_mass', 'moving_force'],
                    help='override vehicle.model')

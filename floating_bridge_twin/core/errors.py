@@ -27,3 +27,8 @@ class RecordingError(BridgeTwinError, OSError):
 
 class BagError(BridgeTwinError, ValueError):
     """A bag or recording could not be read (missing, truncated, corrupt, wrong schema)."""
+
+
+class BackendError(BridgeTwinError, RuntimeError):
+    """A compute back-end could not start, be reached or run the same code (names the
+    back-end, its address or the worker)."""

@@ -5,15 +5,19 @@ kernels it calls from the other ``fast_*`` modules: after an edit of ``fast_swee
 the cached ``fast_qp`` kernels would still run the old sweep. :func:`drop_stale_cache`
 hashes all ``fast_*.py`` sources together and deletes every cached ``fast_*`` kernel
 when the hash differs from the one stored beside the cache, so an edit of any kernel
-module recompiles all of them. Imports no numba (the reference engine stays numba-free).
+module recompiles all of them. :func:`numba_cache_dir` is the directory numba caches
+the kernels in: under ``NUMBA_CACHE_DIR`` when that is set (a cache shared by the workers of a
+cluster), else the package's ``__pycache__``. Imports no numba (the reference engine
+stays numba-free).
 """
 
 from __future__ import annotations
 
 import hashlib
+import os
 from pathlib import Path
 
-__all__ = ['drop_stale_cache', 'sources_digest', 'STAMP_NAME']
+__all__ = ['drop_stale_cache', 'numba_cache_dir', 'sources_digest', 'STAMP_NAME']
 
 #: File (in the cache directory) holding the digest the cached kernels were built from.
 STAMP_NAME = 'fast_kernels.sources.sha256'
@@ -28,13 +32,26 @@ def sources_digest(src_dir: Path) -> str:
     return h.hexdigest()
 
 
+def numba_cache_dir(src_dir: Path | None = None) -> Path:
+    """Where numba caches the kernels of ``src_dir`` (default: this package): with the
+    environment variable ``NUMBA_CACHE_DIR`` set, ``$NUMBA_CACHE_DIR/<dir>_<sha1 of the
+    source directory's absolute path>`` (numba's ``UserProvidedCacheLocator``; numba
+    reads the variable when it is imported), else ``src_dir/__pycache__``. The hash is of
+    the path as imported (numba's ``os.path.abspath`` of the module file, symlinks kept)."""
+    sub = os.path.abspath(os.path.dirname(__file__) if src_dir is None else src_dir)
+    root = os.environ.get('NUMBA_CACHE_DIR', '')
+    if not root:
+        return Path(sub) / '__pycache__'
+    return Path(root) / f'{os.path.basename(sub)}_{hashlib.sha1(sub.encode()).hexdigest()}'
+
+
 def drop_stale_cache(src_dir: Path | None = None, cache_dir: Path | None = None) -> bool:
-    """Delete the cached ``fast_*`` kernels in ``cache_dir`` (default: this package's
-    ``__pycache__``, numba's default place) if the sources changed since they were
-    cached; returns True when it deleted. A read-only install (numba then caches in its
-    user directory, and the sources cannot change) is left alone."""
+    """Delete the cached ``fast_*`` kernels in ``cache_dir`` (default: :func:`numba_cache_dir`,
+    numba's place for them) if the sources changed since they were cached; returns True
+    when it deleted. A read-only install (numba then caches in its user directory, and
+    the sources cannot change) is left alone."""
     src_dir = Path(__file__).resolve().parent if src_dir is None else Path(src_dir)
-    cache_dir = src_dir / '__pycache__' if cache_dir is None else Path(cache_dir)
+    cache_dir = numba_cache_dir(src_dir) if cache_dir is None else Path(cache_dir)
     digest = sources_digest(src_dir)
     stamp = cache_dir / STAMP_NAME
     try:
