@@ -57,3 +57,26 @@ def test_package_cache_is_stamped_with_todays_sources():
     src = Path(eng.__file__).resolve().parent
     stamp = src / '__pycache__' / kc.STAMP_NAME
     assert stamp.read_text() == kc.sources_digest(src)
+
+
+def test_numba_cache_dir_follows_numba_cache_dir_variable(tmp_path, monkeypatch):
+    """With NUMBA_CACHE_DIR set, numba_cache_dir() is the directory numba's own
+    UserProvidedCacheLocator picks for the step kernel (so the staleness check and the
+    workers' warm-up see the shared cache), and drop_stale_cache() stamps it there;
+    unset, it is the package's __pycache__."""
+    import inspect
+
+    import numba
+    from numba.core.caching import UserProvidedCacheLocator
+
+    from floating_bridge_twin.core.engines.fast_step_kernel import step_kernel
+    src = Path(inspect.getfile(step_kernel.py_func)).parent
+    assert kc.numba_cache_dir() == src / '__pycache__'
+    monkeypatch.setenv('NUMBA_CACHE_DIR', str(tmp_path))
+    monkeypatch.setattr(numba.config, 'CACHE_DIR', str(tmp_path))
+    loc = UserProvidedCacheLocator.from_function(step_kernel.py_func,
+                                                 inspect.getfile(step_kernel.py_func))
+    assert kc.numba_cache_dir() == Path(loc.get_cache_path())
+    assert kc.numba_cache_dir().parent == tmp_path
+    kc.drop_stale_cache()
+    assert (kc.numba_cache_dir() / kc.STAMP_NAME).read_text() == kc.sources_digest(src)
