@@ -1,10 +1,13 @@
 #!/usr/bin/env python3
 """Regenerate every number of docs/validation.md.
 
-    .venv/bin/python scripts/validation.py [--out out/validation] [--workers 2] [--quick]
+    .venv/bin/python scripts/validation.py [--out out/validation] [--quick]
+        [--backend local|dask] [--address HOST:PORT] [--workers N] [--cache-dir DIR]
 
 Runs the twin (``simulate``, fixed step) on the source's cases and on the variants
-that isolate one effect each, in parallel, plus static solves and linear analyses,
+that isolate one effect each, in parallel on a compute back-end (``analysis.backends``,
+as ``floating-bridge-twin sweep``: local processes by default, or a Dask cluster; the
+numbers are the same on every back-end), plus static solves and linear analyses,
 and writes ``results.json`` and ``tables.md`` (the Markdown tables of the page, in
 its order) to ``--out``. Every run starts from the unloaded equilibrium with the
 vehicle entering at x = 0 and lasts until the vehicle reaches the far end plus
@@ -19,7 +22,6 @@ import json
 import math
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +29,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from floating_bridge_twin.analysis.backends import make_backend  # noqa: E402
 from floating_bridge_twin.analysis.linear import analyse  # noqa: E402
+from floating_bridge_twin.cli.cmd_analysis import PROGRESS, add_backend_arguments  # noqa: E402
+from floating_bridge_twin.core.errors import BridgeTwinError  # noqa: E402
 from floating_bridge_twin.core.model import BridgeModel  # noqa: E402
 from floating_bridge_twin.analysis.simulate import simulate  # noqa: E402
 from floating_bridge_twin.core.statics import static_equilibrium  # noqa: E402
@@ -79,6 +84,13 @@ def quasi_static(job):
     s = static_equilibrium(m, vehicle_x=x)
     z_eq = m.hinge_height - m.draft
     return x, float(s.node_z[6] - z_eq), int(np.count_nonzero(s.side))
+
+
+def task(job):
+    """One job of the study on a back-end's worker: ``('run', job)`` a crossing
+    (:func:`run`), ``('static', job)`` a static solve (:func:`quasi_static`)."""
+    kind, arg = job
+    return run(arg) if kind == 'run' else quasi_static(arg)
 
 
 def jobs(quick: bool):
@@ -271,20 +283,29 @@ def tables(R, QS, W) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--out', default=str(ROOT / 'out' / 'validation'))
-    ap.add_argument('--workers', type=int, default=2)
     ap.add_argument('--quick', action='store_true')
+    add_backend_arguments(ap)
     a = ap.parse_args(argv)
+    try:
+        with make_backend(a.backend, address=a.address, workers=a.workers,
+                          cache_dir=a.cache_dir) as backend:
+            return study(a, backend)
+    except BridgeTwinError as err:
+        print(f'validation: error: {err}', file=sys.stderr)
+        return 2
+
+
+def study(a, backend) -> int:
+    """Every run of the page on ``backend``, then its tables and results.json."""
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     J = jobs(a.quick)
-    QS, R = [], {}
-    with ProcessPoolExecutor(max_workers=a.workers) as ex:
-        fut_qs = [] if a.quick else [ex.submit(quasi_static, (x, {}))
-                                     for x in np.arange(0.0, 40.2, 3.35)]
-        for key, res in ex.map(run, J):
-            R[key] = res
-        QS = [f.result() for f in fut_qs]
+    statics = [] if a.quick else [('static', (x, {})) for x in np.arange(0.0, 40.2, 3.35)]
+    done = backend.map(task, [('run', j) for j in J] + statics, warm_up=True,
+                       desc='validation', progress=PROGRESS[a.progress])
+    R = dict(done[:len(J)])
+    QS = done[len(J):]
     W = {}
     for key, changes in ((('ref',), {}), (('mass', 1.0), {}),
                          (('mass', 4.0), {'pontoon_mass': 5440.0 * 4}),
@@ -301,7 +322,7 @@ def main(argv=None) -> int:
         from floating_bridge_twin.analysis.sweep import sweep, write_markdown
         from floating_bridge_twin.viz.sweep_plot import write_plot
         rows = sweep(base(), (1.87, 3.0, 6.0, 9.0, 10.0, 15.0), (50000.0, 135000.0), node=6,
-                     workers=a.workers)
+                     backend=backend, progress=PROGRESS[a.progress])
         write_markdown(rows, out / 'sweep.md')
         write_plot(rows, out / 'sweep.png')
         text += ('\n### Table 9: speed x mass sweep (moving mass, critical; '
@@ -313,11 +334,12 @@ def main(argv=None) -> int:
            'wave': {str(k): {kk: vv for kk, vv in w.items() if kk not in ('free_hinges',
                                                                             'locked_hinges')}
                     for k, w in W.items()},
+           'backend': backend.name,
            'wall_s': time.perf_counter() - t0}
     (out / 'results.json').write_text(json.dumps(ser, indent=1))
     print(text)
     print(f'{len(J)} runs (+ 12 sweep points unless --quick), {len(QS)} static solves, '
-          f'{time.perf_counter() - t0:.0f} s wall; '
+          f'{backend.name} back-end, {time.perf_counter() - t0:.0f} s wall; '
           f'written to {out}', file=sys.stderr)
     return 0
 
