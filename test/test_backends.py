@@ -6,11 +6,13 @@ arguments or an unreachable scheduler give one clear error.
 One LocalCluster (two worker processes) serves the Dask tests; the crossings are tiny
 (3 pontoons, dt 10 ms, about 3 s of simulated time each)."""
 
+import json
 import math
 import shutil
 import socket
 
 import pytest
+import yaml
 
 from floating_bridge_twin.analysis.backends import (LocalBackend, make_backend,
                                                     parse_address, runtime_identity)
@@ -57,12 +59,12 @@ def cluster(shared_cache):
         yield b
 
 
-def test_dask_cluster_sweep_equals_local_bit_for_bit(cluster, capsys):
-    """The 2 x 2 sweep on the 2-worker LocalCluster, on a client attached to that
-    cluster's scheduler by address, and on two local processes: the same rows in grid
-    order, every number equal bit for bit (only wall_time_s differs); the points differ
-    from each other (a sweep that returned one row four times would fail). The forced
-    progress bar counts the four runs on stderr."""
+def test_dask_cluster_sweep_equals_local_bit_for_bit(cluster, capsys, tmp_path):
+    """The 2 x 2 sweep on the 2-worker LocalCluster, by ``floating-bridge-twin sweep
+    --backend dask --address HOST:PORT`` attached to that cluster's scheduler, and on two
+    local processes: the same rows in grid order, every number equal bit for bit (only
+    wall_time_s differs); the points differ from each other (a sweep that returned one
+    row four times would fail). The forced progress bar counts the four runs on stderr."""
     m = _tiny()
     rows = sweep(m, SPEEDS, MASSES, node=2, backend=cluster, progress=True)
     assert '4/4' in capsys.readouterr().err
@@ -72,11 +74,15 @@ def test_dask_cluster_sweep_equals_local_bit_for_bit(cluster, capsys):
         [(mm, v) for mm in MASSES for v in SPEEDS]
     assert len({r['node_accumulation_m'] for r in rows}) == 4
     assert rows[3]['max_accumulation_m'] > 0.0
+    cfg = tmp_path / 'tiny.yaml'
+    cfg.write_text(yaml.safe_dump(m.to_dict()))
     host_port = cluster.address.split('://', 1)[1]
-    with make_backend('dask', address=host_port) as attached:
-        assert attached.address == cluster.address
-        again = sweep(m, SPEEDS, MASSES, node=2, backend=attached, progress=False)
-    assert _physics(again) == _physics(local)
+    assert main(['sweep', str(cfg), '--speeds', '8,12', '--masses', '20000,50000',
+                 '--node', '2', '--backend', 'dask', '--address', host_port,
+                 '--out', str(tmp_path / 'out'), '--progress', 'off']) == 0
+    out = capsys.readouterr()
+    assert _physics(json.loads(out.out)['rows']) == _physics(local)
+    assert out.err == ''
 
 
 def test_each_worker_warms_up_once_from_the_shared_cache(cluster, shared_cache):
