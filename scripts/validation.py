@@ -288,7 +288,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     try:
         with make_backend(a.backend, address=a.address, workers=a.workers,
-                          cache_dir=a.cache_dir) as backend:
+                          cache_dir=a.cache_dir, timeout_s=a.timeout) as backend:
             return study(a, backend)
     except BridgeTwinError as err:
         print(f'validation: error: {err}', file=sys.stderr)

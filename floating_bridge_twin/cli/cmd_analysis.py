@@ -6,7 +6,8 @@ unloaded equilibrium, hinges free and all locked (see :mod:`linear`).
 
 ``floating-bridge-twin sweep CONFIG.yaml --speeds 3,6,9 --masses 50000,135000
 [--node 6] [--out DIR] [--workers N] [--dt S] [--vehicle-model M]
-[--backend local|dask] [--address HOST:PORT] [--cache-dir DIR] [--progress auto|on|off]``:
+[--backend local|dask] [--address HOST:PORT] [--timeout S] [--cache-dir DIR]
+[--progress auto|on|off]``:
 the grid in parallel on a compute back-end (:mod:`analysis.backends`: this machine's
 processes, a Dask LocalCluster, or the Dask scheduler at ``--address``), written to
 ``DIR/sweep.csv``, ``DIR/sweep.md`` and ``DIR/sweep.png``.
@@ -81,7 +82,7 @@ def _cmd_sweep(args) -> int:
     model = _model(args)
     speeds, masses = _floats(args.speeds, 'speeds'), _floats(args.masses, 'masses')
     with make_backend(args.backend, address=args.address, workers=args.workers,
-                      cache_dir=args.cache_dir) as backend:
+                      cache_dir=args.cache_dir, timeout_s=args.timeout) as backend:
         rows = sweep(model, speeds, masses, node=args.node, backend=backend,
                      progress=PROGRESS[args.progress])
     out = Path(args.out)
@@ -98,7 +99,8 @@ PROGRESS = {'auto': None, 'on': True, 'off': False}
 
 
 def add_backend_arguments(parser) -> None:
-    """``--backend``, ``--address``, ``--workers``, ``--cache-dir`` and ``--progress`` of
+    """``--backend``, ``--address``, ``--timeout``, ``--workers``, ``--cache-dir`` and
+    ``--progress`` of
     :func:`analysis.backends.make_backend` (also used by scripts/validation.py)."""
     parser.add_argument('--backend', choices=['local', 'dask'], default='local',
                         help='where the runs go: local processes (default) or Dask')
@@ -107,6 +109,9 @@ def add_backend_arguments(parser) -> None:
                              '(default: start a LocalCluster here)')
     parser.add_argument('--workers', type=int,
                         help='local processes, or LocalCluster workers (default: all cores)')
+    parser.add_argument('--timeout', type=float, default=30.0, metavar='S',
+                        help='with --address: seconds to wait for the scheduler and a '
+                             'worker (default 30)')
     parser.add_argument('--cache-dir', metavar='DIR',
                         help="the workers' numba cache directory (NUMBA_CACHE_DIR), shared "
                              'by the workers that see it (default: numba\'s own)')
