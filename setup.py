@@ -38,6 +38,9 @@ INSTALL_REQUIRES = [
     'ros-rcl-interfaces~=2.3.0',
     'ros-rosgraph-msgs~=2.3.0',
     'ros-ament-index-python~=1.11.0',
+    'ros-std-srvs~=5.5.1',
+    'ros-lifecycle-msgs~=2.3.0',
+    'foxglove-sdk>=0.30.3,<0.31',     # the live view's WebSocket server (viz/foxglove_live.py)
 ]
 
 setup(
@@ -61,8 +64,8 @@ setup(
     entry_points={
         'console_scripts': [
             'floating-bridge-twin = floating_bridge_twin.cli.main:main',
-            'twin = floating_bridge_twin.ros.node:main',
-            'play = floating_bridge_twin.ros.player:main',
+            'twin = floating_bridge_twin.ros.launch:twin_main',
+            'play = floating_bridge_twin.ros.launch:play_main',
             'replay = floating_bridge_twin.cli.cmd_replay:replay_main',
             'plot = floating_bridge_twin.cli.cmd_replay:plot_main',
         ],

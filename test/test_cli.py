@@ -71,3 +71,116 @@ def test_errors_are_one_line(tmp_path):
         r = _run('simulate', *args)
         assert r.returncode == 2
         assert needle in r.stderr and 'Traceback' not in r.stderr
+
+
+def _misuse_rows() -> list[tuple[str, int, str]]:
+    """The rows of the README's misuse table: (command, exit status, text of the line)."""
+    text = (ROOT / 'README.md').read_text()
+    body = text.split('<!-- misuse table: test/test_cli.py runs each row -->')[1]
+    body = body.split('<!-- end of misuse table -->')[0]
+    rows = []
+    for line in body.strip().splitlines()[2:]:
+        cmd, status, says = (c.strip() for c in line.strip('|').split('|'))
+        rows.append((cmd.strip('`'), int(status), says.strip('`')))
+    return rows
+
+
+def test_every_misuse_the_readme_lists_is_one_line_and_a_nonzero_exit(tmp_path, capfd):
+    """Each row of the README's misuse table, run as written through the executables'
+    own entry points (in this process: the same main functions the console scripts call;
+    `CUT.mcap` / `FLIPPED.mcap` made here from a bundled bag), exits with the status the
+    table gives, prints exactly one non-empty stderr line containing the table's text, and
+    no traceback; nothing the commands name is overwritten or created."""
+    import os
+    import shlex
+
+    from proc_helpers import ros_domain
+    import signal
+
+    os.environ.setdefault('ROS_DOMAIN_ID', str(ros_domain()))
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    from floating_bridge_twin.cli.cmd_replay import plot_main, replay_main
+    from floating_bridge_twin.cli.main import main as fbt_main
+    from floating_bridge_twin.ros.launch import play_main, twin_main
+    raw = (ROOT / 'bags' / 'crossing_50t_10ms.mcap').read_bytes()
+    (tmp_path / 'CUT.mcap').write_bytes(raw[:len(raw) // 2])
+    flipped = bytearray(raw)
+    mid = len(raw) // 2
+    flipped[mid:mid + 64] = bytes(b ^ 0xFF for b in flipped[mid:mid + 64])
+    (tmp_path / 'FLIPPED.mcap').write_bytes(bytes(flipped))
+    entry = {'floating-bridge-twin': lambda a: fbt_main(a[1:]), 'twin': twin_main,
+             'play': play_main, 'replay': lambda a: replay_main(a[1:]),
+             'plot': lambda a: plot_main(a[1:])}
+    protected = {p: p.read_bytes() for p in (ROOT / 'bags').iterdir()}
+    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    rows = _misuse_rows()
+    assert len(rows) >= 12
+    cwd = os.getcwd()
+    try:
+        for cmd, status, says in rows:
+            argv = [a if a not in ('CUT.mcap', 'FLIPPED.mcap') else str(tmp_path / a)
+                    for a in shlex.split(cmd)]
+            os.chdir(ROOT)
+            try:
+                got = entry[argv[0]](argv)
+            except SystemExit as e:                       # argparse's own refusals
+                got = e.code
+            err = capfd.readouterr().err
+            lines = [ln for ln in err.splitlines() if ln.strip()]
+            assert got == status, (cmd, got, err)
+            assert len(lines) == 1 and says in lines[0], (cmd, err)
+            assert 'Traceback' not in err, (cmd, err)
+    finally:
+        os.chdir(cwd)
+        for s, h in old.items():
+            signal.signal(s, h)
+    assert {p: p.read_bytes() for p in (ROOT / 'bags').iterdir()} == protected
+    assert not Path('/tmp/fbt_plots').exists() or not any(Path('/tmp/fbt_plots').iterdir())
+
+
+class _Terminal:
+    """A text stream that says it is a terminal (what tqdm draws on is kept)."""
+
+    def __init__(self):
+        import io
+        self.buf = io.StringIO()
+
+    def isatty(self):
+        return True
+
+    def write(self, s):
+        return self.buf.write(s)
+
+    def flush(self):
+        pass
+
+
+def test_progress_bars_on_a_terminal_only(tmp_path):
+    """simulate's bar: none when stderr is not a terminal; on a terminal a tqdm bar whose
+    count reaches exactly the run's simulated time (the callback's increments, every
+    1000 steps and at the end, add up to the duration: 2.5 s = 1250 steps of 2 ms); not
+    drawn at all before its delay (5 s by default). The replay bar (viz.summary.Progress)
+    ends at the replayed time, with the message count."""
+    import io
+
+    from floating_bridge_twin.analysis.simulate import simulate
+    from floating_bridge_twin.cli.main import _progress_bar
+    from floating_bridge_twin.core.model import BridgeModel
+    from floating_bridge_twin.viz.summary import Progress
+    with _progress_bar(1.0, 'simulate', stream=io.StringIO()) as bar:
+        assert bar is None
+    model = BridgeModel.from_yaml(_config(tmp_path))
+    term = _Terminal()
+    with _progress_bar(2.5, 'simulate', stream=term, delay_s=0.0) as bar:
+        simulate(model, duration_s=2.5, keep_history=False, progress=bar.update)
+        assert abs(bar.n - 2.5) < 1e-9
+    assert '100%' in term.buf.getvalue() and '2.5/2.5 s simulated' in term.buf.getvalue()
+    quiet = _Terminal()
+    with _progress_bar(1.0, 'simulate', stream=quiet) as bar:
+        simulate(model, duration_s=0.2, keep_history=False, progress=bar.update)
+    assert quiet.buf.getvalue() == ''
+    rep = _Terminal()
+    p = Progress(10.0, rep)
+    p.update(4.0, 100)
+    p.update(10.0, 250, final=True)
+    assert '10.0/10.0 s' in rep.buf.getvalue() and '250 messages' in rep.buf.getvalue()

@@ -3,11 +3,11 @@ node's real publishers and subscriptions, the player, and the parameter files ag
 
 import ast
 import os
-import random
 import re
 from pathlib import Path
 
 import pytest
+from proc_helpers import ros_domain
 import yaml
 
 from floating_bridge_twin.io import contract
@@ -40,6 +40,19 @@ def test_readme_topic_table_is_the_generated_contract():
                   re.S)
     assert m, 'README has no generated topic table'
     assert m.group(1) == contract.readme_table()
+
+
+def test_readme_service_table_is_the_generated_contract():
+    """The README's service table (between its markers) is contract.services_table(), and
+    topics.yaml lists the same services."""
+    text = (ROOT / 'README.md').read_text()
+    m = re.search(r'<!-- service table: generated -->\n(.*?)<!-- end of service table -->',
+                  text, re.S)
+    assert m, 'README has no generated service table'
+    assert m.group(1) == contract.services_table()
+    data = yaml.safe_load((ROOT / 'msg_config' / 'topics.yaml').read_text())
+    assert {k: v['type'] for k, v in data['services'].items()} == \
+        {v.name: v.type for v in contract.SERVICES}
 
 
 def test_parameter_file_and_readme_name_every_parameter():
@@ -89,7 +102,7 @@ def test_node_endpoints_use_the_contract_qos():
     from floating_bridge_twin.ros.node import TwinNode
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=random.randint(1, 101))
+    rclpy.init(context=ctx, domain_id=ros_domain())
     node = None
     try:
         node = TwinNode(context=ctx, parameter_overrides=[

@@ -7,14 +7,14 @@ kept on this machine on a random domain id (set before the first init).
 
 import math
 import os
-import random
 import statistics
 import time
 
 import pytest
+from proc_helpers import ros_domain
 from offline_helpers import offline_q
 
-os.environ['ROS_DOMAIN_ID'] = str(random.randint(1, 101))
+os.environ['ROS_DOMAIN_ID'] = str(ros_domain())
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
 rclpy = pytest.importorskip('rclpy')
@@ -82,13 +82,17 @@ def _drive(rig, speed, mass, start_x):
     p_pos = rig.test.create_publisher(PointStamped, 'vehicle/position', INPUT_QOS)
     p_mass = rig.test.create_publisher(Float64, 'vehicle/mass', INPUT_QOS)
     clock = rig.test.get_clock()
-    state = {'n': 0}
+    state = {'n': 0, 't0': None}
 
-    def feed(elapsed):
+    def feed(_elapsed):
+        # time since the feeder's first call (not since the spin_for call: a loop of
+        # spin_for calls must not send the vehicle back to start_x, a rejected jump)
+        now = time.monotonic()
+        state['t0'] = now if state['t0'] is None else state['t0']
         msg = PointStamped()
         msg.header.stamp = clock.now().to_msg()
         msg.header.frame_id = 'bridge'
-        msg.point.x = start_x + speed * elapsed
+        msg.point.x = start_x + speed * (now - state['t0'])
         p_speed.publish(Float64(data=float(speed)))
         p_pos.publish(msg)
         if mass is not None and state['n'] % 10 == 0:
@@ -97,6 +101,7 @@ def _drive(rig, speed, mass, start_x):
     return feed
 
 
+@pytest.mark.serial
 def test_poses_at_configured_rate():
     """Fed by a test publisher (speed + position), the node publishes PoseArrays of N
     finite pontoon poses in frame 'bridge' at rate_hz (100 Hz: median stamp interval
@@ -134,6 +139,7 @@ def test_poses_at_configured_rate():
         rig.close()
 
 
+@pytest.mark.serial
 def test_advice_from_the_child_process_under_the_wall_clock():
     """Wall clock, advice_process true (the default): the speed advice comes from the
     child process (diagnostics: advice_process 'running', advice_completed >= 1) and
@@ -177,7 +183,8 @@ def test_advice_from_the_child_process_under_the_wall_clock():
 def _max_level(speed, mass, start_x, sim_seconds, factor=0.4):
     """Run the twin under use_sim_time with a /clock this test publishes at ``factor`` x
     real time (so the core keeps up on a loaded machine), feeding a vehicle at constant
-    speed stamped in sim time; return the highest warning level and accumulation seen."""
+    speed stamped in sim time; return the highest non-STALE warning level and the largest
+    accumulation seen."""
     from rosgraph_msgs.msg import Clock
     rig = Rig([Parameter('use_sim_time', value=True)])
     try:
@@ -211,7 +218,11 @@ def _max_level(speed, mass, start_x, sim_seconds, factor=0.4):
         assert rig.twin.runtime.state.t >= 0.9 * sim_seconds, rig.twin.runtime.state.t
         acc = max(float({kv.key: kv.value for kv in s.values}['accumulation_m'])
                   for s in levels)
-        return max(_level(s) for s in levels), acc, rig.twin
+        # STALE (3) is not a wave level: the first ticks, before the first fix is taken,
+        # are STALE by design (vehicle state unknown); the highest assessed level counts
+        fresh = [s for s in levels if _level(s) != DiagnosticStatus.STALE[0]]
+        assert fresh, 'only STALE warnings'
+        return max(_level(s) for s in fresh), acc, rig.twin
     finally:
         rig.close()
 
@@ -342,6 +353,7 @@ def _stall_once(rig, at_s, stall_s):
     return state
 
 
+@pytest.mark.serial
 def test_stall_is_caught_up_not_dropped_and_bag_run_stays_exact():
     """A 60 ms stall of the executor (a callback that sleeps once) on a wall-clock twin
     reading bags/crossing_50t_15ms.mcap: no step is dropped, the backlog is carried and
@@ -382,6 +394,7 @@ def test_stall_is_caught_up_not_dropped_and_bag_run_stays_exact():
     np.testing.assert_array_equal(offline_q(bag, model, vmass, steps, t0, offset), q_node)
 
 
+@pytest.mark.serial
 def test_stall_longer_than_max_lag_drops_and_counts_an_overrun():
     """A stall longer than runtime.twin.MAX_LAG_S (0.7 s against 0.5 s) is not caught up: the
     backlog beyond one period is dropped once (dropped_steps, an overrun, logged in
@@ -429,7 +442,7 @@ def test_player_drives_twin_with_clock():
         assert tw.runtime.received['vehicle/mass'] > 0
         assert sum(tw.runtime.rejected.values()) == 0
         now = tw.get_clock().now().nanoseconds
-        assert abs(now - player.bag_time_ns()) < 0.2e9
+        assert abs(now - player.clock_ns()) < 0.2e9
         e = tw.runtime.tracker.estimate(now)
         assert e.has_position and e.mass_kg == 50000.0
         assert tw.runtime.state.steps > 1000
@@ -439,6 +452,7 @@ def test_player_drives_twin_with_clock():
         rig.close()
 
 
+@pytest.mark.serial
 def test_separate_processes_play_then_sigterm(tmp_path):
     """`floating-bridge-twin twin` (via the CLI module) and the `play` executable run as
     separate processes on this test's random domain: the twin follows play's /clock,
@@ -452,29 +466,38 @@ def test_separate_processes_play_then_sigterm(tmp_path):
     root = Path(__file__).resolve().parent.parent
     rec = tmp_path / 'proc.mcap'
     env = dict(os.environ, PYTHONPATH=str(root))
+    log = open(tmp_path / 'twin.log', 'w+b')
     twin = subprocess.Popen(
         [sys.executable, '-m', 'floating_bridge_twin.cli', 'twin', '--ros-args',
          '--params-file', str(root / 'msg_config' / 'twin_params.yaml'),
          '-p', 'use_sim_time:=true', '-p', f'record_path:={rec}'],
-        env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        env=env, cwd=tmp_path, stdout=log, stderr=subprocess.STDOUT)
     play = None
     try:
-        time.sleep(1.5)
+        # the twin is up (its start line) before play starts: on a loaded machine the
+        # start-up can take seconds, and a SIGTERM during it is a clean stop, unrecorded
+        end = time.monotonic() + 60.0
+        while b'pontoons, dt' not in (tmp_path / 'twin.log').read_bytes():
+            assert twin.poll() is None and time.monotonic() < end, \
+                (tmp_path / 'twin.log').read_text()
+            time.sleep(0.1)
         play = subprocess.Popen(
             [sys.executable, '-c', 'import sys; from floating_bridge_twin.ros.player import main; '
              'sys.exit(main(sys.argv))', str(root / 'bags' / 'crossing_50t_15ms.mcap'),
              '--rate', '0.5'], env=env, cwd=tmp_path,
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         time.sleep(8.0)
-        assert twin.poll() is None, twin.communicate()[0].decode()
+        assert twin.poll() is None, (tmp_path / 'twin.log').read_text()
         twin.send_signal(signal.SIGTERM)
-        out = twin.communicate(timeout=15)[0].decode()
+        twin.wait(timeout=15)
+        out = (tmp_path / 'twin.log').read_text()
         assert twin.returncode == 0, out
     finally:
         for p in (twin, play):
             if p is not None and p.poll() is None:
                 p.kill()
                 p.communicate()
+        log.close()
     assert 'recording finished' in out, out
     with AnyReader([rec]) as reader:
         counts = {}

@@ -26,18 +26,70 @@ def register(adder: Callable[[argparse._SubParsersAction], None]) -> None:
     _EXTRA.append(adder)
 
 
+def _check_csv_path(csv: str) -> None:
+    """Refuse a ``--csv`` that cannot become a file, before the run (InputError)."""
+    from pathlib import Path
+
+    from floating_bridge_twin.core.errors import InputError
+    p = Path(csv)
+    if p.is_dir():
+        raise InputError(f'--csv {csv!r} is a directory; give a file, e.g. '
+                         f'--csv {str(p / "history.csv")!r}')
+    for parent in p.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise InputError(f'--csv {csv!r}: {str(parent)!r} is a file, not a directory')
+            break
+
+
+#: A progress bar shows for a run still going after this long (s of wall time).
+PROGRESS_DELAY_S = 5.0
+
+
+def _progress_bar(total_s: float, desc: str, stream=None, delay_s: float = PROGRESS_DELAY_S):
+    """A context manager giving a tqdm bar over ``total_s`` s of simulated time, drawn on
+    ``stream`` (stderr) only if it is a terminal and only once the run has taken
+    ``delay_s`` (s, default ``PROGRESS_DELAY_S``); None (no bar) otherwise."""
+    import contextlib
+    stream = stream or sys.stderr
+    if not (hasattr(stream, 'isatty') and stream.isatty()):
+        return contextlib.nullcontext(None)
+    from tqdm import tqdm
+    return tqdm(total=float(total_s), desc=desc, unit='s', file=stream,
+                delay=delay_s, mininterval=0.25, dynamic_ncols=True,
+                bar_format='{desc} {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s simulated '
+                           '[{elapsed}<{remaining}]')
+
+
 def _cmd_simulate(args) -> int:
+    from floating_bridge_twin.core.errors import InputError
     from floating_bridge_twin.core.model import BridgeModel
     from floating_bridge_twin.analysis.simulate import simulate, write_csv
+    if args.csv:
+        _check_csv_path(args.csv)
     model = BridgeModel.from_yaml(args.config)
+    speed = model.vehicle_speed if args.speed is None else args.speed
+    if speed == 0.0:
+        raise InputError(f'--speed must be > 0 m/s for a crossing, got {speed!r} m/s (the '
+                         'vehicle would stand at vehicle.start_x the whole run; a standing '
+                         'load is floating_bridge_twin.core.statics.static_equilibrium)')
     if args.dt is not None:
         model = model.replace(dt=args.dt)
     if args.vehicle_model is not None:
         model = model.replace(vehicle_model=args.vehicle_model)
-    res = simulate(model, speed_m_s=args.speed, mass_kg=args.mass, duration_s=args.duration,
-                   keep_history=args.csv is not None)
+    from floating_bridge_twin.analysis.simulate import default_duration
+    total_s = args.duration if args.duration is not None else default_duration(
+        model, speed, model.vehicle_start_x)
+    with _progress_bar(total_s, 'simulate') as bar:
+        res = simulate(model, speed_m_s=args.speed, mass_kg=args.mass,
+                       duration_s=args.duration, keep_history=args.csv is not None,
+                       progress=bar.update if bar is not None else None)
     if args.csv:
-        write_csv(res, args.csv)
+        try:
+            write_csv(res, args.csv)
+        except OSError as err:
+            raise InputError(f'--csv {args.csv!r}: cannot write the history: '
+                             f'{err.strerror or err}') from err
         res.summary['run']['csv'] = str(args.csv)
     res.summary['run']['config'] = str(args.config)
     json.dump(res.summary, sys.stdout, indent=2)
@@ -78,8 +130,8 @@ def _load_extras() -> None:
     import importlib
     import pkgutil
     from pathlib import Path
-    if _EXTRA:
-        return
+    # every module, even when one of them was imported (and registered) before: each
+    # registers once, at its first import
     for info in sorted(pkgutil.iter_modules([str(Path(__file__).parent)]), key=lambda i: i.name):
         if info.name.startswith('cmd_'):
             importlib.import_module(f'{__package__}.{info.name}')
@@ -88,8 +140,9 @@ def _load_extras() -> None:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv and argv[0] == 'twin':      # ROS arguments pass through untouched
-        from floating_bridge_twin.ros.node import main as twin_main
-        return twin_main(['twin'] + argv[1:]) or 0
+        # usage without ROS, and a clean stop on SIGINT / SIGTERM from here on
+        from floating_bridge_twin.ros.launch import twin_main
+        return twin_main(['twin'] + argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
