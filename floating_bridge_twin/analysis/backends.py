@@ -21,6 +21,7 @@ by every worker that sees it. A tqdm progress bar on stderr counts finished task
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import multiprocessing
 import os
@@ -52,7 +53,13 @@ def progress_bar(total: int, desc: str, progress: bool | None):
 
 def runtime_identity() -> dict:
     """What must be equal on every worker for bit-identical results: a SHA-256 over the
-    package's Python sources (names and bytes), and the numpy and numba versions."""
+    package's Python sources (names and bytes), and the numpy and numba versions; taken
+    once per process (the code it has loaded, not files edited since)."""
+    return dict(_identity())
+
+
+@functools.lru_cache(maxsize=1)
+def _identity() -> tuple:
     import numpy
     h = hashlib.sha256()
     for p in sorted(_PKG_DIR.rglob('*.py')):
@@ -64,7 +71,7 @@ def runtime_identity() -> dict:
         numba = version('numba')
     except Exception:                                   # noqa: BLE001 - metadata absent
         numba = 'unknown'
-    return {'package_sha256': h.hexdigest(), 'numpy': numpy.__version__, 'numba': numba}
+    return (('package_sha256', h.hexdigest()), ('numpy', numpy.__version__), ('numba', numba))
 
 
 def _use_cache_dir(path: str | os.PathLike) -> str:
