@@ -8,8 +8,8 @@
   <license>Apache-2.0</license>
 
   <!-- The rosdep keys of setup.py's install_requires (test/test_install.py holds them
-       equal). mcap, zstandard (both come with mcap-ros2-support), rerun-sdk and capytaine
-       have no rosdep key: pip install them. -->
+       equal). mcap, zstandard (both come with mcap-ros2-support), rerun-sdk, foxglove-sdk,
+       capytaine, dask and distributed have no rosdep key: pip install them. -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
