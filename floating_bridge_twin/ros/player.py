@@ -42,9 +42,10 @@ from std_msgs.msg import Float64
 
 from floating_bridge_twin.core.errors import BridgeTwinError
 from floating_bridge_twin.io.bag_input import read_vehicle_bag
-from floating_bridge_twin.io.contract import TOPIC_CLOCK, TOPIC_POSITION, VEHICLE_INPUTS
+from floating_bridge_twin.io.contract import FRAME_ID, TOPIC_CLOCK, TOPIC_POSITION, VEHICLE_INPUTS
 from floating_bridge_twin.ros.convert import input_msg
 from floating_bridge_twin.ros.qos import topic_qos
+from floating_bridge_twin.runtime.params import FRAME_RE
 
 __all__ = ['BagPlayer', 'main', 'build_parser', 'TIME_BASES']
 
@@ -60,7 +61,7 @@ class BagPlayer(Node):
 
     def __init__(self, bag: str, *, rate: float = 1.0, loop: bool = False,
                  namespace: str = '/', clock_hz: float = 100.0, time_base: str = 'wall',
-                 context=None):
+                 frame_id: str = FRAME_ID, context=None):
         super().__init__('vehicle_player', context=context)
         if not rate > 0.0:
             raise ValueError(f'--rate must be > 0, got {rate!r}')
@@ -68,7 +69,12 @@ class BagPlayer(Node):
             raise ValueError(f'--clock-hz must be > 0 Hz, got {clock_hz!r}')
         if time_base not in TIME_BASES:
             raise ValueError(f'--time must be one of {TIME_BASES}, got {time_base!r}')
+        if not (isinstance(frame_id, str) and FRAME_RE.fullmatch(frame_id)):
+            raise ValueError(f'--frame-id must be a tf frame name (letters, digits, _, '
+                             f'segments joined by /), got {frame_id!r}')
         self.time_base = time_base
+        #: frame of the published vehicle/position (the twin's ``frame_id`` parameter)
+        self.frame_id = frame_id
         #: published time - bag time (ns): set when playing starts (0 with --time bag)
         self.offset_ns = 0
         self.inputs = read_vehicle_bag(bag, namespace=namespace)
@@ -132,7 +138,8 @@ class BagPlayer(Node):
 
     def _publish(self, e):
         self.pubs[e.topic].publish(input_msg(e.topic, e.value,
-                                                  e.stamp_ns + self._shift_ns + self.offset_ns))
+                                             e.stamp_ns + self._shift_ns + self.offset_ns,
+                                             self.frame_id))
         self.published[e.topic] += 1
 
 
@@ -147,6 +154,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help='wall (default): stamps and /clock shifted to start at the wall '
                         'clock, for a twin on the wall clock or on /clock; bag: the '
                         "recorded times (a twin must use_sim_time)")
+    p.add_argument('--frame-id', default=FRAME_ID,
+                   help=f"frame of vehicle/position: the twin's frame_id parameter "
+                        f"({FRAME_ID!r})")
     return p
 
 
@@ -158,7 +168,7 @@ def main(argv=None) -> int:
             try:
                 node = BagPlayer(args.bag, rate=args.rate, loop=args.loop,
                                  namespace=args.namespace, clock_hz=args.clock_hz,
-                                 time_base=args.time)
+                                 time_base=args.time, frame_id=args.frame_id)
             except (BridgeTwinError, ValueError) as err:
                 print(f'play: error: {err}', file=sys.stderr)
                 return 2
