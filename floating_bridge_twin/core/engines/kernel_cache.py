@@ -79,13 +79,14 @@ def cache_ready(src_dir: Path | None = None, cache_dir: Path | None = None) -> b
     """True if numba's cache in ``cache_dir`` (default: the package's ``__pycache__``)
     holds kernels of today's sources (the stamp matches) for every ``fast_*.py`` module,
     for this Python (``.py311.nbi``): the first step loads them. False: it compiles.
-    None: unknown (``NUMBA_CACHE_DIR`` set, or a read-only install, where numba caches
+    The default directory is :func:`numba_cache_dir` (``NUMBA_CACHE_DIR`` honoured).
+    None: unknown (a read-only install without ``NUMBA_CACHE_DIR``: numba then caches
     in a directory of its own)."""
     src_dir = Path(__file__).resolve().parent if src_dir is None else Path(src_dir)
     if cache_dir is None:
-        if os.environ.get('NUMBA_CACHE_DIR') or not os.access(src_dir, os.W_OK):
+        if not os.environ.get('NUMBA_CACHE_DIR') and not os.access(src_dir, os.W_OK):
             return None
-        cache_dir = src_dir / '__pycache__'
+        cache_dir = numba_cache_dir(src_dir)
     cache_dir = Path(cache_dir)
     try:
         if (cache_dir / STAMP_NAME).read_text() != sources_digest(src_dir):
