@@ -153,12 +153,14 @@ def _rigid_bias(kin: Kinematics, J0: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True)
 class VehicleLoad:
     """The vehicle as seen by one step: deck abscissa x (m), speed (m/s), along-deck
-    acceleration (m/s^2) and mass (kg)."""
+    acceleration (m/s^2), mass (kg) and footprint (m; None: the model's
+    ``vehicle.footprint``)."""
 
     x_m: float
     speed_m_s: float
     accel_m_s2: float
     mass_kg: float
+    footprint_m: float | None = None
 
 
 @dataclass
@@ -199,10 +201,10 @@ def _deck_points(model, kin: Kinematics, pontoon, s):
     return x, z, P
 
 
-def assemble(model, kin: Kinematics, vehicle: VehicleLoad | None, *,
+def assemble(model, kin: Kinematics, vehicle, *,
              with_vehicle_mass: bool | None = None) -> Assembly:
     """Mass matrix and ``Q - C`` with every action of docs/physics.md section 4, at one
-    instant."""
+    instant; ``vehicle`` is a :class:`VehicleLoad`, a sequence of them (a convoy) or None."""
     N = kin.theta.shape[0]
     J0 = pseudo_inertias(model, kin)
     Mq = _mass(model, kin, added=True)
@@ -221,10 +223,15 @@ def assemble(model, kin: Kinematics, vehicle: VehicleLoad | None, *,
     pe, xe, fe = _end_loads(model, kin)
     pont.append(pe), xs.append(xe), fs.append(fe)
 
-    if vehicle is not None and vehicle.mass_kg > 0.0:
-        lp = load_points(vehicle.x_m, model.vehicle_footprint, N, model.pontoon_length)
-        moving_mass = (model.vehicle_model == 'moving_mass') if with_vehicle_mass is None \
-            else with_vehicle_mass
+    moving_mass = (model.vehicle_model == 'moving_mass') if with_vehicle_mass is None \
+        else with_vehicle_mass
+    vehicles = () if vehicle is None else (vehicle,) if isinstance(vehicle, VehicleLoad) \
+        else tuple(vehicle)
+    for vehicle in vehicles:            # a convoy: each vehicle's loads add (vehicle.py)
+        if vehicle.mass_kg <= 0.0:
+            continue
+        foot = model.vehicle_footprint if vehicle.footprint_m is None else vehicle.footprint_m
+        lp = load_points(vehicle.x_m, foot, N, model.pontoon_length)
         if not lp.empty:
             mu = vehicle.mass_kg * lp.fraction
             xv, _, Pv = _deck_points(model, kin, lp.pontoon, lp.s)
@@ -238,17 +245,17 @@ def assemble(model, kin: Kinematics, vehicle: VehicleLoad | None, *,
                           - np.sin(th) * vehicle.accel_m_s2)
                 fv = fv - mu * a_conv
             pont.append(lp.pontoon), xs.append(xv), fs.append(fv)
-        if moving_mass and model.vehicle_footprint > 0.0:
+        if moving_mass and foot > 0.0:
             # mass flux over kinks: elements crossing node j change slope
             # (docs/physics.md section 4)
-            rho_v = vehicle.mass_kg / model.vehicle_footprint
+            rho_v = vehicle.mass_kg / foot
             v = vehicle.speed_m_s
-            for j in nodes_under_footprint(vehicle.x_m, model.vehicle_footprint, N,
+            for j in nodes_under_footprint(vehicle.x_m, foot, N,
                                            model.pontoon_length):
                 dg = -np.sin(kin.theta[j]) + np.sin(kin.theta[j - 1])
                 pont.append(np.array([j - 1])), xs.append(np.array([kin.node_x[j]]))
                 fs.append(np.array([-rho_v * v * v * dg]))
-            if vehicle.x_m - 0.5 * model.vehicle_footprint < 0.0 < vehicle.x_m + 0.5 * model.vehicle_footprint:
+            if vehicle.x_m - 0.5 * foot < 0.0 < vehicle.x_m + 0.5 * foot:
                 # elements landing on the bridge at node 0 from the shore (vertical speed 0)
                 W = kin.W_0k[0]
                 u = W[2, 3] + W[2, 0] * kin.node_x[0] + W[2, 2] * kin.node_z[0] \

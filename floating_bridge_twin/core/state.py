@@ -8,6 +8,7 @@ import numpy as np
 
 from floating_bridge_twin.core.errors import InputError
 from floating_bridge_twin.core.kinematics import node_heights
+from floating_bridge_twin.core.vehicle import check_vehicles
 
 __all__ = ['State', 'equilibrium_state', 'node_displacements', 'equilibrium_node_height']
 
@@ -20,7 +21,10 @@ class State:
     vehicle_x (m, deck abscissa from the left end), vehicle_speed (m/s),
     vehicle_accel (m/s^2, along the deck), vehicle_mass (kg);
     stop_side (N-1,) int8: +1/-1 for hinges held at their upper/lower stop in the
-    last step; stop_impulse (N-1,) N m s; steps: steps taken.
+    last step; stop_impulse (N-1,) N m s; steps: steps taken;
+    extra_vehicles (K-1, 5): the other vehicles of a convoy on the bridge, one row
+    ``(x m, speed m/s, accel m/s^2, mass kg, footprint m)`` each
+    (:func:`floating_bridge_twin.core.vehicle.vehicle_table`; empty for one vehicle).
     """
 
     t: float
@@ -33,6 +37,7 @@ class State:
     stop_side: np.ndarray = field(default=None)
     stop_impulse: np.ndarray = field(default=None)
     steps: int = 0
+    extra_vehicles: np.ndarray = field(default=None)
 
     def __post_init__(self):
         self.q = np.array(self.q, dtype=float)
@@ -42,16 +47,18 @@ class State:
             self.stop_side = np.zeros(h, dtype=np.int8)
         if self.stop_impulse is None:
             self.stop_impulse = np.zeros(h)
+        self.extra_vehicles = check_vehicles(self.extra_vehicles)
 
     def copy(self) -> 'State':
         """A deep copy (for prediction from the current state)."""
         return State(self.t, self.q.copy(), self.dq.copy(), self.vehicle_x, self.vehicle_speed,
                      self.vehicle_mass, self.vehicle_accel, self.stop_side.copy(),
-                     self.stop_impulse.copy(), self.steps)
+                     self.stop_impulse.copy(), self.steps, self.extra_vehicles.copy())
 
     def is_finite(self) -> bool:
         return bool(np.all(np.isfinite(self.q)) and np.all(np.isfinite(self.dq))
-                    and np.isfinite(self.vehicle_x) and np.isfinite(self.vehicle_speed))
+                    and np.isfinite(self.vehicle_x) and np.isfinite(self.vehicle_speed)
+                    and bool(np.all(np.isfinite(self.extra_vehicles))))
 
 
 def equilibrium_node_height(model) -> float:

@@ -8,6 +8,13 @@ the load uniformly over ``[x_v - l_v/2, x_v + l_v/2]``; the part off the bridge
 rests on the shore. Load points are two-point Gauss points on each pontoon's
 share of the footprint, so integrals of functions linear along a pontoon (the
 deck's height and its Jacobian) are exact.
+
+**Convoys.** K vehicles at once are rows of a vehicle table (K, 5) with the columns
+``VX`` (deck abscissa, m), ``VV`` (speed, m/s), ``VA`` (along-deck acceleration,
+m/s^2), ``VM`` (mass, kg) and ``VF`` (footprint, m); row 0 is the state's own vehicle
+(``State.vehicle_*``, footprint ``vehicle.footprint``), rows 1.. its
+``State.extra_vehicles``. Each row is loaded exactly as a lone vehicle is, and the
+loads add (docs/physics.md section 4), so a convoy of one is today's vehicle bit for bit.
 """
 
 from __future__ import annotations
@@ -16,7 +23,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ['LoadPoints', 'load_points', 'nodes_under_footprint']
+from floating_bridge_twin.core.errors import InputError
+
+__all__ = ['LoadPoints', 'load_points', 'nodes_under_footprint', 'VX', 'VV', 'VA', 'VM', 'VF',
+           'N_VEHICLE_COLUMNS', 'vehicle_table', 'check_vehicles']
+
+#: Columns of a vehicle table (K, 5): x (m), speed (m/s), acceleration (m/s^2), mass (kg),
+#: footprint (m).
+VX, VV, VA, VM, VF = range(5)
+N_VEHICLE_COLUMNS = 5
 
 _G = np.array([0.5 - 0.5 / np.sqrt(3.0), 0.5 + 0.5 / np.sqrt(3.0)])
 
@@ -74,3 +89,34 @@ def nodes_under_footprint(x_v_m: float, footprint_m: float, n_pontoons: int,
     j = np.arange(1, n_pontoons)
     xj = j * length_m
     return j[(xj > a) & (xj < b)]
+
+
+def check_vehicles(rows, name: str = 'extra_vehicles') -> np.ndarray:
+    """Validate a vehicle table: (K, 5) finite, masses and footprints >= 0 (kg, m).
+
+    Returns a float64 C-contiguous copy; ``None`` or an empty list give (0, 5)."""
+    if rows is None:
+        return np.zeros((0, N_VEHICLE_COLUMNS))
+    try:
+        arr = np.array(rows, dtype=float).reshape(-1, N_VEHICLE_COLUMNS) if np.size(rows) \
+            else np.zeros((0, N_VEHICLE_COLUMNS))
+    except (TypeError, ValueError) as err:
+        raise InputError(f'{name} must be rows of (x m, speed m/s, accel m/s^2, mass kg, '
+                         f'footprint m), got {rows!r}') from err
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f'{name}: every entry must be finite (m, m/s, m/s^2, kg, m)')
+    for col, what, unit in ((VM, 'mass', 'kg'), (VF, 'footprint', 'm')):
+        bad = np.flatnonzero(arr[:, col] < 0.0)
+        if bad.size:
+            raise InputError(f'{name}[{int(bad[0])}] {what} must be >= 0 {unit}, got '
+                             f'{arr[bad[0], col]:g} {unit}')
+    return np.ascontiguousarray(arr)
+
+
+def vehicle_table(model, state) -> np.ndarray:
+    """The vehicle table (K, 5) of a state: its own vehicle (row 0, footprint
+    ``model.vehicle_footprint``) then its ``extra_vehicles``."""
+    own = np.array([[state.vehicle_x, state.vehicle_speed, state.vehicle_accel,
+                     state.vehicle_mass, model.vehicle_footprint]], dtype=float)
+    extra = state.extra_vehicles
+    return own if extra.shape[0] == 0 else np.concatenate([own, extra])

@@ -37,7 +37,8 @@ def step(model, state, dt: float | None = None):
 
 def commit(state, q, dq, stop_side, stop_impulse, dt: float):
     """Store one step's result in ``state`` (q, dq (n,), stop sides (N-1,) int8, stop
-    impulses (N-1,) N m s) and advance the vehicle kinematically over dt (s):
+    impulses (N-1,) N m s) and advance the vehicle (and a convoy's other vehicles,
+    ``state.extra_vehicles``) kinematically over dt (s):
     ``x += v dt + a dt^2 / 2``, ``v += a dt``, then t and the step count. Both engines
     end their step with it, so they update a state the same way; returns the state."""
     state.q = q
@@ -46,6 +47,10 @@ def commit(state, q, dq, stop_side, stop_impulse, dt: float):
     state.stop_impulse = stop_impulse
     state.vehicle_x = state.vehicle_x + state.vehicle_speed * dt + 0.5 * state.vehicle_accel * dt * dt
     state.vehicle_speed = state.vehicle_speed + state.vehicle_accel * dt
+    ev = state.extra_vehicles
+    if ev.shape[0]:
+        ev[:, 0] = ev[:, 0] + ev[:, 1] * dt + 0.5 * ev[:, 2] * dt * dt
+        ev[:, 1] = ev[:, 1] + ev[:, 2] * dt
     state.t = state.t + dt
     state.steps += 1
     return state

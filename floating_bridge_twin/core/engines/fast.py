@@ -40,6 +40,7 @@ from floating_bridge_twin.core.engines.fast_sweep import inverse_diagonal, sweep
 from floating_bridge_twin.core.dynamics import VehicleLoad, check_q
 from floating_bridge_twin.core.errors import InputError, NumericalError
 from floating_bridge_twin.core.homogeneous import GRAVITY
+from floating_bridge_twin.core.vehicle import vehicle_table
 
 __all__ = ['params', 'step', 'rhs', 'solve_mass', 'accelerations', 'project_velocity',
            'inverse_mass_diagonal', 'warm_up']
@@ -119,8 +120,7 @@ def step(model, state, dt: float | None = None):
     dq_out = np.empty(n)
     side = np.empty(h, dtype=np.int8)
     imp = np.empty(h)
-    st = step_kernel(par, q, dq, warm, float(state.vehicle_x), float(state.vehicle_speed),
-                     float(state.vehicle_accel), float(state.vehicle_mass), float(dt),
+    st = step_kernel(par, q, dq, warm, vehicle_table(model, state), float(dt),
                      q_out, dq_out, side, imp, QP_SWEEPS)
     if st:
         raise NumericalError(f'{_MESSAGES.get(st, "step failed")} at t = {state.t:.6f} s '
@@ -138,9 +138,12 @@ def _assemble(model, q, dq, vehicle: VehicleLoad | None):
     S = np.empty((n, 3))
     tau = np.empty(n)
     imp = np.empty(n)
-    v = vehicle or VehicleLoad(0.0, 0.0, 0.0, 0.0)
-    loads(par, q, dq, float(v.x_m), float(v.speed_m_s), float(v.accel_m_s2),
-          float(v.mass_kg), False, 0.0, False, th, om, nx, nz, Ilink, S, tau, imp,
+    vs = () if vehicle is None else (vehicle,) if isinstance(vehicle, VehicleLoad) \
+        else tuple(vehicle)
+    veh = np.array([[v.x_m, v.speed_m_s, v.accel_m_s2, v.mass_kg,
+                     model.vehicle_footprint if v.footprint_m is None else v.footprint_m]
+                    for v in vs], dtype=float).reshape(-1, 5)
+    loads(par, q, dq, veh, 0.0, False, th, om, nx, nz, Ilink, S, tau, imp,
           np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty((N, 3)),
           np.empty((N, 3)))
     return Ilink, S, tau

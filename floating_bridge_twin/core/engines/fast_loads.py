@@ -26,7 +26,7 @@ import math
 from numba import njit
 
 from floating_bridge_twin.core.engines.fast_layout import (
-    P_CL, P_CR, P_CTH, P_CX, P_CZ, P_CZD, P_DECK_E, P_DEPTH, P_DI, P_DM, P_FOOT, P_G, P_HAS_L,
+    P_CL, P_CR, P_CTH, P_CX, P_CZ, P_CZD, P_DECK_E, P_DEPTH, P_DI, P_DM, P_G, P_HAS_L,
     P_HAS_R, P_HINGE_H, P_IC, P_KL, P_KR, P_L, P_MASS, P_MOVING_MASS, P_NONLIN, P_RGB, P_ZEQ)
 
 __all__ = ['kinematics', 'loads']
@@ -88,17 +88,19 @@ def kinematics(par, q, dq, th, om, nx, nz, vnx, vnz, anx, anz):
 
 
 @njit(cache=True)
-def loads(par, q, dq, vx, vv, va, vm, landing, x_next, with_impulse, th, om, nx, nz,
-          Ilink, S, tau, imp, vnx, vnz, anx, anz, f, fi):
+def loads(par, q, dq, veh, dt, with_impulse, th, om, nx, nz, Ilink, S, tau, imp, vnx, vnz,
+          anx, anz, f, fi):
     """Link inertias Ilink (n, 6), joint motion vectors S (n, 3), generalised forces
     ``tau = Q - C`` (n,) and the generalised vehicle impulse imp (n,) (kink/landing),
     every term of :func:`dynamics.assemble` and of the reference step
     (:func:`floating_bridge_twin.core.engines.reference.step`).
 
-    vx, vv, va, vm: vehicle deck abscissa (m), speed (m/s), along-deck acceleration
-    (m/s^2) and mass (kg); ``landing``: a point moving mass arrives from the shore in
-    this step (its load is then taken at x = 0); x_next (m): its abscissa after the
-    step (for kink impulses); ``with_impulse``: compute imp (else zero). Work arrays
+    veh (K, 5): the vehicle table (:func:`floating_bridge_twin.core.vehicle.vehicle_table`:
+    deck abscissa m, speed m/s, along-deck acceleration m/s^2, mass kg, footprint m per
+    vehicle); dt (s): the step, for each vehicle's abscissa after it, x_next (kink
+    impulses), and whether a point moving mass arrives from the shore in this step
+    (``landing``: its load is then taken at x = 0); ``with_impulse``: compute imp (else
+    zero, and no vehicle is landing). Work arrays
     vnx, vnz, anx, anz (N + 1,) and f, fi (N, 3) (overwritten).
     """
     N = th.shape[0]
@@ -188,66 +190,22 @@ def loads(par, q, dq, vx, vv, va, vm, landing, x_next, with_impulse, th, om, nx,
     if par[P_HAS_R] > 0.5:
         fz = -par[P_KR] * (nz[N] - zeq) - par[P_CR] * vnz[N]
         _point_force(f, N - 1, nx[N], nz[N], 0.0, fz)
-    # vehicle
-    if vm > 0.0:
-        mm = par[P_MOVING_MASS] > 0.5
-        foot = par[P_FOOT]
-        e = par[P_DECK_E]
-        xv = 0.0 if landing else vx
-        Lb = N * l
-        if foot <= 0.0:
-            if 0.0 <= xv <= Lb:
-                k = min(int(math.floor(xv / l)), N - 1)
-                _vehicle_point(f, Ilink, k, xv - k * l, vm, e, mm, vv, va, g, th, om,
-                               nx, nz, vnx, vnz, anx, anz)
-        else:
-            a = max(xv - 0.5 * foot, 0.0)
-            b = min(xv + 0.5 * foot, Lb)
-            if b > a:
-                k0 = min(int(math.floor(a / l)), N - 1)
-                k1 = min(int(math.floor(b / l)), N - 1)
-                for k in range(k0, k1 + 1):
-                    lo = max(a, k * l)
-                    hi = min(b, (k + 1) * l)
-                    if hi > lo:
-                        h = hi - lo
-                        mu = vm * (0.5 * h / foot)
-                        for gq in range(2):
-                            sq = (lo - k * l) + h * (_G1 if gq == 0 else _G2)
-                            _vehicle_point(f, Ilink, k, sq, mu, e, mm, vv, va, g, th, om,
-                                           nx, nz, vnx, vnz, anx, anz)
-            if mm:
-                # mass flux over kinks under the footprint and landing from the shore
-                rho_v = vm / foot
-                lo = xv - 0.5 * foot
-                hi = xv + 0.5 * foot
-                for j in range(1, N):
-                    xj = j * l
-                    if lo < xj < hi:
-                        dg = -math.sin(th[j]) + math.sin(th[j - 1])
-                        _point_force(f, j - 1, nx[j], nz[j], 0.0, -rho_v * vv * vv * dg)
-                if lo < 0.0 < hi:
-                    u = vnz[0] - math.sin(th[0]) * vv
-                    _point_force(f, 0, nx[0], nz[0], 0.0, -rho_v * vv * u)
-        if with_impulse and mm and foot <= 0.0:
-            if landing:
-                u = vnz[0] - math.sin(th[0]) * vv
-                _point_force(fi, 0, nx[0], nz[0], 0.0, -vm * u)
-            else:
-                k0f = math.floor(vx / l)
-                k1f = math.floor(x_next / l)
-                if not (k1f == k0f or x_next < 0.0 or vx > Lb):
-                    if k1f > k0f:
-                        lo_n, hi_n = int(k0f) + 1, int(k1f)
-                    else:
-                        lo_n, hi_n = int(k1f) + 1, int(k0f)
-                    for node in range(max(lo_n, 1), min(hi_n, N - 1) + 1):
-                        if vv >= 0:
-                            left, right = node - 1, node
-                        else:
-                            left, right = node, node - 1
-                        dg = -math.sin(th[right]) + math.sin(th[left])
-                        _point_force(fi, node - 1, nx[node], nz[node], 0.0, -vm * dg * vv)
+    # vehicles: each row of the table loaded as a lone vehicle, the loads summed
+    mm = par[P_MOVING_MASS] > 0.5
+    for r in range(veh.shape[0]):
+        vx = veh[r, 0]
+        vv = veh[r, 1]
+        va = veh[r, 2]
+        vm = veh[r, 3]
+        foot = veh[r, 4]
+        if vm > 0.0:
+            landing = False
+            x_next = 0.0
+            if with_impulse:
+                x_next = vx + vv * dt + 0.5 * va * dt * dt
+                landing = mm and foot <= 0.0 and vx < 0.0 <= x_next
+            _vehicle(par, vx, vv, va, vm, foot, landing, x_next, with_impulse, th, om, nx, nz,
+                     Ilink, vnx, vnz, anx, anz, f, fi)
     # joint motion vectors and projection tau_i = s_i . sum_{k >= b(i)} f_k
     S[0, 0] = 0.0
     S[0, 1] = 0.0
@@ -270,6 +228,74 @@ def loads(par, q, dq, vx, vv, va, vm, landing, x_next, with_impulse, th, om, nx,
         imp[i] = G0 + S[i, 1] * G1 + S[i, 2] * G2
     tau[0] = F2
     imp[0] = G2
+
+
+@njit(cache=True)
+def _vehicle(par, vx, vv, va, vm, foot, landing, x_next, with_impulse, th, om, nx, nz,
+             Ilink, vnx, vnz, anx, anz, f, fi):
+    """One vehicle's loads (into f, Ilink) and kink/landing impulse (into fi): deck
+    abscissa vx (m), speed vv (m/s), acceleration va (m/s^2), mass vm (kg), footprint
+    foot (m); ``landing``/x_next as for :func:`loads`."""
+    N = th.shape[0]
+    l = par[P_L]
+    g = par[P_G]
+    mm = par[P_MOVING_MASS] > 0.5
+    e = par[P_DECK_E]
+    xv = 0.0 if landing else vx
+    Lb = N * l
+    if foot <= 0.0:
+        if 0.0 <= xv <= Lb:
+            k = min(int(math.floor(xv / l)), N - 1)
+            _vehicle_point(f, Ilink, k, xv - k * l, vm, e, mm, vv, va, g, th, om,
+                           nx, nz, vnx, vnz, anx, anz)
+    else:
+        a = max(xv - 0.5 * foot, 0.0)
+        b = min(xv + 0.5 * foot, Lb)
+        if b > a:
+            k0 = min(int(math.floor(a / l)), N - 1)
+            k1 = min(int(math.floor(b / l)), N - 1)
+            for k in range(k0, k1 + 1):
+                lo = max(a, k * l)
+                hi = min(b, (k + 1) * l)
+                if hi > lo:
+                    h = hi - lo
+                    mu = vm * (0.5 * h / foot)
+                    for gq in range(2):
+                        sq = (lo - k * l) + h * (_G1 if gq == 0 else _G2)
+                        _vehicle_point(f, Ilink, k, sq, mu, e, mm, vv, va, g, th, om,
+                                       nx, nz, vnx, vnz, anx, anz)
+        if mm:
+            # mass flux over kinks under the footprint and landing from the shore
+            rho_v = vm / foot
+            lo = xv - 0.5 * foot
+            hi = xv + 0.5 * foot
+            for j in range(1, N):
+                xj = j * l
+                if lo < xj < hi:
+                    dg = -math.sin(th[j]) + math.sin(th[j - 1])
+                    _point_force(f, j - 1, nx[j], nz[j], 0.0, -rho_v * vv * vv * dg)
+            if lo < 0.0 < hi:
+                u = vnz[0] - math.sin(th[0]) * vv
+                _point_force(f, 0, nx[0], nz[0], 0.0, -rho_v * vv * u)
+    if with_impulse and mm and foot <= 0.0:
+        if landing:
+            u = vnz[0] - math.sin(th[0]) * vv
+            _point_force(fi, 0, nx[0], nz[0], 0.0, -vm * u)
+        else:
+            k0f = math.floor(vx / l)
+            k1f = math.floor(x_next / l)
+            if not (k1f == k0f or x_next < 0.0 or vx > Lb):
+                if k1f > k0f:
+                    lo_n, hi_n = int(k0f) + 1, int(k1f)
+                else:
+                    lo_n, hi_n = int(k1f) + 1, int(k0f)
+                for node in range(max(lo_n, 1), min(hi_n, N - 1) + 1):
+                    if vv >= 0:
+                        left, right = node - 1, node
+                    else:
+                        left, right = node, node - 1
+                    dg = -math.sin(th[right]) + math.sin(th[left])
+                    _point_force(fi, node - 1, nx[node], nz[node], 0.0, -vm * dg * vv)
 
 
 @njit(cache=True)

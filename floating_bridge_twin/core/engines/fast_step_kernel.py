@@ -11,7 +11,7 @@ import math
 from numba import njit
 
 from floating_bridge_twin.core.engines.fast_layout import (
-    NOT_FINITE, NOT_PD, OK, P_ALPHA0, P_FOOT, P_MOVING_MASS, W_ANX, W_ANZ, W_D, W_DG, W_IMP,
+    NOT_FINITE, NOT_PD, OK, P_ALPHA0, W_ANX, W_ANZ, W_D, W_DG, W_IMP,
     W_LAM, W_NX, W_NZ, W_OM, W_P, W_TAU, W_TH, W_U, W_VF, W_VNX, W_VNZ, W_X, workspace)
 from floating_bridge_twin.core.engines.fast_loads import loads
 from floating_bridge_twin.core.engines.fast_qp import project
@@ -21,16 +21,14 @@ __all__ = ['step_kernel']
 
 
 @njit(cache=True)
-def step_kernel(par, q, dq, warm, vx, vv, va, vm, dt, q_out, dq_out, side_out, imp_out, stats):
+def step_kernel(par, q, dq, warm, veh, dt, q_out, dq_out, side_out, imp_out, stats):
     """One Moreau-Jean step (same physics as :func:`reference.step`); writes q_out,
     dq_out (n,), side_out (N-1,) int8, imp_out (N-1,) N m s; adds the QP's sweeps to
-    stats (2,) int64 (PDAS, primal). Returns a status code."""
+    stats (2,) int64 (PDAS, primal); veh (K, 5) the vehicle table (:func:`loads`).
+    Returns a status code."""
     n = q.shape[0]
     N = n - 1
     wf, w6, w3, wb, wi = workspace(n)
-    x_next = vx + vv * dt + 0.5 * va * dt * dt
-    point_mm = par[P_MOVING_MASS] > 0.5 and par[P_FOOT] <= 0.0 and vm > 0.0
-    landing = point_mm and vx < 0.0 <= x_next
     th = wf[W_TH, :N]
     om = wf[W_OM, :N]
     nx = wf[W_NX]
@@ -39,7 +37,7 @@ def step_kernel(par, q, dq, warm, vx, vv, va, vm, dt, q_out, dq_out, side_out, i
     S = w3[0]
     tau = wf[W_TAU]
     imp = wf[W_IMP]
-    loads(par, q, dq, vx, vv, va, vm, landing, x_next, True, th, om, nx, nz, Ilink, S, tau, imp,
+    loads(par, q, dq, veh, dt, True, th, om, nx, nz, Ilink, S, tau, imp,
           wf[W_VNX], wf[W_VNZ], wf[W_ANX], wf[W_ANZ], w3[3, :N], w3[4, :N])
     p = wf[W_P]
     for i in range(n):

@@ -14,7 +14,8 @@ conservation gives ``Mq dq_+ = Mq dq_- - m_v j^T (g_+ - g_-) v``. A point vehicl
 arriving from the shore lands with vertical speed 0 (impulse
 ``-m_v j^T (j dq + g v)``). A footprint vehicle gets the same effects as
 continuous forces (see :func:`dynamics.assemble`). The vehicle itself advances
-kinematically: ``x += v dt + a dt^2/2``, ``v += a dt``.
+kinematically: ``x += v dt + a dt^2/2``, ``v += a dt``. A convoy's vehicles
+(:func:`vehicle.vehicle_table`) each get these loads and impulses, summed.
 """
 
 from __future__ import annotations
@@ -27,14 +28,15 @@ from floating_bridge_twin.core.engines import commit
 from floating_bridge_twin.core.errors import NumericalError
 from floating_bridge_twin.core.hinges import project_velocity
 from floating_bridge_twin.core.kinematics import kinematics
+from floating_bridge_twin.core.vehicle import vehicle_table
 
 __all__ = ['step', 'kink_impulse']
 
 
 def kink_impulse(model, kin, vehicle: VehicleLoad, x_next_m: float) -> np.ndarray | None:
     """Generalised impulse (n,) of a point moving mass crossing a node in [x, x_next), or None."""
-    if model.vehicle_model != 'moving_mass' or model.vehicle_footprint > 0.0 \
-            or vehicle.mass_kg <= 0.0:
+    foot = model.vehicle_footprint if vehicle.footprint_m is None else vehicle.footprint_m
+    if model.vehicle_model != 'moving_mass' or foot > 0.0 or vehicle.mass_kg <= 0.0:
         return None
     l = model.pontoon_length
     N = model.pontoons
@@ -65,24 +67,27 @@ def step(model, state, dt: float | None = None):
     dt = model.dt if dt is None else dt
     q, dq = state.q, state.dq
     kin = kinematics(q, dq, model.pontoon_length)
-    veh = VehicleLoad(state.vehicle_x, state.vehicle_speed, state.vehicle_accel,
-                      state.vehicle_mass)
-    x_next = state.vehicle_x + state.vehicle_speed * dt + 0.5 * state.vehicle_accel * dt * dt
-    point_mm = (model.vehicle_model == 'moving_mass' and model.vehicle_footprint <= 0.0
-                and state.vehicle_mass > 0.0)
-    landing = point_mm and state.vehicle_x < 0.0 <= x_next
-    if landing:
-        veh = VehicleLoad(0.0, state.vehicle_speed, state.vehicle_accel, state.vehicle_mass)
-    asm = assemble(model, kin, veh)
+    vehicles, landings = [], []
+    for x, v, a, m, foot in vehicle_table(model, state):
+        veh = VehicleLoad(x, v, a, m, foot)
+        x_next = x + v * dt + 0.5 * a * dt * dt
+        point_mm = model.vehicle_model == 'moving_mass' and foot <= 0.0 and m > 0.0
+        landing = point_mm and x < 0.0 <= x_next
+        if landing:
+            veh = VehicleLoad(0.0, v, a, m, foot)
+        vehicles.append(veh)
+        landings.append((landing, x_next))
+    asm = assemble(model, kin, vehicles)
     p = dt * asm.rhs
-    if landing:
-        j = jacobian_row(kin, 0, kin.node_x[0])
-        u = float(j @ dq) - np.sin(kin.theta[0]) * state.vehicle_speed
-        p = p - state.vehicle_mass * j * u
-    else:
-        imp = kink_impulse(model, kin, veh, x_next)
-        if imp is not None:
-            p = p + imp
+    for veh, (landing, x_next) in zip(vehicles, landings):
+        if landing:
+            j = jacobian_row(kin, 0, kin.node_x[0])
+            u = float(j @ dq) - np.sin(kin.theta[0]) * veh.speed_m_s
+            p = p - veh.mass_kg * j * u
+        else:
+            imp = kink_impulse(model, kin, veh, x_next)
+            if imp is not None:
+                p = p + imp
     try:
         cho = cho_factor(asm.Mq, lower=False, check_finite=True)
     except (LinAlgError, ValueError) as err:
