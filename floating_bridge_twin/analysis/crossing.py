@@ -1,0 +1,236 @@
+"""Crossing classes from the quantities that matter for a crossing (pure core).
+
+Ribbon-bridge doctrine works with crossing classes; their spacing and speed rules
+are the table of README.md "Crossing classes" (normal: 30.5 m between vehicles;
+caution: 45.7 m, at most 3.6 m/s, on the centreline; risk: one vehicle at a time,
+below 3 mph = 1.34 m/s; halt: nobody on). The twin puts a crossing in a class from
+four measured quantities, each against thresholds (caution, risk, halt) that are
+parameters (:class:`ClassLimits`; the README gives the reasoning of each default):
+
+- ``excess_ahead_m``: the dynamic excess ahead (m, dynamic minus static deck uplift
+  ahead of the vehicle, :mod:`floating_bridge_twin.analysis.split`): what speed adds;
+- ``grade_percent``: the steepest deck grade (%) under the vehicle and over the
+  pontoons ahead of it, against the vehicle's grade limit;
+- ``freeboard_m``: the lowest deck end above the water (m; <= 0: a deck awash), and
+  ``keel_depth_m``: the least keel-end immersion (m; < 0: a bottom out of the water);
+- ``impact_rad_s``: the relative angular velocity of a hinge at lock-up (rad/s),
+  the largest since the last assessment (:class:`ImpactMonitor`).
+
+Each quantity is mapped to "worse is bigger" (freeboard and keel depth negated), and
+its class is the highest threshold it reaches. The crossing's class is the worst of
+them, with the detector's hysteresis (:func:`floating_bridge_twin.analysis.detector.level_rule`
+in spirit): a class rises at once; it falls only after every quantity has stayed below
+its current threshold minus the quantity's hysteresis band for ``hold_s`` seconds. The
+diagnostic level follows the class: normal OK, caution and risk WARN, halt ERROR.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from floating_bridge_twin.analysis.detector import ERROR, OK, WARN
+from floating_bridge_twin.core.errors import ConfigError
+
+__all__ = ['NORMAL', 'CAUTION', 'RISK', 'HALT', 'CLASS_NAMES', 'CLASS_LEVEL', 'DOCTRINE',
+           'ClassLimits', 'Quantities', 'ClassRule', 'classify', 'ImpactMonitor',
+           'quantities_from_state']
+
+NORMAL, CAUTION, RISK, HALT = 0, 1, 2, 3
+CLASS_NAMES = {NORMAL: 'normal', CAUTION: 'caution', RISK: 'risk', HALT: 'halt'}
+#: diagnostic level of each class
+CLASS_LEVEL = {NORMAL: OK, CAUTION: WARN, RISK: WARN, HALT: ERROR}
+#: the doctrine of each class: minimum spacing between vehicles (m; inf = one at a time,
+#: nan = nobody) and speed limit (m/s; inf = none stated)
+DOCTRINE = {NORMAL: (30.5, math.inf), CAUTION: (45.7, 3.6), RISK: (math.inf, 1.34),
+            HALT: (math.nan, 0.0)}
+
+#: quantity -> (unit, sign: +1 worse when bigger, -1 worse when smaller)
+_QUANTITIES = {'excess_ahead_m': ('m', 1.0), 'grade_percent': ('%', 1.0),
+               'freeboard_m': ('m', -1.0), 'keel_depth_m': ('m', -1.0),
+               'impact_rad_s': ('rad/s', 1.0)}
+_TEXT = {'excess_ahead_m': 'dynamic excess ahead', 'grade_percent': 'deck grade',
+         'freeboard_m': 'freeboard', 'keel_depth_m': 'keel immersion',
+         'impact_rad_s': 'hinge-stop impact'}
+
+
+def _triple(value, name, unit, sign):
+    try:
+        t = tuple(float(v) for v in value)
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f'{name} must be three numbers (caution, risk, halt; {unit}), '
+                          f'got {value!r}') from err
+    if len(t) != 3 or not all(math.isfinite(v) for v in t):
+        raise ConfigError(f'{name} must be three finite numbers (caution, risk, halt; '
+                          f'{unit}), got {value!r}')
+    if not all(sign * (b - a) > 0 for a, b in zip(t, t[1:])):
+        order = 'increase' if sign > 0 else 'decrease'
+        raise ConfigError(f'{name} thresholds must {order} from caution to halt ({unit}), '
+                          f'got {t}')
+    return t
+
+
+@dataclass(frozen=True)
+class ClassLimits:
+    """Thresholds (caution, risk, halt) per quantity and hysteresis bands (same units).
+
+    Defaults (README.md "Crossing classes" gives the reasoning):
+    excess 3 / 6 / 10 cm; grade 5 / 7.5 / 10 % (half, three quarters and all of a
+    10 % vehicle limit); freeboard 0.30 / 0.15 / 0.0 m; keel immersion 0.0 / -0.10 /
+    -0.30 m; impact 0.05 / 0.10 / 0.20 rad/s; hold 2 s.
+    """
+
+    excess_ahead_m: tuple = (0.03, 0.06, 0.10)
+    grade_percent: tuple = (5.0, 7.5, 10.0)
+    freeboard_m: tuple = (0.30, 0.15, 0.0)
+    keel_depth_m: tuple = (0.0, -0.10, -0.30)
+    impact_rad_s: tuple = (0.05, 0.10, 0.20)
+    bands: dict = field(default_factory=lambda: {
+        'excess_ahead_m': 0.01, 'grade_percent': 1.0, 'freeboard_m': 0.05,
+        'keel_depth_m': 0.02, 'impact_rad_s': 0.02})
+    hold_s: float = 2.0
+
+    def __post_init__(self):
+        for q, (unit, sign) in _QUANTITIES.items():
+            object.__setattr__(self, q, _triple(getattr(self, q), f'crossing.{q}', unit, sign))
+            b = self.bands.get(q, 0.0)
+            if not (isinstance(b, (int, float)) and math.isfinite(b) and b >= 0.0):
+                raise ConfigError(f'crossing.bands.{q} must be finite and >= 0 {unit}, '
+                                  f'got {b!r}')
+        if not (math.isfinite(self.hold_s) and self.hold_s >= 0.0):
+            raise ConfigError(f'crossing.hold_s must be finite and >= 0 s, got {self.hold_s!r}')
+
+
+@dataclass(frozen=True)
+class Quantities:
+    """The measured quantities of one assessment (SI units in the names; nan = unknown)."""
+
+    excess_ahead_m: float = math.nan
+    grade_percent: float = math.nan
+    freeboard_m: float = math.nan
+    keel_depth_m: float = math.nan
+    impact_rad_s: float = math.nan
+
+
+def _class_of(q: str, value: float, limits: ClassLimits, shift: float = 0.0) -> int:
+    """Highest threshold reached by value (thresholds moved by shift toward the safe side)."""
+    if not math.isfinite(value):
+        return NORMAL
+    _, sign = _QUANTITIES[q]
+    c = NORMAL
+    for k, t in enumerate(getattr(limits, q), start=1):
+        if sign * (value - t) >= -shift:
+            c = k
+    return c
+
+
+def classify(qs: Quantities, limits: ClassLimits) -> tuple[int, str, str]:
+    """The raw class of these quantities, the quantity that sets it and why (text)."""
+    worst, which = NORMAL, ''
+    for q in _QUANTITIES:
+        c = _class_of(q, getattr(qs, q), limits)
+        if c > worst:
+            worst, which = c, q
+    return worst, which, _why(qs, limits, worst, which)
+
+
+def _why(qs, limits, c, which) -> str:
+    if c == NORMAL:
+        return ('normal: ' + ', '.join(f'{_TEXT[q]} {_fmt(q, getattr(qs, q))}'
+                                       for q in _QUANTITIES if math.isfinite(getattr(qs, q)))
+                + ' (within the caution thresholds)')
+    t = getattr(limits, which)[c - 1]
+    rel = '>=' if _QUANTITIES[which][1] > 0 else '<='
+    return (f'{CLASS_NAMES[c]}: {_TEXT[which]} {_fmt(which, getattr(qs, which))} '
+            f'{rel} {_fmt(which, t)} ({CLASS_NAMES[c]} threshold)')
+
+
+def _fmt(q, v) -> str:
+    unit = _QUANTITIES[q][0]
+    if unit == 'm':
+        return f'{v * 100:.1f} cm'
+    return f'{v:.2f} {unit}' if unit != '%' else f'{v:.1f} %'
+
+
+class ClassRule:
+    """The crossing class over time, with hysteresis (module doc)."""
+
+    def __init__(self, limits: ClassLimits | None = None):
+        self.limits = ClassLimits() if limits is None else limits
+        self.cls = NORMAL
+        self._below_since: float | None = None
+        self.reason = ''
+        self.which = ''
+
+    def reset(self) -> None:
+        self.cls, self._below_since, self.reason, self.which = NORMAL, None, '', ''
+
+    def update(self, qs: Quantities, t_s: float) -> int:
+        """The class at time t (s) for these quantities; ``reason`` says why."""
+        lim = self.limits
+        raw, which, why = classify(qs, lim)
+        if raw >= self.cls:
+            self.cls, self._below_since, self.reason, self.which = raw, None, why, which
+            return self.cls
+        # falling: only when every quantity is below the current class minus its band
+        released = max(_class_of(q, getattr(qs, q), lim, -lim.bands.get(q, 0.0))
+                       for q in _QUANTITIES)
+        if released >= self.cls:
+            self._below_since = None
+            self.reason = why + f' (held at {CLASS_NAMES[self.cls]}: within the hysteresis band)'
+            return self.cls
+        since = t_s if self._below_since is None else self._below_since
+        if t_s - since >= lim.hold_s:
+            self.cls, self._below_since, self.reason, self.which = max(raw, released), None, \
+                why, which
+        else:
+            self._below_since = since
+            self.reason = why + (f' (held at {CLASS_NAMES[self.cls]} for {lim.hold_s:g} s '
+                                 'after the last exceedance)')
+        return self.cls
+
+
+class ImpactMonitor:
+    """Hinge-stop impacts: the relative angular velocity (rad/s) of each hinge that came
+    onto a stop in a step, taken from the coordinate rates before that step.
+
+    Call :meth:`before` with the state before a step and :meth:`after` after it; ``peak``
+    is the largest impact rate since the last :meth:`take`."""
+
+    def __init__(self):
+        self._rate = None
+        self._side = None
+        self.peak = 0.0
+
+    def before(self, state) -> None:
+        self._rate = state.dq[2:].copy()
+        self._side = state.stop_side.copy()
+
+    def after(self, state) -> None:
+        if self._rate is None or self._side.shape != state.stop_side.shape:
+            return
+        new = (self._side == 0) & (state.stop_side != 0)
+        if new.any():
+            self.peak = max(self.peak, float(np.max(np.abs(self._rate[new]))))
+
+    def take(self) -> float:
+        p, self.peak = self.peak, 0.0
+        return p
+
+
+def quantities_from_state(model, kin, measure, excess_ahead_m: float,
+                          impact_rad_s: float) -> Quantities:
+    """Quantities from a chain geometry ``kin`` (pitches, nodes), the detector's
+    :class:`~floating_bridge_twin.analysis.detector.DeckMeasure`, the excess (m) and the
+    impact rate (rad/s)."""
+    from floating_bridge_twin.core.kinematics import point_world
+    idx = np.arange(model.pontoons)
+    l = model.pontoon_length
+    deck = min(float(point_world(kin, idx, s, model.deck_z_in_pontoon)[1].min())
+               for s in (0.0, l))
+    keel = min(float((-point_world(kin, idx, s, model.keel_z_in_pontoon)[1]).min())
+               for s in (0.0, l))
+    grade = max(abs(measure.grade_percent), measure.max_grade_ahead_percent)
+    return Quantities(float(excess_ahead_m), float(grade), deck, keel, float(impact_rad_s))
