@@ -36,7 +36,7 @@ from floating_bridge_twin.core.errors import ConfigError
 
 __all__ = ['NORMAL', 'CAUTION', 'RISK', 'HALT', 'CLASS_NAMES', 'CLASS_LEVEL', 'DOCTRINE',
            'ClassLimits', 'Quantities', 'ClassRule', 'classify', 'ImpactMonitor',
-           'quantities_from_state']
+           'quantities_from_state', 'assess']
 
 NORMAL, CAUTION, RISK, HALT = 0, 1, 2, 3
 CLASS_NAMES = {NORMAL: 'normal', CAUTION: 'caution', RISK: 'risk', HALT: 'halt'}
@@ -77,19 +77,19 @@ class ClassLimits:
     """Thresholds (caution, risk, halt) per quantity and hysteresis bands (same units).
 
     Defaults (README.md "Crossing classes" gives the reasoning):
-    excess 3 / 6 / 10 cm; grade 5 / 7.5 / 10 % (half, three quarters and all of a
-    10 % vehicle limit); freeboard 0.30 / 0.15 / 0.0 m; keel immersion 0.0 / -0.10 /
-    -0.30 m; impact 0.05 / 0.10 / 0.20 rad/s; hold 2 s.
+    excess 4 / 8 / 15 cm; grade 6 / 8 / 10 % (a 10 % vehicle limit); freeboard
+    0.30 / 0.15 / 0.0 m; keel immersion 0.0 / -0.10 / -0.30 m; impact 0.5 / 1.0 /
+    2.0 rad/s; hold 2 s.
     """
 
-    excess_ahead_m: tuple = (0.03, 0.06, 0.10)
-    grade_percent: tuple = (5.0, 7.5, 10.0)
+    excess_ahead_m: tuple = (0.04, 0.08, 0.15)
+    grade_percent: tuple = (6.0, 8.0, 10.0)
     freeboard_m: tuple = (0.30, 0.15, 0.0)
     keel_depth_m: tuple = (0.0, -0.10, -0.30)
-    impact_rad_s: tuple = (0.05, 0.10, 0.20)
+    impact_rad_s: tuple = (0.5, 1.0, 2.0)
     bands: dict = field(default_factory=lambda: {
-        'excess_ahead_m': 0.01, 'grade_percent': 1.0, 'freeboard_m': 0.05,
-        'keel_depth_m': 0.02, 'impact_rad_s': 0.02})
+        'excess_ahead_m': 0.01, 'grade_percent': 0.5, 'freeboard_m': 0.05,
+        'keel_depth_m': 0.02, 'impact_rad_s': 0.1})
     hold_s: float = 2.0
 
     def __post_init__(self):
@@ -234,3 +234,21 @@ def quantities_from_state(model, kin, measure, excess_ahead_m: float,
                for s in (0.0, l))
     grade = max(abs(measure.grade_percent), measure.max_grade_ahead_percent)
     return Quantities(float(excess_ahead_m), float(grade), deck, keel, float(impact_rad_s))
+
+
+def assess(model, table, q: np.ndarray, stop_side: np.ndarray, vehicle_x_m: float,
+           mass_kg: float, lookahead_m: float, impact_rad_s: float = 0.0) -> Quantities:
+    """The quantities of the coordinates q (n,) with the vehicle (mass kg) at x (m):
+    the excess from ``table`` (a :class:`~floating_bridge_twin.analysis.static_table.
+    StaticTable`; None or a vehicle off the bridge: nan), the rest from the deck."""
+    from floating_bridge_twin.analysis.detector import measure_deck
+    from floating_bridge_twin.analysis.split import split
+    from floating_bridge_twin.core.kinematics import chain_geometry
+    kin = chain_geometry(q, model.pontoon_length)
+    known = math.isfinite(vehicle_x_m)
+    md = measure_deck(model, q, stop_side, vehicle_x_m if known else math.nan, lookahead_m,
+                      kin)
+    excess = math.nan
+    if table is not None and known and -lookahead_m < vehicle_x_m <= model.bridge_length:
+        excess = split(model, table, q, vehicle_x_m, mass_kg, lookahead_m).excess_ahead_m
+    return quantities_from_state(model, kin, md, excess, impact_rad_s)

@@ -18,6 +18,16 @@ threshold (so the advice is never an interpolation); the floor with
 ``feasible = False`` when even the floor is predicted above the threshold (the
 wave is already there: slowing down cannot undo it within the horizon).
 
+**Crossing classes.** With ``limits`` (a
+:class:`~floating_bridge_twin.analysis.crossing.ClassLimits`) the criterion is the
+crossing class instead: each prediction also assesses, every ``check_every`` steps, the
+quantities of :mod:`floating_bridge_twin.analysis.crossing` (the dynamic excess ahead
+from ``table``, the static table of the vehicle's mass, built on first use when not
+given; deck grade, freeboard, keel immersion; hinge-stop impacts from every step) and
+the advice is the highest speed whose predicted class stays ``normal``;
+``feasible = False`` only when even the floor is predicted above normal, and
+``reason`` then says which quantity and by how much.
+
 Every computation is a generator that yields after each core step, so a real-time
 caller can spread it over its ticks (:class:`AdviceJob`; the twin's scheduler is
 :class:`floating_bridge_twin.runtime.advisor.SpeedAdvisor`);
@@ -33,13 +43,15 @@ from typing import Generator
 
 import numpy as np
 
+from floating_bridge_twin.analysis.crossing import NORMAL, ImpactMonitor, assess, classify
 from floating_bridge_twin.analysis.detector import deck_uplift_ahead
 from floating_bridge_twin.core.errors import InputError
 from floating_bridge_twin.core.engines import step
 from floating_bridge_twin.analysis.accumulation import AccumulationTracker
 from floating_bridge_twin.core.state import State, equilibrium_node_height
 
-__all__ = ['Prediction', 'Advice', 'predict', 'advise', 'AdviceJob', 'prediction_steps']
+__all__ = ['Prediction', 'Advice', 'predict', 'advise', 'AdviceJob', 'prediction_steps',
+           'table_for']
 
 
 @dataclass(frozen=True)
@@ -60,6 +72,8 @@ class Prediction:
     node_accumulation_m: np.ndarray
     steps: int
     vehicle_x_end_m: float
+    crossing_class: int = 0
+    reason: str = ''
 
 
 @dataclass(frozen=True)
@@ -77,6 +91,8 @@ class Advice:
     steps: int
     state_t_s: float
     predictions: tuple
+    crossing_class: int = 0
+    reason: str = ''
 
 
 def _positive(value, name, unit, allow_zero=False):
@@ -93,7 +109,8 @@ def prediction_steps(horizon_s: float, dt_s: float) -> int:
 
 
 def _predict_gen(model, state: State, speed_m_s: float, horizon_s: float, lookahead_m: float,
-                 dt_s: float) -> Generator[None, None, Prediction]:
+                 dt_s: float, table=None, limits=None,
+                 check_every: int = 5) -> Generator[None, None, Prediction]:
     st = state.copy()
     st.vehicle_speed = speed_m_s
     st.vehicle_accel = 0.0
@@ -104,8 +121,21 @@ def _predict_gen(model, state: State, speed_m_s: float, horizon_s: float, lookah
     n = prediction_steps(horizon_s, dt_s)
     l, z_eq = model.pontoon_length, equilibrium_node_height(model)
     node_z = np.empty(N1)
+    mon = ImpactMonitor() if limits is not None else None
+    worst, reason = NORMAL, ''
     for i in range(1, n + 1):
+        if mon is not None:
+            mon.before(st)
         step(model, st, dt_s)
+        if mon is not None:
+            mon.after(st)
+            if i % check_every == 0 or i == n:
+                if st.vehicle_x <= model.bridge_length:
+                    qs = assess(model, table, st.q, st.stop_side, st.vehicle_x,
+                                st.vehicle_mass, lookahead_m, mon.take())
+                    c, _, why = classify(qs, limits)
+                    if c > worst or not reason:
+                        worst, reason = max(c, worst), why
         theta = np.cumsum(st.q[1:])
         node_z[0] = st.q[0]
         np.cumsum(-l * np.sin(theta), out=node_z[1:])
@@ -117,7 +147,7 @@ def _predict_gen(model, state: State, speed_m_s: float, horizon_s: float, lookah
         tracker.update(node_z - z_eq, st.vehicle_x, i * dt_s)
         yield None
     return Prediction(speed_m_s, n * dt_s, dt_s, best, best_x, best_t,
-                      tracker.accumulation.copy(), n, st.vehicle_x)
+                      tracker.accumulation.copy(), n, st.vehicle_x, worst, reason)
 
 
 def _check_common(model, state, horizon_s, lookahead_m, dt_s):
@@ -148,40 +178,70 @@ def predict(model, state: State, *, speed_m_s: float | None = None, horizon_s: f
 
 
 def _advise_gen(model, state, threshold_m, floor_m_s, top_m_s, horizon_s, lookahead_m, dt_s,
-                tol_m_s, margin_m) -> Generator[None, None, Advice]:
+                tol_m_s, margin_m, table=None, limits=None) -> Generator[None, None, Advice]:
     preds = []
     limit = threshold_m - margin_m
+    if limits is not None and table is None:
+        table = table_for(model, state.vehicle_mass)
+
+    def good(p):
+        if limits is not None:
+            return p.crossing_class == NORMAL
+        return p.accumulation_m < limit
 
     def run(v):
-        p = yield from _predict_gen(model, state, v, horizon_s, lookahead_m, dt_s)
+        p = yield from _predict_gen(model, state, v, horizon_s, lookahead_m, dt_s, table,
+                                    limits)
         preds.append(p)
         return p
 
     p_top = yield from run(top_m_s)
-    if p_top.accumulation_m < limit or top_m_s <= floor_m_s:
-        ok = p_top.accumulation_m < limit
+    if good(p_top) or top_m_s <= floor_m_s:
+        ok = good(p_top)
         adv, p_adv = top_m_s, p_top
     else:
         p_lo = yield from run(floor_m_s)
-        if p_lo.accumulation_m >= limit:
+        if not good(p_lo):
             ok, adv, p_adv = False, floor_m_s, p_lo
         else:
             ok, lo, hi, p_adv = True, floor_m_s, top_m_s, p_lo
             while hi - lo > tol_m_s:
                 mid = 0.5 * (lo + hi)
                 p = yield from run(mid)
-                if p.accumulation_m < limit:
+                if good(p):
                     lo, p_adv = mid, p
                 else:
                     hi = mid
             adv = lo
+    if limits is None:
+        reason = '' if ok else (f'predicted accumulation {p_adv.accumulation_m * 100:.1f} cm '
+                                f'at the floor {floor_m_s:g} m/s')
+    else:
+        reason = p_adv.reason if ok else (f'at the floor {floor_m_s:g} m/s: {p_adv.reason}')
     return Advice(adv, float(state.vehicle_speed), p_top.accumulation_m, p_adv.accumulation_m,
                   threshold_m, floor_m_s, ok, len(preds), sum(p.steps for p in preds),
-                  float(state.t), tuple(preds))
+                  float(state.t), tuple(preds), p_adv.crossing_class, reason)
+
+
+_TABLES: dict = {}
+
+
+def table_for(model, mass_kg: float):
+    """The static table of the model for exactly this mass (built on first use, ~1.6 s
+    of CPU at N = 15; kept for the process's life, a few per model)."""
+    from floating_bridge_twin.analysis.static_table import StaticTable
+    key = (id(model), float(mass_kg))
+    hit = _TABLES.get(key)
+    if hit is None or hit[0] is not model:
+        if len(_TABLES) > 16:
+            _TABLES.clear()
+        hit = (model, StaticTable.for_model(model, [max(float(mass_kg), 1.0)]))
+        _TABLES[key] = hit
+    return hit[1]
 
 
 def _advice_args(model, state, threshold_m, floor_m_s, top_m_s, horizon_s, lookahead_m, dt_s,
-                 tol_m_s, margin_m):
+                 tol_m_s, margin_m, table=None, limits=None):
     horizon_s, lookahead_m, dt_s = _check_common(model, state, horizon_s, lookahead_m, dt_s)
     threshold_m = _positive(threshold_m, 'threshold_m', 'm')
     floor_m_s = _positive(floor_m_s, 'floor_m_s', 'm/s', True)
@@ -192,16 +252,18 @@ def _advice_args(model, state, threshold_m, floor_m_s, top_m_s, horizon_s, looka
     top = abs(state.vehicle_speed) if top_m_s is None else _positive(top_m_s, 'top_m_s', 'm/s',
                                                                       True)
     return (model, state.copy(), threshold_m, floor_m_s, max(top, floor_m_s), horizon_s,
-            lookahead_m, dt_s, tol_m_s, margin_m)
+            lookahead_m, dt_s, tol_m_s, margin_m, table, limits)
 
 
 def advise(model, state: State, *, threshold_m: float, floor_m_s: float = 1.0,
            top_m_s: float | None = None, horizon_s: float = 3.0, lookahead_m: float = 30.0,
-           dt_s: float | None = None, tol_m_s: float = 0.25, margin_m: float = 0.002) -> Advice:
-    """The highest speed in [floor, top] predicted to keep the accumulation below threshold."""
+           dt_s: float | None = None, tol_m_s: float = 0.25, margin_m: float = 0.002,
+           table=None, limits=None) -> Advice:
+    """The highest speed in [floor, top] predicted to keep the accumulation below threshold
+    (with ``limits``: the crossing class normal, module doc)."""
     job = AdviceJob(model, state, threshold_m=threshold_m, floor_m_s=floor_m_s, top_m_s=top_m_s,
                     horizon_s=horizon_s, lookahead_m=lookahead_m, dt_s=dt_s, tol_m_s=tol_m_s,
-                    margin_m=margin_m)
+                    margin_m=margin_m, table=table, limits=limits)
     while job.result is None:
         job.run(1 << 30)
     return job.result
@@ -219,7 +281,8 @@ class AdviceJob:
         args = _advice_args(model, state, kw.pop('threshold_m'), kw.pop('floor_m_s', 1.0),
                             kw.pop('top_m_s', None), kw.pop('horizon_s', 3.0),
                             kw.pop('lookahead_m', 30.0), kw.pop('dt_s', None),
-                            kw.pop('tol_m_s', 0.25), kw.pop('margin_m', 0.002))
+                            kw.pop('tol_m_s', 0.25), kw.pop('margin_m', 0.002),
+                            kw.pop('table', None), kw.pop('limits', None))
         if kw:
             raise InputError(f'AdviceJob: unknown argument(s) {sorted(kw)}')
         self._gen = _advise_gen(*args)

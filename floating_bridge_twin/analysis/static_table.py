@@ -54,7 +54,8 @@ def settling_model(model):
                          damping_model='critical_fraction')
 
 
-def _settle(sm, x_m, mass_kg, start, tol_m_s=1e-6):
+def _settle_gen(sm, x_m, mass_kg, start, tol_m_s=1e-6, chunk=25):
+    """:func:`static_state` as a generator yielding every ``chunk`` steps."""
     st = equilibrium_state(sm, vehicle_x=x_m, vehicle_speed=0.0, vehicle_mass=mass_kg) \
         if start is None else start.copy()
     st.vehicle_x, st.vehicle_speed, st.vehicle_accel = float(x_m), 0.0, 0.0
@@ -62,13 +63,23 @@ def _settle(sm, x_m, mass_kg, start, tol_m_s=1e-6):
     n_max = int(SETTLE_MAX_S / sm.dt)
     n = 0
     while n < n_max:
-        for _ in range(25):
+        for _ in range(chunk):
             step(sm, st)
-        n += 25
+        n += chunk
         if np.max(np.abs(st.dq)) < tol_m_s:
             return st
+        yield None
     raise NumericalError(f'static solve: the bridge did not settle within {SETTLE_MAX_S:g} s '
                          f'at x = {x_m:g} m, mass = {mass_kg:g} kg')
+
+
+def _settle(sm, x_m, mass_kg, start, tol_m_s=1e-6):
+    gen = _settle_gen(sm, x_m, mass_kg, start, tol_m_s)
+    try:
+        while True:
+            next(gen)
+    except StopIteration as done:
+        return done.value
 
 
 def static_state(model, x_m: float, mass_kg: float, start: State | None = None, *,
@@ -96,10 +107,11 @@ class StaticTable:
     ``x_m`` and ``mass_kg`` must be increasing; masses start at 0. Outside the grid the
     position is clamped (a vehicle off the bridge is at the nearest end of the table:
     build it from ``-footprint/2`` to ``L + footprint/2`` for footprint loads) and a
-    mass above the last one raises :class:`InputError`.
+    mass above the last one raises :class:`InputError`. ``build=False`` leaves the
+    grid to :meth:`fill` (``complete`` says when it is done).
     """
 
-    def __init__(self, model, x_m, mass_kg):
+    def __init__(self, model, x_m, mass_kg, *, build: bool = True):
         x = np.asarray(x_m, dtype=float)
         ms = np.asarray(mass_kg, dtype=float)
         if x.ndim != 1 or x.size < 2 or not np.all(np.diff(x) > 0):
@@ -113,6 +125,16 @@ class StaticTable:
         self.node_z = np.empty((ms.size, x.size, N + 1))
         self.theta = np.empty((ms.size, x.size, N))
         self.side = np.zeros((ms.size, x.size, max(N - 1, 0)), dtype=np.int8)
+        self.complete = False
+        if build:
+            gen = self.fill()
+            for _ in gen:
+                pass
+
+    def fill(self):
+        """Settle every grid point, a generator yielding every 25 core steps (so a
+        real-time caller can spread the build over its ticks); sets ``complete``."""
+        model, x, ms = self.model, self.x_m, self.mass_kg
         sm = settling_model(model)
         first = None
         for i, m in enumerate(ms):
@@ -120,15 +142,17 @@ class StaticTable:
             # solution at the first position
             st = first
             for j, xv in enumerate(x):
-                st = _settle(sm, xv, m, st)
+                st = yield from _settle_gen(sm, xv, m, st)
                 self.node_z[i, j] = node_heights(st.q, model.pontoon_length)
                 self.theta[i, j] = np.cumsum(st.q[1:])
                 self.side[i, j] = st.stop_side
                 if j == 0:
                     first = st
+        self.complete = True
 
     @classmethod
-    def for_model(cls, model, masses_kg, *, per_pontoon: int = 8) -> 'StaticTable':
+    def for_model(cls, model, masses_kg, *, per_pontoon: int = 8,
+                  build: bool = True) -> 'StaticTable':
         """The table for these masses (kg; 0 is added): x every ``l / per_pontoon`` over
         the bridge (padded by half a footprint each side)."""
         ms = sorted({0.0, *(float(m) for m in masses_kg)})
@@ -140,7 +164,7 @@ class StaticTable:
         half = 0.5 * model.vehicle_footprint
         n = model.pontoons * int(per_pontoon) + 1
         x = np.linspace(-half, L + half, n) if half > 0 else np.linspace(0.0, L, n)
-        return cls(model, x, ms)
+        return cls(model, x, ms, build=build)
 
     def _weights(self, grid, v, name, unit):
         if v > grid[-1] and name == 'mass':
