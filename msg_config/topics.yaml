@@ -23,6 +23,12 @@ inputs:
     rate: 'any'
     meaning: 'kg (> 0); otherwise the `vehicle_mass` parameter'
     qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 1000}
+  vehicles:
+    type: std_msgs/msg/Float64MultiArray
+    frame_id: ''
+    rate: 'any'
+    meaning: 'a convoy: K rows of (`id`, `x_m` m along the deck, `speed_m_s` m/s, `mass_kg` kg), row-major, layout dims ''vehicle'' (K) and ''field'' (4); taken at its arrival; each vehicle is advanced with its speed until the next message; the lead (largest x) is the twin''s own vehicle unless `vehicle/position` is live, then all rows are the others; dropped after `stale_after_s`'
+    qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 1000}
   /clock:
     type: rosgraph_msgs/msg/Clock
     frame_id: ''
@@ -52,13 +58,13 @@ outputs:
     type: diagnostic_msgs/msg/DiagnosticArray
     frame_id: 'bridge'
     rate: 'markers_hz and on every level change'
-    meaning: 'level OK/WARN/ERROR/STALE, message, key/values with units in their names (`accumulation_m`, `accumulation_x_m`, `accumulation_ahead_m`, `deck_grade_percent`, `pontoons_emerged`, `pontoons_awash`, `hinges_at_stops`, `vehicle_x_m`, `max_grade_ahead_percent`, `wave_speed_ratio`, `advised_speed_m_s`, `predicted_accumulation_m`, `advice_feasible`, `advice_age_s`); transient-local: a late subscriber gets the current one'
+    meaning: 'level OK/WARN/ERROR/STALE from the crossing class (normal OK, caution and risk WARN, halt ERROR), message (why), key/values with units in their names (`crossing_class`, `class_quantity`, `dynamic_excess_ahead_m`, `max_grade_percent`, `min_freeboard_m`, `min_keel_depth_m`, `hinge_impact_rad_s`, `doctrine_spacing_m`, `vehicles`, `accumulation_level`, `accumulation_m`, `accumulation_x_m`, `accumulation_ahead_m`, `deck_grade_percent`, `pontoons_emerged`, `pontoons_awash`, `hinges_at_stops`, `vehicle_x_m`, `max_grade_ahead_percent`, `wave_speed_ratio`, `advised_speed_m_s`, `predicted_accumulation_m`, `advice_feasible`, `advice_class`, `advice_reason`, `advice_age_s`); transient-local: a late subscriber gets the current one'
     qos: {reliability: reliable, durability: transient_local, history: keep_last, depth: 1}
   bridge/advised_speed:
     type: std_msgs/msg/Float64
     frame_id: ''
-    rate: 'with bridge/wave_warning'
-    meaning: 'm/s: the highest speed, down to a floor of 1 m/s, predicted over 3 s to keep the uplift ahead below `warn_accumulation_m`'
+    rate: 'with bridge/wave_warning, once computed'
+    meaning: 'm/s: the highest speed, down to a floor of 1 m/s, predicted over 3 s to keep the crossing class normal; nothing is published before the first advice'
     qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 10}
   diagnostics:
     type: diagnostic_msgs/msg/DiagnosticArray

@@ -155,8 +155,9 @@ def test_bad_arguments_name_themselves():
 
 
 def test_node_advisor_and_warning_keys():
-    """The node's path without spinning: the advisor returns the current speed until an
-    advice exists and with no vehicle, then the advice (never above the current speed);
+    """The node's path without spinning: the advisor returns nan (nothing to publish)
+    until an advice exists and with no vehicle, then the advice (never above the current
+    speed);
     the warning message carries the prediction keys and the speed / wave-speed ratio."""
     from floating_bridge_twin.core.engines.fast import warm_up
     from floating_bridge_twin.ros import convert as rc
@@ -165,9 +166,10 @@ def test_node_advisor_and_warning_keys():
     m = BridgeModel.from_yaml(REF).replace(pontoons=6)
     st = equilibrium_state(m, vehicle_x=-2.0, vehicle_speed=8.0)
     adv = SpeedAdvisor(threshold_m=0.03, floor_m_s=2.0, horizon_s=0.6, dt_s=0.004)
-    assert adv.advised_speed(m, st, 8.0, False, 1.0) == 8.0 and adv.job is None
+    assert math.isnan(adv.advised_speed(m, st, 8.0, False, 1.0)) and adv.job is None
     first = adv.advised_speed(m, st, 8.0, True, 1.0, max_steps=10)
-    assert first == 8.0 and adv.last is None and adv.keys(st.t) == {'advice_available': False}
+    assert math.isnan(first) and adv.last is None
+    assert adv.keys(st.t) == {'advice_available': False}
     want = advise(m, st, threshold_m=0.03, floor_m_s=2.0, horizon_s=0.6, dt_s=0.004)
     v = first
     for _ in range(1000):

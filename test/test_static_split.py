@@ -15,7 +15,6 @@ from floating_bridge_twin.analysis.static_table import StaticTable, static_state
 from floating_bridge_twin.core.errors import InputError
 from floating_bridge_twin.core.kinematics import node_heights
 from floating_bridge_twin.core.model import BridgeModel
-from floating_bridge_twin.core.state import equilibrium_state
 from floating_bridge_twin.core.statics import static_equilibrium
 
 MASS = 50000.0

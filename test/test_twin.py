@@ -299,7 +299,9 @@ def test_outputs_due_at_their_rates():
     assert sum(o.warning is not None for o in outs) >= 20
     assert sum(o.health is not None for o in outs) == 2
     assert outs[-1].has_vehicle and math.isfinite(outs[-1].vehicle_x_m)
-    assert outs[-1].advised_speed_m_s > 0.0
+    # an advised speed only once one has been computed (nan, nothing published, before)
+    assert (tw.advisor.last is None) == math.isnan(outs[-1].advised_speed_m_s)
+    assert math.isnan(outs[0].advised_speed_m_s)
     tw.set_params({'rate_hz': 50.0, 'lookahead_m': 40.0, 'vehicle_mass': 1000.0})
     assert tw.rate_pending and tw.detector.lookahead_m == 40.0
     assert tw.advisor.lookahead_m == 40.0 and tw.tracker.default_mass_kg == 1000.0

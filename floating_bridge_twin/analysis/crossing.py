@@ -175,7 +175,7 @@ class ClassRule:
             self.cls, self._below_since, self.reason, self.which = raw, None, why, which
             return self.cls
         # falling: only when every quantity is below the current class minus its band
-        released = max(_class_of(q, getattr(qs, q), lim, -lim.bands.get(q, 0.0))
+        released = max(_class_of(q, getattr(qs, q), lim, lim.bands.get(q, 0.0))
                        for q in _QUANTITIES)
         if released >= self.cls:
             self._below_since = None

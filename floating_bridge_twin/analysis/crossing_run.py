@@ -23,7 +23,7 @@ from floating_bridge_twin.core.engines import step
 from floating_bridge_twin.core.errors import InputError
 from floating_bridge_twin.core.state import equilibrium_state
 
-__all__ = ['column_state', 'run_crossing']
+__all__ = ['column_state', 'run_crossing', 'advise_speed', 'spacing_table', 'SPACINGS_M']
 
 
 def column_state(model, speed_m_s: float, masses_kg, spacing_m: float, lead_x_m: float = 0.0):
@@ -95,3 +95,74 @@ def run_crossing(model, table, speed_m_s: float, masses_kg, *, spacing_m: float 
             'max': mx, 'steps': i, 'simulated_s': i * dt, 'speed_m_s': float(speed_m_s),
             'masses_kg': masses, 'spacing_m': float(spacing_m),
             'quantities': Quantities(**{k: float(v) for k, v in mx.items()})}
+
+
+#: Spacings (m) the spacing table tries by default: the doctrine's 30.5 and 45.7 m,
+#: their halves and quarter, and two longer ones.
+SPACINGS_M = (7.6, 15.25, 22.9, 30.5, 45.7, 61.0, 91.5)
+
+
+def advise_speed(model, table, mass_kg: float, *, floor_m_s: float = 1.0,
+                 top_m_s: float = 15.0, tol_m_s: float = 0.25,
+                 limits: ClassLimits | None = None, dt_s: float | None = None,
+                 every: int = 10) -> dict:
+    """Offline advice for one vehicle: the highest speed in [floor, top] (m/s) whose
+    whole full-step crossing stays in the normal class, by bisection to ``tol_m_s``
+    (each trial stops at its first caution). ``feasible`` is False only when the floor
+    itself is not normal; ``reason`` is the limiting run's reason."""
+    for name, v in (('floor_m_s', floor_m_s), ('top_m_s', top_m_s), ('tol_m_s', tol_m_s)):
+        if not (math.isfinite(v) and v > 0.0):
+            raise InputError(f'{name} must be finite and > 0 m/s, got {v!r}')
+    if top_m_s < floor_m_s:
+        raise InputError(f'top_m_s ({top_m_s:g} m/s) must be >= floor_m_s ({floor_m_s:g} m/s)')
+
+    def run(v):
+        return run_crossing(model, table, v, [mass_kg], limits=limits, dt_s=dt_s,
+                            every=every, stop_at_class=NORMAL + 1)
+
+    runs = [run(top_m_s)]
+    if runs[-1]['class'] == NORMAL:
+        return {'advised_speed_m_s': top_m_s, 'feasible': True, 'runs': runs,
+                'reason': runs[-1]['reason']}
+    runs.append(run(floor_m_s))
+    if runs[-1]['class'] != NORMAL:
+        return {'advised_speed_m_s': floor_m_s, 'feasible': False, 'runs': runs,
+                'reason': f'at the floor {floor_m_s:g} m/s: {runs[-1]["reason"]}'}
+    lo, hi, best = floor_m_s, top_m_s, runs[-1]
+    while hi - lo > tol_m_s:
+        mid = 0.5 * (lo + hi)
+        r = run(mid)
+        runs.append(r)
+        if r['class'] == NORMAL:
+            lo, best = mid, r
+        else:
+            hi = mid
+    return {'advised_speed_m_s': lo, 'feasible': True, 'runs': runs,
+            'reason': f'{hi:g} m/s is not normal: {runs[-1]["reason"]}' if lo < hi else
+            best['reason']}
+
+
+def spacing_table(model, table, speed_m_s: float, mass_kg: float, vehicles: int,
+                  spacings_m=SPACINGS_M, *, limits: ClassLimits | None = None,
+                  dt_s: float | None = None, every: int = 10) -> dict:
+    """A column of ``vehicles`` of mass_kg at speed (m/s) for each spacing (m): the class
+    of each run, and ``min_spacing_m``, the smallest spacing from which on (this and
+    every larger one tried) the column stays normal (nan: none does)."""
+    if isinstance(vehicles, bool) or not isinstance(vehicles, int) or vehicles < 1:
+        raise InputError(f'vehicles must be an integer >= 1, got {vehicles!r}')
+    rows = []
+    for sp in sorted(float(s) for s in spacings_m):
+        r = run_crossing(model, table, speed_m_s, [mass_kg] * vehicles, spacing_m=sp,
+                         limits=limits, dt_s=dt_s, every=every)
+        rows.append({'spacing_m': sp, 'crossing_class': r['crossing_class'],
+                     'class': r['class'], 'reason': r['reason'],
+                     'max_excess_ahead_m': r['max']['excess_ahead_m'],
+                     'min_freeboard_m': r['max']['freeboard_m'],
+                     'max_grade_percent': r['max']['grade_percent']})
+    min_sp = math.nan
+    for row in reversed(rows):
+        if row['class'] != NORMAL:
+            break
+        min_sp = row['spacing_m']
+    return {'speed_m_s': float(speed_m_s), 'mass_kg': float(mass_kg), 'vehicles': vehicles,
+            'rows': rows, 'min_spacing_m': min_sp}

@@ -22,8 +22,8 @@ wave is already there: slowing down cannot undo it within the horizon).
 :class:`~floating_bridge_twin.analysis.crossing.ClassLimits`) the criterion is the
 crossing class instead: each prediction also assesses, every ``check_every`` steps, the
 quantities of :mod:`floating_bridge_twin.analysis.crossing` (the dynamic excess ahead
-from ``table``, the static table of the vehicle's mass, built on first use when not
-given; deck grade, freeboard, keel immersion; hinge-stop impacts from every step) and
+from ``table``, the static table of the vehicle's mass (None: the excess is unknown
+and only the other quantities count; :func:`table_for` builds one); deck grade, freeboard, keel immersion; hinge-stop impacts from every step) and
 the advice is the highest speed whose predicted class stays ``normal``;
 ``feasible = False`` only when even the floor is predicted above normal, and
 ``reason`` then says which quantity and by how much.
@@ -51,7 +51,7 @@ from floating_bridge_twin.analysis.accumulation import AccumulationTracker
 from floating_bridge_twin.core.state import State, equilibrium_node_height
 
 __all__ = ['Prediction', 'Advice', 'predict', 'advise', 'AdviceJob', 'prediction_steps',
-           'table_for']
+           'table_for', 'cached_table']
 
 
 @dataclass(frozen=True)
@@ -181,8 +181,6 @@ def _advise_gen(model, state, threshold_m, floor_m_s, top_m_s, horizon_s, lookah
                 tol_m_s, margin_m, table=None, limits=None) -> Generator[None, None, Advice]:
     preds = []
     limit = threshold_m - margin_m
-    if limits is not None and table is None:
-        table = table_for(model, state.vehicle_mass)
 
     def good(p):
         if limits is not None:
@@ -226,18 +224,25 @@ def _advise_gen(model, state, threshold_m, floor_m_s, top_m_s, horizon_s, lookah
 _TABLES: dict = {}
 
 
-def table_for(model, mass_kg: float):
+def cached_table(model, mass_kg: float):
+    """The table :func:`table_for` made for this model and mass, or None."""
+    hit = _TABLES.get((id(model), float(mass_kg)))
+    return hit[1] if hit is not None and hit[0] is model and hit[1].complete else None
+
+
+def table_for(model, mass_kg: float, *, build: bool = True):
     """The static table of the model for exactly this mass (built on first use, ~1.6 s
-    of CPU at N = 15; kept for the process's life, a few per model)."""
+    of CPU at N = 15; kept for the process's life, a few per model). ``build=False``
+    returns it unfilled (the caller runs ``fill()``; it is kept once complete)."""
     from floating_bridge_twin.analysis.static_table import StaticTable
-    key = (id(model), float(mass_kg))
-    hit = _TABLES.get(key)
-    if hit is None or hit[0] is not model:
-        if len(_TABLES) > 16:
-            _TABLES.clear()
-        hit = (model, StaticTable.for_model(model, [max(float(mass_kg), 1.0)]))
-        _TABLES[key] = hit
-    return hit[1]
+    hit = cached_table(model, mass_kg)
+    if hit is not None:
+        return hit
+    if len(_TABLES) > 16:
+        _TABLES.clear()
+    tbl = StaticTable.for_model(model, [max(float(mass_kg), 1.0)], build=build)
+    _TABLES[(id(model), float(mass_kg))] = (model, tbl)
+    return tbl
 
 
 def _advice_args(model, state, threshold_m, floor_m_s, top_m_s, horizon_s, lookahead_m, dt_s,

@@ -25,7 +25,49 @@ from floating_bridge_twin.core.errors import InputError
 from floating_bridge_twin.core.engines import step
 from floating_bridge_twin.core.state import State, equilibrium_state, node_displacements
 
-__all__ = ['SimulationResult', 'simulate', 'default_duration', 'write_csv']
+__all__ = ['SimulationResult', 'simulate', 'default_duration', 'write_csv', 'parse_vehicles']
+
+_VEHICLE_KEYS = {'mass': 'kg', 'start_x': 'm', 'speed': 'm/s', 'footprint': 'm'}
+
+
+def parse_vehicles(items, model, speed_m_s: float) -> list[dict]:
+    """A convoy given as a list of vehicles (a YAML list of mappings with ``mass`` kg,
+    ``start_x`` m, optional ``speed`` m/s (default speed_m_s) and ``footprint`` m
+    (default ``vehicle.footprint``)); the first is the lead, the state's own vehicle,
+    whose footprint must be the model's. Returns the checked rows as dicts."""
+    if not isinstance(items, (list, tuple)) or not items:
+        raise InputError(f'vehicles must be a non-empty list of mappings, got {items!r}')
+    out = []
+    for i, it in enumerate(items):
+        if not isinstance(it, dict):
+            raise InputError(f'vehicles[{i}] must be a mapping (mass, start_x, speed, '
+                             f'footprint), got {it!r}')
+        unknown = sorted(set(it) - set(_VEHICLE_KEYS))
+        if unknown:
+            raise InputError(f'vehicles[{i}]: unknown key(s) {unknown}; known: '
+                             f'{sorted(_VEHICLE_KEYS)}')
+        row = {'speed': speed_m_s, 'footprint': model.vehicle_footprint, **it}
+        for key in ('mass', 'start_x'):
+            if key not in row:
+                raise InputError(f'vehicles[{i}]: {key} ({_VEHICLE_KEYS[key]}) is required')
+        for key, unit in _VEHICLE_KEYS.items():
+            try:
+                row[key] = float(row[key])
+            except (TypeError, ValueError) as err:
+                raise InputError(f'vehicles[{i}].{key} must be a number ({unit}), got '
+                                 f'{row[key]!r}') from err
+            if not math.isfinite(row[key]):
+                raise InputError(f'vehicles[{i}].{key} must be finite ({unit})')
+        if not 0.0 <= row['mass'] <= 1.0e7:
+            raise InputError(f'vehicles[{i}].mass must be in [0, 1e7] kg, got {row["mass"]:g}')
+        if row['footprint'] < 0.0:
+            raise InputError(f'vehicles[{i}].footprint must be >= 0 m, got {row["footprint"]:g}')
+        out.append(row)
+    if out[0]['footprint'] != model.vehicle_footprint:
+        raise InputError(f'vehicles[0] (the lead) must have the footprint of the model, '
+                         f'vehicle.footprint = {model.vehicle_footprint:g} m, got '
+                         f'{out[0]["footprint"]:g} m')
+    return out
 
 
 def default_duration(model, speed_m_s: float, start_x_m: float) -> float:
@@ -49,13 +91,21 @@ class SimulationResult:
 def simulate(model, *, speed_m_s: float | None = None, mass_kg: float | None = None,
              duration_s: float | None = None, start_x_m: float | None = None,
              schedule: Callable[[float], tuple[float, float, float] | None] | None = None,
-             keep_history: bool = True) -> SimulationResult:
+             keep_history: bool = True, vehicles=None) -> SimulationResult:
     """Run one crossing with fixed steps of ``model.dt``.
 
     speed (m/s), mass (kg), start_x (m) default to the model's vehicle section;
     duration (s) to :func:`default_duration`. ``schedule(t)`` may return
     ``(x m, speed m/s, mass kg)`` to set the vehicle before each step (bag replay).
+    ``vehicles``: a convoy (:func:`parse_vehicles`; the lead's mass, start and speed
+    replace mass_kg, start_x and speed); accumulation is counted ahead of the lead.
     """
+    convoy = None
+    if vehicles is not None:
+        convoy = parse_vehicles(vehicles, model, model.vehicle_speed if speed_m_s is None
+                                else float(speed_m_s))
+        speed_m_s, mass_kg, start_x_m = (convoy[0]['speed'], convoy[0]['mass'],
+                                         convoy[0]['start_x'])
     v = model.vehicle_speed if speed_m_s is None else float(speed_m_s)
     m = model.vehicle_mass if mass_kg is None else float(mass_kg)
     x0 = model.vehicle_start_x if start_x_m is None else float(start_x_m)
@@ -64,10 +114,15 @@ def simulate(model, *, speed_m_s: float | None = None, mass_kg: float | None = N
         if not math.isfinite(val) or not lo <= val <= hi:
             raise InputError(f'vehicle {name} must be finite and in [{lo:g}, {hi:g}] {unit}, '
                              f'got {val!r}')
-    dur = default_duration(model, v, x0) if duration_s is None else float(duration_s)
+    x_last = x0 if convoy is None else min(r['start_x'] for r in convoy)
+    v_min = v if convoy is None else min(r['speed'] for r in convoy)
+    dur = default_duration(model, v_min, x_last) if duration_s is None else float(duration_s)
     if not math.isfinite(dur) or dur <= 0.0 or dur > 86400.0:
         raise InputError(f'duration must be in (0, 86400] s, got {duration_s!r}')
     state = equilibrium_state(model, vehicle_x=x0, vehicle_speed=v, vehicle_mass=m)
+    if convoy is not None and len(convoy) > 1:
+        state.extra_vehicles = np.array([[r['start_x'], r['speed'], 0.0, r['mass'],
+                                          r['footprint']] for r in convoy[1:]])
     n_steps = int(round(dur / model.dt))
     N1 = model.pontoons + 1
     K = n_steps + 1 if keep_history else 1
@@ -111,6 +166,7 @@ def simulate(model, *, speed_m_s: float | None = None, mass_kg: float | None = N
             'wall_time_s': wall,
             'real_time_factor': (n_steps * model.dt / wall) if wall > 0 else None,
             'max_hinges_at_stops': max_stops, 'buoyancy': model.buoyancy,
+            **({'vehicles': len(convoy)} if convoy is not None else {}),
             'damping_model': model.damping_model,
         },
         'model': model.to_dict(),

@@ -34,10 +34,18 @@ def crossing_duration(model, speed_m_s: float, tail_s: float = 0.5) -> float:
     return max(model.bridge_length - model.vehicle_start_x, 0.0) / speed_m_s + tail_s
 
 
-def run_point(model, speed_m_s: float, mass_kg: float, node: int, duration_s: float) -> dict:
-    """One grid point: a simulate run and its row."""
+def run_point(model, speed_m_s: float, mass_kg: float, node: int, duration_s: float,
+              vehicles=None) -> dict:
+    """One grid point: a simulate run and its row. ``vehicles``: a convoy
+    (:func:`simulate.parse_vehicles`), every vehicle at the grid's speed, the lead of the
+    grid's mass."""
+    if vehicles:
+        vehicles = [{**v, 'speed': speed_m_s, **({'mass': mass_kg} if i == 0 else {})}
+                    for i, v in enumerate(vehicles)]
+        duration_s += max(0.0, -min(float(v.get('start_x', 0.0)) for v in vehicles)) \
+            / speed_m_s
     r = simulate(model, speed_m_s=speed_m_s, mass_kg=mass_kg, duration_s=duration_s,
-                 keep_history=False)
+                 keep_history=False, vehicles=vehicles or None)
     s = r.summary
     return {'speed_m_s': speed_m_s, 'mass_kg': mass_kg, 'node': node,
             'node_accumulation_m': s['nodes'][node]['accumulation_m'],
@@ -68,15 +76,19 @@ def _values(values, name: str, unit: str, lo: float, hi: float) -> list[float]:
 
 
 def sweep(model, speeds_m_s, masses_kg, *, node: int = 6, tail_s: float = 0.5,
-          workers: int | None = None) -> list[dict]:
-    """Rows for every (mass, speed) pair, masses outer, speeds inner, in that order."""
+          workers: int | None = None, vehicles=None) -> list[dict]:
+    """Rows for every (mass, speed) pair, masses outer, speeds inner, in that order
+    (``vehicles``: a convoy, see :func:`run_point`)."""
     speeds = _values(speeds_m_s, 'speeds', 'm/s', 0.0, 100.0)
     masses = _values(masses_kg, 'masses', 'kg', 0.0, 1.0e7)
     if isinstance(node, bool) or not isinstance(node, int) or not 0 <= node <= model.pontoons:
         raise InputError(f'node must be an integer in 0..{model.pontoons}, got {node!r}')
     if len(speeds) * len(masses) > 10000:
         raise InputError(f'grid of {len(speeds) * len(masses)} points is too large (max 10000)')
-    jobs = [(model, v, m, node, crossing_duration(model, v, tail_s))
+    if vehicles is not None:
+        from floating_bridge_twin.analysis.simulate import parse_vehicles
+        parse_vehicles(vehicles, model, speeds[0])       # checked once, here
+    jobs = [(model, v, m, node, crossing_duration(model, v, tail_s), vehicles)
             for m in masses for v in speeds]
     n = workers or os.cpu_count() or 1
     if n <= 1 or len(jobs) == 1:

@@ -75,8 +75,9 @@ def _cmd_sweep(args) -> int:
     from floating_bridge_twin.analysis.sweep import sweep, write_csv, write_markdown
     from floating_bridge_twin.viz.sweep_plot import write_plot
     model = _model(args)
+    from floating_bridge_twin.cli.main import _vehicles
     rows = sweep(model, _floats(args.speeds, 'speeds'), _floats(args.masses, 'masses'),
-                 node=args.node, workers=args.workers)
+                 node=args.node, workers=args.workers, vehicles=_vehicles(args))
     out = Path(args.out)
     paths = [write_csv(rows, out / 'sweep.csv'), write_markdown(rows, out / 'sweep.md'),
              write_plot(rows, out / 'sweep.png')]
@@ -107,6 +108,8 @@ def _add(sub) -> None:
                    help='override vehicle.model')
     s.add_argument('--damping-model', choices=['critical_fraction', 'per_unit_mass'],
                    help='override hydro.damping_model')
+    s.add_argument('--vehicles', help='convoy YAML (as simulate --vehicles): every vehicle '
+                   'at the grid speed, the lead of the grid mass')
     s.set_defaults(func=_cmd_sweep)
 
 

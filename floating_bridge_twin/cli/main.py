@@ -35,7 +35,7 @@ def _cmd_simulate(args) -> int:
     if args.vehicle_model is not None:
         model = model.replace(vehicle_model=args.vehicle_model)
     res = simulate(model, speed_m_s=args.speed, mass_kg=args.mass, duration_s=args.duration,
-                   keep_history=args.csv is not None)
+                   keep_history=args.csv is not None, vehicles=_vehicles(args))
     if args.csv:
         write_csv(res, args.csv)
         res.summary['run']['csv'] = str(args.csv)
@@ -43,6 +43,20 @@ def _cmd_simulate(args) -> int:
     json.dump(res.summary, sys.stdout, indent=2)
     sys.stdout.write('\n')
     return 0
+
+
+def _vehicles(args):
+    """The convoy of ``--vehicles FILE.yaml`` (a mapping whose ``vehicles`` is the list,
+    lead first), or None."""
+    if getattr(args, 'vehicles', None) is None:
+        return None
+    from floating_bridge_twin.core.config import load_yaml_mapping
+    from floating_bridge_twin.core.errors import InputError
+    data = load_yaml_mapping(args.vehicles)
+    if 'vehicles' not in data:
+        raise InputError(f'{args.vehicles}: no vehicles list (vehicles: [{{mass: kg, '
+                         f'start_x: m}}, ...])')
+    return data['vehicles']
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -60,6 +74,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument('--dt', type=float, help='override solver.dt, s')
     s.add_argument('--vehicle-model', choices=['moving_mass', 'moving_force'],
                    help='override vehicle.model')
+    s.add_argument('--vehicles', help='convoy YAML: a list of {mass: kg, start_x: m, '
+                   'speed: m/s, footprint: m} under the key vehicles, the lead first')
     s.set_defaults(func=_cmd_simulate)
     sub.add_parser('twin', help='run the ROS 2 twin node: floating-bridge-twin twin '
                                 '[--ros-args --params-file msg_config/twin_params.yaml ...]')

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 __all__ = ['FRAME_ID', 'INPUT_DEPTH', 'OUTPUT_DEPTH', 'Qos', 'Topic', 'TOPICS', 'INPUTS',
            'OUTPUTS', 'VEHICLE_INPUTS', 'TOPIC_TYPES', 'TOPIC_SPEED', 'TOPIC_POSITION',
            'TOPIC_MASS', 'TOPIC_CLOCK', 'TOPIC_POSES', 'TOPIC_DISP', 'TOPIC_MARKERS',
-           'TOPIC_WARNING', 'TOPIC_ADVISED', 'TOPIC_DIAG', 'topics_yaml', 'readme_table']
+           'TOPIC_WARNING', 'TOPIC_ADVISED', 'TOPIC_DIAG', 'TOPIC_VEHICLES', 'VEHICLES_FIELDS',
+           'topics_yaml', 'readme_table']
 
 #: ``header.frame_id`` of every stamped message of the contract (x along the bridge axis
 #: from its left end, y across, z up; m).
@@ -60,6 +61,9 @@ _OUT = Qos(OUTPUT_DEPTH)
 TOPIC_SPEED = 'vehicle/speed'
 TOPIC_POSITION = 'vehicle/position'
 TOPIC_MASS = 'vehicle/mass'
+TOPIC_VEHICLES = 'vehicles'
+#: Columns of a ``vehicles`` row.
+VEHICLES_FIELDS = ('id', 'x_m', 'speed_m_s', 'mass_kg')
 TOPIC_CLOCK = '/clock'
 TOPIC_POSES = 'bridge/pontoon_poses'
 TOPIC_DISP = 'bridge/node_displacements'
@@ -76,6 +80,12 @@ INPUTS = (
           'between fixes the twin advances the vehicle with the last speed'),
     Topic(TOPIC_MASS, 'std_msgs/msg/Float64', 'in', _IN, '', 'any',
           'kg (> 0); otherwise the `vehicle_mass` parameter'),
+    Topic(TOPIC_VEHICLES, 'std_msgs/msg/Float64MultiArray', 'in', _IN, '', 'any',
+          'a convoy: K rows of (`id`, `x_m` m along the deck, `speed_m_s` m/s, `mass_kg` kg), '
+          "row-major, layout dims 'vehicle' (K) and 'field' (4); taken at its arrival; each "
+          'vehicle is advanced with its speed until the next message; the lead (largest x) '
+          'is the twin\'s own vehicle unless `vehicle/position` is live, then all rows are '
+          'the others; dropped after `stale_after_s`'),
     Topic(TOPIC_CLOCK, 'rosgraph_msgs/msg/Clock', 'in', _OUT, '', 'publisher',
           'only with `use_sim_time` (published by `play`; the twin subscribes through '
           "rclpy's time source, best effort, depth 1)"),
@@ -91,15 +101,21 @@ OUTPUTS = (
     Topic(TOPIC_WARNING, 'diagnostic_msgs/msg/DiagnosticArray', 'out',
           Qos(1, durability='transient_local'), FRAME_ID,
           'markers_hz and on every level change',
-          'level OK/WARN/ERROR/STALE, message, key/values with units in their names '
-          '(`accumulation_m`, `accumulation_x_m`, `accumulation_ahead_m`, '
+          'level OK/WARN/ERROR/STALE from the crossing class (normal OK, caution and risk '
+          'WARN, halt ERROR), message (why), key/values with units in their names '
+          '(`crossing_class`, `class_quantity`, `dynamic_excess_ahead_m`, '
+          '`max_grade_percent`, `min_freeboard_m`, `min_keel_depth_m`, `hinge_impact_rad_s`, '
+          '`doctrine_spacing_m`, `vehicles`, `accumulation_level`, '
+          '`accumulation_m`, `accumulation_x_m`, `accumulation_ahead_m`, '
           '`deck_grade_percent`, `pontoons_emerged`, `pontoons_awash`, `hinges_at_stops`, '
           '`vehicle_x_m`, `max_grade_ahead_percent`, `wave_speed_ratio`, '
           '`advised_speed_m_s`, `predicted_accumulation_m`, `advice_feasible`, '
-          '`advice_age_s`); transient-local: a late subscriber gets the current one'),
-    Topic(TOPIC_ADVISED, 'std_msgs/msg/Float64', 'out', _OUT, '', 'with bridge/wave_warning',
+          '`advice_class`, `advice_reason`, `advice_age_s`); transient-local: a late '
+          'subscriber gets the current one'),
+    Topic(TOPIC_ADVISED, 'std_msgs/msg/Float64', 'out', _OUT, '',
+          'with bridge/wave_warning, once computed',
           'm/s: the highest speed, down to a floor of 1 m/s, predicted over 3 s to keep the '
-          'uplift ahead below `warn_accumulation_m`'),
+          'crossing class normal; nothing is published before the first advice'),
     Topic(TOPIC_DIAG, 'diagnostic_msgs/msg/DiagnosticArray', 'out', _OUT, FRAME_ID, '1 Hz',
           'node health: `step_time_us`, `tick_time_max_us`, `tick_time_p50_us` / '
           '`tick_time_p99_us` (last 1000 ticks), `ticks`, `overruns` (ticks longer than the '

@@ -14,6 +14,7 @@ meaning are in the contract and the README.
 from __future__ import annotations
 
 import gc
+import math
 import sys
 
 import rclpy
@@ -34,7 +35,8 @@ from floating_bridge_twin.core.model import BridgeModel
 from floating_bridge_twin.io.bag_input import read_vehicle_bag
 from floating_bridge_twin.io.contract import (OUTPUTS, TOPIC_ADVISED, TOPIC_DIAG, TOPIC_DISP,
                                               TOPIC_MARKERS, TOPIC_POSES, TOPIC_POSITION,
-                                              TOPIC_WARNING, TOPICS, VEHICLE_INPUTS)
+                                              TOPIC_VEHICLES, TOPIC_WARNING, TOPICS,
+                                              VEHICLE_INPUTS)
 from floating_bridge_twin.ros import convert as rc
 from floating_bridge_twin.ros.params import declare_all
 from floating_bridge_twin.ros.qos import topic_qos
@@ -84,6 +86,9 @@ class TwinNode(Node):
                 _MSG[TOPICS[t].type], t, lambda msg, t=t: self._on_input(t, msg),
                 topic_qos(t, depth)) for t in VEHICLE_INPUTS}
             self._in_names = {t: s.topic_name for t, s in subs.items()}
+            self._vehicles_sub = self.create_subscription(
+                _MSG[TOPICS[TOPIC_VEHICLES].type], TOPIC_VEHICLES, self._on_vehicles,
+                topic_qos(TOPIC_VEHICLES, depth))
         record_path = self._value('record_path')
         if record_path:
             self._open_recording(record_path)
@@ -162,15 +167,17 @@ class TwinNode(Node):
         self._send(TOPIC_DISP, rc.displacements_cdr(m, o.q), now)
         w = o.warning
         if w is not None:
-            msg = rc.wave_warning_msg(o.assessment, now, advised_speed_m_s=o.advised_speed_m_s,
-                                      extra=w.extra)
+            # no advised speed goes out before one has been computed (nan until then)
+            adv = o.advised_speed_m_s if math.isfinite(o.advised_speed_m_s) else None
+            msg = rc.wave_warning_msg(o.assessment, now, advised_speed_m_s=adv, extra=w.extra)
             if w.stale:
                 rc.mark_stale(msg, w.stale, w.stale_message)
             self._send(TOPIC_WARNING, msg, now)
             if w.changed:
                 self.get_logger().info(f'wave warning {LEVEL_TEXT[w.level]}: '
                                        f'{msg.status[0].message}')
-            self._send(TOPIC_ADVISED, Float64(data=float(o.advised_speed_m_s)), now)
+            if adv is not None:
+                self._send(TOPIC_ADVISED, Float64(data=float(adv)), now)
         if o.markers:
             self._send(TOPIC_MARKERS, rc.markers_cdr(m, o.q, o.vehicle_x_m, o.has_vehicle, now,
                                                      o.assessment.level, o.kin), now)
@@ -194,6 +201,10 @@ class TwinNode(Node):
                                   msg.header.frame_id)
         else:
             self.runtime.on_input(topic, now, float(msg.data), now)
+
+    def _on_vehicles(self, msg):
+        """A ``vehicles`` message (a convoy, io/contract.py): given to the twin."""
+        self.runtime.on_vehicles(self.get_clock().now().nanoseconds, list(msg.data))
 
     # ------------------------------------------------------------------ recording
     def _open_recording(self, record_path: str):

@@ -39,7 +39,7 @@ WORKER_NICE = 10
 def _serve(conn, model_dict: dict) -> None:
     """The child's loop: one advice per request until the pipe closes or None comes."""
     # imported here, in the child: its own import of the prediction code
-    from floating_bridge_twin.analysis.prediction import advise
+    from floating_bridge_twin.analysis.prediction import AdviceJob, cached_table, table_for
     # Ctrl-C reaches the whole process group: the child leaves it to the node, which
     # then closes the pipe (no KeyboardInterrupt traceback from here)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -48,6 +48,13 @@ def _serve(conn, model_dict: dict) -> None:
     except OSError:
         pass
     model = BridgeModel.from_dict(model_dict, source='advice worker')
+    parent = os.getppid()
+
+    def orphaned() -> bool:
+        # the parent died (reparented) or closed the pipe (EOF or None pending): stop
+        # a long computation instead of finishing it for nobody
+        return os.getppid() != parent or conn.poll(0)
+
     while True:
         try:
             msg = conn.recv()
@@ -57,7 +64,20 @@ def _serve(conn, model_dict: dict) -> None:
             return
         state, kw = msg
         try:
-            out = ('ok', advise(model, state, **kw))
+            if kw.get('limits') is not None and kw.get('table') is None:
+                # class-based advice: the static table of this mass, built once here
+                tbl = cached_table(model, state.vehicle_mass)
+                if tbl is None:
+                    tbl = table_for(model, state.vehicle_mass, build=False)
+                    for i, _ in enumerate(tbl.fill()):
+                        if i % 20 == 0 and orphaned():
+                            return
+                kw = {**kw, 'table': tbl}
+            job = AdviceJob(model, state, **kw)
+            while job.run(200) is None:
+                if orphaned():
+                    return
+            out = ('ok', job.result)
         except BridgeTwinError as err:
             out = ('error', f'{type(err).__name__}: {err}')
         except Exception as err:              # noqa: BLE001 - reported, the node goes on

@@ -38,10 +38,11 @@ class SpeedAdvisor:
     def __init__(self, *, threshold_m: float, floor_m_s: float = 1.0, horizon_s: float = 3.0,
                  lookahead_m: float = 30.0, dt_s: float | None = 0.004, tol_m_s: float = 0.25,
                  margin_m: float = 0.002, worker=None, min_interval_s: float = 0.0,
-                 max_duty: float = 1.0):
+                 max_duty: float = 1.0, limits=None):
         self.threshold_m, self.floor_m_s, self.horizon_s = threshold_m, floor_m_s, horizon_s
         self.lookahead_m, self.dt_s, self.tol_m_s = lookahead_m, dt_s, tol_m_s
         self.margin_m = margin_m
+        self.limits = limits          # ClassLimits: class-based advice (prediction.py)
         self.job: AdviceJob | None = None
         self.last: Advice | None = None
         self.completed = 0
@@ -61,7 +62,7 @@ class SpeedAdvisor:
     def _kwargs(self) -> dict:
         return dict(threshold_m=self.threshold_m, floor_m_s=self.floor_m_s,
                     horizon_s=self.horizon_s, lookahead_m=self.lookahead_m, dt_s=self.dt_s,
-                    tol_m_s=self.tol_m_s, margin_m=self.margin_m)
+                    tol_m_s=self.tol_m_s, margin_m=self.margin_m, limits=self.limits)
 
     def _tick_worker(self, state: State):
         res = self.worker.poll()
@@ -81,14 +82,12 @@ class SpeedAdvisor:
             self.worker.submit(state, **self._kwargs())
         return self.last
 
-    def tick(self, model, state: State, wall_budget_s: float, max_steps: int = 1 << 30):
+    def tick(self, model, state: State, wall_budget_s: float, max_steps: int = 1 << 30,
+             table=None):
         if self.worker is not None:
             return self._tick_worker(state)
         if self.job is None:
-            self.job = AdviceJob(model, state, threshold_m=self.threshold_m,
-                                 floor_m_s=self.floor_m_s, horizon_s=self.horizon_s,
-                                 lookahead_m=self.lookahead_m, dt_s=self.dt_s,
-                                 tol_m_s=self.tol_m_s, margin_m=self.margin_m)
+            self.job = AdviceJob(model, state, **self._kwargs(), table=table)
             self.job.step_s_sum, self.job.step_s_n = self._step_s
         if wall_budget_s > 0.0:
             job = self.job
@@ -103,17 +102,18 @@ class SpeedAdvisor:
         return math.nan if self.last is None else t_s - self.last.state_t_s
 
     def advised_speed(self, model, state: State, speed_m_s: float, has_vehicle: bool,
-                      wall_budget_s: float, max_steps: int = 1 << 30) -> float:
-        """The node's advised speed (m/s): the latest advice, or the current speed while
-        there is none, no vehicle, or the vehicle has left the bridge (no job then)."""
+                      wall_budget_s: float, max_steps: int = 1 << 30, table=None) -> float:
+        """The node's advised speed (m/s): the latest advice; nan (nothing to publish)
+        before one has been computed, with no vehicle, or once the vehicle has left the
+        bridge (no job then)."""
         v = abs(float(speed_m_s)) if math.isfinite(speed_m_s) else 0.0
         if not has_vehicle or not state.is_finite() or state.vehicle_x > model.bridge_length:
             self.job = None
-            return v
+            return math.nan
         live = state.copy()
         live.vehicle_speed = v
-        res = self.tick(model, live, wall_budget_s, max_steps)
-        return v if res is None else min(res.advised_speed_m_s, max(v, res.floor_m_s))
+        res = self.tick(model, live, wall_budget_s, max_steps, table)
+        return math.nan if res is None else min(res.advised_speed_m_s, max(v, res.floor_m_s))
 
     def keys(self, t_s: float) -> dict:
         """Key/values (units in the names) for the wave warning message."""
@@ -125,4 +125,11 @@ class SpeedAdvisor:
                 'predicted_accumulation_m': float(a.predicted_at_current_m),
                 'predicted_at_advised_m': float(a.predicted_at_advised_m),
                 'prediction_horizon_s': float(self.horizon_s),
-                'advice_floor_m_s': float(a.floor_m_s)}
+                'advice_floor_m_s': float(a.floor_m_s),
+                'advice_class': _class_name(a.crossing_class),
+                'advice_reason': a.reason or 'none'}
+
+
+def _class_name(c: int) -> str:
+    from floating_bridge_twin.analysis.crossing import CLASS_NAMES
+    return CLASS_NAMES.get(c, '?')

@@ -34,6 +34,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from floating_bridge_twin.analysis.crossing import ClassRule, ImpactMonitor, Quantities
 from floating_bridge_twin.analysis.detector import ERROR, OK, WARN, Assessment
 from floating_bridge_twin.core.engines import step
 from floating_bridge_twin.core.errors import BridgeTwinError, InputError, NumericalError
@@ -44,6 +45,7 @@ from floating_bridge_twin.io.contract import (FRAME_ID, TOPIC_MASS, TOPIC_POSITI
                                               VEHICLE_INPUTS)
 from floating_bridge_twin.runtime.advice_worker import AdviceWorker
 from floating_bridge_twin.runtime.advisor import SpeedAdvisor
+from floating_bridge_twin.runtime.crossing_monitor import CrossingMixin
 from floating_bridge_twin.runtime.health import Status, node_health
 from floating_bridge_twin.runtime.input_guard import InputGuard
 from floating_bridge_twin.runtime.log import LimitedLog, python_log
@@ -131,7 +133,7 @@ class TickResult:
     dropped: int = 0
 
 
-class Twin:
+class Twin(CrossingMixin):
     """The floating-bridge twin as a running program.
 
     :param model: the bridge model.
@@ -159,9 +161,18 @@ class Twin:
         self.detector = WaveDetector(self.p['warn_accumulation_m'],
                                      self.p['error_accumulation_m'], self.p['lookahead_m'],
                                      hold_s=DETECTOR_HOLD_S)
+        self.classes = ClassRule()
+        self.impacts = ImpactMonitor()
+        self.static_table = None               # StaticTable of the vehicle's mass
+        self._static_build = None            # (mass kg, table, generator) being built
+        self.last_quantities = Quantities()
+        self._accumulation_level = OK
+        self.convoy = None                     # (clock ns, rows (K, 4)) of `vehicles`
+        self.convoy_received = self.convoy_rejected = 0
         self.advisor = SpeedAdvisor(threshold_m=self.p['warn_accumulation_m'],
                                     floor_m_s=ADVICE_FLOOR_M_S, horizon_s=ADVICE_HORIZON_S,
-                                    lookahead_m=self.p['lookahead_m'], dt_s=ADVICE_DT_S)
+                                    lookahead_m=self.p['lookahead_m'], dt_s=ADVICE_DT_S,
+                                    limits=self.classes.limits)
         self._from_bag = input_events is not None
         self._bag_events = list(input_events or ())
         self._bag_start_ns = int(input_start_ns)
@@ -213,6 +224,8 @@ class Twin:
         self._last_fix_ns = None
         self.detector.reset()
         self.advisor.reset()
+        self.classes.reset()
+        self.impacts = ImpactMonitor()
 
     def _warm_up(self) -> None:
         """One core step with a vehicle on a scratch copy of the state: a compiled engine
@@ -363,7 +376,11 @@ class Twin:
                     st.vehicle_speed = e.speed_m_s
                     st.vehicle_mass = e.mass_kg
                 self.has_vehicle = e.has_position
+                if self.convoy is not None or st.extra_vehicles.shape[0]:
+                    self.has_vehicle |= self._apply_convoy(t_ns, e.has_position)
+                self.impacts.before(st)
                 step(m, st)
+                self.impacts.after(st)
                 done += 1
         except NumericalError as err:
             res.kind, res.numerical = 'numerical', self._on_numerical_error(err, now_ns)
@@ -447,14 +464,20 @@ class Twin:
             else:
                 slack = ADVICE_DEADLINE_FRACTION * self.period_s - (self._wall() - tick_start_s)
                 adv_wall = min(adv_wall, slack)        # <= 0: no advice step this tick
-        adv = self.advisor.advised_speed(m, st, speed, has, adv_wall, adv_steps)
+        adv_wall = self._build_static(st, has, adv_wall)
+        table = self.static_table if self._table_fits(st) else None
+        qs = self._classify(a, st, has, table)
+        # time-sliced advice without the table yet: the excess is unknown to it (the
+        # other quantities count); the worker builds its own table
+        adv = self.advisor.advised_speed(m, st, speed, has, adv_wall, adv_steps, table)
         periodic = self._due('_last_warning_ns', now_ns, 1.0 / self.p['markers_hz'])
         stale = self._stale_inputs(now_ns)
         level = STALE if stale else a.level
         warning = None
         if periodic or level != self._last_level:
             changed = level != self._last_level and self._last_level is not None
-            warning = WaveWarning(level, changed, self.advisor.keys(st.t), stale,
+            extra = {**self._class_keys(qs, table), **self.advisor.keys(st.t)}
+            warning = WaveWarning(level, changed, extra, stale,
                                   self._stale_message(stale, now_ns, a) if stale else '')
             self._last_level = level
         markers = self._due('_last_markers_ns', now_ns, 1.0 / self.p['markers_hz'])

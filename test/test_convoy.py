@@ -1,0 +1,86 @@
+"""Convoys in the core: K moving masses (or forces), each with its footprint, in both engines.
+
+A convoy of one must be today's single vehicle bit for bit (test_golden holds the single
+vehicle itself); the loads of several vehicles must add.
+"""
+
+import numpy as np
+import pytest
+
+from floating_bridge_twin.analysis.crossing_run import column_state
+from floating_bridge_twin.core.engines import step
+from floating_bridge_twin.core.errors import InputError
+from floating_bridge_twin.core.model import BridgeModel
+from floating_bridge_twin.core.state import State, equilibrium_state
+
+ENGINES = ('reference', 'fast')
+
+
+def _model(engine, **kw):
+    return BridgeModel(pontoons=4, hinge_play=0.01 * np.pi, engine=engine, dt=0.002,
+                       left_end={'stiffness': 1e7, 'damping': 2e5}, **kw)
+
+
+def _run(m, s, n=400):
+    for _ in range(n):
+        step(m, s)
+    return s
+
+
+@pytest.mark.parametrize('engine', ENGINES)
+@pytest.mark.parametrize('kw', [dict(), dict(vehicle_footprint=4.0),
+                                dict(vehicle_model='moving_force')])
+def test_convoy_of_one_is_the_single_vehicle_bit_for_bit(engine, kw):
+    """The column API with one vehicle, and a column whose other vehicles are massless
+    or still off the bridge (behind the left end), give the very same q, dq and stop
+    sides as the plain single-vehicle state, to the bit, over 400 steps crossing a
+    hinge (kink impulses, landing from the shore included)."""
+    m = _model(engine, **kw)
+    one = _run(m, equilibrium_state(m, vehicle_x=-0.05, vehicle_speed=8.0,
+                                    vehicle_mass=50000.0))
+    for masses, spacing in (([50000.0], np.nan), ([50000.0, 0.0, 0.0], 3.0),
+                            ([50000.0, 40000.0], 100.0)):
+        c = _run(m, column_state(m, 8.0, masses, spacing, lead_x_m=-0.05))
+        assert c.extra_vehicles.shape == (len(masses) - 1, 5)
+        np.testing.assert_array_equal(c.q, one.q)
+        np.testing.assert_array_equal(c.dq, one.dq)
+        np.testing.assert_array_equal(c.stop_side, one.stop_side)
+
+
+@pytest.mark.parametrize('engine', ENGINES)
+def test_two_halves_at_one_place_are_one_vehicle(engine):
+    """Two moving masses of 25 t at the same place and speed load the bridge as one
+    of 50 t (the loads and the vehicle mass matrix add): same motion to 1e-9 m."""
+    m = _model(engine)
+    one = _run(m, equilibrium_state(m, vehicle_x=2.0, vehicle_speed=5.0, vehicle_mass=50000.0))
+    two = equilibrium_state(m, vehicle_x=2.0, vehicle_speed=5.0, vehicle_mass=25000.0)
+    two.extra_vehicles = np.array([[2.0, 5.0, 0.0, 25000.0, 0.0]])
+    _run(m, two)
+    np.testing.assert_allclose(two.q, one.q, atol=1e-9)
+    assert two.extra_vehicles[0, 0] == pytest.approx(two.vehicle_x)
+
+
+def test_engines_agree_on_a_column():
+    """A column of three (point, footprint and heavier) crossing together: the reference
+    (dense, homogeneous matrices) and the fast (O(N) recursion) engines agree to 1e-8."""
+    out = []
+    for engine in ENGINES:
+        m = _model(engine)
+        s = column_state(m, 6.0, [50000.0, 30000.0, 70000.0], 6.0, lead_x_m=12.0)
+        s.extra_vehicles[0, 4] = 3.0
+        out.append(_run(m, s, 300))
+    np.testing.assert_allclose(out[0].q, out[1].q, atol=1e-8)
+    np.testing.assert_array_equal(out[0].extra_vehicles, out[1].extra_vehicles)
+
+
+def test_vehicle_rows_are_validated():
+    """Bad convoy rows are one-line InputErrors naming the field and the unit."""
+    m = _model('fast')
+    with pytest.raises(InputError, match='mass must be >= 0 kg'):
+        State(0.0, np.zeros(m.n_coordinates), np.zeros(m.n_coordinates), 0.0, 1.0, 1.0,
+              extra_vehicles=[[1.0, 1.0, 0.0, -5.0, 0.0]])
+    with pytest.raises(InputError, match='finite'):
+        State(0.0, np.zeros(m.n_coordinates), np.zeros(m.n_coordinates), 0.0, 1.0, 1.0,
+              extra_vehicles=[[np.nan, 1.0, 0.0, 5.0, 0.0]])
+    with pytest.raises(InputError, match='spacing_m'):
+        column_state(m, 3.0, [1.0, 2.0], 0.0)

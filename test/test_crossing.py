@@ -1,0 +1,114 @@
+"""Crossing classes: thresholds with hysteresis, the classes of real crossings, the advice
+and the column spacing that keep a crossing normal.
+
+Bridges (coarse step 4 ms, 8 bays, so a test runs in seconds): ``reference``, the
+reference pontoons (msg_config/reference_50t.yaml) on 8 bays (wave speed 18.6 m/s);
+``slow``, the same with added heave mass 10 m and added pitch inertia 20 I (wave
+speed 4.15 m/s, analysis/linear.py), a bridge built to have a slow wave.
+"""
+
+import math
+
+import pytest
+
+from floating_bridge_twin.analysis.crossing import (CAUTION, HALT, NORMAL, RISK, ClassLimits,
+                                                    ClassRule, Quantities, classify)
+from floating_bridge_twin.analysis.crossing_run import (advise_speed, run_crossing,
+                                                        spacing_table)
+from floating_bridge_twin.analysis.linear import analyse
+from floating_bridge_twin.analysis.static_table import StaticTable
+from floating_bridge_twin.core.config import config_dir
+from floating_bridge_twin.core.errors import ConfigError
+from floating_bridge_twin.core.model import BridgeModel
+
+MASS = 50000.0
+
+
+def _bridge(**kw):
+    m = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml')
+    return m.replace(pontoons=8, dt=0.004, **kw)
+
+
+@pytest.fixture(scope='module')
+def reference():
+    m = _bridge()
+    return m, StaticTable.for_model(m, [MASS])
+
+
+@pytest.fixture(scope='module')
+def slow():
+    m = _bridge(added_mass_coefficient=10.0, added_pitch_inertia_coefficient=20.0)
+    return m, StaticTable.for_model(m, [MASS])
+
+
+def test_levels_switch_at_thresholds_with_hysteresis():
+    """Each quantity puts the crossing in the class of the highest threshold it reaches,
+    at once; the class falls only after every quantity has stayed below the threshold
+    minus its band for hold_s (a dip into the band, or a short dip, keeps it)."""
+    lim = ClassLimits(hold_s=1.0)
+    r = ClassRule(lim)
+    seq = [(0.0, 0.039, NORMAL), (0.1, 0.040, CAUTION), (0.2, 0.035, CAUTION),
+           (0.3, 0.029, CAUTION), (0.8, 0.029, CAUTION), (0.9, 0.041, CAUTION),
+           (1.0, 0.020, CAUTION), (1.9, 0.020, CAUTION), (2.0, 0.020, NORMAL),
+           (2.1, 0.081, RISK), (2.2, 0.150, HALT), (2.3, 0.0, HALT), (3.3, 0.0, NORMAL)]
+    got = [r.update(Quantities(excess_ahead_m=e), t) for t, e, _ in seq]
+    assert got == [c for _, _, c in seq]
+    # a quantity where smaller is worse: freeboard 0.30 / 0.15 / 0.0 m, band 5 cm
+    r = ClassRule(ClassLimits(hold_s=0.0))
+    fb = [(0.31, NORMAL), (0.30, CAUTION), (0.33, CAUTION), (0.36, NORMAL), (0.15, RISK),
+          (-0.01, HALT), (0.04, HALT), (0.06, RISK)]
+    got = [r.update(Quantities(freeboard_m=f), i * 0.1) for i, (f, _) in enumerate(fb)]
+    assert got == [c for _, c in fb]
+    c, which, why = classify(Quantities(impact_rad_s=1.2, grade_percent=6.5), ClassLimits())
+    assert (c, which) == (RISK, 'impact_rad_s') and 'hinge-stop impact 1.20 rad/s' in why
+    with pytest.raises(ConfigError, match='crossing.freeboard_m thresholds must decrease'):
+        ClassLimits(freeboard_m=(0.0, 0.15, 0.30))
+
+
+def test_reference_bridge_3_ms_is_normal_and_a_faster_crossing_is_not(reference):
+    """Reference pontoons, 50 t: the whole 3 m/s crossing is normal (the wave warning
+    OK: dynamic excess < 4 cm, hinge impacts < 0.5 rad/s); at 6 m/s the dynamic excess
+    grows (to 5.6 cm on the 15-bay bridge) and the crossing is caution (WARN)."""
+    m, table = reference
+    slow_run = run_crossing(m, table, 3.0, [MASS], every=5)
+    assert slow_run['class'] == NORMAL, slow_run['reason']
+    fast_run = run_crossing(m, table, 6.0, [MASS], every=5)
+    assert fast_run['class'] >= CAUTION, fast_run
+    assert fast_run['max']['excess_ahead_m'] > slow_run['max']['excess_ahead_m'] + 0.01
+    assert fast_run['max']['excess_ahead_m'] >= ClassLimits().excess_ahead_m[0]
+
+
+def test_slow_wave_bridge_warns_as_the_speed_nears_its_wave(slow):
+    """The slow-wave bridge (4.15 m/s): 1 m/s is normal; at 3 m/s (0.72 of the wave
+    speed) the dynamic excess ahead itself passes the caution threshold."""
+    m, table = slow
+    assert analyse(m)['wave_speed_m_s'] == pytest.approx(4.15, abs=0.05)
+    ok = run_crossing(m, table, 1.0, [MASS], every=5)
+    assert ok['class'] == NORMAL, ok['reason']
+    warn = run_crossing(m, table, 3.0, [MASS], every=5)
+    assert warn['class'] == CAUTION and 'dynamic excess ahead' in warn['reason'], warn
+
+
+def test_advised_speed_stays_normal_in_the_full_step_run(slow):
+    """The offline advice on the slow-wave bridge (bisection of whole crossings at the
+    4 ms step, tolerance 0.5 m/s) is feasible, and a crossing at the advised speed with
+    half the step (2 ms) stays normal, while half a m/s faster does not."""
+    m, table = slow
+    adv = advise_speed(m, table, MASS, floor_m_s=1.0, top_m_s=4.0, tol_m_s=0.5)
+    v = adv['advised_speed_m_s']
+    assert adv['feasible'] and 1.0 <= v < 4.0, adv
+    fine = run_crossing(m.replace(dt=0.002), table, v, [MASS], every=10)
+    assert fine['class'] == NORMAL, (v, fine['reason'])
+    over = run_crossing(m, table, v + 0.5, [MASS], every=5, stop_at_class=CAUTION)
+    assert over['class'] != NORMAL, (v, over)
+
+
+def test_column_spacing_advice_holds_at_it_and_not_at_half(reference):
+    """Three 50 t vehicles at 3 m/s on the reference pontoons: the spacing table's
+    minimum spacing is the doctrine's 30.5 m (normal there), and at half of it the
+    column is not normal."""
+    m, table = reference
+    sp = spacing_table(m, table, 3.0, MASS, 3, (15.25, 30.5))
+    assert sp['min_spacing_m'] == 30.5, sp
+    half = [r for r in sp['rows'] if r['spacing_m'] == 15.25][0]
+    assert half['class'] != NORMAL and math.isfinite(half['max_excess_ahead_m']), half
