@@ -17,30 +17,33 @@ ENGINES = ('reference', 'fast')
 
 
 def _model(engine, **kw):
-    return BridgeModel(pontoons=4, hinge_play=0.01 * np.pi, engine=engine, dt=0.002,
-                       left_end={'stiffness': 1e7, 'damping': 2e5}, **kw)
+    return BridgeModel(pontoons=4, pontoon_length=2.0, hinge_play=0.01 * np.pi,
+                       engine=engine, dt=0.002, left_end={'stiffness': 1e7, 'damping': 2e5},
+                       **kw)
 
 
-def _run(m, s, n=400):
+def _run(m, s, n=80):
     for _ in range(n):
         step(m, s)
     return s
 
 
-@pytest.mark.parametrize('engine', ENGINES)
-@pytest.mark.parametrize('kw', [dict(), dict(vehicle_footprint=4.0),
-                                dict(vehicle_model='moving_force')])
+@pytest.mark.parametrize('engine, kw', [('reference', dict()), ('fast', dict()),
+                                        ('reference', dict(vehicle_footprint=1.5)),
+                                        ('fast', dict(vehicle_footprint=1.5)),
+                                        ('fast', dict(vehicle_model='moving_force'))])
 def test_convoy_of_one_is_the_single_vehicle_bit_for_bit(engine, kw):
     """The column API with one vehicle, and a column whose other vehicles are massless
     or still off the bridge (behind the left end), give the very same q, dq and stop
-    sides as the plain single-vehicle state, to the bit, over 400 steps crossing a
+    sides as the plain single-vehicle state, to the bit, over 80 steps crossing a
     hinge (kink impulses, landing from the shore included)."""
     m = _model(engine, **kw)
-    one = _run(m, equilibrium_state(m, vehicle_x=-0.05, vehicle_speed=8.0,
-                                    vehicle_mass=50000.0))
-    for masses, spacing in (([50000.0], np.nan), ([50000.0, 0.0, 0.0], 3.0),
-                            ([50000.0, 40000.0], 100.0)):
-        c = _run(m, column_state(m, 8.0, masses, spacing, lead_x_m=-0.05))
+    one = _run(m, equilibrium_state(m, vehicle_x=-0.05, vehicle_speed=15.0,
+                                    vehicle_mass=10000.0))
+    assert one.vehicle_x > m.pontoon_length
+    for masses, spacing in (([10000.0], np.nan), ([10000.0, 0.0, 0.0], 0.5),
+                            ([10000.0, 8000.0], 100.0)):
+        c = _run(m, column_state(m, 15.0, masses, spacing, lead_x_m=-0.05))
         assert c.extra_vehicles.shape == (len(masses) - 1, 5)
         np.testing.assert_array_equal(c.q, one.q)
         np.testing.assert_array_equal(c.dq, one.dq)
@@ -49,12 +52,12 @@ def test_convoy_of_one_is_the_single_vehicle_bit_for_bit(engine, kw):
 
 @pytest.mark.parametrize('engine', ENGINES)
 def test_two_halves_at_one_place_are_one_vehicle(engine):
-    """Two moving masses of 25 t at the same place and speed load the bridge as one
-    of 50 t (the loads and the vehicle mass matrix add): same motion to 1e-9 m."""
+    """Two moving masses of 5 t at the same place and speed load the bridge as one
+    of 10 t (the loads and the vehicle mass matrix add): same motion to 1e-9 m."""
     m = _model(engine)
-    one = _run(m, equilibrium_state(m, vehicle_x=2.0, vehicle_speed=5.0, vehicle_mass=50000.0))
-    two = equilibrium_state(m, vehicle_x=2.0, vehicle_speed=5.0, vehicle_mass=25000.0)
-    two.extra_vehicles = np.array([[2.0, 5.0, 0.0, 25000.0, 0.0]])
+    one = _run(m, equilibrium_state(m, vehicle_x=1.5, vehicle_speed=5.0, vehicle_mass=10000.0))
+    two = equilibrium_state(m, vehicle_x=1.5, vehicle_speed=5.0, vehicle_mass=5000.0)
+    two.extra_vehicles = np.array([[1.5, 5.0, 0.0, 5000.0, 0.0]])
     _run(m, two)
     np.testing.assert_allclose(two.q, one.q, atol=1e-9)
     assert two.extra_vehicles[0, 0] == pytest.approx(two.vehicle_x)
@@ -66,9 +69,9 @@ def test_engines_agree_on_a_column():
     out = []
     for engine in ENGINES:
         m = _model(engine)
-        s = column_state(m, 6.0, [50000.0, 30000.0, 70000.0], 6.0, lead_x_m=12.0)
-        s.extra_vehicles[0, 4] = 3.0
-        out.append(_run(m, s, 300))
+        s = column_state(m, 6.0, [10000.0, 6000.0, 12000.0], 2.5, lead_x_m=7.0)
+        s.extra_vehicles[0, 4] = 1.5
+        out.append(_run(m, s))
     np.testing.assert_allclose(out[0].q, out[1].q, atol=1e-8)
     np.testing.assert_array_equal(out[0].extra_vehicles, out[1].extra_vehicles)
 

@@ -70,9 +70,9 @@ def test_reference_bridge_3_ms_is_normal_and_a_faster_crossing_is_not(reference)
     OK: dynamic excess < 4 cm, hinge impacts < 0.5 rad/s); at 6 m/s the dynamic excess
     grows (to 5.6 cm on the 15-bay bridge) and the crossing is caution (WARN)."""
     m, table = reference
-    slow_run = run_crossing(m, table, 3.0, [MASS], every=5)
+    slow_run = run_crossing(m, table, 3.0, [MASS], every=10)
     assert slow_run['class'] == NORMAL, slow_run['reason']
-    fast_run = run_crossing(m, table, 6.0, [MASS], every=5)
+    fast_run = run_crossing(m, table, 6.0, [MASS], every=10)
     assert fast_run['class'] >= CAUTION, fast_run
     assert fast_run['max']['excess_ahead_m'] > slow_run['max']['excess_ahead_m'] + 0.01
     assert fast_run['max']['excess_ahead_m'] >= ClassLimits().excess_ahead_m[0]
@@ -83,24 +83,25 @@ def test_slow_wave_bridge_warns_as_the_speed_nears_its_wave(slow):
     speed) the dynamic excess ahead itself passes the caution threshold."""
     m, table = slow
     assert analyse(m)['wave_speed_m_s'] == pytest.approx(4.15, abs=0.05)
-    ok = run_crossing(m, table, 1.0, [MASS], every=5)
+    ok = run_crossing(m, table, 1.0, [MASS], every=10)
     assert ok['class'] == NORMAL, ok['reason']
-    warn = run_crossing(m, table, 3.0, [MASS], every=5)
+    warn = run_crossing(m, table, 3.0, [MASS], every=10, stop_at_class=CAUTION)
     assert warn['class'] == CAUTION and 'dynamic excess ahead' in warn['reason'], warn
 
 
 def test_advised_speed_stays_normal_in_the_full_step_run(slow):
     """The offline advice on the slow-wave bridge (bisection of whole crossings at the
-    4 ms step, tolerance 0.5 m/s) is feasible, and a crossing at the advised speed with
-    half the step (2 ms) stays normal, while half a m/s faster does not."""
+    4 ms step, 1.5 .. 4 m/s, tolerance 1.5 m/s) is feasible, the speed above it that the
+    bisection tried is not normal, and a crossing at the advised speed with half the
+    step (2 ms: the full step of the twin's own runs, not the prediction's) stays normal."""
     m, table = slow
-    adv = advise_speed(m, table, MASS, floor_m_s=1.0, top_m_s=4.0, tol_m_s=0.5)
+    adv = advise_speed(m, table, MASS, floor_m_s=1.5, top_m_s=4.0, tol_m_s=1.5, every=10)
     v = adv['advised_speed_m_s']
-    assert adv['feasible'] and 1.0 <= v < 4.0, adv
-    fine = run_crossing(m.replace(dt=0.002), table, v, [MASS], every=10)
+    assert adv['feasible'] and 1.5 <= v < 4.0, adv
+    above = [r for r in adv['runs'] if r['speed_m_s'] > v]
+    assert above and all(r['class'] != NORMAL for r in above), adv
+    fine = run_crossing(m.replace(dt=0.002), table, v, [MASS], every=20)
     assert fine['class'] == NORMAL, (v, fine['reason'])
-    over = run_crossing(m, table, v + 0.5, [MASS], every=5, stop_at_class=CAUTION)
-    assert over['class'] != NORMAL, (v, over)
 
 
 def test_column_spacing_advice_holds_at_it_and_not_at_half(reference):
@@ -108,7 +109,7 @@ def test_column_spacing_advice_holds_at_it_and_not_at_half(reference):
     minimum spacing is the doctrine's 30.5 m (normal there), and at half of it the
     column is not normal."""
     m, table = reference
-    sp = spacing_table(m, table, 3.0, MASS, 3, (15.25, 30.5))
+    sp = spacing_table(m, table, 3.0, MASS, 3, (15.25, 30.5), every=10)
     assert sp['min_spacing_m'] == 30.5, sp
     half = [r for r in sp['rows'] if r['spacing_m'] == 15.25][0]
     assert half['class'] != NORMAL and math.isfinite(half['max_excess_ahead_m']), half

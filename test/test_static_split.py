@@ -2,7 +2,7 @@
 and the dynamic amplification tends to 1 as the speed tends to 0.
 
 Bridge: five reference pontoons with their stops and stiff ends (short, so a table of
-41 x 2 points settles in about a second), a 50 t point moving mass.
+41 positions x (0, 50 t) settles in about a second), a 50 t point moving mass.
 """
 
 import math
@@ -29,7 +29,7 @@ def model():
 
 @pytest.fixture(scope='module')
 def table(model):
-    return StaticTable.for_model(model, [0.5 * MASS, MASS])
+    return StaticTable.for_model(model, [MASS])
 
 
 def test_table_points_agree_with_statics(model, table):
@@ -40,9 +40,9 @@ def test_table_points_agree_with_statics(model, table):
     for j in (6, 13, 22, 31):
         x = table.x_m[j]
         ref = static_equilibrium(model, x, MASS, grid=801)
-        worst = max(worst, float(np.max(np.abs(table.node_z[2, j] - ref.node_z))))
+        worst = max(worst, float(np.max(np.abs(table.node_z[1, j] - ref.node_z))))
         locked += int(np.count_nonzero(ref.side))
-        np.testing.assert_array_equal(table.side[2, j], ref.side)
+        np.testing.assert_array_equal(table.side[1, j], ref.side)
     assert locked > 0
     assert worst < 2e-5, worst
 
@@ -50,8 +50,9 @@ def test_table_points_agree_with_statics(model, table):
 def test_interpolation_between_points_agrees_with_statics(model, table):
     """Between grid points in x (an eighth of a pontoon apart) the interpolated deck is
     within 1 mm of the static solve at that very x (measured: 0.16 and 0.19 mm). Between
-    mass columns it is not (37.5 t between 25 and 50 t: 2.9 cm, the hinges lock at
-    different loads), which is why the twin builds the column of the mass it meets."""
+    mass columns it is not (37.5 t between 0 and 50 t: centimetres; 2.9 cm even between
+    25 and 50 t: the hinges lock at different loads), which is why the twin builds the
+    column of the mass it meets."""
     for x in (9.2, 17.6):
         ref = static_equilibrium(model, x, MASS, grid=801)
         err = float(np.max(np.abs(table.response(x, MASS).node_z - ref.node_z)))

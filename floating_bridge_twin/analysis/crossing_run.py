@@ -147,13 +147,14 @@ def spacing_table(model, table, speed_m_s: float, mass_kg: float, vehicles: int,
                   dt_s: float | None = None, every: int = 10) -> dict:
     """A column of ``vehicles`` of mass_kg at speed (m/s) for each spacing (m): the class
     of each run, and ``min_spacing_m``, the smallest spacing from which on (this and
-    every larger one tried) the column stays normal (nan: none does)."""
+    every larger one tried) the column stays normal (nan: none does). A run stops at its
+    first class above normal (its row's maxima are then up to that point)."""
     if isinstance(vehicles, bool) or not isinstance(vehicles, int) or vehicles < 1:
         raise InputError(f'vehicles must be an integer >= 1, got {vehicles!r}')
     rows = []
     for sp in sorted(float(s) for s in spacings_m):
         r = run_crossing(model, table, speed_m_s, [mass_kg] * vehicles, spacing_m=sp,
-                         limits=limits, dt_s=dt_s, every=every)
+                         limits=limits, dt_s=dt_s, every=every, stop_at_class=NORMAL + 1)
         rows.append({'spacing_m': sp, 'crossing_class': r['crossing_class'],
                      'class': r['class'], 'reason': r['reason'],
                      'max_excess_ahead_m': r['max']['excess_ahead_m'],
