@@ -23,7 +23,7 @@ inputs:
     rate: 'any'
     meaning: 'kg (> 0); otherwise the `vehicle_mass` parameter'
     qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 1000}
-  vehicles:
+  convoy/vehicles:
     type: std_msgs/msg/Float64MultiArray
     frame_id: ''
     rate: 'any'

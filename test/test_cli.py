@@ -71,3 +71,29 @@ def test_errors_are_one_line(tmp_path):
         r = _run('simulate', *args)
         assert r.returncode == 2
         assert needle in r.stderr and 'Traceback' not in r.stderr
+
+
+def test_advise_prints_the_advised_speed_and_a_spacing_table(tmp_path, capsys):
+    """`advise` on a small bridge (4 bays, 30 t, 10 ms step): the advised speed is one
+    of the bisection's, its crossing normal; the spacing table has a row per spacing
+    (the --spacing one added) with its class, and the minimum spacing is a spacing whose
+    row and every larger one are normal; a bad --spacings is a one-line error."""
+    cfg = {'bridge': {'pontoons': 4}, 'vehicle': {'mass': 30000.0}, 'solver': {'dt': 0.01}}
+    p = tmp_path / 'tiny.yaml'
+    p.write_text(yaml.safe_dump(cfg))
+    from floating_bridge_twin.cli.main import main
+    rc = main(['advise', str(p), '--mass', '30000', '--vehicles', '2', '--floor', '1',
+               '--top', '3', '--tol', '1', '--spacings', '10', '--spacing', '30', '--json'])
+    got = capsys.readouterr()
+    assert rc == 0, got.err
+    out = json.loads(got.out)
+    assert 1.0 <= out['advised_speed_m_s'] <= 3.0 and isinstance(out['advice_feasible'], bool)
+    rows = out['spacing_table']
+    assert [row['spacing_m'] for row in rows] == [10.0, 30.0]
+    assert all(row['crossing_class'] in ('normal', 'caution', 'risk', 'halt') for row in rows)
+    ms = out['min_spacing_m']
+    if ms == ms:                                    # not nan
+        assert all(row['crossing_class'] == 'normal' for row in rows if row['spacing_m'] >= ms)
+    assert main(['advise', str(p), '--mass', '30000', '--spacings', '10,x']) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and '--spacings' in err

@@ -384,3 +384,29 @@ def test_parameter_ranges_open_and_closed_ends(bad):
     (markers_hz <= 100) are enforced by validate()."""
     name = next(iter(bad))
     assert name in validate({**_params(), **bad})
+
+
+def test_vehicles_input_puts_a_convoy_on_the_bridge_and_classes_the_warning():
+    """A `vehicles` message (rows id, x m, speed m/s, mass kg) with no single-vehicle
+    topics: the lead (largest x) becomes the twin's own vehicle, the other rows the
+    state's extra vehicles, advanced with their speed; the wave warning carries the
+    crossing class, its quantities and the vehicle count; a malformed message is
+    rejected and counted, the twin goes on; no advised speed exists before an advice."""
+    tw = _twin()
+    d = Driver(tw)
+    rows = [[7.0, 10.0, 3.0, 50000.0], [8.0, -20.5, 3.0, 50000.0]]
+    d.tick(1, lambda dr: tw.on_vehicles(dr.t_ns, [v for r in rows for v in r]))
+    assert not tw.on_vehicles(d.t_ns, [1.0, 2.0, 3.0])             # not rows of 4
+    assert not tw.on_vehicles(d.t_ns, [1.0, 2.0, 3.0, -5.0])       # negative mass
+    assert tw.convoy_rejected == 2 and tw.convoy_received == 3
+    d.tick(30)
+    st = tw.state
+    assert tw.has_vehicle and st.vehicle_mass == 50000.0
+    assert st.vehicle_x == pytest.approx(10.0 + 3.0 * st.t, abs=0.05)
+    assert st.extra_vehicles.shape == (1, 5)
+    assert st.extra_vehicles[0, 0] == pytest.approx(-20.5 + 3.0 * st.t, abs=0.05)
+    w = [r.outputs.warning for r in d.results if r.outputs and r.outputs.warning][-1]
+    assert w.extra['crossing_class'] in ('normal', 'caution', 'risk', 'halt')
+    assert w.extra['vehicles'] == 2 and math.isfinite(w.extra['max_grade_percent'])
+    assert 'crossing class' in tw.last_assessment.message
+    assert math.isnan(d.results[0].outputs.advised_speed_m_s)

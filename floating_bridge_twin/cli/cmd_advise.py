@@ -1,7 +1,7 @@
 """Sub-command ``advise``: the advised speed and the column spacing table, offline.
 
 ``floating-bridge-twin advise CONFIG.yaml --mass KG [--vehicles N] [--spacing M]
-[--floor M_PER_S] [--top M_PER_S] [--dt S] [--json]``: builds the static table of
+[--spacings M,M,..] [--floor M_PER_S] [--top M_PER_S] [--tol M_PER_S] [--dt S] [--json]``: builds the static table of
 the mass (:mod:`floating_bridge_twin.analysis.static_table`), finds the highest speed
 whose whole full-step crossing stays in the normal crossing class
 (:func:`floating_bridge_twin.analysis.crossing_run.advise_speed`) and, at that speed,
@@ -30,11 +30,14 @@ def _cmd_advise(args) -> int:
         model = model.replace(dt=args.dt)
     if not (math.isfinite(args.mass) and 0.0 < args.mass <= 1.0e7):
         raise InputError(f'--mass must be in (0, 1e7] kg, got {args.mass!r}')
+    base = SPACINGS_M if args.spacings is None else _floats(args.spacings)
+    spacings = sorted(set(base) | ({args.spacing} if args.spacing is not None else set()))
+    bad = [s for s in spacings if not (math.isfinite(s) and s > 0)]
+    if bad:
+        raise InputError(f'spacings must be finite and > 0 m, got {bad[0]!r}')
     table = StaticTable.for_model(model, [args.mass])
-    adv = advise_speed(model, table, args.mass, floor_m_s=args.floor, top_m_s=args.top)
-    spacings = sorted(set(SPACINGS_M) | ({args.spacing} if args.spacing else set()))
-    if args.spacing is not None and not (math.isfinite(args.spacing) and args.spacing > 0):
-        raise InputError(f'--spacing must be finite and > 0 m, got {args.spacing!r}')
+    adv = advise_speed(model, table, args.mass, floor_m_s=args.floor, top_m_s=args.top,
+                       tol_m_s=args.tol)
     sp = spacing_table(model, table, adv['advised_speed_m_s'], args.mass, args.vehicles,
                        spacings)
     out = {'config': str(args.config), 'mass_kg': args.mass,
@@ -61,6 +64,14 @@ def _cmd_advise(args) -> int:
     return 0
 
 
+def _floats(text: str) -> list[float]:
+    try:
+        return [float(t) for t in text.replace(' ', '').split(',') if t]
+    except ValueError as err:
+        raise InputError(f'--spacings: expected comma-separated numbers (m), got '
+                         f'{text!r}') from err
+
+
 def _add(sub) -> None:
     a = sub.add_parser('advise', help='advised speed and column spacing table (offline)')
     a.add_argument('config', help='scenario YAML')
@@ -69,6 +80,9 @@ def _add(sub) -> None:
     a.add_argument('--spacing', type=float, help='also try this spacing, m (front to front)')
     a.add_argument('--floor', type=float, default=1.0, help='lowest speed advised, m/s')
     a.add_argument('--top', type=float, default=15.0, help='highest speed tried, m/s')
+    a.add_argument('--tol', type=float, default=0.25, help='speed tolerance, m/s')
+    a.add_argument('--spacings', help='comma-separated spacings of the table, m '
+                   '(default 7.6,15.25,22.9,30.5,45.7,61,91.5)')
     a.add_argument('--dt', type=float, help='override solver.dt, s')
     a.add_argument('--json', action='store_true', help='print JSON')
     a.set_defaults(func=_cmd_advise)

@@ -61,7 +61,7 @@ _OUT = Qos(OUTPUT_DEPTH)
 TOPIC_SPEED = 'vehicle/speed'
 TOPIC_POSITION = 'vehicle/position'
 TOPIC_MASS = 'vehicle/mass'
-TOPIC_VEHICLES = 'vehicles'
+TOPIC_VEHICLES = 'convoy/vehicles'
 #: Columns of a ``vehicles`` row.
 VEHICLES_FIELDS = ('id', 'x_m', 'speed_m_s', 'mass_kg')
 TOPIC_CLOCK = '/clock'
