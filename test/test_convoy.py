@@ -87,3 +87,23 @@ def test_vehicle_rows_are_validated():
               extra_vehicles=[[np.nan, 1.0, 0.0, 5.0, 0.0]])
     with pytest.raises(InputError, match='spacing_m'):
         column_state(m, 3.0, [1.0, 2.0], 0.0)
+
+
+def test_convoy_bags_hold_columns_at_the_doctrine_spacing_and_at_half():
+    """bags/convoy_4x50t_*.mcap (scripts/make_convoy_bags.py) carry convoy/vehicles rows
+    of four 50 t vehicles at 3 m/s, 30.5 m and 15.25 m apart front to front, in the
+    contract's row layout."""
+    from pathlib import Path
+
+    from floating_bridge_twin.io.contract import TOPIC_VEHICLES
+    from floating_bridge_twin.io.mcap_read import read_messages
+    bags = Path(__file__).resolve().parents[1] / 'bags'
+    for name, spacing in (('convoy_4x50t_30p5m', 30.5), ('convoy_4x50t_15p25m', 15.25)):
+        msgs = list(read_messages(bags / f'{name}.mcap'))
+        assert msgs and all(t == '/' + TOPIC_VEHICLES for t, _, _ in msgs)
+        assert [d.label for d in msgs[0][2].layout.dim] == ['vehicle', 'field']
+        for _, _, m in msgs[::50]:
+            rows = np.array(m.data).reshape(-1, 4)
+            assert rows.shape == (4, 4)
+            np.testing.assert_allclose(-np.diff(rows[:, 1]), spacing, atol=1e-9)
+            assert np.all(rows[:, 2] == 3.0) and np.all(rows[:, 3] == 50000.0)
