@@ -97,3 +97,31 @@ def test_advise_prints_the_advised_speed_and_a_spacing_table(tmp_path, capsys):
     assert main(['advise', str(p), '--mass', '30000', '--spacings', '10,x']) == 2
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and '--spacings' in err
+
+
+def test_simulate_takes_a_convoy_yaml(tmp_path, capsys):
+    """`simulate --vehicles FILE` (a YAML list under `vehicles`, lead first): a convoy whose
+    second vehicle is massless gives the single vehicle's summary exactly; a real second
+    vehicle changes it and is counted in `run.vehicles`; a row without `mass` is a
+    one-line error naming it."""
+    from floating_bridge_twin.cli.main import main
+    cfg = _config(tmp_path)
+
+    def run(*extra):
+        assert main(['simulate', str(cfg), '--duration', '1.5', *extra]) == 0
+        return json.loads(capsys.readouterr().out)
+
+    single = run()
+    conv = tmp_path / 'convoy.yaml'
+    conv.write_text(yaml.safe_dump({'vehicles': [{'mass': 40000.0, 'start_x': 0.0},
+                                                 {'mass': 0.0, 'start_x': -10.0}]}))
+    ghost = run('--vehicles', str(conv))
+    assert ghost['nodes'] == single['nodes'] and ghost['run']['vehicles'] == 2
+    conv.write_text(yaml.safe_dump({'vehicles': [{'mass': 40000.0, 'start_x': 0.0},
+                                                 {'mass': 40000.0, 'start_x': -10.0}]}))
+    two = run('--vehicles', str(conv))
+    assert two['nodes'] != single['nodes']
+    conv.write_text(yaml.safe_dump({'vehicles': [{'start_x': 0.0}]}))
+    assert main(['simulate', str(cfg), '--vehicles', str(conv)]) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'vehicles[0]: mass (kg) is required' in err
