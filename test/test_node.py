@@ -257,9 +257,12 @@ def test_recording_has_every_topic(tmp_path):
             counts[conn.topic] += 1
             assert t >= last.get(conn.topic, 0), f'{conn.topic} not monotonic'
             last[conn.topic] = t
+    # bridge/advised_speed is not among them: nothing goes out on it before the first
+    # advice has been computed (crossing classes, README), which a run this short may
+    # not reach
     expected = {'/vehicle/speed', '/vehicle/position', '/vehicle/mass',
                 '/bridge/pontoon_poses', '/bridge/node_displacements', '/bridge/markers',
-                '/bridge/wave_warning', '/bridge/advised_speed', '/diagnostics'}
+                '/bridge/wave_warning', '/diagnostics'}
     assert expected <= set(counts), sorted(counts)
     for t in expected:
         assert counts[t] > 0, f'{t}: no messages ({counts})'

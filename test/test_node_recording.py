@@ -84,7 +84,8 @@ def test_sigkilled_recording_recovers_up_to_about_the_last_second(killed_run, tm
     out = tmp_path / 'recovered.mcap'
     s = recover(rec, out)
     assert not s.complete
-    assert set(TOPICS) <= set(s.counts), s.counts
+    # (no advised speed goes out before the first advice: it may have none yet)
+    assert set(TOPICS) - {'/bridge/advised_speed'} <= set(s.counts), s.counts
     lost_s = (kill_ns - s.last_log_time_ns) * 1e-9
     print(f'recovered {s.message_count} messages; last log time {lost_s:.3f} s before the kill')
     assert -0.05 < lost_s < 1.0, f'last recovered message {lost_s:.3f} s before the kill'
@@ -173,7 +174,11 @@ def test_sigkilled_recording_counts_match_the_bag_and_the_rates(killed_run):
     assert 0.5 * 10.0 * span_s <= n_mk <= 1.15 * 10.0 * span_s + 1, (n_mk, span_s)
     assert abs(len(got['/diagnostics']) - span_s) <= 1.5, (len(got['/diagnostics']), span_s)
     assert len(got['/bridge/wave_warning']) >= n_mk - 1
-    assert len(got['/bridge/advised_speed']) == len(got['/bridge/wave_warning'])
+    # an advised speed goes out with a wave warning once an advice has been computed
+    # (never before): as many as the warnings that carry one
+    with_advice = [m for _, m in got['/bridge/wave_warning']
+                   if any(kv.key == 'advised_speed_m_s' for kv in m.status[0].values)]
+    assert len(got['/bridge/advised_speed']) == len(with_advice)
 
 
 def test_demo_runs_the_twin_on_a_bag_and_summarizes_its_recording(tmp_path):

@@ -110,7 +110,7 @@ def prediction_steps(horizon_s: float, dt_s: float) -> int:
 
 def _predict_gen(model, state: State, speed_m_s: float, horizon_s: float, lookahead_m: float,
                  dt_s: float, table=None, limits=None,
-                 check_every: int = 5) -> Generator[None, None, Prediction]:
+                 check_every: int = 10) -> Generator[None, None, Prediction]:
     st = state.copy()
     st.vehicle_speed = speed_m_s
     st.vehicle_accel = 0.0

@@ -63,15 +63,14 @@ def _serve(conn, model_dict: dict) -> None:
         if msg is None:
             return
         state, kw = msg
+        build = None
         try:
             if kw.get('limits') is not None and kw.get('table') is None:
-                # class-based advice: the static table of this mass, built once here
+                # class-based advice: the static table of this mass, built once here,
+                # after answering (the first advice goes out without the excess)
                 tbl = cached_table(model, state.vehicle_mass)
                 if tbl is None:
-                    tbl = table_for(model, state.vehicle_mass, build=False)
-                    for i, _ in enumerate(tbl.fill()):
-                        if i % 20 == 0 and orphaned():
-                            return
+                    build = state.vehicle_mass
                 kw = {**kw, 'table': tbl}
             job = AdviceJob(model, state, **kw)
             while job.run(200) is None:
@@ -86,6 +85,16 @@ def _serve(conn, model_dict: dict) -> None:
             conn.send(out)
         except (EOFError, OSError):
             return
+        if build is not None:
+            try:
+                tbl = table_for(model, build, build=False)
+                for i, _ in enumerate(tbl.fill()):
+                    # only the parent's death here: a request that arrives meanwhile
+                    # waits in the pipe (a close, None or EOF, is read after the build)
+                    if i % 20 == 0 and os.getppid() != parent:
+                        return
+            except BridgeTwinError:
+                pass                          # the next advice goes on without it
 
 
 class AdviceWorker:
