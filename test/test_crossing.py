@@ -26,7 +26,7 @@ MASS = 50000.0
 
 def _bridge(**kw):
     m = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml')
-    return m.replace(pontoons=8, dt=0.004, **kw)
+    return m.replace(**{'pontoons': 8, 'dt': 0.004, **kw})
 
 
 @pytest.fixture(scope='module')
@@ -113,3 +113,28 @@ def test_column_spacing_advice_holds_at_it_and_not_at_half(reference):
     assert sp['min_spacing_m'] == 30.5, sp
     half = [r for r in sp['rows'] if r['spacing_m'] == 15.25][0]
     assert half['class'] != NORMAL and math.isfinite(half['max_excess_ahead_m']), half
+
+
+def test_assessed_quantities_are_the_detectors_measures():
+    """crossing.assess (lean, for the predictions) gives the quantities the detector's own
+    deck measures give (measure_deck: grades ahead, assess_pontoons' deck and keel ends)
+    on a bent, moving bridge: same grade, freeboard and keel immersion to 1e-12."""
+    import numpy as np
+
+    from floating_bridge_twin.analysis.crossing import assess, quantities_from_state
+    from floating_bridge_twin.analysis.detector import measure_deck
+    from floating_bridge_twin.core.engines import step
+    from floating_bridge_twin.core.kinematics import chain_geometry
+    from floating_bridge_twin.core.state import equilibrium_state
+    m = _bridge(pontoons=5)
+    st = equilibrium_state(m, vehicle_x=0.0, vehicle_speed=8.0, vehicle_mass=MASS)
+    for _ in range(400):
+        step(m, st)
+    a = assess(m, None, st.q, st.stop_side, st.vehicle_x, MASS, 30.0, 0.2)
+    kin = chain_geometry(st.q, m.pontoon_length)
+    b = quantities_from_state(m, kin, measure_deck(m, st.q, st.stop_side, st.vehicle_x,
+                                                   30.0, kin), math.nan, 0.2)
+    assert a.grade_percent > 1.0 and math.isnan(a.excess_ahead_m)
+    for key in ('grade_percent', 'freeboard_m', 'keel_depth_m', 'impact_rad_s'):
+        assert getattr(a, key) == pytest.approx(getattr(b, key), abs=1e-12), key
+    assert np.isfinite(a.freeboard_m) and a.freeboard_m < 1.1

@@ -240,15 +240,30 @@ def assess(model, table, q: np.ndarray, stop_side: np.ndarray, vehicle_x_m: floa
            mass_kg: float, lookahead_m: float, impact_rad_s: float = 0.0) -> Quantities:
     """The quantities of the coordinates q (n,) with the vehicle (mass kg) at x (m):
     the excess from ``table`` (a :class:`~floating_bridge_twin.analysis.static_table.
-    StaticTable`; None or a vehicle off the bridge: nan), the rest from the deck."""
-    from floating_bridge_twin.analysis.detector import measure_deck
+    StaticTable`; None or a vehicle off the bridge: nan), the rest from the deck: the
+    steepest grade over the pontoons from under the vehicle to ``lookahead_m`` ahead
+    (the whole bridge when x is nan), and the deck / keel ends of every pontoon (the
+    same points as :func:`~floating_bridge_twin.analysis.detector.assess_pontoons`).
+    ``stop_side`` is unused (impacts come from :class:`ImpactMonitor`)."""
     from floating_bridge_twin.analysis.split import split
-    from floating_bridge_twin.core.kinematics import chain_geometry
-    kin = chain_geometry(q, model.pontoon_length)
+    N, l = model.pontoons, model.pontoon_length
+    theta = np.cumsum(q[1:])
+    c, sn = np.cos(theta), np.sin(theta)
+    node_z = np.empty(N + 1)
+    node_z[0] = q[0]
+    node_z[1:] = q[0] + np.cumsum(-l * sn)
+    zl = node_z[:-1]
+    e, kz = model.deck_z_in_pontoon, model.keel_z_in_pontoon
+    deck = min(float(np.min(zl + e * c)), float(np.min(zl - l * sn + e * c)))
+    keel = -max(float(np.max(zl + kz * c)), float(np.max(zl - l * sn + kz * c)))
     known = math.isfinite(vehicle_x_m)
-    md = measure_deck(model, q, stop_side, vehicle_x_m if known else math.nan, lookahead_m,
-                      kin)
+    if known:
+        k0 = min(max(int(vehicle_x_m // l), 0), N - 1)
+        k1 = min(max(int((vehicle_x_m + lookahead_m) // l), 0), N - 1)
+    else:
+        k0, k1 = 0, N - 1
+    grade = float(np.max(np.abs(100.0 * np.tan(theta[k0:k1 + 1]))))
     excess = math.nan
     if table is not None and known and -lookahead_m < vehicle_x_m <= model.bridge_length:
         excess = split(model, table, q, vehicle_x_m, mass_kg, lookahead_m).excess_ahead_m
-    return quantities_from_state(model, kin, md, excess, impact_rad_s)
+    return Quantities(float(excess), grade, deck, keel, float(impact_rad_s))

@@ -64,7 +64,8 @@ class SpeedAdvisor:
                     horizon_s=self.horizon_s, lookahead_m=self.lookahead_m, dt_s=self.dt_s,
                     tol_m_s=self.tol_m_s, margin_m=self.margin_m, limits=self.limits)
 
-    def _tick_worker(self, state: State):
+    def _collect(self) -> None:
+        """Take the worker's finished result, if any (never blocking)."""
         res = self.worker.poll()
         if res is not None:
             self._worker_s = time.monotonic() - self.worker.submitted_at_s
@@ -76,6 +77,9 @@ class SpeedAdvisor:
             else:
                 self.errors += 1
                 self.last_error = res[1]
+
+    def _tick_worker(self, state: State):
+        self._collect()
         wait_s = max(self.min_interval_s, self._worker_s / self.max_duty)
         if not self.worker.busy and self.worker.alive and \
                 time.monotonic() - self.worker.submitted_at_s >= wait_s:
@@ -109,6 +113,8 @@ class SpeedAdvisor:
         v = abs(float(speed_m_s)) if math.isfinite(speed_m_s) else 0.0
         if not has_vehicle or not state.is_finite() or state.vehicle_x > model.bridge_length:
             self.job = None
+            if self.worker is not None:
+                self._collect()               # an advice in flight still lands
             return math.nan
         live = state.copy()
         live.vehicle_speed = v
