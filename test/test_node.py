@@ -157,7 +157,9 @@ def test_advice_from_the_child_process_under_the_wall_clock():
                 == 'True'):
             rig.spin_for(0.5, feed)
         kv = {k.key: k.value for k in warnings[-1].values}
-        assert kv.get('advice_available') == 'True', kv
+        adv = rig.twin.runtime.advisor
+        assert kv.get('advice_available') == 'True', (kv, adv.completed, adv.errors,
+                                                      adv.last_error, adv.worker.submitted)
         assert float(kv['predicted_accumulation_m']) >= 0.0
         rig.spin_for(1.2, feed)
         hk = {k.key: k.value for k in diags[-1].values}

@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Generator
 
 import numpy as np
@@ -93,6 +93,8 @@ class Advice:
     predictions: tuple
     crossing_class: int = 0
     reason: str = ''
+    #: the static table the advice worker built (handed to the node once), else None
+    static_table: object = field(default=None, repr=False, compare=False)
 
 
 def _positive(value, name, unit, allow_zero=False):

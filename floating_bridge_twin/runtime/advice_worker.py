@@ -17,6 +17,7 @@ Ctrl-C in the terminal reaches the node, which closes the pipe). No rclpy here.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import multiprocessing as mp
 import os
@@ -49,6 +50,7 @@ def _serve(conn, model_dict: dict) -> None:
         pass
     model = BridgeModel.from_dict(model_dict, source='advice worker')
     parent = os.getppid()
+    handed = set()                            # masses whose table went to the parent
 
     def orphaned() -> bool:
         # the parent died (reparented) or closed the pipe (EOF or None pending): stop
@@ -76,7 +78,14 @@ def _serve(conn, model_dict: dict) -> None:
             while job.run(200) is None:
                 if orphaned():
                     return
-            out = ('ok', job.result)
+            res = job.result
+            tbl = kw.get('table')
+            if tbl is not None and state.vehicle_mass not in handed:
+                # the node's crossing class needs the same table: sent once per mass,
+                # so the node never builds it in its ticks
+                handed.add(state.vehicle_mass)
+                res = dataclasses.replace(res, static_table=tbl)
+            out = ('ok', res)
         except BridgeTwinError as err:
             out = ('error', f'{type(err).__name__}: {err}')
         except Exception as err:              # noqa: BLE001 - reported, the node goes on

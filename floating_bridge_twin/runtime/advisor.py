@@ -43,6 +43,7 @@ class SpeedAdvisor:
         self.lookahead_m, self.dt_s, self.tol_m_s = lookahead_m, dt_s, tol_m_s
         self.margin_m = margin_m
         self.limits = limits          # ClassLimits: class-based advice (prediction.py)
+        self.static_table = None      # the worker's static table (its first with one)
         self.job: AdviceJob | None = None
         self.last: Advice | None = None
         self.completed = 0
@@ -74,6 +75,8 @@ class SpeedAdvisor:
             elif res[0] == 'ok':
                 self.last = res[1]
                 self.completed += 1
+                if res[1].static_table is not None:
+                    self.static_table = res[1].static_table
             else:
                 self.errors += 1
                 self.last_error = res[1]

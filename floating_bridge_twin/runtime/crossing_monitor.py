@@ -2,8 +2,8 @@
 
 :class:`CrossingMixin` is the part of :class:`~floating_bridge_twin.runtime.twin.Twin`
 that turns each tick's state into a crossing class (analysis/crossing.py): the static
-table of the vehicle's mass (analysis/static_table.py), built in slices of the tick's
-advice time; the quantities ahead of every vehicle; the class with its hysteresis, which
+table of the vehicle's mass (analysis/static_table.py), from the advice worker or
+built in slices of the tick's advice time; the quantities ahead of every vehicle; the class with its hysteresis, which
 sets the wave warning's level and message; and the ``vehicles`` input (a convoy,
 io/contract.py), whose rows are put on the state before every core step.
 """
@@ -20,8 +20,11 @@ from floating_bridge_twin.core.errors import BridgeTwinError, InputError
 
 __all__ = ['CrossingMixin', 'STATIC_SIM_CHUNKS', 'MAX_CONVOY']
 
-#: Static table for the vehicle's mass (analysis/static_table.py): built in half of the
-#: tick's advice slice; under sim time this many 25-step settling chunks per tick.
+#: Static table for the vehicle's mass (analysis/static_table.py): with an advice worker
+#: the worker builds it and hands it over (a build in the ticks starves the niced child:
+#: its first advice came 16 s instead of 6 s after the vehicle on the loaded test
+#: machine); without one, built in half of the tick's advice slice; under sim time this
+#: many 25-step settling chunks per tick.
 STATIC_SIM_CHUNKS = 8
 #: Most vehicles a ``vehicles`` message may carry.
 MAX_CONVOY = 64
@@ -32,7 +35,7 @@ REJECTION_LOG_EVERY_S = 5.0
 class CrossingMixin:
     """Crossing class, static table and convoy input of the twin (module doc). Uses the
     twin's ``model``, ``state``, ``p``, ``sim_time``, ``classes``, ``impacts``,
-    ``static_table``, ``_static_build``, ``convoy``, ``_log`` and ``_wall``."""
+    ``static_table``, ``_static_build``, ``convoy``, ``advisor``, ``_log`` and ``_wall``."""
 
     def on_vehicles(self, t_ns: int, data, rows: int | None = None) -> bool:
         """A ``vehicles`` message received at clock time t_ns (ns): flat row-major data of
@@ -94,6 +97,13 @@ class CrossingMixin:
         """Advance the static table of the vehicle's mass in the advice slice; returns
         the wall time (s) left to the advisor (sim time: STATIC_SIM_CHUNKS chunks)."""
         if not has or self._table_fits(st):
+            return wall_s
+        if self.advisor.worker is not None:
+            # the advice worker builds it (in its own process, after its first answer)
+            # and hands it over: no table work in the ticks
+            t = self.advisor.static_table
+            if t is not None and t.complete:
+                self.static_table = t
             return wall_s
         mass = max(float(st.vehicle_mass), 1.0)
         if self._static_build is None or self._static_build[0] != mass:
