@@ -158,8 +158,11 @@ def test_advice_from_the_child_process_under_the_wall_clock():
             rig.spin_for(0.5, feed)
         kv = {k.key: k.value for k in warnings[-1].values}
         adv = rig.twin.runtime.advisor
-        assert kv.get('advice_available') == 'True', (kv, adv.completed, adv.errors,
-                                                      adv.last_error, adv.worker.submitted)
+        assert kv.get('advice_available') == 'True', (
+            kv, adv.completed, adv.errors, adv.last_error, adv.worker.submitted,
+            adv.worker.finished, adv.worker.busy, adv._discard, adv._worker_s,
+            time.monotonic() - adv.worker.submitted_at_s, rig.twin.runtime.state.vehicle_x,
+            rig.twin.runtime.has_vehicle)
         assert float(kv['predicted_accumulation_m']) >= 0.0
         rig.spin_for(1.2, feed)
         hk = {k.key: k.value for k in diags[-1].values}
