@@ -95,7 +95,7 @@ def main(argv=None) -> int:
         what = 'normal-class spacing' if sp == 30.5 else 'half the normal-class spacing'
         lines.append(f'| `{path.name}` | {sp:g} m | {what} | {n} | {path.stat().st_size} B |')
         print(path, n)
-    (out / 'convoys.md').write_text('\n'.join(lines) + '\n')
+    (out / Path('bags/convoys.md').name).write_text('\n'.join(lines) + '\n')
     return 0
 
 
