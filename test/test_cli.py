@@ -184,3 +184,57 @@ def test_progress_bars_on_a_terminal_only(tmp_path):
     p.update(4.0, 100)
     p.update(10.0, 250, final=True)
     assert '10.0/10.0 s' in rep.buf.getvalue() and '250 messages' in rep.buf.getvalue()
+
+
+def test_advise_prints_the_advised_speed_and_a_spacing_table(tmp_path, capsys):
+    """`advise` on a small bridge (4 bays, 30 t, 10 ms step): the advised speed is one
+    of the bisection's, its crossing normal; the spacing table has a row per spacing
+    (the --spacing one added) with its class, and the minimum spacing is a spacing whose
+    row and every larger one are normal; a bad --spacings is a one-line error."""
+    cfg = {'bridge': {'pontoons': 4}, 'vehicle': {'mass': 30000.0}, 'solver': {'dt': 0.01}}
+    p = tmp_path / 'tiny.yaml'
+    p.write_text(yaml.safe_dump(cfg))
+    from floating_bridge_twin.cli.main import main
+    rc = main(['advise', str(p), '--mass', '30000', '--vehicles', '2', '--floor', '1',
+               '--top', '3', '--tol', '1', '--spacings', '10', '--spacing', '30', '--json'])
+    got = capsys.readouterr()
+    assert rc == 0, got.err
+    out = json.loads(got.out)
+    assert 1.0 <= out['advised_speed_m_s'] <= 3.0 and isinstance(out['advice_feasible'], bool)
+    rows = out['spacing_table']
+    assert [row['spacing_m'] for row in rows] == [10.0, 30.0]
+    assert all(row['crossing_class'] in ('normal', 'caution', 'risk', 'halt') for row in rows)
+    ms = out['min_spacing_m']
+    if ms == ms:                                    # not nan
+        assert all(row['crossing_class'] == 'normal' for row in rows if row['spacing_m'] >= ms)
+    assert main(['advise', str(p), '--mass', '30000', '--spacings', '10,x']) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and '--spacings' in err
+
+
+def test_simulate_takes_a_convoy_yaml(tmp_path, capsys):
+    """`simulate --vehicles FILE` (a YAML list under `vehicles`, lead first): a convoy whose
+    second vehicle is massless gives the single vehicle's summary exactly; a real second
+    vehicle changes it and is counted in `run.vehicles`; a row without `mass` is a
+    one-line error naming it."""
+    from floating_bridge_twin.cli.main import main
+    cfg = _config(tmp_path)
+
+    def run(*extra):
+        assert main(['simulate', str(cfg), '--duration', '1.5', *extra]) == 0
+        return json.loads(capsys.readouterr().out)
+
+    single = run()
+    conv = tmp_path / 'convoy.yaml'
+    conv.write_text(yaml.safe_dump({'vehicles': [{'mass': 40000.0, 'start_x': 0.0},
+                                                 {'mass': 0.0, 'start_x': -10.0}]}))
+    ghost = run('--vehicles', str(conv))
+    assert ghost['nodes'] == single['nodes'] and ghost['run']['vehicles'] == 2
+    conv.write_text(yaml.safe_dump({'vehicles': [{'mass': 40000.0, 'start_x': 0.0},
+                                                 {'mass': 40000.0, 'start_x': -10.0}]}))
+    two = run('--vehicles', str(conv))
+    assert two['nodes'] != single['nodes']
+    conv.write_text(yaml.safe_dump({'vehicles': [{'start_x': 0.0}]}))
+    assert main(['simulate', str(cfg), '--vehicles', str(conv)]) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'vehicles[0]: mass (kg) is required' in err

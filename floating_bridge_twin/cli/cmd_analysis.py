@@ -80,11 +80,12 @@ def _cmd_sweep(args) -> int:
     from floating_bridge_twin.analysis.sweep import sweep, write_csv, write_markdown
     from floating_bridge_twin.viz.sweep_plot import write_plot
     model = _model(args)
+    from floating_bridge_twin.cli.main import _vehicles
     speeds, masses = _floats(args.speeds, 'speeds'), _floats(args.masses, 'masses')
     with make_backend(args.backend, address=args.address, workers=args.workers,
                       cache_dir=args.cache_dir, timeout_s=args.timeout) as backend:
         rows = sweep(model, speeds, masses, node=args.node, backend=backend,
-                     progress=PROGRESS[args.progress])
+                     progress=PROGRESS[args.progress], vehicles=_vehicles(args))
     out = Path(args.out)
     paths = [write_csv(rows, out / 'sweep.csv'), write_markdown(rows, out / 'sweep.md'),
              write_plot(rows, out / 'sweep.png')]
@@ -141,6 +142,8 @@ def _add(sub) -> None:
                    help='override vehicle.model')
     s.add_argument('--damping-model', choices=['critical_fraction', 'per_unit_mass'],
                    help='override hydro.damping_model')
+    s.add_argument('--vehicles', help='convoy YAML (as simulate --vehicles): every vehicle '
+                   'at the grid speed, the lead of the grid mass')
     s.set_defaults(func=_cmd_sweep)
 
 

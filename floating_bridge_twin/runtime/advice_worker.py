@@ -17,6 +17,7 @@ Ctrl-C in the terminal reaches the node, which closes the pipe). No rclpy here.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import multiprocessing as mp
 import os
@@ -39,7 +40,7 @@ WORKER_NICE = 10
 def _serve(conn, model_dict: dict) -> None:
     """The child's loop: one advice per request until the pipe closes or None comes."""
     # imported here, in the child: its own import of the prediction code
-    from floating_bridge_twin.analysis.prediction import advise
+    from floating_bridge_twin.analysis.prediction import AdviceJob, cached_table, table_for
     # Ctrl-C reaches the whole process group: the child leaves it to the node, which
     # then closes the pipe (no KeyboardInterrupt traceback from here)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -48,6 +49,14 @@ def _serve(conn, model_dict: dict) -> None:
     except OSError:
         pass
     model = BridgeModel.from_dict(model_dict, source='advice worker')
+    parent = os.getppid()
+    handed = set()                            # masses whose table went to the parent
+
+    def orphaned() -> bool:
+        # the parent died (reparented) or closed the pipe (EOF or None pending): stop
+        # a long computation instead of finishing it for nobody
+        return os.getppid() != parent or conn.poll(0)
+
     while True:
         try:
             msg = conn.recv()
@@ -56,8 +65,27 @@ def _serve(conn, model_dict: dict) -> None:
         if msg is None:
             return
         state, kw = msg
+        build = None
         try:
-            out = ('ok', advise(model, state, **kw))
+            if kw.get('limits') is not None and kw.get('table') is None:
+                # class-based advice: the static table of this mass, built once here,
+                # after answering (the first advice goes out without the excess)
+                tbl = cached_table(model, state.vehicle_mass)
+                if tbl is None:
+                    build = state.vehicle_mass
+                kw = {**kw, 'table': tbl}
+            job = AdviceJob(model, state, **kw)
+            while job.run(200) is None:
+                if orphaned():
+                    return
+            res = job.result
+            tbl = kw.get('table')
+            if tbl is not None and state.vehicle_mass not in handed:
+                # the node's crossing class needs the same table: sent once per mass,
+                # so the node never builds it in its ticks
+                handed.add(state.vehicle_mass)
+                res = dataclasses.replace(res, static_table=tbl)
+            out = ('ok', res)
         except BridgeTwinError as err:
             out = ('error', f'{type(err).__name__}: {err}')
         except Exception as err:              # noqa: BLE001 - reported, the node goes on
@@ -66,6 +94,16 @@ def _serve(conn, model_dict: dict) -> None:
             conn.send(out)
         except (EOFError, OSError):
             return
+        if build is not None:
+            try:
+                tbl = table_for(model, build, build=False)
+                for i, _ in enumerate(tbl.fill()):
+                    # only the parent's death here: a request that arrives meanwhile
+                    # waits in the pipe (a close, None or EOF, is read after the build)
+                    if i % 20 == 0 and os.getppid() != parent:
+                        return
+            except BridgeTwinError:
+                pass                          # the next advice goes on without it
 
 
 class AdviceWorker:
