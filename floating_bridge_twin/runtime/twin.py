@@ -51,7 +51,8 @@ from floating_bridge_twin.runtime.input_guard import InputGuard, Rejection
 from floating_bridge_twin.runtime.log import LimitedLog, python_log
 from floating_bridge_twin.runtime.recording_sink import RecordingSink
 from floating_bridge_twin.runtime.tick_stats import TickStats
-from floating_bridge_twin.runtime.warning_gate import vehicle_state_problem
+from floating_bridge_twin.runtime.warning_gate import (stale_inputs, stale_message,
+                                                       vehicle_state_problem)
 from floating_bridge_twin.runtime.wave_detector import WaveDetector
 
 __all__ = ['Twin', 'TickResult', 'Outputs', 'WaveWarning', 'STALE', 'LEVEL_TEXT']
@@ -573,34 +574,13 @@ class Twin(CrossingMixin):
         return False
 
     def _stale_inputs(self, now_ns: int) -> list[str]:
-        """Inputs (speed, position) with no accepted message for more than stale_after_s,
-        counted from the first tick when none has come yet."""
-        out = []
-        for t in (TOPIC_SPEED, TOPIC_POSITION):
-            since = self.last_input_ns[t]
-            if since is None:
-                since = self._first_tick_ns
-            if since is not None and (now_ns - since) * 1e-9 > self.p['stale_after_s']:
-                out.append(t)
-        return out
+        return stale_inputs(self.last_input_ns, self._first_tick_ns, now_ns,
+                            self.p['stale_after_s'])
 
     def _stale_message(self, stale: list, problem: tuple | None, now_ns: int,
                        a: Assessment) -> str:
-        """The STALE warning's message: the twin cannot know what the vehicle meets
-        (``stale`` inputs with their ages, and/or the gate's ``problem`` (topic, reason))."""
-        why = []
-        if stale:
-            ages = []
-            for t in stale:
-                last = self.last_input_ns[t]
-                ages.append(f'{t} ' + ('never accepted' if last is None else
-                                       f'{(now_ns - last) * 1e-9:.1f} s old'))
-            why.append(f"STALE inputs ({', '.join(ages)}; limit "
-                       f"{self.p['stale_after_s']:g} s)")
-        if problem is not None:
-            why.append(f'STALE vehicle state: {problem[1]}')
-        return ('; '.join(why) + '; simulating with the last known vehicle state; '
-                f'last assessment: {a.message}')
+        return stale_message(stale, problem, self.last_input_ns, now_ns,
+                             self.p['stale_after_s'], a.message)
 
     # ------------------------------------------------------------------ health
     @property

@@ -26,7 +26,7 @@ from floating_bridge_twin.io.contract import TOPIC_MASS, TOPIC_POSITION, TOPIC_S
 from floating_bridge_twin.runtime.input_guard import (MAX_SPEED_M_S, OFF_BRIDGE_MARGIN_M,
                                                       Rejection)
 
-__all__ = ['vehicle_state_problem']
+__all__ = ['vehicle_state_problem', 'stale_inputs', 'stale_message']
 
 
 def vehicle_state_problem(*, has_vehicle: bool, x_m: float, speed_m_s: float,
@@ -56,3 +56,37 @@ def vehicle_state_problem(*, has_vehicle: bool, x_m: float, speed_m_s: float,
         return TOPIC_SPEED, (f'vehicle speed {speed_m_s:.6g} m/s outside the plausible '
                              f'+-{MAX_SPEED_M_S:g} m/s')
     return None
+
+
+def stale_inputs(last_input_ns: Mapping[str, int | None], first_tick_ns: int | None,
+                 now_ns: int, stale_after_s: float) -> list[str]:
+    """The inputs (speed, position) with no accepted message for more than
+    ``stale_after_s`` (s) at clock time ``now_ns`` (ns), counted from the first tick
+    (``first_tick_ns``) when none has come yet; ``last_input_ns``: topic -> clock time
+    (ns) of its last accepted message, or None."""
+    out = []
+    for t in (TOPIC_SPEED, TOPIC_POSITION):
+        since = last_input_ns[t]
+        if since is None:
+            since = first_tick_ns
+        if since is not None and (now_ns - since) * 1e-9 > stale_after_s:
+            out.append(t)
+    return out
+
+
+def stale_message(stale: list, problem: tuple | None, last_input_ns: Mapping[str, int | None],
+                  now_ns: int, stale_after_s: float, assessment_message: str) -> str:
+    """The STALE warning's message: the twin cannot know what the vehicle meets
+    (``stale`` inputs with their ages, and/or the gate's ``problem`` (topic, reason))."""
+    why = []
+    if stale:
+        ages = []
+        for t in stale:
+            last = last_input_ns[t]
+            ages.append(f'{t} ' + ('never accepted' if last is None else
+                                   f'{(now_ns - last) * 1e-9:.1f} s old'))
+        why.append(f"STALE inputs ({', '.join(ages)}; limit {stale_after_s:g} s)")
+    if problem is not None:
+        why.append(f'STALE vehicle state: {problem[1]}')
+    return ('; '.join(why) + '; simulating with the last known vehicle state; '
+            f'last assessment: {assessment_message}')
