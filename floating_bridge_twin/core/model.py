@@ -37,6 +37,10 @@ _BUOYANCY = ('nonlinear', 'linear')
 _VEHICLE_MODELS = ('moving_mass', 'moving_force')
 _DAMPING_MODELS = ('critical_fraction', 'per_unit_mass')
 _ENGINES = ('fast', 'reference')
+_HYDRO_MODELS = ('coefficients', 'bem')
+#: The keys of the BEM hydrodynamics, written by :meth:`BridgeModel.to_dict` only under
+#: ``hydro.model: bem`` (a coefficient model's YAML form is unchanged without them).
+_BEM_KEYS = ('model', 'database', 'coupling_range')
 
 
 @dataclass(frozen=True)
@@ -123,6 +127,7 @@ _SECTIONS: dict[str, dict[str, str]] = {
         'heave_damping_ratio': 'heave_damping_ratio',
         'pitch_damping_ratio': 'pitch_damping_ratio',
         'damping_model': 'damping_model',
+        'model': 'hydro_model', 'database': 'hydro_database', 'coupling_range': 'coupling_range',
     },
     'vehicle': {
         'mass': 'vehicle_mass', 'model': 'vehicle_model', 'footprint': 'vehicle_footprint',
@@ -175,6 +180,9 @@ class BridgeModel:
     vehicle_start_x: float = 0.0
     dt: float = 1.0e-3
     engine: str = 'fast'
+    hydro_model: str = 'coefficients'
+    hydro_database: str | None = None
+    coupling_range: int | None = None
 
     def __post_init__(self):
         n = self.pontoons
@@ -218,6 +226,33 @@ class BridgeModel:
         object.__setattr__(self, 'engine', _choice(self.engine, 'solver.engine', _ENGINES))
         object.__setattr__(self, 'left_end', EndSupport.parse(self.left_end, 'bridge.left_end'))
         object.__setattr__(self, 'right_end', EndSupport.parse(self.right_end, 'bridge.right_end'))
+        self._check_hydro()
+
+    def _check_hydro(self):
+        """``hydro.model``: ``coefficients`` (default) or ``bem`` with ``hydro.database``
+        (an absolute path here; :meth:`from_yaml` resolves a relative one from the YAML
+        file's folder) and ``hydro.coupling_range`` (pontoons, default every distance of
+        the database). Under ``bem`` the database is loaded and checked against the bridge
+        now, so a missing or mismatched one fails at construction (docs/physics.md
+        section 10)."""
+        object.__setattr__(self, 'hydro_model',
+                           _choice(self.hydro_model, 'hydro.model', _HYDRO_MODELS))
+        db = self.hydro_database
+        if db is not None:
+            if not isinstance(db, (str, Path)) or not str(db):
+                raise ConfigError(f'hydro.database must be a path to a .npz file, got {db!r}')
+            object.__setattr__(self, 'hydro_database', str(db))
+        cr = self.coupling_range
+        if cr is not None:
+            if isinstance(cr, bool) or not isinstance(cr, (int, np.integer)) or cr < 0:
+                raise ConfigError(f'hydro.coupling_range must be an integer >= 0 (pontoons), '
+                                  f'got {cr!r}')
+            object.__setattr__(self, 'coupling_range', int(cr))
+        if self.hydro_model == 'bem':
+            if self.hydro_database is None:
+                raise ConfigError('hydro.model: bem needs hydro.database: PATH (a .npz made by '
+                                  '`floating-bridge-twin hydro CONFIG --out DB.npz`)')
+            self.radiation  # noqa: B018 - load and validate now
 
     # ------------------------------------------------------------------ config
     @staticmethod
@@ -229,8 +264,11 @@ class BridgeModel:
         return field_name
 
     @classmethod
-    def from_dict(cls, config: Mapping[str, Any], *, source: str = 'configuration') -> 'BridgeModel':
-        """Build from the nested YAML mapping; unknown sections or keys are errors."""
+    def from_dict(cls, config: Mapping[str, Any], *, source: str = 'configuration',
+                  base_dir: str | Path | None = None) -> 'BridgeModel':
+        """Build from the nested YAML mapping; unknown sections or keys are errors. A
+        relative ``hydro.database`` is taken from ``base_dir`` (default: the working
+        directory)."""
         if not isinstance(config, Mapping):
             raise ConfigError(f'{source}: top level must be a mapping of sections '
                               f'{list(_SECTIONS)}, got {type(config).__name__}')
@@ -249,6 +287,9 @@ class BridgeModel:
                     raise ConfigError(f'{source}: unknown key {section}.{key}; expected one of '
                                       f'{sorted(_SECTIONS[section])}')
                 kwargs[_SECTIONS[section][key]] = value
+        db = kwargs.get('hydro_database')
+        if isinstance(db, str) and db and not Path(db).is_absolute():
+            kwargs['hydro_database'] = str((Path(base_dir or '.') / db).resolve())
         return cls(**kwargs)
 
     @classmethod
@@ -256,7 +297,7 @@ class BridgeModel:
         """Load a scenario YAML file (safe loader; errors name the file and key)."""
         from floating_bridge_twin.core.config import load_yaml_mapping
         data = load_yaml_mapping(path)
-        return cls.from_dict(data, source=str(path))
+        return cls.from_dict(data, source=str(path), base_dir=Path(path).resolve().parent)
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """The nested YAML form (round-trips through :meth:`from_dict`)."""
@@ -264,6 +305,8 @@ class BridgeModel:
         for section, keys in _SECTIONS.items():
             out[section] = {}
             for yaml_key, fname in keys.items():
+                if section == 'hydro' and yaml_key in _BEM_KEYS and self.hydro_model != 'bem':
+                    continue
                 v = getattr(self, fname)
                 out[section][yaml_key] = v.to_config() if isinstance(v, EndSupport) else v
         return out
@@ -298,13 +341,28 @@ class BridgeModel:
 
     @cached_property
     def added_mass(self) -> float:
-        """dm = c_m m, heave added mass of one pontoon (kg)."""
+        """dm = c_m m, heave added mass of one pontoon (kg); 0 under ``hydro.model: bem``
+        (A_inf and the memory force replace it, docs/physics.md section 10)."""
+        if self.hydro_model == 'bem':
+            return 0.0
         return self.added_mass_coefficient * self.pontoon_mass
 
     @cached_property
     def added_pitch_inertia(self) -> float:
-        """dI = c_I I, added pitch inertia of one pontoon (kg m^2)."""
+        """dI = c_I I, added pitch inertia of one pontoon (kg m^2); 0 under ``bem``."""
+        if self.hydro_model == 'bem':
+            return 0.0
         return self.added_pitch_inertia_coefficient * self.pitch_inertia
+
+    @cached_property
+    def radiation(self):
+        """The memory-force realisation (:class:`radiation.Radiation`) of ``hydro.database``
+        on this bridge, or None for the coefficient model. Cached per database file
+        (path, size, mtime), pontoon count and coupling range."""
+        if self.hydro_model != 'bem':
+            return None
+        from floating_bridge_twin.core.cummins import radiation_for
+        return radiation_for(self)
 
     @cached_property
     def heave_stiffness(self) -> float:

@@ -20,7 +20,9 @@ class State:
     vehicle_x (m, deck abscissa from the left end), vehicle_speed (m/s),
     vehicle_accel (m/s^2, along the deck), vehicle_mass (kg);
     stop_side (N-1,) int8: +1/-1 for hinges held at their upper/lower stop in the
-    last step; stop_impulse (N-1,) N m s; steps: steps taken.
+    last step; stop_impulse (N-1,) N m s; steps: steps taken; radiation: the radiation
+    memory state (2N, r) complex under ``hydro.model: bem`` (None: at rest since ever,
+    docs/physics.md section 10).
     """
 
     t: float
@@ -33,6 +35,7 @@ class State:
     stop_side: np.ndarray = field(default=None)
     stop_impulse: np.ndarray = field(default=None)
     steps: int = 0
+    radiation: np.ndarray | None = None
 
     def __post_init__(self):
         self.q = np.array(self.q, dtype=float)
@@ -47,7 +50,8 @@ class State:
         """A deep copy (for prediction from the current state)."""
         return State(self.t, self.q.copy(), self.dq.copy(), self.vehicle_x, self.vehicle_speed,
                      self.vehicle_mass, self.vehicle_accel, self.stop_side.copy(),
-                     self.stop_impulse.copy(), self.steps)
+                     self.stop_impulse.copy(), self.steps,
+                     None if self.radiation is None else self.radiation.copy())
 
     def is_finite(self) -> bool:
         return bool(np.all(np.isfinite(self.q)) and np.all(np.isfinite(self.dq))

@@ -35,15 +35,19 @@ def step(model, state, dt: float | None = None):
     return fn(model, state, dt)
 
 
-def commit(state, q, dq, stop_side, stop_impulse, dt: float):
+def commit(state, q, dq, stop_side, stop_impulse, dt: float, *, radiation=None):
     """Store one step's result in ``state`` (q, dq (n,), stop sides (N-1,) int8, stop
     impulses (N-1,) N m s) and advance the vehicle kinematically over dt (s):
     ``x += v dt + a dt^2 / 2``, ``v += a dt``, then t and the step count. Both engines
-    end their step with it, so they update a state the same way; returns the state."""
+    end their step with it, so they update a state the same way; ``radiation`` (2N, r)
+    complex, if given, is the radiation state after the step (``hydro.model: bem``);
+    returns the state."""
     state.q = q
     state.dq = dq
     state.stop_side = stop_side
     state.stop_impulse = stop_impulse
+    if radiation is not None:
+        state.radiation = radiation
     state.vehicle_x = state.vehicle_x + state.vehicle_speed * dt + 0.5 * state.vehicle_accel * dt * dt
     state.vehicle_speed = state.vehicle_speed + state.vehicle_accel * dt
     state.t = state.t + dt

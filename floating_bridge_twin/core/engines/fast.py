@@ -12,7 +12,9 @@ dense Cholesky + ``hinges.project_velocity``), computed without ever forming Mq:
   many hinges are at their stops), with the exact primal active-set method as fallback
   (:mod:`fast_qp`);
 - one step in one compiled call (:func:`fast_step_kernel.step_kernel`), its arrays laid
-  out by :mod:`fast_layout`.
+  out by :mod:`fast_layout`;
+- under ``hydro.model: bem`` the dense-mass path of :mod:`fast_bem` (A_inf couples the
+  pontoons, which the per-link recursion cannot carry).
 
 The kernels are compiled by numba with ``cache=True``: the first call in a fresh
 environment compiles them (tens of seconds) and writes the cache next to the
@@ -32,6 +34,7 @@ from __future__ import annotations
 import numpy as np
 
 from floating_bridge_twin.core.engines import commit
+from floating_bridge_twin.core.engines import fast_bem
 from floating_bridge_twin.core.engines import fast_layout as fl
 from floating_bridge_twin.core.engines.fast_loads import loads
 from floating_bridge_twin.core.engines.fast_qp import project
@@ -115,6 +118,9 @@ def step(model, state, dt: float | None = None):
         raise InputError(f'state arrays must have shapes q, dq ({n},) and stop_side ({h},) '
                          f'for {model.pontoons} pontoons, got {q.shape}, {dq.shape}, '
                          f'{warm.shape}')
+    if model.hydro_model == 'bem':     # dense mass path (docs/physics.md section 10)
+        q_out, dq_out, side, imp, z = fast_bem.bem_step(model, par, state, q, dq, warm, float(dt))
+        return commit(state, q_out, dq_out, side, imp, dt, radiation=z)
     q_out = np.empty(n)
     dq_out = np.empty(n)
     side = np.empty(h, dtype=np.int8)
@@ -246,3 +252,4 @@ def warm_up() -> None:
     solve_mass(m, s.q, np.ones(m.n_coordinates))
     project_velocity(m, s.q, s.dq + 1.0, pdas_rounds=0)
     inverse_mass_diagonal(m, s.q)
+    fast_bem.warm_up()

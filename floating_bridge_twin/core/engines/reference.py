@@ -14,7 +14,9 @@ conservation gives ``Mq dq_+ = Mq dq_- - m_v j^T (g_+ - g_-) v``. A point vehicl
 arriving from the shore lands with vertical speed 0 (impulse
 ``-m_v j^T (j dq + g v)``). A footprint vehicle gets the same effects as
 continuous forces (see :func:`dynamics.assemble`). The vehicle itself advances
-kinematically: ``x += v dt + a dt^2/2``, ``v += a dt``.
+kinematically: ``x += v dt + a dt^2/2``, ``v += a dt``. Under ``hydro.model: bem`` the
+Cummins terms of :func:`cummins.bem_terms` join Mq and ``Q - C`` and the radiation state
+advances with the step's DOF rates ``G v_next`` (docs/physics.md section 10).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
+from floating_bridge_twin.core.cummins import bem_terms
 from floating_bridge_twin.core.dynamics import VehicleLoad, assemble, jacobian_row
 from floating_bridge_twin.core.engines import commit
 from floating_bridge_twin.core.errors import NumericalError
@@ -74,6 +77,11 @@ def step(model, state, dt: float | None = None):
     if landing:
         veh = VehicleLoad(0.0, state.vehicle_speed, state.vehicle_accel, state.vehicle_mass)
     asm = assemble(model, kin, veh)
+    bem = model.hydro_model == 'bem'
+    if bem:   # Cummins: A_inf and the memory force (docs/physics.md section 10)
+        Madd, rhs_add, G = bem_terms(model, kin, dq, state.radiation, dt)
+        asm.Mq += Madd
+        asm.rhs += rhs_add
     p = dt * asm.rhs
     if landing:
         j = jacobian_row(kin, 0, kin.node_x[0])
@@ -98,5 +106,9 @@ def step(model, state, dt: float | None = None):
     q_next = q + dt * v_next
     if not (np.all(np.isfinite(q_next)) and np.all(np.isfinite(v_next))):
         raise NumericalError(f'non-finite state after the step at t = {state.t:.6f} s')
+    if bem:
+        rad = model.radiation
+        z = rad.zero_state() if state.radiation is None else state.radiation
+        return commit(state, q_next, v_next, side, imp, dt, radiation=rad.advance(z, G @ v_next, dt))
     return commit(state, q_next, v_next, side, imp, dt)
 
