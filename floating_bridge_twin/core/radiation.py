@@ -272,25 +272,25 @@ def _sample_kernels(db):
 
 
 def _extend(A, N, R):
-    """Map a (N0, 2, N0, 2, ...) pontoon-pair array onto N pontoons within range R: row i of
-    the long bridge takes the database row i' (the same distance to the nearer end up to
-    the middle of the database, else its middle row), column ``i' + (j - i)``; then
-    symmetrised over (i, a) <-> (j, b)."""
+    """Map a (N0, 2, N0, 2, ...) pontoon-pair array onto N pontoons within range R: the
+    pair (i, j) of the long bridge takes the database pair at the same distance |i - j|
+    placed as it is relative to its nearer bridge end, as far as the database allows (an
+    interior pair lands in the middle of the database); then symmetrised over
+    (i, a) <-> (j, b)."""
     N0 = A.shape[0]
-    half = N0 // 2
     tail_shape = A.shape[4:]
     out = np.zeros((N, 2, 2 * R + 1, 2) + tail_shape, A.dtype)
     for i in range(N):
-        if i < half:
-            ip = i
-        elif i >= N - (N0 - half):
-            ip = i - (N - N0)
-        else:
-            ip = half
         for d in range(-R, R + 1):
-            jp = ip + d
-            if 0 <= jp < N0 and 0 <= i + d < N:
-                out[i, :, d + R, :] = A[ip, :, jp, :]
+            j = i + d
+            if not 0 <= j < N:
+                continue
+            lo, span = min(i, j), abs(d)
+            room = N0 - 1 - span                       # free places for the pair in the db
+            left, right = lo, N - 1 - (lo + span)
+            lo_db = min(left, room // 2) if left <= right else room - min(right, room - room // 2)
+            ip, jp = (lo_db, lo_db + span) if d >= 0 else (lo_db + span, lo_db)
+            out[i, :, d + R, :] = A[ip, :, jp, :]
     # symmetrise: block (i, d) and block (i + d, -d) transposed
     sym = out.copy()
     for i in range(N):
@@ -368,7 +368,7 @@ def convolve(W: np.ndarray, history: np.ndarray, dt: float) -> np.ndarray:
 
 def known_system_database(n_pontoons: int = 3, *, omega=None, length_m: float = 6.7,
                           width_m: float = 8.1, draft_m: float = 0.0978, rho: float = 1025.0,
-                          seed: int = 0):
+                          seed: int = 0, coupled: bool = True):
     """A database (dict of npz arrays) of a known passive system, for tests and benchmarks.
 
     ``K(t) = sum_p M_p (1/b_p) d/dt (exp(-a_p t) sin(b_p t))`` with ``M_p = T(rho_p) (x) S_p``
@@ -377,6 +377,7 @@ def known_system_database(n_pontoons: int = 3, *, omega=None, length_m: float = 
     ``B = sum M_p (w / 2b) (L(w - b) - L(w + b))`` >= 0, ``L(x) = a / (a^2 + x^2)``, B(0) = 0
     and B ~ w^-2 as in deep water, and
     ``A = A_inf + sum M_p ((b + w)/(a^2 + (b + w)^2) + (b - w)/(a^2 + (b - w)^2)) / 2b``.
+    ``coupled=False``: S_p diagonal (heave and pitch uncoupled, as a single symmetric hull).
     """
     rng = np.random.default_rng(seed)
     omega = np.arange(0.05, 40.0001, 0.05) if omega is None else np.asarray(omega, float)
@@ -387,6 +388,8 @@ def known_system_database(n_pontoons: int = 3, *, omega=None, length_m: float = 
     for a, b, rho_p, amp in ((0.8, 3.0, 0.45, 1.0), (1.6, 5.5, -0.3, 0.6), (0.5, 1.5, 0.6, 0.4)):
         R = rng.standard_normal((2, 2)) * np.array([1.0, length_m / 3.0])
         S = amp * (R @ R.T + np.diag([1.0, length_m ** 2 / 12.0])) * mass
+        if not coupled:
+            S = np.diag(np.diag(S))
         terms.append((a, b, np.kron(rho_p ** d, S)))
     Sa = np.diag([2.5 * mass, 2.5 * mass * length_m ** 2 / 12.0])
     A_inf = np.kron(0.3 ** d, Sa)
