@@ -11,10 +11,12 @@ O(N) compiled kernels for everything else and goes dense for the mass matrix:
   kinematics (:func:`dof_jacobian`), ``Mq += G^T (A_inf + D0) G``;
 - the memory force from the banded pontoon blocks (:func:`memory_force`, O(N R r)) and
   the radiation state update (:func:`advance`, O(N r));
-- dense Cholesky and the reference's hinge QP (:func:`hinges.project_velocity`).
+- dense Cholesky and the hinge QP of :func:`hinges.project_velocity` ported to numba
+  (:mod:`fast_dense`), all in one compiled call (:func:`bem_kernel`).
 
-So the step costs O(N^2) assembly and an O(N^3) factorisation: fine at N = 15 (the
-reference bridge), not at N = 1000; the memory force itself is O(N) (benchmarks/README.md).
+So the step costs O(N^2 R) assembly and an O(N^3) factorisation: fine at N = 15 (the
+reference bridge), not at N = 1000; the memory force itself is O(N R r)
+(benchmarks/README.md).
 """
 
 from __future__ import annotations
@@ -23,12 +25,14 @@ import math
 
 import numpy as np
 from numba import njit
-from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
-from floating_bridge_twin.core.engines.fast_layout import P_L, P_MOVING_MASS, P_FOOT
+from floating_bridge_twin.core.engines.fast_dense import cho_solve_into, cholesky, project_dense
+from floating_bridge_twin.core.engines.fast_layout import (
+    NOT_FINITE, NOT_PD, OK, P_ALPHA0, P_FOOT, P_L, P_MOVING_MASS, QP_FAIL)
 from floating_bridge_twin.core.engines.fast_loads import loads
 
-__all__ = ['dense_mass', 'dof_jacobian', 'memory_force', 'advance', 'bem_step', 'warm_up']
+__all__ = ['dense_mass', 'dof_jacobian', 'memory_force', 'advance', 'flat_band', 'bem_kernel',
+           'bem_step', 'warm_up']
 
 
 @njit(cache=True)
@@ -76,28 +80,32 @@ def dof_jacobian(par, zeta, th, om, nx, nz, anz, G, gd):
 
 
 @njit(cache=True)
-def memory_force(blocks, gz, dt, out):
-    """Explicit step-mean memory force out (2N,) ``-(1/dt) Re sum C g z`` from the pontoon
-    blocks (N, 2R+1, 2, 2, r) complex and gz = g z (2N, r) complex (N, N m)."""
-    N = blocks.shape[0]
-    W = blocks.shape[1]
-    R = (W - 1) // 2
-    r = blocks.shape[4]
+def memory_force(Cr, Ci, z, g, dt, gzr, gzi, out):
+    """Explicit step-mean memory force out (2N,) ``-(1/dt) Re sum C g z`` (N, N m).
+
+    Cr, Ci (N, 2, (2R+1) 2 r): real and imaginary residues of pontoon i's two DOFs on the
+    DOFs of pontoons i-R..i+R, laid out as the flattened state rows they multiply, so each
+    force is one contiguous dot product; z (2N, r) complex, g (r,) complex; work arrays
+    gzr, gzi (2N r,)."""
+    N = Cr.shape[0]
+    m, r = z.shape
+    R = (Cr.shape[2] // (2 * r) - 1) // 2
+    for j in range(m):
+        for p in range(r):
+            w = g[p] * z[j, p]
+            gzr[j * r + p] = w.real
+            gzi[j * r + p] = w.imag
     for i in range(N):
-        f0 = 0.0
-        f1 = 0.0
-        lo = max(0, R - i)
-        hi = min(W, N - i + R)
-        for d in range(lo, hi):
-            j = i + d - R
-            for b in range(2):
-                row = 2 * j + b
-                for p in range(r):
-                    zr = gz[row, p]
-                    f0 += (blocks[i, d, 0, b, p] * zr).real
-                    f1 += (blocks[i, d, 1, b, p] * zr).real
-        out[2 * i] = -f0 / dt
-        out[2 * i + 1] = -f1 / dt
+        jlo = max(0, i - R)
+        jhi = min(N - 1, i + R)
+        k0 = (jlo - (i - R)) * 2 * r
+        g0 = 2 * jlo * r
+        L = (jhi - jlo + 1) * 2 * r
+        for a in range(2):
+            acc = 0.0
+            for k in range(L):
+                acc += Cr[i, a, k0 + k] * gzr[g0 + k] - Ci[i, a, k0 + k] * gzi[g0 + k]
+            out[2 * i + a] = -acc / dt
 
 
 @njit(cache=True)
@@ -109,18 +117,26 @@ def advance(z, e, g, u, out):
             out[j, p] = e[p] * z[j, p] + g[p] * u[j]
 
 
-def bem_step(model, par, state, q, dq, warm, dt):
-    """One step of the fast engine under ``bem``: ``(q_next, v_next, side, imp, z_next)`` or
-    raises :class:`NumericalError` (nothing of the state changed)."""
-    from floating_bridge_twin.core.errors import NumericalError
-    from floating_bridge_twin.core.hinges import project_velocity
-    N = model.pontoons
+def flat_band(rad):
+    """(Cr, Ci) of :func:`memory_force` from the realisation's blocks (cached on it)."""
+    hit = rad._disc.get('flat')
+    if hit is None:
+        N = rad.n_pontoons
+        flat = np.ascontiguousarray(rad.blocks.transpose(0, 2, 1, 3, 4)).reshape(N, 2, -1)
+        hit = (np.ascontiguousarray(flat.real), np.ascontiguousarray(flat.imag))
+        rad._disc['flat'] = hit
+    return hit
+
+
+@njit(cache=True)
+def bem_kernel(par, zeta, q, dq, warm, vx, vv, va, vm, dt, landing, x_next, A_inf, A_eff, D0,
+               Cr, Ci, z, e, g, q_out, dq_out, side, imp_out, z_out):
+    """One Moreau-Jean step under ``bem`` (the reference's :func:`reference.step` with
+    :func:`cummins.bem_terms`): writes q_out, dq_out (n,), side (N-1,) int8, imp_out
+    (N-1,), z_out (2N, r); returns a status code of :mod:`fast_layout`."""
+    N = q.shape[0] - 1
     n = N + 1
-    vx, vv, va, vm = (float(state.vehicle_x), float(state.vehicle_speed),
-                      float(state.vehicle_accel), float(state.vehicle_mass))
-    x_next = vx + vv * dt + 0.5 * va * dt * dt
-    point_mm = par[P_MOVING_MASS] > 0.5 and par[P_FOOT] <= 0.0 and vm > 0.0
-    landing = bool(point_mm and vx < 0.0 <= x_next)
+    m = 2 * N
     th, om = np.empty(N), np.empty(N)
     nx, nz = np.empty(n), np.empty(n)
     vnx, vnz, anx, anz = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
@@ -130,46 +146,131 @@ def bem_step(model, par, state, q, dq, warm, dt):
           imp, vnx, vnz, anx, anz, np.empty((N, 3)), np.empty((N, 3)))
     Mq = np.empty((n, n))
     dense_mass(Ilink, S, Mq)
-    G = np.empty((2 * N, n))
-    gd = np.empty(2 * N)
-    dof_jacobian(par, model.draft - model.hinge_height, th, om, nx, nz, anz, G, gd)
+    G = np.empty((m, n))
+    gd = np.empty(m)
+    dof_jacobian(par, zeta, th, om, nx, nz, anz, G, gd)
+    F = np.empty(m)
+    r = z.shape[1]
+    memory_force(Cr, Ci, z, g, dt, np.empty(m * r), np.empty(m * r), F)
+    # DOF force f = -A_inf gd + F - D0 u / dt, u = G dq; Mq += G^T A_eff G
+    u = np.zeros(m)
+    for a in range(m):
+        s = 0.0
+        for i in range(n):
+            s += G[a, i] * dq[i]
+        u[a] = s
+    f = np.empty(m)
+    for a in range(m):
+        s = F[a]
+        for b in range(m):
+            s -= A_inf[a, b] * gd[b] + D0[a, b] * u[b] / dt
+        f[a] = s
+    T = np.zeros((m, n))
+    for a in range(m):
+        for b in range(m):
+            w = A_eff[a, b]
+            if w != 0.0:
+                for i in range(n):
+                    T[a, i] += w * G[b, i]
+    for i in range(n):
+        for j in range(i, n):
+            s = 0.0
+            for a in range(m):
+                s += G[a, i] * T[a, j]
+            Mq[i, j] += s
+            if j != i:
+                Mq[j, i] += s
+    p = np.empty(n)
+    for i in range(n):
+        s = tau[i]
+        for a in range(m):
+            s += G[a, i] * f[a]
+        p[i] = dt * s + imp[i]
+    L = np.empty((n, n))
+    if not cholesky(Mq, L):
+        return NOT_PD
+    vf = np.empty(n)
+    cho_solve_into(L, p, vf)
+    for i in range(n):
+        vf[i] += dq[i]
+    alpha0 = par[P_ALPHA0]
+    if alpha0 >= 0.0 and N > 1:
+        st = project_dense(L, vf, q[2:], alpha0, dt, warm, 1e-12, dq_out, side, imp_out)
+        if st != OK:
+            return st
+    else:
+        for i in range(n):
+            dq_out[i] = vf[i]
+        for k in range(N - 1):
+            side[k] = 0
+            imp_out[k] = 0.0
+    for i in range(n):
+        q_out[i] = q[i] + dt * dq_out[i]
+        if not (math.isfinite(q_out[i]) and math.isfinite(dq_out[i])):
+            return NOT_FINITE
+    for a in range(m):
+        s = 0.0
+        for i in range(n):
+            s += G[a, i] * dq_out[i]
+        u[a] = s
+    advance(z, e, g, u, z_out)
+    return OK
+
+
+_MESSAGES = {NOT_PD: 'mass matrix not positive definite or not finite',
+             QP_FAIL: 'hinge stop projection did not converge',
+             NOT_FINITE: 'non-finite state after the step'}
+
+
+def bem_step(model, par, state, q, dq, warm, dt):
+    """One step of the fast engine under ``bem``: ``(q_next, v_next, side, imp, z_next)`` or
+    raises :class:`NumericalError` (nothing of the state changed)."""
+    from floating_bridge_twin.core.errors import NumericalError
+    N = model.pontoons
+    n = N + 1
+    vx, vv, va, vm = (float(state.vehicle_x), float(state.vehicle_speed),
+                      float(state.vehicle_accel), float(state.vehicle_mass))
+    x_next = vx + vv * dt + 0.5 * va * dt * dt
+    point_mm = par[P_MOVING_MASS] > 0.5 and par[P_FOOT] <= 0.0 and vm > 0.0
+    landing = bool(point_mm and vx < 0.0 <= x_next)
     rad = model.radiation
     e, g, h, D0, band = rad.discrete(dt)
-    z = rad.zero_state() if state.radiation is None else state.radiation
-    F = np.empty(2 * N)
-    memory_force(rad.blocks, g[None, :] * z, dt, F)
-    u = G @ dq
-    Mq += G.T @ (rad.A_inf + D0) @ G
-    p = dt * (tau + G.T @ (-rad.A_inf @ gd + F - D0 @ u / dt)) + imp
-    try:
-        cho = cho_factor(Mq, lower=False, check_finite=True)
-    except (LinAlgError, ValueError) as err:
-        raise NumericalError(f'mass matrix not positive definite or not finite at t = '
-                             f'{state.t:.6f} s (fast engine, bem)') from err
-    v_free = dq + cho_solve(cho, p)
-    if model.has_stops and N > 1:
-        v_next, side, stop_imp = project_velocity(cho, v_free, q[2:], model.hinge_play, dt,
-                                                  warm=warm)
-    else:
-        v_next, side, stop_imp = v_free, np.zeros(max(N - 1, 0), np.int8), np.zeros(max(N - 1, 0))
-    q_next = q + dt * v_next
-    if not (np.all(np.isfinite(q_next)) and np.all(np.isfinite(v_next))):
-        raise NumericalError(f'non-finite state after the step at t = {state.t:.6f} s '
+    A_eff = rad._disc.get(('A_eff', dt))
+    if A_eff is None:
+        A_eff = rad._disc[('A_eff', dt)] = rad.A_inf + D0
+    Cr, Ci = flat_band(rad)
+    z = rad.zero_state() if state.radiation is None else np.ascontiguousarray(state.radiation)
+    q_out, dq_out = np.empty(n), np.empty(n)
+    side, imp = np.empty(max(N - 1, 0), np.int8), np.empty(max(N - 1, 0))
+    z_out = np.empty_like(z)
+    st = bem_kernel(par, model.draft - model.hinge_height, q, dq, warm, vx, vv, va, vm, dt,
+                    landing, x_next, rad.A_inf, A_eff, D0, Cr, Ci, z, e, g, q_out, dq_out,
+                    side, imp, z_out)
+    if st:
+        raise NumericalError(f'{_MESSAGES.get(st, "step failed")} at t = {state.t:.6f} s '
                              f'(fast engine, bem)')
-    z_next = np.empty_like(z)
-    advance(z, e, g, G @ v_next, z_next)
-    return q_next, v_next, side, stop_imp, z_next
+    return q_out, dq_out, side, imp, z_out
 
 
 def warm_up() -> None:
-    """Compile (or load from numba's cache) the kernels of this module on tiny arrays."""
-    N, r = 2, 2
-    S = np.ones((N + 1, 3))
-    dense_mass(np.ones((N + 1, 6)), S, np.empty((N + 1, N + 1)))
-    par = np.zeros(32)
-    par[P_L] = 1.0
-    dof_jacobian(par, -0.5, np.zeros(N), np.zeros(N), np.zeros(N + 1), np.zeros(N + 1),
-                 np.zeros(N + 1), np.empty((2 * N, N + 1)), np.empty(2 * N))
-    z = np.zeros((2 * N, r), complex)
-    memory_force(np.zeros((N, 3, 2, 2, r), complex), z, 1e-3, np.empty(2 * N))
-    advance(z, np.ones(r, complex), np.ones(r, complex), np.zeros(2 * N), np.empty_like(z))
+    """Compile (or load from numba's cache) the kernels of this module on a tiny model."""
+    from floating_bridge_twin.core.engines.fast import params
+    from floating_bridge_twin.core.model import BridgeModel
+    from floating_bridge_twin.core.radiation import build_radiation
+    from floating_bridge_twin.core.hydro_db import HydroDatabase
+    from floating_bridge_twin.core.radiation import known_system_database
+    from floating_bridge_twin.core.state import equilibrium_state
+    raw = known_system_database(3, omega=np.arange(0.1, 20.0, 0.1))
+    db = HydroDatabase('warm-up', raw['omega'], raw['added_mass'], raw['radiation_damping'],
+                       raw['added_mass_inf'], 3, 6.7, 8.1, 0.0978, np.inf, 1025.0)
+    rad = build_radiation(db, 3)
+    m = BridgeModel(pontoons=3, hinge_play=1e-3)
+    s = equilibrium_state(m, vehicle_x=-0.001, vehicle_speed=10.0)
+    s.dq[2:] = 1.0
+    dt = m.dt
+    e, g, h, D0, band = rad.discrete(dt)
+    Cr, Ci = flat_band(rad)
+    z = rad.zero_state()
+    out = (np.empty(4), np.empty(4), np.empty(2, np.int8), np.empty(2), np.empty_like(z))
+    bem_kernel(params(m), -1.1, s.q, s.dq, np.zeros(2, np.int8), -0.001, 10.0, 0.0, 5e4, dt,
+               True, 0.009, rad.A_inf, rad.A_inf + D0, D0, Cr, Ci, z, e, g, *out)
