@@ -2,7 +2,8 @@
 
 ``Mq ddq + Cd dq + K q = 0`` about the unloaded static equilibrium (no vehicle):
 
-- ``Mq`` from :func:`dynamics.mass_matrix` (rigid + added mass and inertia);
+- ``Mq`` from :func:`dynamics.mass_matrix` (rigid + added mass and inertia; under
+  ``hydro.model: bem`` rigid + ``G^T A_inf G``, docs/physics.md section 10);
 - ``K = -d(Q - C)/dq`` and ``Cd = -d(Q - C)/d(dq)`` by central finite differences of
   the generalised forces of :func:`dynamics.assemble` (buoyancy, gravity, end
   supports, damping), so the linear model is the twin's own, not a re-derivation;
@@ -91,6 +92,13 @@ def linearise(model, *, h_q: float = 1e-6, h_dq: float = 1e-4) -> LinearModel:
         Phi[:, i] = (node_heights(q0 + h_q * e, model.pontoon_length)
                      - node_heights(q0 - h_q * e, model.pontoon_length)) / (2 * h_q)
     M = mass_matrix(model, q0)
+    if model.hydro_model == 'bem':
+        # the water's infinite-frequency added mass through the DOF Jacobian
+        # (docs/physics.md section 10); the memory (frequency dependence, radiation
+        # damping) is not in this constant-coefficient model
+        from floating_bridge_twin.core.cummins import dof_jacobian
+        G, _ = dof_jacobian(model, kinematics(q0, z, model.pontoon_length))
+        M = M + G.T @ model.radiation.A_inf @ G
     sym = lambda A: 0.5 * (A + A.T)     # noqa: E731  (FD noise only; both are symmetric)
     return LinearModel(q0, M, sym(C), sym(K), Phi)
 
