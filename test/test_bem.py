@@ -22,7 +22,7 @@ from floating_bridge_twin.core.state import equilibrium_state
 
 @pytest.fixture(scope='module', autouse=True)
 def _compiled():
-    fast.warm_up()
+    fast.warm_up(bem=True)
 
 
 @pytest.fixture(scope='module')

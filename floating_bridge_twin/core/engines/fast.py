@@ -240,8 +240,10 @@ def _inverse_diagonal(model, q, vehicle):
     return Ilink, S, out
 
 
-def warm_up() -> None:
-    """Compile (or load from numba's cache) every kernel once, on a tiny bridge."""
+def warm_up(*, bem: bool = False) -> None:
+    """Compile (or load from numba's cache) every kernel once, on a tiny bridge;
+    ``bem=True`` also the ``hydro.model: bem`` step (:mod:`fast_bem`; loading its cache
+    takes a few seconds, so a coefficient-model process does not pay it)."""
     from floating_bridge_twin.core.model import BridgeModel
     from floating_bridge_twin.core.state import equilibrium_state
     m = BridgeModel(pontoons=3, vehicle_footprint=0.0, hinge_play=1e-3)
@@ -252,4 +254,5 @@ def warm_up() -> None:
     solve_mass(m, s.q, np.ones(m.n_coordinates))
     project_velocity(m, s.q, s.dq + 1.0, pdas_rounds=0)
     inverse_mass_diagonal(m, s.q)
-    fast_bem.warm_up()
+    if bem:
+        fast_bem.warm_up()

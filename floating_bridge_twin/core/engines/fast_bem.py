@@ -253,24 +253,25 @@ def bem_step(model, par, state, q, dq, warm, dt):
 
 
 def warm_up() -> None:
-    """Compile (or load from numba's cache) the kernels of this module on a tiny model."""
+    """Compile (or load from numba's cache) the kernels of this module on a tiny model
+    (a hand-made two-pole realisation on three pontoons: no database, no fit)."""
     from floating_bridge_twin.core.engines.fast import params
     from floating_bridge_twin.core.model import BridgeModel
-    from floating_bridge_twin.core.radiation import build_radiation
-    from floating_bridge_twin.core.hydro_db import HydroDatabase
-    from floating_bridge_twin.core.radiation import known_system_database
+    from floating_bridge_twin.core.radiation import Radiation
     from floating_bridge_twin.core.state import equilibrium_state
-    raw = known_system_database(3, omega=np.arange(0.1, 20.0, 0.1))
-    db = HydroDatabase('warm-up', raw['omega'], raw['added_mass'], raw['radiation_damping'],
-                       raw['added_mass_inf'], 3, 6.7, 8.1, 0.0978, np.inf, 1025.0)
-    rad = build_radiation(db, 3)
-    m = BridgeModel(pontoons=3, hinge_play=1e-3)
+    N, R = 3, 2
+    poles = np.array([-1.0 + 3.0j, -0.5 + 1.0j])
+    blocks = np.zeros((N, 2 * R + 1, 2, 2, 2), complex)
+    blocks[:, R] = np.eye(2)[None, :, :, None] * 1e3
+    rad = Radiation(N, R, poles, blocks, np.eye(2 * N) * 1e4, 0.0)
+    m = BridgeModel(pontoons=N, hinge_play=1e-3)
     s = equilibrium_state(m, vehicle_x=-0.001, vehicle_speed=10.0)
     s.dq[2:] = 1.0
     dt = m.dt
     e, g, h, D0, band = rad.discrete(dt)
     Cr, Ci = flat_band(rad)
     z = rad.zero_state()
-    out = (np.empty(4), np.empty(4), np.empty(2, np.int8), np.empty(2), np.empty_like(z))
-    bem_kernel(params(m), -1.1, s.q, s.dq, np.zeros(2, np.int8), -0.001, 10.0, 0.0, 5e4, dt,
-               True, 0.009, rad.A_inf, rad.A_inf + D0, D0, Cr, Ci, z, e, g, *out)
+    out = (np.empty(N + 1), np.empty(N + 1), np.empty(N - 1, np.int8), np.empty(N - 1),
+           np.empty_like(z))
+    bem_kernel(params(m), -1.1, s.q, s.dq, np.zeros(N - 1, np.int8), -0.001, 10.0, 0.0, 5e4,
+               dt, True, 0.009, rad.A_inf, rad.A_inf + D0, D0, Cr, Ci, z, e, g, *out)
