@@ -44,17 +44,23 @@ def test_kernels_and_rebuilt_A_B_match_the_known_system(db3):
 
 
 def test_state_space_fit_reproduces_kernels_and_is_passive(db3, rad3):
-    """The common-pole ERA fit reproduces every K(t) to FIT_RTOL (1 %) of max |K|, finds the
-    known system's three pole pairs to 1e-2 rad/s, its realised A(w), B(w) match the
-    database to 1 %, and the realisation is passive: B_fit(w) is positive semi-definite
-    (least eigenvalue >= -1e-6 of the largest) from 0.01 to 100 rad/s."""
+    """The common-pole ERA fit reaches FIT_RTOL (1 %) of max |K| and finds the known
+    system's three pole pairs to 1e-2 rad/s; the residues the realisation keeps (ERA's or
+    those fitted to the database's A and B, whichever matches the database better)
+    reproduce the exact K(t) to 1 % of max |K| over 0..25 s and A(w), B(w) to 1 %; the
+    realisation is passive: B_fit(w) positive semi-definite (least eigenvalue >= -1e-6 of
+    the largest) from 0.01 to 100 rad/s."""
     raw, db = db3
     rad = rad3
-    assert rad.fit_error <= rd.FIT_RTOL
+    assert rad.fit_error <= rd.FIT_RTOL and rad.db_error <= 1e-2
     want = np.sort(np.array([-a + 1j * b for a, b in raw['_kernel_terms']]).imag)
     assert rad.poles.size == 3
     assert np.allclose(np.sort(rad.poles.imag), want, atol=1e-2)
     C = rad.dense_residues()
+    t = np.arange(0.0, 25.0, 0.05)
+    K_fit = np.real(np.exp(np.outer(t, rad.poles)) @ C.reshape(-1, 3).T).reshape(-1, 6, 6)
+    K_exact = rd.known_kernel(raw, t)
+    assert np.abs(K_fit - K_exact).max() <= 1e-2 * np.abs(K_exact).max()
     dA, B = rd.realised_frequency_response(rad.poles, C, db.omega)
     assert np.abs(B - db.radiation_damping).max() <= 1e-2 * np.abs(db.radiation_damping).max()
     assert np.abs(db.added_mass_inf + dA - db.added_mass).max() <= \

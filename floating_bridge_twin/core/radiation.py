@@ -27,7 +27,7 @@ import numpy as np
 from floating_bridge_twin.core.errors import ConfigError
 
 __all__ = ['retardation_kernels', 'reconstruct', 'fit_state_space', 'StateSpaceFit',
-           'realised_frequency_response', 'Radiation', 'build_radiation', 'convolve',
+           'realised_frequency_response', 'frequency_residues', 'Radiation', 'build_radiation', 'convolve',
            'convolution_weights', 'known_system_database', 'known_kernel', 'TAIL_FACTOR', 'KERNEL_DT_S',
            'KERNEL_T_S', 'FIT_RTOL']
 
@@ -38,6 +38,8 @@ KERNEL_DT_S = 0.1
 KERNEL_T_S = 25.0
 #: Target of the fit: max |K - K_fit| over all kernels and times / max |K|.
 FIT_RTOL = 0.01
+#: Least eigenvalue of B_fit(w), relative to its largest, that still counts as passive.
+PASSIVITY_RTOL = 1e-6
 #: Largest state-space order tried (poles, counting a complex pair twice).
 MAX_ORDER = 60
 
@@ -180,6 +182,27 @@ def fit_state_space(t: np.ndarray, Y: np.ndarray, *, rtol: float = FIT_RTOL,
     return best
 
 
+def frequency_residues(poles: np.ndarray, omega: np.ndarray, dA: np.ndarray, B: np.ndarray):
+    """Residues (S, r) complex on fixed poles by linear least squares against the database:
+    ``B_s(w) = Re sum_p C_sp (-lambda_p)/(lambda_p^2 + w^2)`` and
+    ``A_s(w) - A_inf,s = -Re sum_p C_sp / (lambda_p^2 + w^2)`` at the frequencies omega (K,),
+    dA and B (K, S); the A rows are weighted by max|B| / max|dA| so both count alike."""
+    w2 = (np.asarray(omega, float) ** 2)[:, None]
+    den = poles[None, :] ** 2 + w2
+    zb = -poles[None, :] / den
+    za = -1.0 / den
+    wa = (np.max(np.abs(B)) or 1.0) / (np.max(np.abs(dA)) or 1.0)
+    cx = np.abs(poles.imag) > 0.0
+    Z = np.concatenate([zb, wa * za], axis=0)
+    Phi = np.concatenate([Z.real, -Z.imag[:, cx]], axis=1)
+    Y = np.concatenate([B, wa * dA], axis=0)
+    coef, *_ = np.linalg.lstsq(Phi, Y, rcond=None)
+    r = poles.size
+    C = coef[:r].T.astype(complex)
+    C[:, cx] += 1j * coef[r:].T
+    return C
+
+
 def realised_frequency_response(poles: np.ndarray, C: np.ndarray, omega: np.ndarray):
     """(A(w) - A_inf, B(w)) (W, ...) of ``K(t) = Re sum_p C[..., p] e^(lambda_p t)``:
     ``int_0^inf e^(lambda t) cos(w t) dt = -lambda / (lambda^2 + w^2)``, ``... sin = w / (...)``."""
@@ -200,6 +223,9 @@ class Radiation:
     N pontoons, coupling range R (pontoons): ``blocks`` (N, 2R+1, 2, 2, r) complex, block
     ``[i, d]`` the residues of the 2x2 kernel of pontoon i's DOFs on pontoon ``i + d - R``'s
     (zero outside the bridge or the range); poles (r,). A_inf (2N, 2N) kg.., symmetric PD.
+    fit_error: the ERA fit's max |K - K_fit| / max |K|; db_error: the realisation's
+    max |B_fit - B| / max |B| or max |dA_fit - dA| / max |dA| (the larger) against the
+    database at its frequencies.
     The radiation state z (2N, r) complex: ``z_jp' = lambda_p z_jp + u_j``, u the DOF
     velocities; force ``F_i = -Re sum_jp C_ijp z_jp``.
     """
@@ -210,6 +236,7 @@ class Radiation:
     blocks: np.ndarray
     A_inf: np.ndarray
     fit_error: float
+    db_error: float = float('nan')
     _disc: dict = field(default_factory=dict, repr=False, compare=False)
     _dense: list = field(default_factory=list, repr=False, compare=False)
 
@@ -319,9 +346,28 @@ def build_radiation(db, n_pontoons: int, coupling_range: int | None = None) -> R
     iu = np.triu_indices(m)
     fit = fit_state_space(t, K[:, iu[0], iu[1]])
     r = fit.poles.size
+    # residues of the database itself (A and B at its frequencies) on the ERA poles,
+    # kept when they are passive (B_fit PSD to PASSIVITY_RTOL) and reproduce the database
+    # better than the time-domain ones
+    dA_db = (db.added_mass - db.added_mass_inf[None])[:, iu[0], iu[1]]
+    B_db = db.radiation_damping[:, iu[0], iu[1]]
+    w_chk = np.geomspace(1e-2, 10.0 * db.omega[-1], 200)
+    ranked = []
+    for k, cand in enumerate((fit.residues, frequency_residues(fit.poles, db.omega, dA_db, B_db))):
+        dA, B = realised_frequency_response(fit.poles, cand, db.omega)
+        err = max(np.abs(B - B_db).max() / (np.abs(B_db).max() or 1.0),
+                  np.abs(dA - dA_db).max() / (np.abs(dA_db).max() or 1.0))
+        Cf = np.zeros((m, m, r), complex)
+        Cf[iu[0], iu[1]] = cand
+        Cf[iu[1], iu[0]] = cand
+        ev = np.linalg.eigvalsh(realised_frequency_response(fit.poles, Cf, w_chk)[1])
+        worst = float(ev[:, 0].min() / (ev[:, -1].max() or 1.0))
+        ranked.append((worst < -PASSIVITY_RTOL, err, k, cand))
+    ranked.sort(key=lambda x: x[:3])
+    _, best_err, _, res = ranked[0]
     C = np.zeros((m, m, r), complex)
-    C[iu[0], iu[1]] = fit.residues
-    C[iu[1], iu[0]] = fit.residues
+    C[iu[0], iu[1]] = res
+    C[iu[1], iu[0]] = res
     C4 = C.reshape(N0, 2, N0, 2, r)
     A4 = db.added_mass_inf.reshape(N0, 2, N0, 2)
     if n_pontoons == N0 and R == N0 - 1:
@@ -345,7 +391,7 @@ def build_radiation(db, n_pontoons: int, coupling_range: int | None = None) -> R
         raise ConfigError(f'hydro.coupling_range = {R}: the extended added_mass_inf is not '
                           f'positive definite (least eigenvalue {lo:.3g} kg); use a longer '
                           f'database or another range')
-    return Radiation(n_pontoons, R, fit.poles, blocks, A_inf, fit.rel_error)
+    return Radiation(n_pontoons, R, fit.poles, blocks, A_inf, fit.rel_error, float(best_err))
 
 
 def convolution_weights(K: np.ndarray, dt: float) -> np.ndarray:
