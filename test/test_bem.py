@@ -172,3 +172,22 @@ def test_config_keys_and_database_validation(tmp_path):
         BridgeModel(pontoons=3, hydro_model='bem', hydro_database=str(tmp_path / 'nokey.npz'))
     with pytest.raises(ConfigError, match='extends to longer bridges, not shorter'):
         BridgeModel(pontoons=2, hydro_model='bem', hydro_database=str(tmp_path / 'db.npz'))
+
+
+def test_non_passive_database_is_refused(tmp_path):
+    """A database whose radiation damping is negative in a band (an active 'radiation'
+    that would feed energy into the bridge) is refused twice over: by the loader's PSD
+    check of B, and, bypassing the loader, by the realisation, which finds no passive
+    residues (ConfigError 'no passive realisation')."""
+    from floating_bridge_twin.core.hydro_db import HydroDatabase
+    raw = rd.known_system_database(3)
+    w = raw['omega'][:, None, None]
+    raw['radiation_damping'] = raw['radiation_damping'] * (1.0 - 1.5 * np.exp(-(w - 4.0) ** 2))
+    assert np.linalg.eigvalsh(raw['radiation_damping'])[:, 0].min() < 0.0
+    np.savez(tmp_path / 'active.npz', **raw)
+    with pytest.raises(ConfigError, match='not positive semi-definite'):
+        BridgeModel(pontoons=3, hydro_model='bem', hydro_database=str(tmp_path / 'active.npz'))
+    db = HydroDatabase('active', raw['omega'], raw['added_mass'], raw['radiation_damping'],
+                       raw['added_mass_inf'], 3, 6.7, 8.1, 0.0978, np.inf, 1025.0)
+    with pytest.raises(ConfigError, match='no passive realisation'):
+        rd.build_radiation(db, 3)

@@ -40,6 +40,9 @@ KERNEL_T_S = 25.0
 FIT_RTOL = 0.01
 #: Least eigenvalue of B_fit(w), relative to its largest, that still counts as passive.
 PASSIVITY_RTOL = 1e-6
+#: A realisation less passive than this (least eigenvalue of B_fit relative to its largest)
+#: is refused: its memory force could feed energy into the bridge.
+PASSIVITY_LIMIT = 1e-3
 #: Largest state-space order tried (poles, counting a complex pair twice).
 MAX_ORDER = 60
 
@@ -225,7 +228,8 @@ class Radiation:
     (zero outside the bridge or the range); poles (r,). A_inf (2N, 2N) kg.., symmetric PD.
     fit_error: the ERA fit's max |K - K_fit| / max |K|; db_error: the realisation's
     max |B_fit - B| / max |B| or max |dA_fit - dA| / max |dA| (the larger) against the
-    database at its frequencies.
+    database at its frequencies; passivity: the least eigenvalue of B_fit(w) relative to
+    its largest over 0.01 rad/s .. 10 w_K (>= -PASSIVITY_LIMIT, else refused).
     The radiation state z (2N, r) complex: ``z_jp' = lambda_p z_jp + u_j``, u the DOF
     velocities; force ``F_i = -Re sum_jp C_ijp z_jp``.
     """
@@ -237,6 +241,7 @@ class Radiation:
     A_inf: np.ndarray
     fit_error: float
     db_error: float = float('nan')
+    passivity: float = float('nan')
     _disc: dict = field(default_factory=dict, repr=False, compare=False)
     _dense: list = field(default_factory=list, repr=False, compare=False)
 
@@ -362,9 +367,15 @@ def build_radiation(db, n_pontoons: int, coupling_range: int | None = None) -> R
         Cf[iu[1], iu[0]] = cand
         ev = np.linalg.eigvalsh(realised_frequency_response(fit.poles, Cf, w_chk)[1])
         worst = float(ev[:, 0].min() / (ev[:, -1].max() or 1.0))
-        ranked.append((worst < -PASSIVITY_RTOL, err, k, cand))
+        ranked.append((worst < -PASSIVITY_RTOL, err, k, cand, worst))
     ranked.sort(key=lambda x: x[:3])
-    _, best_err, _, res = ranked[0]
+    _, best_err, _, res, worst = ranked[0]
+    if worst < -PASSIVITY_LIMIT:
+        raise ConfigError(f'hydro.database {getattr(db, "path", "")}: its radiation damping has no '
+                          f'passive realisation (least eigenvalue of B_fit {worst:.3g} of the '
+                          f'largest, limit {-PASSIVITY_LIMIT:g}; fit error {best_err:.3g} '
+                          f'of the database): the memory force could add energy; check the '
+                          f'database (irregular frequencies, quadrature) or its frequency range')
     C = np.zeros((m, m, r), complex)
     C[iu[0], iu[1]] = res
     C[iu[1], iu[0]] = res
@@ -391,7 +402,8 @@ def build_radiation(db, n_pontoons: int, coupling_range: int | None = None) -> R
         raise ConfigError(f'hydro.coupling_range = {R}: the extended added_mass_inf is not '
                           f'positive definite (least eigenvalue {lo:.3g} kg); use a longer '
                           f'database or another range')
-    return Radiation(n_pontoons, R, fit.poles, blocks, A_inf, fit.rel_error, float(best_err))
+    return Radiation(n_pontoons, R, fit.poles, blocks, A_inf, fit.rel_error, float(best_err),
+                     worst)
 
 
 def convolution_weights(K: np.ndarray, dt: float) -> np.ndarray:
