@@ -26,7 +26,11 @@ from floating_bridge_twin.core.errors import ConfigError
 from floating_bridge_twin.core.hydro_db import check_matches, load_database
 from floating_bridge_twin.core.radiation import Radiation, build_radiation
 
-__all__ = ['radiation_for', 'dof_jacobian', 'bem_terms', 'dof_rates', 'BEM_CACHE']
+__all__ = ['radiation_for', 'dof_jacobian', 'bem_terms', 'dof_rates', 'BEM_CACHE',
+           'MAX_BEM_PONTOONS']
+
+#: Largest bridge under ``hydro.model: bem``: both engines' steps are dense (O(N^3)).
+MAX_BEM_PONTOONS = 1000
 
 #: Realisations built in this process: (path, size, mtime_ns, N, range) -> Radiation.
 BEM_CACHE: dict[tuple, Radiation] = {}
@@ -35,6 +39,9 @@ _CACHE_MAX = 16
 
 def radiation_for(model) -> Radiation:
     """Load, check and realise the model's database (cached per file and bridge)."""
+    if model.pontoons > MAX_BEM_PONTOONS:
+        raise ConfigError(f'hydro.model: bem supports at most {MAX_BEM_PONTOONS} pontoons (its '
+                          f'step is dense), got bridge.pontoons = {model.pontoons}')
     path = Path(model.hydro_database)
     try:
         st = os.stat(path)
@@ -89,9 +96,6 @@ def bem_terms(model, kin, dq, z, dt: float):
     rad = model.radiation
     G, gd = dof_jacobian(model, kin)
     e, g, h, D0, band = rad.discrete(dt)
-    if D0 is None:
-        raise ConfigError(f'the dense Cummins terms are limited to 400 pontoons, got '
-                          f'{model.pontoons}')
     F = rad.step_force(z, dt) if z is not None else np.zeros(2 * model.pontoons)
     u = G @ dq
     Madd = G.T @ (rad.A_inf + D0) @ G
