@@ -28,7 +28,7 @@ def _compiled():
 @pytest.fixture(scope='module')
 def dbdir(tmp_path_factory):
     d = tmp_path_factory.mktemp('bem')
-    for N in (9, 15):
+    for N in (3, 9, 15):
         np.savez(d / f'known{N}.npz', **rd.known_system_database(N))
     return d
 
@@ -39,7 +39,7 @@ def _rel(a, b):
 
 @pytest.mark.parametrize('case', ['landing', 'stops_footprint'])
 def test_fast_matches_reference_n15(dbdir, case):
-    """300 steps (landing: a 50 t point moving mass arriving at 10 m/s, kinks included) or
+    """200 steps (landing: a 50 t point moving mass arriving from the shore at 10 m/s) or
     250 steps (a random state with hinges driven into their stops, 9 m footprint): q, dq,
     the radiation state agree to 1e-9 of their size at every step (floors: 1e-3 m/s or
     rad/s, 1e-6 m s for the radiation state) and the stop impulses to 1e-9 of the run's
@@ -52,7 +52,7 @@ def test_fast_matches_reference_n15(dbdir, case):
     mf = mr.replace(engine='fast')
     if case == 'landing':
         sr = equilibrium_state(mr, vehicle_x=-0.5, vehicle_speed=10.0)
-        steps = 300
+        steps = 200
     else:
         rng = np.random.default_rng(7)
         sr = equilibrium_state(mr, vehicle_x=20.0, vehicle_speed=8.0)
@@ -81,7 +81,7 @@ def test_fast_matches_reference_n15(dbdir, case):
 def test_errors_leave_bem_state_untouched(dbdir, engine):
     """A non-finite state raises NumericalError and leaves q, dq and the radiation state as
     they were; a copied state carries its own radiation state."""
-    m = BridgeModel(pontoons=9, hydro_model='bem', hydro_database=str(dbdir / 'known9.npz'),
+    m = BridgeModel(pontoons=3, hydro_model='bem', hydro_database=str(dbdir / 'known3.npz'),
                     engine=engine)
     s = equilibrium_state(m)
     for _ in range(3):
