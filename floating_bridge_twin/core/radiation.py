@@ -36,13 +36,14 @@ TAIL_FACTOR = 16.0
 #: Sampling step (s) and length (s) of the kernels used for the fit.
 KERNEL_DT_S = 0.1
 KERNEL_T_S = 25.0
-#: Target of the fit: max |K - K_fit| over all kernels and times / max |K|.
-FIT_RTOL = 0.01
+#: Target of the fit: max |K - K_fit| over all kernels and times / max |K| (the reference
+#: database needs 54 real states for it; at 1e-2 its realisation is not passive).
+FIT_RTOL = 1e-3
 #: Least eigenvalue of B_fit(w), relative to its largest, that still counts as passive.
 PASSIVITY_RTOL = 1e-6
 #: A realisation less passive than this (least eigenvalue of B_fit relative to its largest)
 #: is refused: its memory force could feed energy into the bridge.
-PASSIVITY_LIMIT = 1e-3
+PASSIVITY_LIMIT = 5e-3
 #: Largest state-space order tried (poles, counting a complex pair twice).
 MAX_ORDER = 60
 
@@ -367,9 +368,9 @@ def build_radiation(db, n_pontoons: int, coupling_range: int | None = None) -> R
         Cf[iu[1], iu[0]] = cand
         ev = np.linalg.eigvalsh(realised_frequency_response(fit.poles, Cf, w_chk)[1])
         worst = float(ev[:, 0].min() / (ev[:, -1].max() or 1.0))
-        ranked.append((worst < -PASSIVITY_RTOL, err, k, cand, worst))
-    ranked.sort(key=lambda x: x[:3])
-    _, best_err, _, res, worst = ranked[0]
+        ranked.append((worst < -PASSIVITY_LIMIT, worst < -PASSIVITY_RTOL, err, k, cand, worst))
+    ranked.sort(key=lambda x: x[:4])
+    *_, best_err, _, res, worst = ranked[0]
     if worst < -PASSIVITY_LIMIT:
         raise ConfigError(f'hydro.database {getattr(db, "path", "")}: its radiation damping has no '
                           f'passive realisation (least eigenvalue of B_fit {worst:.3g} of the '
