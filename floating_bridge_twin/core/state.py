@@ -24,7 +24,9 @@ class State:
     last step; stop_impulse (N-1,) N m s; steps: steps taken;
     extra_vehicles (K-1, 5): the other vehicles of a convoy on the bridge, one row
     ``(x m, speed m/s, accel m/s^2, mass kg, footprint m)`` each
-    (:func:`floating_bridge_twin.core.vehicle.vehicle_table`; empty for one vehicle).
+    (:func:`floating_bridge_twin.core.vehicle.vehicle_table`; empty for one vehicle);
+    radiation: the radiation memory state (2N, r) complex under ``hydro.model: bem``
+    (None: at rest since ever, docs/physics.md section 10).
     """
 
     t: float
@@ -38,6 +40,7 @@ class State:
     stop_impulse: np.ndarray = field(default=None)
     steps: int = 0
     extra_vehicles: np.ndarray = field(default=None)
+    radiation: np.ndarray | None = None
 
     def __post_init__(self):
         self.q = np.array(self.q, dtype=float)
@@ -53,7 +56,8 @@ class State:
         """A deep copy (for prediction from the current state)."""
         return State(self.t, self.q.copy(), self.dq.copy(), self.vehicle_x, self.vehicle_speed,
                      self.vehicle_mass, self.vehicle_accel, self.stop_side.copy(),
-                     self.stop_impulse.copy(), self.steps, self.extra_vehicles.copy())
+                     self.stop_impulse.copy(), self.steps, self.extra_vehicles.copy(),
+                     None if self.radiation is None else self.radiation.copy())
 
     def is_finite(self) -> bool:
         return bool(np.all(np.isfinite(self.q)) and np.all(np.isfinite(self.dq))

@@ -16,6 +16,9 @@ arriving from the shore lands with vertical speed 0 (impulse
 continuous forces (see :func:`dynamics.assemble`). The vehicle itself advances
 kinematically: ``x += v dt + a dt^2/2``, ``v += a dt``. A convoy's vehicles
 (:func:`vehicle.vehicle_table`) each get these loads and impulses, summed.
+Under ``hydro.model: bem`` the
+Cummins terms of :func:`cummins.bem_terms` join Mq and ``Q - C`` and the radiation state
+advances with the step's DOF rates ``G v_next`` (docs/physics.md section 10).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
+from floating_bridge_twin.core.cummins import bem_terms
 from floating_bridge_twin.core.dynamics import VehicleLoad, assemble, jacobian_row
 from floating_bridge_twin.core.engines import commit
 from floating_bridge_twin.core.errors import NumericalError
@@ -78,6 +82,11 @@ def step(model, state, dt: float | None = None):
         vehicles.append(veh)
         landings.append((landing, x_next))
     asm = assemble(model, kin, vehicles)
+    bem = model.hydro_model == 'bem'
+    if bem:   # Cummins: A_inf and the memory force (docs/physics.md section 10)
+        Madd, rhs_add, G = bem_terms(model, kin, dq, state.radiation, dt)
+        asm.Mq += Madd
+        asm.rhs += rhs_add
     p = dt * asm.rhs
     for veh, (landing, x_next) in zip(vehicles, landings):
         if landing:
@@ -103,5 +112,9 @@ def step(model, state, dt: float | None = None):
     q_next = q + dt * v_next
     if not (np.all(np.isfinite(q_next)) and np.all(np.isfinite(v_next))):
         raise NumericalError(f'non-finite state after the step at t = {state.t:.6f} s')
+    if bem:
+        rad = model.radiation
+        z = rad.zero_state() if state.radiation is None else state.radiation
+        return commit(state, q_next, v_next, side, imp, dt, radiation=rad.advance(z, G @ v_next, dt))
     return commit(state, q_next, v_next, side, imp, dt)
 

@@ -1,0 +1,274 @@
+"""The fast engine under ``hydro.model: bem`` (docs/physics.md sections 10-11).
+
+A_inf couples every pontoon to its neighbours through the water, which the per-body
+articulated-body recursion cannot carry (its inertias are per link). This path keeps the
+O(N) compiled kernels for everything else and goes dense for the mass matrix:
+
+- forces, link inertias and joint axes by :func:`fast_loads.loads` (O(N));
+- ``Mq = sum_k J_k^T I_k J_k`` assembled from them by suffix sums of the link inertias
+  (:func:`dense_mass`, O(N^2), independent of the reference's homogeneous-matrix Mq);
+- the DOF Jacobian G and the velocity-only DOF accelerations from the compiled node
+  kinematics (:func:`dof_jacobian`), ``Mq += G^T (A_inf + D0) G``;
+- the memory force from the banded pontoon blocks (:func:`memory_force`, O(N R r)) and
+  the radiation state update (:func:`advance`, O(N r));
+- dense Cholesky and the hinge QP of :func:`hinges.project_velocity` ported to numba
+  (:mod:`fast_dense`), all in one compiled call (:func:`bem_kernel`).
+
+So the step costs O(N^2 R) assembly and an O(N^3) factorisation: fine at N = 15 (the
+reference bridge), not at N = 1000; the memory force itself is O(N R r)
+(benchmarks/README.md).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from floating_bridge_twin.core.engines.fast_dense import cho_solve_into, cholesky, project_dense
+from floating_bridge_twin.core.engines.fast_layout import (
+    NOT_FINITE, NOT_PD, OK, P_ALPHA0, P_L, QP_FAIL)
+from floating_bridge_twin.core.engines.fast_loads import loads
+from floating_bridge_twin.core.vehicle import vehicle_table
+
+__all__ = ['dense_mass', 'dof_jacobian', 'memory_force', 'advance', 'flat_band', 'bem_kernel',
+           'bem_step', 'warm_up']
+
+
+@njit(cache=True)
+def dense_mass(Ilink, S, out):
+    """Mq (n, n) from the link inertias Ilink (n, 6) at the world origin and the joint axes
+    S (n, 3): joint i moves links i..N, so ``Mq[i, m] = s_i . (sum_{k >= max(i, m)} I_k) s_m``."""
+    n = S.shape[0]
+    acc = np.zeros(6)
+    for m in range(n - 1, -1, -1):
+        for j in range(6):
+            acc[j] += Ilink[m, j]
+        I00, I01, I02, I11, I12, I22 = acc[0], acc[1], acc[2], acc[3], acc[4], acc[5]
+        s0, s1, s2 = S[m, 0], S[m, 1], S[m, 2]
+        w0 = I00 * s0 + I01 * s1 + I02 * s2
+        w1 = I01 * s0 + I11 * s1 + I12 * s2
+        w2 = I02 * s0 + I12 * s1 + I22 * s2
+        for i in range(m + 1):
+            v = S[i, 0] * w0 + S[i, 1] * w1 + S[i, 2] * w2
+            out[i, m] = v
+            out[m, i] = v
+
+
+@njit(cache=True)
+def dof_jacobian(par, zeta, th, om, nx, nz, anz, G, gd):
+    """G (2N, n) and gd (2N,) of :func:`cummins.dof_jacobian` from the compiled node
+    kinematics: the waterplane centre of pontoon k at ``(l/2, zeta)`` in its frame."""
+    N = th.shape[0]
+    n = N + 1
+    hl = 0.5 * par[P_L]
+    G[:, :] = 0.0
+    for k in range(N):
+        c = math.cos(th[k])
+        s = math.sin(th[k])
+        x = nx[k] + c * hl + s * zeta
+        rz = -s * hl + c * zeta
+        G[2 * k, 0] = 1.0
+        for i in range(1, n):
+            f = 0 if i == 1 else i - 1
+            if f > k:
+                break
+            G[2 * k, i] = nx[f] - x
+            G[2 * k + 1, i] = 1.0
+        gd[2 * k] = anz[k] - om[k] * om[k] * rz
+        gd[2 * k + 1] = 0.0
+
+
+@njit(cache=True)
+def memory_force(Cr, Ci, z, g, dt, gzr, gzi, out):
+    """Explicit step-mean memory force out (2N,) ``-(1/dt) Re sum C g z`` (N, N m).
+
+    Cr, Ci (N, 2, (2R+1) 2 r): real and imaginary residues of pontoon i's two DOFs on the
+    DOFs of pontoons i-R..i+R, laid out as the flattened state rows they multiply, so each
+    force is one contiguous dot product; z (2N, r) complex, g (r,) complex; work arrays
+    gzr, gzi (2N r,)."""
+    N = Cr.shape[0]
+    m, r = z.shape
+    R = (Cr.shape[2] // (2 * r) - 1) // 2
+    for j in range(m):
+        for p in range(r):
+            w = g[p] * z[j, p]
+            gzr[j * r + p] = w.real
+            gzi[j * r + p] = w.imag
+    for i in range(N):
+        jlo = max(0, i - R)
+        jhi = min(N - 1, i + R)
+        k0 = (jlo - (i - R)) * 2 * r
+        g0 = 2 * jlo * r
+        L = (jhi - jlo + 1) * 2 * r
+        for a in range(2):
+            acc = 0.0
+            for k in range(L):
+                acc += Cr[i, a, k0 + k] * gzr[g0 + k] - Ci[i, a, k0 + k] * gzi[g0 + k]
+            out[2 * i + a] = -acc / dt
+
+
+@njit(cache=True)
+def advance(z, e, g, u, out):
+    """Radiation state after a step: ``out = e z + g u`` ((2N, r) complex; u (2N,))."""
+    m, r = z.shape
+    for j in range(m):
+        for p in range(r):
+            out[j, p] = e[p] * z[j, p] + g[p] * u[j]
+
+
+def flat_band(rad):
+    """(Cr, Ci) of :func:`memory_force` from the realisation's blocks (cached on it)."""
+    hit = rad._disc.get('flat')
+    if hit is None:
+        N = rad.n_pontoons
+        flat = np.ascontiguousarray(rad.blocks.transpose(0, 2, 1, 3, 4)).reshape(N, 2, -1)
+        hit = (np.ascontiguousarray(flat.real), np.ascontiguousarray(flat.imag))
+        rad._disc['flat'] = hit
+    return hit
+
+
+@njit(cache=True)
+def bem_kernel(par, zeta, q, dq, warm, veh, dt, A_inf, A_eff, D0,
+               Cr, Ci, z, e, g, q_out, dq_out, side, imp_out, z_out):
+    """One Moreau-Jean step under ``bem`` (the reference's :func:`reference.step` with
+    :func:`cummins.bem_terms`): writes q_out, dq_out (n,), side (N-1,) int8, imp_out
+    (N-1,), z_out (2N, r); veh (K, 5) the vehicle table (:func:`fast_loads.loads`);
+    returns a status code of :mod:`fast_layout`."""
+    N = q.shape[0] - 1
+    n = N + 1
+    m = 2 * N
+    th, om = np.empty(N), np.empty(N)
+    nx, nz = np.empty(n), np.empty(n)
+    vnx, vnz, anx, anz = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    Ilink, S = np.empty((n, 6)), np.empty((n, 3))
+    tau, imp = np.empty(n), np.empty(n)
+    loads(par, q, dq, veh, dt, True, th, om, nx, nz, Ilink, S, tau,
+          imp, vnx, vnz, anx, anz, np.empty((N, 3)), np.empty((N, 3)))
+    Mq = np.empty((n, n))
+    dense_mass(Ilink, S, Mq)
+    G = np.empty((m, n))
+    gd = np.empty(m)
+    dof_jacobian(par, zeta, th, om, nx, nz, anz, G, gd)
+    F = np.empty(m)
+    r = z.shape[1]
+    memory_force(Cr, Ci, z, g, dt, np.empty(m * r), np.empty(m * r), F)
+    # DOF force f = -A_inf gd + F - D0 u / dt, u = G dq; Mq += G^T A_eff G
+    u = np.zeros(m)
+    for a in range(m):
+        s = 0.0
+        for i in range(n):
+            s += G[a, i] * dq[i]
+        u[a] = s
+    f = np.empty(m)
+    for a in range(m):
+        s = F[a]
+        for b in range(m):
+            s -= A_inf[a, b] * gd[b] + D0[a, b] * u[b] / dt
+        f[a] = s
+    T = np.zeros((m, n))
+    for a in range(m):
+        for b in range(m):
+            w = A_eff[a, b]
+            if w != 0.0:
+                for i in range(n):
+                    T[a, i] += w * G[b, i]
+    for i in range(n):
+        for j in range(i, n):
+            s = 0.0
+            for a in range(m):
+                s += G[a, i] * T[a, j]
+            Mq[i, j] += s
+            if j != i:
+                Mq[j, i] += s
+    p = np.empty(n)
+    for i in range(n):
+        s = tau[i]
+        for a in range(m):
+            s += G[a, i] * f[a]
+        p[i] = dt * s + imp[i]
+    L = np.empty((n, n))
+    if not cholesky(Mq, L):
+        return NOT_PD
+    vf = np.empty(n)
+    cho_solve_into(L, p, vf)
+    for i in range(n):
+        vf[i] += dq[i]
+    alpha0 = par[P_ALPHA0]
+    if alpha0 >= 0.0 and N > 1:
+        st = project_dense(L, vf, q[2:], alpha0, dt, warm, 1e-12, dq_out, side, imp_out)
+        if st != OK:
+            return st
+    else:
+        for i in range(n):
+            dq_out[i] = vf[i]
+        for k in range(N - 1):
+            side[k] = 0
+            imp_out[k] = 0.0
+    for i in range(n):
+        q_out[i] = q[i] + dt * dq_out[i]
+        if not (math.isfinite(q_out[i]) and math.isfinite(dq_out[i])):
+            return NOT_FINITE
+    for a in range(m):
+        s = 0.0
+        for i in range(n):
+            s += G[a, i] * dq_out[i]
+        u[a] = s
+    advance(z, e, g, u, z_out)
+    return OK
+
+
+_MESSAGES = {NOT_PD: 'mass matrix not positive definite or not finite',
+             QP_FAIL: 'hinge stop projection did not converge',
+             NOT_FINITE: 'non-finite state after the step'}
+
+
+def bem_step(model, par, state, q, dq, warm, dt):
+    """One step of the fast engine under ``bem``: ``(q_next, v_next, side, imp, z_next)`` or
+    raises :class:`NumericalError` (nothing of the state changed)."""
+    from floating_bridge_twin.core.errors import NumericalError
+    N = model.pontoons
+    n = N + 1
+    rad = model.radiation
+    e, g, h, D0, band = rad.discrete(dt)
+    A_eff = rad._disc.get(('A_eff', dt))
+    if A_eff is None:
+        A_eff = rad._disc[('A_eff', dt)] = rad.A_inf + D0
+    Cr, Ci = flat_band(rad)
+    z = rad.zero_state() if state.radiation is None else np.ascontiguousarray(state.radiation)
+    q_out, dq_out = np.empty(n), np.empty(n)
+    side, imp = np.empty(max(N - 1, 0), np.int8), np.empty(max(N - 1, 0))
+    z_out = np.empty_like(z)
+    st = bem_kernel(par, model.draft - model.hinge_height, q, dq, warm,
+                    vehicle_table(model, state), dt, rad.A_inf, A_eff, D0, Cr, Ci, z, e, g, q_out, dq_out,
+                    side, imp, z_out)
+    if st:
+        raise NumericalError(f'{_MESSAGES.get(st, "step failed")} at t = {state.t:.6f} s '
+                             f'(fast engine, bem)')
+    return q_out, dq_out, side, imp, z_out
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the kernels of this module on a tiny model
+    (a hand-made two-pole realisation on three pontoons: no database, no fit)."""
+    from floating_bridge_twin.core.engines.fast import params
+    from floating_bridge_twin.core.model import BridgeModel
+    from floating_bridge_twin.core.radiation import Radiation
+    from floating_bridge_twin.core.state import equilibrium_state
+    N, R = 3, 2
+    poles = np.array([-1.0 + 3.0j, -0.5 + 1.0j])
+    blocks = np.zeros((N, 2 * R + 1, 2, 2, 2), complex)
+    blocks[:, R] = np.eye(2)[None, :, :, None] * 1e3
+    rad = Radiation(N, R, poles, blocks, np.eye(2 * N) * 1e4, 0.0)
+    m = BridgeModel(pontoons=N, hinge_play=1e-3)
+    s = equilibrium_state(m, vehicle_x=-0.001, vehicle_speed=10.0)
+    s.dq[2:] = 1.0
+    dt = m.dt
+    e, g, h, D0, band = rad.discrete(dt)
+    Cr, Ci = flat_band(rad)
+    z = rad.zero_state()
+    out = (np.empty(N + 1), np.empty(N + 1), np.empty(N - 1, np.int8), np.empty(N - 1),
+           np.empty_like(z))
+    veh = np.array([[-0.001, 10.0, 0.0, 5e4, 0.0]])
+    bem_kernel(params(m), -1.1, s.q, s.dq, np.zeros(N - 1, np.int8), veh, dt, rad.A_inf, rad.A_inf + D0, D0, Cr, Ci, z, e, g, *out)
