@@ -37,8 +37,18 @@ from floating_bridge_twin.core.model import BridgeModel  # noqa: E402
 from floating_bridge_twin.analysis.simulate import simulate  # noqa: E402
 from floating_bridge_twin.core.statics import static_equilibrium  # noqa: E402
 from floating_bridge_twin.analysis.sweep import crossing_duration  # noqa: E402
+from floating_bridge_twin.core.hydro_db import load_database  # noqa: E402
+
+sys.path.insert(0, str(ROOT / 'scripts'))
+from bem_first_run import frequency_consistent  # noqa: E402
 
 REF50 = ROOT / 'msg_config' / 'reference_50t.yaml'
+#: the shipped deep-water BEM database (docs/hydro_database.md); the bem runs are the
+#: reference scenario with ``hydro: {model: bem, database: hydro/reference_deep.npz}``
+BEM_DB = ROOT / 'msg_config' / 'hydro' / 'reference_deep.npz'
+BEM = {'hydro_model': 'bem', 'hydro_database': str(BEM_DB)}
+#: potential flow alone: radiation damping only, no added viscous damping
+BEM_POTENTIAL = {**BEM, 'heave_damping_ratio': 0.0, 'pitch_damping_ratio': 0.0}
 SPEEDS = (3.0, 6.0, 9.0, 10.0, 15.0)
 SOURCE_NODE6 = {3.0: '0.05', 6.0: '0.10', 9.0: '~0.15 (model test; HMM above it)',
                 10.0: '0.12', 15.0: '0.24'}
@@ -100,8 +110,22 @@ def jobs(quick: bool):
             for v in SPEEDS:
                 J.append((('main', vm, dm, v), {'vehicle_model': vm, 'damping_model': dm},
                           v, 50000.0, 6))
+    for name, changes in (('viscous', BEM), ('potential', BEM_POTENTIAL)):
+        for v in SPEEDS:
+            J.append((('bem', name, v), changes, v, 50000.0, 6))
     if quick:
         return J
+    for name, changes in (('viscous', BEM), ('potential', BEM_POTENTIAL)):
+        J.append((('bem135', name), changes, 1.87, 135000.0, 3))
+    for v in (3.0, 15.0):
+        J.append((('bemdt', 0.0005, v), {**BEM, 'dt': 0.0005}, v, 50000.0, 6))
+    for v in (9.0, 15.0):
+        for ends in ('free', 'pinned'):
+            J.append((('bemends', ends, v), {**BEM, 'left_end': ends, 'right_end': ends},
+                      v, 50000.0, 6))
+    for v in (3.0, 15.0):
+        for f in (0.0, 2.0):
+            J.append((('bemplay', f, v), {**BEM, 'hinge_play': f * A0}, v, 50000.0, 6))
     for dt in (0.0005, 0.001, 0.002):
         for v in (3.0, 15.0):
             J.append((('dt', dt, v), {'dt': dt}, v, 50000.0, 6))
@@ -193,6 +217,7 @@ def tables(R, QS, W) -> str:
         r = R[('main', 'moving_mass', 'critical_fraction', v)]
         add(f"| {v:g} | {fmt(r['bridge_accumulation_m'])} | {r['bridge_accumulation_node']} | "
             f"{fmt(r['lowest_m'])} | {r['max_hinges_at_stops']} | {fmt(r['node_oscillation_m'])} |")
+    add(bem_main_table(R))
     if ('dt', 0.001, 3.0) not in R:
         return '\n'.join(out) + '\n'
     add('\n### Table 2: step convergence (moving mass, critical; node 6, m)\n')
@@ -277,7 +302,112 @@ def tables(R, QS, W) -> str:
         f"dispersion formula {wr['max_group_speed_dispersion_m_s']:.2f} m/s")
     add(f"- locked hinges (rigid bridge): periods "
         + ', '.join(f'{p:.3f}' for p in wr['locked_hinges']['periods_s']) + ' s')
+    add(bem_rest_tables(R, W))
     return '\n'.join(out) + '\n'
+
+
+def rms_vs_source(acc) -> float:
+    """RMS (m) of node-6 accumulations at SPEEDS against SOURCE_VALUES."""
+    return math.sqrt(sum((a - SOURCE_VALUES[v]) ** 2 for a, v in zip(acc, SPEEDS)) / len(SPEEDS))
+
+
+#: the two water models' columns: (label, key of R for speed v)
+MODELS = (('coefficients', lambda v: ('main', 'moving_mass', 'critical_fraction', v)),
+          ('bem + viscous', lambda v: ('bem', 'viscous', v)),
+          ('bem, potential only', lambda v: ('bem', 'potential', v)))
+
+
+def bem_main_table(R) -> str:
+    """Table 1b: node 6 and bridge-wide, both water models against the source."""
+    out = ['\n### Table 1b: both water models, node 6 and bridge-wide (50 t, moving mass, '
+           'critical; accumulation, m)\n',
+           '| speed (m/s) | source | ' + ' | '.join(f'{n}: node 6' for n, _ in MODELS) + ' | '
+           + ' | '.join(f'{n}: bridge-wide (node)' for n, _ in MODELS) + ' |',
+           '|---|---|' + '---|' * (2 * len(MODELS))]
+    for v in SPEEDS:
+        rs = [R[k(v)] for _, k in MODELS]
+        out.append(f'| {v:g} | {SOURCE_NODE6[v]} | '
+                   + ' | '.join(fmt(r['node_accumulation_m']) for r in rs) + ' | '
+                   + ' | '.join(f"{fmt(r['bridge_accumulation_m'])} ({r['bridge_accumulation_node']})"
+                                for r in rs) + ' |')
+    out.append('| RMS vs source (m) | | ' + ' | '.join(
+        fmt(rms_vs_source([R[k(v)]['node_accumulation_m'] for v in SPEEDS])) for _, k in MODELS)
+        + ' |' + ' |' * len(MODELS))
+    out.append('\nLowest displacement anywhere (m) and hinges at stops (max): ' + '; '.join(
+        f"{n}: " + ', '.join(f"{v:g} m/s {fmt(R[k(v)]['lowest_m'])} / {R[k(v)]['max_hinges_at_stops']}"
+                             for v in SPEEDS) for n, k in MODELS))
+    return '\n'.join(out) + '\n'
+
+
+def bem_rest_tables(R, W) -> str:
+    """Tables 4b, 8b and 11: 135 t, the linear analysis and the checks, both models."""
+    out = ['\n### Table 4b: 135 t at 1.87 m/s, node 3, both water models (moving mass, '
+           'critical)\n',
+           '| water model | accumulation (m) | lowest at node 3 (m) | '
+           'oscillation before arrival (m) | bridge-wide (m) | at node |',
+           '|---|---|---|---|---|---|']
+    for name, key in (('coefficients', ('135t', 'moving_mass', 'critical_fraction')),
+                      ('bem + viscous', ('bem135', 'viscous')),
+                      ('bem, potential only', ('bem135', 'potential'))):
+        r = R[key]
+        out.append(f"| {name} | {fmt(r['node_accumulation_m'])} | {fmt(r['node_min_m'])} | "
+                   f"{fmt(r['node_oscillation_m'])} | {fmt(r['bridge_accumulation_m'])} | "
+                   f"{r['bridge_accumulation_node']} |")
+    wc, wb, wf = W[('ref',)], W[('bem',)], W[('bem_omega',)]
+    out += ['\n### Table 8b: linear analysis, both water models (free hinges unless noted)\n',
+            '| quantity | coefficients | bem, A_inf | bem, A(omega) per mode |',
+            '|---|---|---|---|']
+    pc = wc['free_hinges']['periods_s']
+    pb = wb['free_hinges']['periods_s']
+    pf = sorted((2 * math.pi / m['omega_rad_s'] for m in wf['modes']), reverse=True)
+    out.append(f"| least phase speed, eigen-solution (m/s) | {wc['wave_speed_m_s']:.2f} | "
+               f"{wb['wave_speed_m_s']:.2f} | {wf['wave_speed_m_s']:.2f} |")
+    out.append(f"| longest undamped period (s) | {pc[0]:.3f} | {pb[0]:.3f} | {pf[0]:.3f} |")
+    out.append(f"| shortest chain period (s) | {wc['chain_shortest_s']:.3f} | "
+               f"{wb['chain_shortest_s']:.3f} | - |")
+    out.append('| first 8 periods (s) | ' + ', '.join(f'{p:.2f}' for p in pc[:8]) + ' | '
+               + ', '.join(f'{p:.2f}' for p in pb[:8]) + ' | '
+               + ', '.join(f'{p:.2f}' for p in pf[:8]) + ' |')
+    out.append(f"| largest group speed, eigen-solution (m/s) | {wc['max_group_speed_m_s']:.2f} | "
+               f"{wb['max_group_speed_m_s']:.2f} | - |")
+    out.append('| locked hinges (rigid bridge) periods (s) | ' + ', '.join(
+        f'{p:.3f}' for p in wc['locked_hinges']['periods_s']) + ' | ' + ', '.join(
+        f'{p:.3f}' for p in wb['locked_hinges']['periods_s']) + ' | - |')
+    out.append('| v / c at 3, 6, 9, 10, 15 m/s | ' + ', '.join(
+        f"{v / wc['wave_speed_m_s']:.2f}" for v in SPEEDS) + ' | ' + ', '.join(
+        f"{v / wb['wave_speed_m_s']:.2f}" for v in SPEEDS) + ' | ' + ', '.join(
+        f"{v / wf['wave_speed_m_s']:.2f}" for v in SPEEDS) + ' |')
+    out += ['\n### Table 11: checks of the bem runs (bem + viscous, 50 t, moving mass; '
+            'node 6, m)\n',
+            '| variant | 3 m/s | 9 m/s | 15 m/s |', '|---|---|---|---|']
+    ref = {v: R[('bem', 'viscous', v)]['node_accumulation_m'] for v in SPEEDS}
+    out.append('| reference (dt 1 ms, stiff spring ends, play 1.8 deg) | '
+               + ' | '.join(fmt(ref[v], 4) for v in (3.0, 9.0, 15.0)) + ' |')
+    g = lambda k: fmt(R[k]['node_accumulation_m'], 4) if k in R else '-'  # noqa: E731
+    out.append('| dt 0.5 ms | ' + ' | '.join(g(('bemdt', 0.0005, v)) for v in (3.0, 9.0, 15.0))
+               + ' |')
+    for e in ('free', 'pinned'):
+        out.append(f'| ends {e} | ' + ' | '.join(g(('bemends', e, v)) for v in (3.0, 9.0, 15.0))
+                   + ' |')
+    for f in (0.0, 2.0):
+        out.append(f'| play x {f:g} | ' + ' | '.join(g(('bemplay', f, v))
+                                                    for v in (3.0, 9.0, 15.0)) + ' |')
+    return '\n'.join(out) + '\n'
+
+
+def bem_linear() -> dict:
+    """The linear analysis of the reference bridge under ``hydro.model: bem`` (A_inf in the
+    mass matrix). The dispersion formula of docs/physics.md section 7 is per pontoon (no
+    coupling), so the chain's shortest period here is from the eigen-solution: the modes
+    below the spectrum's first gap of more than 1.5x (``analysis.linear.analyse``'s rule)."""
+    m = base(**BEM)
+    w = analyse(m)
+    w['draft_m'] = m.draft
+    om = np.sort(np.array(w['free_hinges']['periods_s']) ** -1.0 * 2 * math.pi)
+    gap = np.flatnonzero(om[1:] / om[:-1] > 1.5)
+    top = om[gap[0]] if gap.size else om[-1]
+    w['chain_shortest_s'] = float(2 * math.pi / top)
+    return w
 
 
 def main(argv=None) -> int:
@@ -317,6 +447,9 @@ def study(a, backend) -> int:
         band = 2 * math.pi / np.array(w['band_rad_s'])
         w['chain_shortest_s'] = float(p[p >= band[1] * 0.999].min())
         W[key] = w
+    if not a.quick:
+        W[('bem',)] = bem_linear()
+        W[('bem_omega',)] = frequency_consistent(base(**BEM), load_database(str(BEM_DB)))
     text = tables(R, QS, W)
     if not a.quick:
         from floating_bridge_twin.analysis.sweep import sweep, write_markdown
