@@ -12,7 +12,10 @@ and writes ``results.json`` and ``tables.md`` (the Markdown tables of the page, 
 its order) to ``--out``. Every run starts from the unloaded equilibrium with the
 vehicle entering at x = 0 and lasts until the vehicle reaches the far end plus
 0.5 s (``analysis.sweep.crossing_duration``), so the per-node accumulation is complete.
-``--quick`` runs only the main table (a smoke test).
+Both water models: the coefficient model of the reference scenario, and ``hydro.model:
+bem`` with the shipped deep-water database (``BEM``; viscous ratios kept, and zeroed for
+potential flow alone), for Tables 1b, 4b, 8b and 11 (docs/validation.md section 0).
+``--quick`` runs only the main tables (a smoke test).
 """
 
 from __future__ import annotations
