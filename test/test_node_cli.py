@@ -61,7 +61,7 @@ def test_readme_pair_never_ok_with_the_vehicle_placed_absurdly(tmp_path):
     twin = subprocess.Popen(_readme_command(README_TWIN), cwd=ROOT, env=ENV,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     ctx = rclpy.Context()
-    rclpy.init(context=ctx)
+    rclpy.init(context=ctx, domain_id=int(DOMAIN))   # the twin's (other modules move the env's)
     node = rclpy.create_node('readme_listener', context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
@@ -95,7 +95,10 @@ def test_readme_pair_never_ok_with_the_vehicle_placed_absurdly(tmp_path):
     try:
         end = time.monotonic() + 60
         while not got['diag']:                  # the twin is up: it publishes its health
-            assert twin.poll() is None and time.monotonic() < end, twin.communicate()[0]
+            if twin.poll() is not None or time.monotonic() > end:
+                sigkill(twin)
+                raise AssertionError(f'no diagnostics from the twin within 60 s: '
+                                     f'{twin.communicate(timeout=10)[0][-3000:]!r}')
             spin(0.2)
         # 1. the old behaviour: the bag's own stamps, to a twin on the wall clock
         old = _readme_command(README_PLAY)[:2] + ['--time', 'bag', '--rate', '4']
