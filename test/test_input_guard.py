@@ -14,7 +14,9 @@ from floating_bridge_twin.runtime import input_guard as ig
 from floating_bridge_twin.io.bag_input import VehicleTracker, read_vehicle_bag
 from floating_bridge_twin.io.contract import TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED
 
-BAGS = sorted((Path(__file__).resolve().parent.parent / 'bags').glob('*.mcap'))
+#: the single-vehicle bags (the convoy bags carry only convoy/vehicles, no speed/position)
+BAGS = sorted(b for b in (Path(__file__).resolve().parent.parent / 'bags').glob('*.mcap')
+              if not b.name.startswith('convoy_'))
 S = 1_000_000_000
 T0 = 100 * S
 

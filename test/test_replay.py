@@ -261,7 +261,8 @@ def test_truncated_recording_replays_its_readable_part(recording, tmp_path):
 @pytest.mark.parametrize('damage', ['garbage', 'empty', 'flipped'])
 def test_corrupt_recording_clear_error(recording, tmp_path, damage):
     """A non-MCAP file or an empty one gives one error line and exit 2; a recording with
-    bytes overwritten in the middle replays what it can (exit 1, a warning) or fails with
+    bytes overwritten in the middle of a chunk (not in an index the replay need not read)
+    replays what it can (exit 1, a warning) or fails with
     one line (exit 2); never a traceback."""
     data = recording.read_bytes()
     bad = tmp_path / f'{damage}.mcap'
@@ -269,8 +270,13 @@ def test_corrupt_recording_clear_error(recording, tmp_path, damage):
         bad.write_bytes(b'this is not an mcap file' * 10)
     elif damage == 'empty':
         bad.write_bytes(b'')
-    else:
-        mid = len(data) // 2
+    else:                   # 200 bytes zeroed inside the middle chunk's records
+        from mcap.reader import make_reader
+        with open(recording, 'rb') as f:
+            chunks = sorted(make_reader(f).get_summary().chunk_indexes,
+                            key=lambda c: c.chunk_start_offset)
+        c = chunks[len(chunks) // 2]
+        mid = c.chunk_start_offset + c.chunk_length // 2
         bad.write_bytes(data[:mid] + bytes(200) + data[mid + 200:])
     r = subprocess.run([sys.executable, '-c', CLI, 'replay', str(bad),
                         '--rrd', str(tmp_path / 'x.rrd')], capture_output=True, text=True,
