@@ -21,7 +21,9 @@ A case ``engine:N:inline`` runs the node with ``advice_process`` false (the spee
 time-sliced in the tick); otherwise the advice runs in the node's child process, whose
 CPU is not in the "CPU s per s" column (this process only); "advices" counts the advice
 computations finished in the run.
-Usage: python benchmarks/bench_node.py [--seconds S] [--cases fast:15,fast:1000:inline,...]
+A case ``bem:15`` runs the shipped reference bridge under ``hydro.model: bem``
+(msg_config/reference_50t_bem.yaml, fast engine).
+Usage: python benchmarks/bench_node.py [--seconds S] [--cases fast:15,bem:15,fast:1000:inline,...]
        [--no-record] [--switch-interval S]
 """
 
@@ -117,9 +119,14 @@ CASES = (('fast', 15), ('reference', 15), ('fast', 100), ('reference', 100), ('f
 
 def run(engine: str, N: int, seconds: float, tmp: Path, record: bool = True,
         advice_process: bool = True) -> dict:
-    cfg = tmp / f'bridge_{engine}_{N}.yaml'
-    model = BridgeModel(pontoons=N, engine=engine, vehicle_speed=10.0)
-    cfg.write_text(yaml.safe_dump(model.to_dict()))
+    if engine == 'bem':             # the shipped reference bridge under hydro.model: bem
+        if N != 15:
+            raise SystemExit('bem: only N = 15 (the shipped database)')
+        cfg = Path(__file__).resolve().parents[1] / 'msg_config' / 'reference_50t_bem.yaml'
+    else:
+        cfg = tmp / f'bridge_{engine}_{N}.yaml'
+        model = BridgeModel(pontoons=N, engine=engine, vehicle_speed=10.0)
+        cfg.write_text(yaml.safe_dump(model.to_dict()))
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
