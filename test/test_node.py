@@ -516,8 +516,10 @@ def test_separate_processes_play_then_sigterm(tmp_path):
                 t_poses.append(_t)
     for t in ('/vehicle/speed', '/vehicle/position', '/vehicle/mass', '/bridge/pontoon_poses',
               '/bridge/node_displacements', '/bridge/markers', '/bridge/wave_warning',
-              '/bridge/advised_speed', '/diagnostics'):
+              '/diagnostics'):
         assert counts.get(t, 0) > 0, (t, counts, out)
+    # bridge/advised_speed only once the first advice is computed (none may come in a
+    # 3 s run): test_node_recording holds its count to the warnings that carry one
     # 100 Hz of sim time over the recorded span after its first 0.5 s (how much of the
     # bag is played depends on discovery, up to ~3 s on a loaded machine)
     # (median interval: a vCPU stall makes the sim-time timer skip periods, which moves
