@@ -14,6 +14,7 @@ import base64
 import json
 import math
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -343,7 +344,8 @@ def test_foxglove_and_rerun_live_views(tmp_path):
     rrd = tmp_path / 'live.rrd'
     viewer = subprocess.Popen(
         [str(Path(sys.executable).with_name('rerun')), '--port', str(rr_port), '--bind',
-         '127.0.0.1', '--save', str(rrd)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+         '127.0.0.1', '--save', str(rrd)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        start_new_session=True)         # its own group: the wrapper's viewer binary is stopped too
     s = None
     try:
         _wait(lambda: _reachable(rr_port), 30, 'the rerun viewer')
@@ -384,7 +386,7 @@ def test_foxglove_and_rerun_live_views(tmp_path):
         if s is not None:
             s.close()                   # closes the live views: the rerun stream is flushed
         time.sleep(0.5)
-        viewer.terminate()
+        os.killpg(viewer.pid, signal.SIGTERM)   # the `rerun` wrapper and the binary it starts
         viewer.wait(timeout=10)
     assert len(scenes) >= 15 and len(fx_warns) >= 5
     by_stamp = {p.header.stamp.sec * 10**9 + p.header.stamp.nanosec: p for p in poses}
