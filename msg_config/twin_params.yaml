@@ -29,3 +29,21 @@ twin:
     foxglove_host: 127.0.0.1     # address it listens on; 127.0.0.1 = this machine only (read-only)
     rerun_connect: ''            # rerun viewer URL for a live view, e.g. rerun+http://127.0.0.1:9876/proxy; '' = off (read-only)
     use_sim_time: false          # true: follow /clock (e.g. from `play`)
+    # Pontoon sensors (README "Pontoon sensors"; floating_bridge_twin/analysis/estimation/
+    # sensors.py checks every key). Leave the whole section out for a twin without sensors.
+    # IMU at each listed pontoon's centroid (bridge/pontoon_imu, frame_id pontoon_<k>);
+    # GNSS deck height of the pontoons in gnss_pontoons (bridge/pontoon_gnss; add e.g.
+    # gnss_pontoons: [7]). Noise and bias values are standard deviations.
+    sensors:
+      imu_pontoons: [0, 4, 7, 10, 14]  # 0-based pontoon indices
+      rate_hz: 100.0                 # Hz, IMU rate, (0, 10000]
+      gnss_rate_hz: 10.0             # Hz, GNSS rate, (0, 10000]
+      accel_noise_m_s2: 0.02         # m/s^2, accelerometer white noise per axis
+      gyro_noise_rad_s: 0.002        # rad/s, gyro white noise
+      gnss_noise_m: 0.02             # m, GNSS height white noise
+      accel_bias_m_s2: 0.0           # m/s^2, constant (turn-on) bias per sensor and axis
+      gyro_bias_rad_s: 0.0           # rad/s, constant bias per gyro
+      gnss_bias_m: 0.0               # m, constant bias per receiver
+      dropout_probability: 0.0       # 1, chance a reading is lost, [0, 0.99]
+      timestamp_jitter_s: 0.0005     # s, error of header.stamp about the sample time, [0, 1]
+      qos: reliable                  # subscriptions: reliable | sensor_data (best effort)

@@ -63,7 +63,8 @@ def test_parameter_file_and_readme_name_every_parameter():
     p = p['twin']['ros__parameters']
     want = {x.name: x.default for x in PARAMS if x.name != 'config'}
     want['vehicle_mass'] = 50_000.0
-    assert {k: v for k, v in p.items() if k != 'use_sim_time'} == want
+    # the sensors section is the pontoon-sensor layout (test_sensors.py checks it)
+    assert {k: v for k, v in p.items() if k not in ('use_sim_time', 'sensors')} == want
     readme = (ROOT / 'README.md').read_text()
     rows = set(re.findall(r'^\| `(\w+)` \|', readme, re.M))
     assert {x.name for x in PARAMS} | {'use_sim_time'} <= rows
