@@ -29,6 +29,18 @@ inputs:
     rate: 'any'
     meaning: 'a convoy: K rows of (`id`, `x_m` m along the deck, `speed_m_s` m/s, `mass_kg` kg), row-major, layout dims ''vehicle'' (K) and ''field'' (4); taken at its arrival; each vehicle is advanced with its speed until the next message; the lead (largest x) is the twin''s own vehicle unless `vehicle/position` is live, then all rows are the others; dropped after `stale_after_s`'
     qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 1000}
+  bridge/pontoon_imu:
+    type: sensor_msgs/msg/Imu
+    frame_id: 'pontoon_<k>'
+    rate: '`sensors.rate_hz`'
+    meaning: 'one message per IMU and reading, on pontoon k (0-based) at its centroid; `linear_acceleration` m/s^2 in the pontoon frame, gravity included as an accelerometer reports it (at rest +9.81 along the pontoon''s up axis), `angular_velocity` rad/s (pitch rate about y); planar model: `linear_acceleration.y`, `angular_velocity.x`/`.z` are 0; no orientation (`orientation_covariance[0]` = -1, REP 145); covariances from the noise; `header.stamp` = measurement time'
+    qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 1000}
+  bridge/pontoon_gnss:
+    type: geometry_msgs/msg/PointStamped
+    frame_id: 'bridge'
+    rate: '`sensors.gnss_rate_hz`'
+    meaning: 'optional: the antenna on the deck above the centroid of a pontoon of `sensors.gnss_pontoons`: `point.z` m its height above the still water, `point.x` m its abscissa (mid-pontoon: pontoon k = floor(x / l)), `point.y` 0; `header.stamp` = measurement time'
+    qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 1000}
   /clock:
     type: rosgraph_msgs/msg/Clock
     frame_id: ''

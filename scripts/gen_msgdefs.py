@@ -47,6 +47,7 @@ TYPES = (
     'geometry_msgs/msg/Quaternion',
     'geometry_msgs/msg/Vector3',
     'rosgraph_msgs/msg/Clock',
+    'sensor_msgs/msg/Imu',
     'std_msgs/msg/ColorRGBA',
     'std_msgs/msg/Float64',
     'std_msgs/msg/Float64MultiArray',

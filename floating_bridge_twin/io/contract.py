@@ -17,6 +17,8 @@ __all__ = ['FRAME_ID', 'INPUT_DEPTH', 'OUTPUT_DEPTH', 'Qos', 'Topic', 'TOPICS', 
            'OUTPUTS', 'VEHICLE_INPUTS', 'TOPIC_TYPES', 'TOPIC_SPEED', 'TOPIC_POSITION',
            'TOPIC_MASS', 'TOPIC_CLOCK', 'TOPIC_POSES', 'TOPIC_DISP', 'TOPIC_MARKERS',
            'TOPIC_WARNING', 'TOPIC_ADVISED', 'TOPIC_DIAG', 'TOPIC_VEHICLES', 'VEHICLES_FIELDS',
+           'TOPIC_IMU', 'TOPIC_GNSS', 'SENSOR_INPUTS', 'SENSOR_TYPES', 'SENSOR_QOS',
+           'SENSOR_QOS_PARAMETER', 'IMU_FRAME_PREFIX', 'imu_frame_id',
            'Service', 'SERVICES', 'SERVICE_RESET', 'SERVICE_GET_STATE', 'SERVICE_CHANGE_STATE',
            'topics_yaml', 'readme_table', 'services_table']
 
@@ -66,6 +68,17 @@ TOPIC_VEHICLES = 'convoy/vehicles'
 #: Columns of a ``vehicles`` row.
 VEHICLES_FIELDS = ('id', 'x_m', 'speed_m_s', 'mass_kg')
 TOPIC_CLOCK = '/clock'
+TOPIC_IMU = 'bridge/pontoon_imu'
+TOPIC_GNSS = 'bridge/pontoon_gnss'
+#: ``header.frame_id`` of an IMU message is this prefix and the pontoon index (0-based).
+IMU_FRAME_PREFIX = 'pontoon_'
+#: The parameter (``sensors`` section of the parameters file) that picks the QoS of the
+#: sensor subscriptions: a key of :data:`SENSOR_QOS`.
+SENSOR_QOS_PARAMETER = 'sensors.qos'
+#: The sensor subscriptions' QoS by ``sensors.qos``: reliable (the default, as the vehicle
+#: inputs) or ``sensor_data`` (rclpy's qos_profile_sensor_data: best effort, depth 5), so
+#: both reliable and best-effort publishers are heard.
+SENSOR_QOS = {'reliable': Qos(INPUT_DEPTH), 'sensor_data': Qos(5, reliability='best_effort')}
 TOPIC_POSES = 'bridge/pontoon_poses'
 TOPIC_DISP = 'bridge/node_displacements'
 TOPIC_MARKERS = 'bridge/markers'
@@ -87,6 +100,21 @@ INPUTS = (
           'vehicle is advanced with its speed until the next message; the lead (largest x) '
           'is the twin\'s own vehicle unless `vehicle/position` is live, then all rows are '
           'the others; dropped after `stale_after_s`'),
+    Topic(TOPIC_IMU, 'sensor_msgs/msg/Imu', 'in', SENSOR_QOS['reliable'],
+          IMU_FRAME_PREFIX + '<k>', '`sensors.rate_hz`',
+          'one message per IMU and reading, on pontoon k (0-based) at its centroid; '
+          '`linear_acceleration` m/s^2 in the pontoon frame, gravity included as an '
+          'accelerometer reports it (at rest +9.81 along the pontoon\'s up axis), '
+          '`angular_velocity` rad/s (pitch rate about y); planar model: '
+          '`linear_acceleration.y`, `angular_velocity.x`/`.z` are 0; no orientation '
+          '(`orientation_covariance[0]` = -1, REP 145); covariances from the noise; '
+          '`header.stamp` = measurement time'),
+    Topic(TOPIC_GNSS, 'geometry_msgs/msg/PointStamped', 'in', SENSOR_QOS['reliable'],
+          FRAME_ID, '`sensors.gnss_rate_hz`',
+          'optional: the antenna on the deck above the centroid of a pontoon of '
+          '`sensors.gnss_pontoons`: `point.z` m its height above the still water, '
+          '`point.x` m its abscissa (mid-pontoon: pontoon k = floor(x / l)), `point.y` 0; '
+          '`header.stamp` = measurement time'),
     Topic(TOPIC_CLOCK, 'rosgraph_msgs/msg/Clock', 'in', _OUT, '', 'publisher',
           'only with `use_sim_time` (published by `play`; the twin subscribes through '
           "rclpy's time source, best effort, depth 1)"),
@@ -164,6 +192,15 @@ SERVICES = (
 VEHICLE_INPUTS = (TOPIC_SPEED, TOPIC_POSITION, TOPIC_MASS)
 #: Message type of each vehicle input.
 TOPIC_TYPES = {name: TOPICS[name].type for name in VEHICLE_INPUTS}
+#: The pontoon-sensor inputs (optional; the ``sensors`` section of the parameters file).
+SENSOR_INPUTS = (TOPIC_IMU, TOPIC_GNSS)
+#: Message type of each sensor input.
+SENSOR_TYPES = {name: TOPICS[name].type for name in SENSOR_INPUTS}
+
+
+def imu_frame_id(pontoon: int) -> str:
+    """``header.frame_id`` of the IMU on pontoon k (0-based): ``pontoon_<k>``."""
+    return f'{IMU_FRAME_PREFIX}{int(pontoon)}'
 
 
 def topics_yaml() -> str:
@@ -199,6 +236,10 @@ def _yaml_str(s: str) -> str:
 
 def _qos_text(t: Topic) -> str:
     q = t.qos
+    if t.name in SENSOR_INPUTS:
+        return ('set by `' + SENSOR_QOS_PARAMETER + '`: ' + ' or '.join(
+            f"`{k}` ({v.reliability.replace('_', ' ')}, {v.durability.replace('_', '-')}, "
+            f'depth {v.depth})' for k, v in SENSOR_QOS.items()))
     depth = ('depth `input_depth` (default ' + str(q.depth) + ')'
              if t.name in VEHICLE_INPUTS else f'depth {q.depth}')
     return f"{q.reliability.replace('_', ' ')}, {q.durability.replace('_', '-')}, {depth}"

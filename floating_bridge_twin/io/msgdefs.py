@@ -345,6 +345,77 @@ ROSGRAPH_MSGS__CLOCK = (
     'uint32 nanosec\n'
 )
 
+SENSOR_MSGS__IMU = (
+    '# This is a message to hold data from an IMU (Inertial Measurement Unit)\n'
+    '#\n'
+    "# Accelerations should be in m/s^2 (not in g's), and rotational velocity should be in rad/sec\n"
+    '#\n'
+    '# If the covariance of the measurement is known, it should be filled in (if all you know is the\n'
+    '# variance of each measurement, e.g. from the datasheet, just put those along the diagonal)\n'
+    '# A covariance matrix of all zeros will be interpreted as "covariance unknown", and to use the\n'
+    '# data a covariance will have to be assumed or gotten from some other source\n'
+    '#\n'
+    "# If you have no estimate for one of the data elements (e.g. your IMU doesn't produce an\n"
+    '# orientation estimate), please set element 0 of the associated covariance matrix to -1\n'
+    '# If you are interpreting this message, please check for a value of -1 in the first element of each\n'
+    '# covariance matrix, and disregard the associated estimate.\n'
+    '\n'
+    'std_msgs/Header header\n'
+    '\n'
+    'geometry_msgs/Quaternion orientation\n'
+    'float64[9] orientation_covariance # Row major about x, y, z axes\n'
+    '\n'
+    'geometry_msgs/Vector3 angular_velocity\n'
+    'float64[9] angular_velocity_covariance # Row major about x, y, z axes\n'
+    '\n'
+    'geometry_msgs/Vector3 linear_acceleration\n'
+    'float64[9] linear_acceleration_covariance # Row major x, y z\n'
+    '\n'
+    '================================================================================\n'
+    'MSG: geometry_msgs/Quaternion\n'
+    '# This represents an orientation in free space in quaternion form.\n'
+    '\n'
+    'float64 x 0\n'
+    'float64 y 0\n'
+    'float64 z 0\n'
+    'float64 w 1\n'
+    '\n'
+    '================================================================================\n'
+    'MSG: geometry_msgs/Vector3\n'
+    '# This represents a vector in free space.\n'
+    '\n'
+    '# This is semantically different than a point.\n'
+    '# A vector is always anchored at the origin.\n'
+    '# When a transform is applied to a vector, only the rotational component is applied.\n'
+    '\n'
+    'float64 x\n'
+    'float64 y\n'
+    'float64 z\n'
+    '\n'
+    '================================================================================\n'
+    'MSG: std_msgs/Header\n'
+    '# Standard metadata for higher-level stamped data types.\n'
+    '# This is generally used to communicate timestamped data\n'
+    '# in a particular coordinate frame.\n'
+    '\n'
+    '# Two-integer timestamp that is expressed as seconds and nanoseconds.\n'
+    'builtin_interfaces/Time stamp\n'
+    '\n'
+    '# Transform frame with which this data is associated.\n'
+    'string frame_id\n'
+    '\n'
+    '================================================================================\n'
+    'MSG: builtin_interfaces/Time\n'
+    '# This message communicates ROS Time defined here:\n'
+    '# https://design.ros2.org/articles/clock_and_time.html\n'
+    '\n'
+    '# The seconds component, valid over all int32 values.\n'
+    'int32 sec\n'
+    '\n'
+    '# The nanoseconds component, valid in the range [0, 1e9).\n'
+    'uint32 nanosec\n'
+)
+
 STD_MSGS__COLOR_R_G_B_A = (
     'float32 r\n'
     'float32 g\n'
@@ -972,6 +1043,7 @@ MSGDEFS: dict[str, str] = {
     'geometry_msgs/msg/Quaternion': GEOMETRY_MSGS__QUATERNION,
     'geometry_msgs/msg/Vector3': GEOMETRY_MSGS__VECTOR3,
     'rosgraph_msgs/msg/Clock': ROSGRAPH_MSGS__CLOCK,
+    'sensor_msgs/msg/Imu': SENSOR_MSGS__IMU,
     'std_msgs/msg/ColorRGBA': STD_MSGS__COLOR_R_G_B_A,
     'std_msgs/msg/Float64': STD_MSGS__FLOAT64,
     'std_msgs/msg/Float64MultiArray': STD_MSGS__FLOAT64_MULTI_ARRAY,
