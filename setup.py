@@ -52,7 +52,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/msg_config', sorted(glob('msg_config/*.yaml'))),
-        ('share/' + PACKAGE + '/bags', sorted(glob('bags/*.mcap'))),
+        ('share/' + PACKAGE + '/bags', sorted(glob('bags/*.mcap') + glob('bags/*_truth.csv'))),
         ('share/' + PACKAGE + '/msg_config/hydro', sorted(glob('msg_config/hydro/*.npz'))),
     ],
     install_requires=INSTALL_REQUIRES,

@@ -15,7 +15,8 @@ the bundled ``msg_config/twin_params.yaml``), with the flags overriding it
   true sample time + a latency uniform in 1-5 ms, ``header.stamp`` with the jitter;
 
 time base 2025-01-01T00:00:00Z = run t 0 s, and beside it ``<bag stem>_truth.csv``
-(``simulate --csv``'s columns, t in s from the start of the run). Prints a JSON summary.
+(``simulate --csv``'s columns, t in s from the start of the run; every solver step, or
+``--truth-rate-hz`` rows per second). Prints a JSON summary.
 An existing bag is refused without ``--force``. Every argument is checked before the run.
 """
 
@@ -73,6 +74,18 @@ def truth_csv_path(bag: Path) -> Path:
     return bag.with_name(f'{bag.stem}_truth.csv')
 
 
+def _truth_every(rate_hz: float | None, dt: float) -> int:
+    """Steps between truth CSV rows for ``--truth-rate-hz`` (None: every step)."""
+    from floating_bridge_twin.core.errors import InputError
+    if rate_hz is None:
+        return 1
+    k = 1.0 / (rate_hz * dt) if rate_hz > 0 else 0.0
+    if not np.isfinite(k) or k < 1.0 - 1e-9 or abs(k - round(k)) > 1e-6 * k:
+        raise InputError(f'--truth-rate-hz must divide the step rate 1/solver.dt = '
+                         f'{1.0 / dt:g} Hz (e.g. 100), got {rate_hz!r} Hz')
+    return int(round(k))
+
+
 def _vehicle_messages(model, duration_s: float, seed: int, with_mass: bool, t0_ns: int):
     from floating_bridge_twin.io.contract import TOPIC_MASS, TOPIC_POSITION
     from floating_bridge_twin.io.sensor_bag import float64_cdr, position_cdr
@@ -120,12 +133,13 @@ def _sensor_messages(truth, t0_ns: int, seed: int):
 def make_sensor_bag(config, out, *, params=None, sensors=None, gnss=None, rate_hz=None,
                     gnss_rate_hz=None, noise=None, bias=None, dropout=None, jitter=None,
                     seed: int = 0, truth: str = '', with_mass: bool = False,
-                    duration_s: float | None = None, force: bool = False) -> dict:
+                    duration_s: float | None = None, truth_rate_hz: float | None = None,
+                    force: bool = False) -> dict:
     """Make the bag ``out`` and ``<stem>_truth.csv`` (module doc); returns the summary.
     Strings as on the command line (sensors '0,4,7', noise 'accel=0.02,...')."""
     from floating_bridge_twin.analysis.estimation.sensors import SensorLayout, load_sensor_layout
     from floating_bridge_twin.analysis.estimation.truth_run import run_truth, truth_model
-    from floating_bridge_twin.analysis.simulate import write_csv
+    from floating_bridge_twin.analysis.simulate import SimulationResult, write_csv
     from floating_bridge_twin.core.config import config_dir
     from floating_bridge_twin.core.errors import InputError
     from floating_bridge_twin.core.model import BridgeModel
@@ -146,13 +160,15 @@ def make_sensor_bag(config, out, *, params=None, sensors=None, gnss=None, rate_h
                 **parse_levels(bias, '--bias', 1))
     layout = SensorLayout.from_mapping(base.to_mapping() if base is not None else {},
                                        source=str(params), **over)
-    model = truth_model(BridgeModel.from_yaml(config), truth or '')
+    prior = BridgeModel.from_yaml(config)
+    model = truth_model(prior, truth or '')
     layout.check_bridge(model.pontoons)
     if not model.vehicle_mass > 0.0:
         raise InputError(f'vehicle.mass must be > 0 kg for a crossing, got '
                          f'{model.vehicle_mass!r} kg')
     if not np.isfinite(seed) or int(seed) != seed or seed < 0:
         raise InputError(f'--seed must be an integer >= 0, got {seed!r}')
+    every = _truth_every(truth_rate_hz, model.dt)
     bag.parent.mkdir(parents=True, exist_ok=True)
     run = run_truth(model, layout, seed=int(seed), duration_s=duration_s)
     dur = run.result.t[-1]
@@ -163,7 +179,8 @@ def make_sensor_bag(config, out, *, params=None, sensors=None, gnss=None, rate_h
         if r is not None:
             bias_rows[name] = {f'pontoon_{k}': [float(b) for b in r.bias[j]]
                                for j, k in enumerate(r.pontoons)}
-    meta = {'config': str(config), 'truth': truth or '', 'seed': int(seed),
+    meta = {'config': Path(config).name, 'config_model': prior.to_dict(),
+            'truth': truth or '', 'seed': int(seed),
             'with_mass': bool(with_mass), 'sensors': layout.to_mapping(),
             'truth_model': model.to_dict(), 'drawn_biases': bias_rows,
             'vehicle_sensors': vparams, 'latency_s': list(LATENCY_S),
@@ -171,8 +188,12 @@ def make_sensor_bag(config, out, *, params=None, sensors=None, gnss=None, rate_h
             'truth_csv': truth_csv_path(bag).name}
     counts = write_sensor_bag(bag, msgs, metadata=meta, overwrite=force)
     csv = truth_csv_path(bag)
+    res = run.result
+    if every > 1:
+        res = SimulationResult(res.t[::every], res.vehicle_x[::every], res.disp[::every],
+                               res.summary, res.final_state)
     try:
-        write_csv(run.result, csv)
+        write_csv(res, csv)
     except OSError as err:
         raise InputError(f'cannot write the truth CSV {str(csv)!r}: {err.strerror or err}'
                          ) from err
@@ -188,7 +209,8 @@ def _cmd(args) -> int:
         args.config, args.out, params=args.params, sensors=args.sensors, gnss=args.gnss,
         rate_hz=args.rate_hz, gnss_rate_hz=args.gnss_rate_hz, noise=args.noise, bias=args.bias,
         dropout=args.dropout, jitter=args.jitter, seed=args.seed, truth=args.truth,
-        with_mass=args.with_mass, duration_s=args.duration, force=args.force)
+        with_mass=args.with_mass, duration_s=args.duration, truth_rate_hz=args.truth_rate_hz,
+        force=args.force)
     json.dump(summary, sys.stdout, indent=2)
     sys.stdout.write('\n')
     return 0
@@ -217,6 +239,8 @@ def _add(sub) -> None:
                         'vehicle.mass=65000)')
     p.add_argument('--with-mass', action='store_true', help='also write vehicle/mass')
     p.add_argument('--duration', type=float, help='run time, s (default: crossing + 5 s)')
+    p.add_argument('--truth-rate-hz', type=float, metavar='HZ',
+                   help='rows of the truth CSV per s (default: every solver step)')
     p.add_argument('--force', action='store_true', help='replace an existing bag')
     p.set_defaults(func=_cmd)
 
