@@ -220,7 +220,13 @@ def _readme(rows: list[dict]) -> str:
             'and position is its exact integral.',
         ]
     total = sum(r['size_kb'] for r in rows)
-    lines += ['', f'Total: {total:.0f} kB.', '']
+    lines += ['', f'Total: {total:.0f} kB.', '',
+              '## Other bags', '',
+              '- `bags/convoys.md`: the convoy bags `convoy_4x50t_*.mcap`',
+              '  (`scripts/make_convoy_bags.py`).',
+              '- `bags/sensors.md`: the pontoon-sensor bag `sensors_50t_06ms.mcap` (IMUs on',
+              '  five pontoons, the vehicle topics without the mass) and its truth',
+              '  `sensors_50t_06ms_truth.csv` (`scripts/make_sensor_bags.py`).', '']
     return '\n'.join(lines)
 
 

@@ -79,7 +79,7 @@ def main(argv=None) -> int:
         f'| `{csv.name}` | {TRUTH_RATE_HZ:g} rows/s | {csv.stat().st_size} B |',
         '',
     ]
-    (args.out / 'sensors.md').write_text('\n'.join(md), encoding='utf-8')
+    (args.out / Path('bags/sensors.md').name).write_text('\n'.join(md), encoding='utf-8')
     print(f'{bag}  {s["size_bytes"]} B  {csv}  {csv.stat().st_size} B  {counts} msgs  '
           f'truth run {s["wall_time_s"]:.1f} s')
     return 0
