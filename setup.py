@@ -32,6 +32,7 @@ INSTALL_REQUIRES = [
     'ros-rclpy[fastrtps]~=9.1.2',
     'ros-std-msgs~=5.5.1',
     'ros-geometry-msgs~=5.5.1',
+    'ros-sensor-msgs~=5.5.1',           # sensor_msgs/Imu of the pontoon-sensor contract
     'ros-diagnostic-msgs~=5.5.1',
     'ros-visualization-msgs~=5.5.1',
     'ros-builtin-interfaces~=2.3.0',
