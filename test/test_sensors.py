@@ -131,7 +131,8 @@ def test_static_reading_is_g_along_the_tilted_up_axis():
 
 def test_gnss_height_and_ensemble_rows():
     """GNSS rows are the deck point's world z (kinematics.point_world); the (M, n) form
-    equals the single-state form member by member; rows are named and unit-tagged."""
+    equals the single-state form member by member; rows are named and unit-tagged, and
+    rows_of finds a sensor's rows."""
     model = _model()
     layout = SensorLayout((1, 4), gnss_pontoons=(0, 5))
     op = ObservationOperator(layout, model)
@@ -151,6 +152,10 @@ def test_gnss_height_and_ensemble_rows():
         _, z = point_world(kin, np.array([0, 5]), gp[0], gp[2])
         np.testing.assert_allclose(y[m, layout.gnss_slice], z, atol=1e-12)
     np.testing.assert_array_equal(op.noise_std, [0.02, 0.02, 0.002] * 2 + [0.02, 0.02])
+    np.testing.assert_array_equal(layout.rows_of(4), [3, 4, 5])
+    np.testing.assert_array_equal(layout.rows_of(5, 'gnss'), [7])
+    with pytest.raises(InputError, match='no imu sensor on pontoon 2; imu pontoons: \\[1, 4\\]'):
+        layout.rows_of(2)
 
 
 def test_layout_validation_names_key_value_unit():

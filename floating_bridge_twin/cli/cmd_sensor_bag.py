@@ -153,6 +153,9 @@ def make_sensor_bag(config, out, *, params=None, sensors=None, gnss=None, rate_h
         raise InputError(f'--out {str(out)!r} exists; add --force to replace it')
     params = Path(params) if params is not None else config_dir() / 'twin_params.yaml'
     base = load_sensor_layout(params)
+    if base is None and not sensors and not gnss:
+        raise InputError(f'no sensors: {str(params)!r} has no sensors section; give '
+                         f'--sensors K,... (IMU pontoons) or --gnss K,...')
     over = dict(imu_pontoons=parse_pontoons(sensors, '--sensors'),
                 gnss_pontoons=parse_pontoons(gnss, '--gnss'), rate_hz=rate_hz,
                 gnss_rate_hz=gnss_rate_hz, dropout_probability=dropout,

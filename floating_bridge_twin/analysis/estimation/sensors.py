@@ -236,6 +236,15 @@ class SensorLayout:
         """Rows of the GNSS receivers."""
         return slice(3 * len(self.imu_pontoons), self.n_obs)
 
+    def rows_of(self, pontoon: int, kind: str = 'imu') -> np.ndarray:
+        """Indices (int, 3 for an IMU, 1 for a GNSS) of the rows of the ``kind`` sensor
+        on ``pontoon``: the rows one message fills (e.g. to drop a lost one)."""
+        idx = [i for i, r in enumerate(self._rows) if r.kind == kind and r.pontoon == pontoon]
+        if not idx:
+            raise InputError(f'no {kind} sensor on pontoon {pontoon!r}; {kind} pontoons: '
+                             f'{list(self.imu_pontoons if kind == "imu" else self.gnss_pontoons)}')
+        return np.asarray(idx, dtype=np.intp)
+
     def noise_std(self) -> np.ndarray:
         """Standard deviation (n_obs,) of each row's white noise (m/s^2, rad/s, m)."""
         per = np.array([self.accel_noise_m_s2, self.accel_noise_m_s2, self.gyro_noise_rad_s])
