@@ -42,6 +42,22 @@ def truth_text() -> str:
             f'vehicle.speed={SPEED_M_S!r},vehicle.start_x={START_X_M!r}')
 
 
+def _shocks(bag: Path) -> tuple[int, float]:
+    """IMU readings of ``bag`` with |linear_acceleration.z - g| > 5 m/s^2, and the lowest
+    linear_acceleration.z (m/s^2), read back with mcap_ros2."""
+    import warnings
+
+    from mcap_ros2.reader import read_ros2_messages
+
+    from floating_bridge_twin.core.homogeneous import GRAVITY
+    from floating_bridge_twin.io.contract import TOPIC_IMU
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore', DeprecationWarning)
+        az = [m.ros_msg.linear_acceleration.z
+              for m in read_ros2_messages(str(bag), topics=['/' + TOPIC_IMU])]
+    return sum(abs(a - GRAVITY) > 5.0 for a in az), min(az)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--out', type=Path, default=REPO / 'bags', help='output directory')
@@ -51,6 +67,7 @@ def main(argv=None) -> int:
                         seed=zlib.crc32(NAME.encode()), truth=truth_text(),
                         truth_rate_hz=TRUTH_RATE_HZ, force=True)
     lay = s['sensors']
+    shocks, a_min = _shocks(bag)
     csv = Path(s['truth_csv'])
     counts = ' / '.join(f'{s["counts"].get(t, 0)}' for t in
                         ('vehicle/speed', 'vehicle/position', 'bridge/pontoon_imu'))
@@ -72,6 +89,10 @@ def main(argv=None) -> int:
         f'The truth is `{csv.name}` (`t, vehicle_x, node_0..node_15`, s and m, node',
         f'displacements above the unloaded equilibrium, {TRUTH_RATE_HZ:g} rows per second). The bag\'s',
         'MCAP metadata record `floating_bridge_twin.sensor_bag` holds every generator parameter.',
+        'Readings are point samples of the solver step: where a sample falls on the step of a',
+        'hinge reaching its stop or of the vehicle crossing a hinge (an impulse), it reads the',
+        f'impulse / dt: {shocks} of the IMU readings are more than 5 m/s^2 off g, the lowest',
+        f'`linear_acceleration.z` is {a_min:.1f} m/s^2.',
         '',
         '| file | speed / position / IMU messages | size |',
         '|---|---|---|',

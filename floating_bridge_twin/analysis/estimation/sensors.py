@@ -33,7 +33,9 @@ check it against finite differences of ``M_0k P`` (core.kinematics) and the stat
 
 For a run of the engines, ``ddq`` is the mean acceleration of the step that ended at the
 sample: ``(dq_after - dq_before) / dt`` (dt = ``solver.dt``). It includes the hinge-stop
-impulses (a stop's velocity jump divided by dt), as an accelerometer sees a shock.
+impulses and the moving mass's kink impulse at a hinge (docs/physics.md sections 4-5): on
+such a step the reading is the velocity jump divided by dt, a shock whose height depends
+on dt (a point sample, not an anti-aliased average).
 """
 
 from __future__ import annotations
