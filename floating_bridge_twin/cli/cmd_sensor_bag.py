@@ -172,8 +172,18 @@ def make_sensor_bag(config, out, *, params=None, sensors=None, gnss=None, rate_h
     if not np.isfinite(seed) or int(seed) != seed or seed < 0:
         raise InputError(f'--seed must be an integer >= 0, got {seed!r}')
     every = _truth_every(truth_rate_hz, model.dt)
-    bag.parent.mkdir(parents=True, exist_ok=True)
-    run = run_truth(model, layout, seed=int(seed), duration_s=duration_s)
+    try:
+        bag.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise InputError(f'--out {str(out)!r}: cannot create its directory '
+                         f'({err.strerror or err})') from err
+    from floating_bridge_twin.analysis.simulate import default_duration
+    from floating_bridge_twin.cli.main import _progress_bar
+    total = duration_s if duration_s is not None else default_duration(
+        model, model.vehicle_speed, model.vehicle_start_x)
+    with _progress_bar(total, 'make-sensor-bag') as bar:
+        run = run_truth(model, layout, seed=int(seed), duration_s=duration_s,
+                        progress=bar.update if bar is not None else None)
     dur = run.result.t[-1]
     vehicle, vparams = _vehicle_messages(model, dur, int(seed), with_mass, SENSOR_BAG_T0_NS)
     msgs = vehicle + _sensor_messages(run, SENSOR_BAG_T0_NS, int(seed))

@@ -26,13 +26,14 @@ import math
 import re
 import time
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 import yaml
 
 from floating_bridge_twin.analysis.estimation.sensors import ObservationOperator, SensorLayout
-from floating_bridge_twin.analysis.simulate import SimulationResult, default_duration
+from floating_bridge_twin.analysis.simulate import (PROGRESS_EVERY_STEPS, SimulationResult,
+                                                    default_duration)
 from floating_bridge_twin.core.engines import step
 from floating_bridge_twin.core.errors import ConfigError, InputError
 from floating_bridge_twin.core.model import _SECTIONS, BridgeModel
@@ -142,9 +143,12 @@ def _errors(clean: np.ndarray, t_s: np.ndarray, noise_std: np.ndarray, bias_std:
 
 
 def run_truth(model: BridgeModel, layout: SensorLayout, *, seed: int = 0,
-              duration_s: float | None = None) -> TruthRun:
+              duration_s: float | None = None,
+              progress: Callable[[float], None] | None = None) -> TruthRun:
     """Run the truth crossing of ``model`` and sample ``layout``'s sensors (module doc).
-    duration_s (s) defaults to the crossing time plus 5 s (``simulate``'s default)."""
+    duration_s (s) defaults to the crossing time plus 5 s (``simulate``'s default);
+    ``progress(dt_s)`` is told every ``PROGRESS_EVERY_STEPS`` steps how much simulated
+    time (s) has passed since its last call (a progress bar)."""
     op = ObservationOperator(layout, model)
     v, x0 = model.vehicle_speed, model.vehicle_start_x
     if v <= 0.0:
@@ -164,7 +168,7 @@ def run_truth(model: BridgeModel, layout: SensorLayout, *, seed: int = 0,
     wanted = np.union1d(i_imu, i_gnss)
     n = model.n_coordinates
     Q, DQ, DDQ = (np.empty((wanted.size, n)) for _ in range(3))
-    j = 0
+    j = reported = 0
     wall0 = time.perf_counter()
     for i in range(1, n_steps + 1):
         dq_before = state.dq.copy()
@@ -174,6 +178,9 @@ def run_truth(model: BridgeModel, layout: SensorLayout, *, seed: int = 0,
             Q[j], DQ[j] = state.q, state.dq
             DDQ[j] = (state.dq - dq_before) / dt
             j += 1
+        if progress is not None and (i % PROGRESS_EVERY_STEPS == 0 or i == n_steps):
+            progress((i - reported) * dt)
+            reported = i
     wall = time.perf_counter() - wall0
     Y = op(Q, DQ, DDQ) if wanted.size else np.zeros((0, op.n_obs))
     streams = [np.random.default_rng(s) for s in np.random.SeedSequence(int(seed)).spawn(8)]
