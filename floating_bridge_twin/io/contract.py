@@ -17,10 +17,10 @@ __all__ = ['FRAME_ID', 'INPUT_DEPTH', 'OUTPUT_DEPTH', 'Qos', 'Topic', 'TOPICS', 
            'OUTPUTS', 'VEHICLE_INPUTS', 'TOPIC_TYPES', 'TOPIC_SPEED', 'TOPIC_POSITION',
            'TOPIC_MASS', 'TOPIC_CLOCK', 'TOPIC_POSES', 'TOPIC_DISP', 'TOPIC_MARKERS',
            'TOPIC_WARNING', 'TOPIC_ADVISED', 'TOPIC_DIAG', 'TOPIC_VEHICLES', 'VEHICLES_FIELDS',
-           'TOPIC_IMU', 'TOPIC_GNSS', 'SENSOR_INPUTS', 'SENSOR_TYPES', 'SENSOR_QOS',
-           'SENSOR_QOS_PARAMETER', 'IMU_FRAME_PREFIX', 'imu_frame_id',
            'Service', 'SERVICES', 'SERVICE_RESET', 'SERVICE_GET_STATE', 'SERVICE_CHANGE_STATE',
            'topics_yaml', 'readme_table', 'services_table']
+__all__ += ['TOPIC_IMU', 'TOPIC_GNSS', 'SENSOR_INPUTS', 'SENSOR_TYPES', 'SENSOR_QOS',
+            'SENSOR_QOS_PARAMETER', 'IMU_FRAME_PREFIX', 'imu_frame_id']
 
 #: ``header.frame_id`` of every stamped message of the contract (x along the bridge axis
 #: from its left end, y across, z up; m).
