@@ -22,11 +22,11 @@ import numpy as np
 from floating_bridge_twin import __version__
 from floating_bridge_twin.analysis.accumulation import AccumulationTracker
 from floating_bridge_twin.core.errors import InputError
-from floating_bridge_twin.core.engines import step
+from floating_bridge_twin.core.engines import ensure_loaded, step
 from floating_bridge_twin.core.state import State, equilibrium_state, node_displacements
 
 __all__ = ['SimulationResult', 'simulate', 'default_duration', 'write_csv', 'parse_vehicles',
-           'PROGRESS_EVERY_STEPS']
+           'PROGRESS_EVERY_STEPS', 'compiled_loop']
 
 #: simulate() reports progress every this many steps.
 PROGRESS_EVERY_STEPS = 1000
@@ -96,7 +96,8 @@ def simulate(model, *, speed_m_s: float | None = None, mass_kg: float | None = N
              duration_s: float | None = None, start_x_m: float | None = None,
              schedule: Callable[[float], tuple[float, float, float] | None] | None = None,
              keep_history: bool = True, vehicles=None,
-             progress: Callable[[float], None] | None = None) -> SimulationResult:
+             progress: Callable[[float], None] | None = None,
+             compiled: bool | None = None) -> SimulationResult:
     """Run one crossing with fixed steps of ``model.dt``.
 
     speed (m/s), mass (kg), start_x (m) default to the model's vehicle section;
@@ -106,7 +107,16 @@ def simulate(model, *, speed_m_s: float | None = None, mass_kg: float | None = N
     much simulated time (s) has passed since its last call (a progress bar).
     ``vehicles``: a convoy (:func:`parse_vehicles`; the lead's mass, start and speed
     replace mass_kg, start_x and speed); accumulation is counted ahead of the lead.
+    ``compiled``: None (default) runs the steps in the compiled crossing loop where it
+    applies (:func:`compiled_loop`), False in the Python loop (same results bit for bit;
+    the independent check), True requires the compiled loop.
     """
+    if compiled not in (None, True, False):
+        raise InputError(f'compiled must be None, True or False, got {compiled!r}')
+    if compiled and not compiled_loop(model, schedule):
+        raise InputError(f'compiled=True needs solver.engine fast, hydro.model coefficients '
+                         f'and no schedule, got engine {model.engine!r}, hydro.model '
+                         f'{model.hydro_model!r}, schedule {"set" if schedule else "none"}')
     convoy = None
     if vehicles is not None:
         convoy = parse_vehicles(vehicles, model, model.vehicle_speed if speed_m_s is None
@@ -140,23 +150,13 @@ def simulate(model, *, speed_m_s: float | None = None, mass_kg: float | None = N
     disp = node_displacements(model, state.q)
     acc.update(disp, state.vehicle_x, 0.0)
     t_hist[0], x_hist[0], d_hist[0] = 0.0, state.vehicle_x, disp
-    max_stops = 0
-    reported = 0
     wall0 = time.perf_counter()
-    for i in range(1, n_steps + 1):
-        if schedule is not None:
-            cmd = schedule(state.t)
-            if cmd is not None:
-                state.vehicle_x, state.vehicle_speed, state.vehicle_mass = cmd
-        step(model, state)
-        disp = node_displacements(model, state.q)
-        acc.update(disp, state.vehicle_x, state.t)
-        max_stops = max(max_stops, int(np.count_nonzero(state.stop_side)))
-        if keep_history:
-            t_hist[i], x_hist[i], d_hist[i] = state.t, state.vehicle_x, disp
-        if progress is not None and (i % PROGRESS_EVERY_STEPS == 0 or i == n_steps):
-            progress((i - reported) * model.dt)
-            reported = i
+    if compiled is not False and compiled_loop(model, schedule):
+        disp, max_stops = _compiled_loop(model, state, acc, n_steps, keep_history,
+                                         (t_hist, x_hist, d_hist), progress)
+    else:
+        disp, max_stops = _python_loop(model, state, acc, n_steps, keep_history,
+                                       (t_hist, x_hist, d_hist), progress, schedule)
     wall = time.perf_counter() - wall0
     if not keep_history:
         t_hist[0], x_hist[0], d_hist[0] = state.t, state.vehicle_x, disp
@@ -183,6 +183,63 @@ def simulate(model, *, speed_m_s: float | None = None, mass_kg: float | None = N
         'model': model.to_dict(),
     }
     return SimulationResult(t_hist, x_hist, d_hist, summary, state)
+
+
+def compiled_loop(model, schedule=None) -> bool:
+    """Whether :func:`simulate` runs this crossing in the compiled loop
+    (:mod:`floating_bridge_twin.core.engines.fast_crossing`): the fast engine with the
+    coefficient water and no schedule. Bag replay (a Python ``schedule``), the reference
+    engine and ``hydro.model: bem`` take the Python loop; both loops give the same
+    results bit for bit (``test/test_fast_crossing.py``)."""
+    return schedule is None and model.engine == 'fast' and model.hydro_model != 'bem'
+
+
+def _python_loop(model, state, acc, n_steps, keep_history, hist, progress, schedule):
+    """Steps 1..n_steps in Python: schedule, step, displacements, tracker, history.
+    Returns (last displacements (N+1,) m, most hinges at their stops)."""
+    t_hist, x_hist, d_hist = hist
+    disp = d_hist[0]
+    max_stops = 0
+    reported = 0
+    for i in range(1, n_steps + 1):
+        if schedule is not None:
+            cmd = schedule(state.t)
+            if cmd is not None:
+                state.vehicle_x, state.vehicle_speed, state.vehicle_mass = cmd
+        step(model, state)
+        disp = node_displacements(model, state.q)
+        acc.update(disp, state.vehicle_x, state.t)
+        max_stops = max(max_stops, int(np.count_nonzero(state.stop_side)))
+        if keep_history:
+            t_hist[i], x_hist[i], d_hist[i] = state.t, state.vehicle_x, disp
+        if progress is not None and (i % PROGRESS_EVERY_STEPS == 0 or i == n_steps):
+            progress((i - reported) * model.dt)
+            reported = i
+    return disp, max_stops
+
+
+def _compiled_loop(model, state, acc, n_steps, keep_history, hist, progress):
+    """The same steps in compiled chunks of ``PROGRESS_EVERY_STEPS`` (progress and
+    KeyboardInterrupt between chunks); the state is written back at the end (also on an
+    error or an interrupt). Returns what :func:`_python_loop` returns."""
+    ensure_loaded('fast')      # the compile notice, on a fresh cache
+    from floating_bridge_twin.core.engines.fast_crossing import CompiledCrossing
+    t_hist, x_hist, d_hist = hist
+    run = CompiledCrossing(model, state, node_x=acc.node_x, half_footprint_m=acc.half_footprint,
+                           accumulation=acc.accumulation, accumulation_time=acc.accumulation_time,
+                           minimum=acc.minimum, maximum=acc.maximum, t_hist=t_hist,
+                           x_hist=x_hist, d_hist=d_hist, keep_history=keep_history)
+    disp = d_hist[0].copy()
+    try:
+        for i0 in range(1, n_steps + 1, PROGRESS_EVERY_STEPS):
+            i1 = min(i0 + PROGRESS_EVERY_STEPS, n_steps + 1)
+            run.advance(i0, i1)
+            disp = run.displacements
+            if progress is not None:
+                progress((i1 - i0) * model.dt)
+    finally:
+        run.finish()
+    return disp, run.max_stops
 
 
 def write_csv(result: SimulationResult, path: str | Path) -> None:

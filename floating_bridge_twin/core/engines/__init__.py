@@ -12,7 +12,7 @@ from importlib import import_module
 
 from floating_bridge_twin.core.engines.kernel_cache import cache_ready, drop_stale_cache
 
-__all__ = ['step', 'commit', 'ENGINES']
+__all__ = ['step', 'commit', 'ENGINES', 'ensure_loaded']
 
 #: ``solver.engine`` value -> module (under this package) whose ``step`` takes the step.
 ENGINES = {'reference': 'reference', 'fast': 'fast'}
@@ -40,6 +40,13 @@ def _load(engine: str):
             sys.stderr.flush()
     _STEP[engine] = mod.step
     return mod.step
+
+
+def ensure_loaded(engine: str) -> None:
+    """Import the engine ``engine`` names now, as its first step would (for ``fast``:
+    the kernels compile, or load from numba's cache, under the one-line notice)."""
+    if engine not in _STEP:
+        _load(engine)
 
 
 def step(model, state, dt: float | None = None):

@@ -36,6 +36,7 @@ import numpy as np
 from floating_bridge_twin.core.engines import commit
 from floating_bridge_twin.core.engines import fast_bem
 from floating_bridge_twin.core.engines import fast_layout as fl
+from floating_bridge_twin.core.engines.fast_crossing import CompiledCrossing
 from floating_bridge_twin.core.engines.fast_loads import loads
 from floating_bridge_twin.core.engines.fast_qp import project
 from floating_bridge_twin.core.engines.fast_step_kernel import step_kernel
@@ -244,15 +245,25 @@ def _inverse_diagonal(model, q, vehicle):
 
 
 def warm_up(*, bem: bool = False) -> None:
-    """Compile (or load from numba's cache) every kernel once, on a tiny bridge;
-    ``bem=True`` also the ``hydro.model: bem`` step (:mod:`fast_bem`; loading its cache
-    takes a few seconds, so a coefficient-model process does not pay it)."""
+    """Compile (or load from numba's cache) every kernel once, on a tiny bridge, with
+    the argument types the node and ``simulate`` pass (the step, the compiled crossing
+    loop of :mod:`fast_crossing`, the O(N) helpers; ``test/test_fast_crossing.py``
+    checks that a run adds no signature after it); ``bem=True`` also the
+    ``hydro.model: bem`` step (:mod:`fast_bem`; loading its cache takes a few seconds,
+    so a coefficient-model process does not pay it)."""
     from floating_bridge_twin.core.model import BridgeModel
     from floating_bridge_twin.core.state import equilibrium_state
     m = BridgeModel(pontoons=3, vehicle_footprint=0.0, hinge_play=1e-3)
     s = equilibrium_state(m, vehicle_x=-0.001, vehicle_speed=10.0)
     for _ in range(3):
         step(m, s)
+    n = m.n_coordinates
+    run = CompiledCrossing(m, s.copy(), node_x=np.arange(n) * m.pontoon_length,
+                           half_footprint_m=0.0, accumulation=np.zeros(n),
+                           accumulation_time=np.full(n, np.nan), minimum=np.full(n, np.inf),
+                           maximum=np.full(n, -np.inf), t_hist=np.empty(3),
+                           x_hist=np.empty(3), d_hist=np.empty((3, n)), keep_history=True)
+    run.advance(1, 3)
     rhs(m, s.q, s.dq)
     solve_mass(m, s.q, np.ones(m.n_coordinates))
     project_velocity(m, s.q, s.dq + 1.0, pdas_rounds=0)
