@@ -10,7 +10,8 @@ import sys
 import time
 from importlib import import_module
 
-from floating_bridge_twin.core.engines.kernel_cache import cache_ready, drop_stale_cache
+from floating_bridge_twin.core.engines.kernel_cache import (COEFFICIENT_MODULES, cache_ready,
+                                                          drop_stale_cache)
 
 __all__ = ['step', 'commit', 'ENGINES', 'ensure_loaded']
 
@@ -28,8 +29,11 @@ COMPILE_NOTICE = ('floating_bridge_twin: compiling the fast engine (numba, first
 
 def _load(engine: str):
     mod = import_module(f'{__name__}.{ENGINES[engine]}')
-    if engine == 'fast' and cache_ready() is False:
-        # every kernel compiles now, in one go, under a one-line notice (stderr)
+    if engine == 'fast' and cache_ready(modules=COEFFICIENT_MODULES) is False:
+        # every kernel compiles now, in one go, under a one-line notice (stderr); the
+        # check leaves out the bem kernels, which warm_up() does not compile (with them
+        # in, a process that never ran bem water printed the notice and ran the whole
+        # warm-up at every start)
         t0 = time.perf_counter()
         sys.stderr.write(COMPILE_NOTICE)
         sys.stderr.flush()

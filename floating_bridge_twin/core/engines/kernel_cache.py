@@ -21,7 +21,13 @@ import sys
 from pathlib import Path
 
 __all__ = ['drop_stale_cache', 'numba_cache_dir', 'sources_digest', 'cache_ready',
-           'STAMP_NAME']
+           'STAMP_NAME', 'COEFFICIENT_MODULES', 'BEM_MODULES']
+
+#: The kernel modules the coefficient-water fast engine runs (``fast.warm_up()`` compiles
+#: them all); ``hydro.model: bem`` adds :data:`BEM_MODULES` (``fast.warm_up(bem=True)``).
+COEFFICIENT_MODULES = ('fast_crossing', 'fast_layout', 'fast_loads', 'fast_qp',
+                       'fast_step_kernel', 'fast_sweep')
+BEM_MODULES = ('fast_bem', 'fast_dense')
 
 #: File (in the cache directory) holding the digest the cached kernels were built from.
 STAMP_NAME = 'fast_kernels.sources.sha256'
@@ -75,10 +81,12 @@ def drop_stale_cache(src_dir: Path | None = None, cache_dir: Path | None = None)
     return dropped
 
 
-def cache_ready(src_dir: Path | None = None, cache_dir: Path | None = None) -> bool | None:
+def cache_ready(src_dir: Path | None = None, cache_dir: Path | None = None,
+                modules=None) -> bool | None:
     """True if numba's cache in ``cache_dir`` (default: the package's ``__pycache__``)
-    holds kernels of today's sources (the stamp matches) for every ``fast_*.py`` module,
-    for this Python (``.py311.nbi``): the first step loads them. False: it compiles.
+    holds kernels of today's sources (the stamp matches) for every ``fast_*.py`` module
+    (or every module named in ``modules``, e.g. :data:`COEFFICIENT_MODULES`), for this
+    Python (``.py311.nbi``): the first step loads them. False: it compiles.
     The default directory is :func:`numba_cache_dir` (``NUMBA_CACHE_DIR`` honoured).
     None: unknown (a read-only install without ``NUMBA_CACHE_DIR``: numba then caches
     in a directory of its own)."""
@@ -94,4 +102,5 @@ def cache_ready(src_dir: Path | None = None, cache_dir: Path | None = None) -> b
     except OSError:
         return False
     tag = f'py{sys.version_info.major}{sys.version_info.minor}'
-    return all(any(cache_dir.glob(f'{p.stem}.*.{tag}.nbi')) for p in src_dir.glob('fast_*.py'))
+    names = [p.stem for p in src_dir.glob('fast_*.py')] if modules is None else list(modules)
+    return all(any(cache_dir.glob(f'{name}.*.{tag}.nbi')) for name in names)
