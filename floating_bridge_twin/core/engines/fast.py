@@ -13,6 +13,9 @@ dense Cholesky + ``hinges.project_velocity``), computed without ever forming Mq:
   (:mod:`fast_qp`);
 - one step in one compiled call (:func:`fast_step_kernel.step_kernel`), its arrays laid
   out by :mod:`fast_layout`;
+- a whole crossing (the steps, the vehicles' advance, node displacements, the
+  accumulation tracker and the history) in one compiled call per chunk of steps
+  (:mod:`fast_crossing`, run by ``analysis.simulate``);
 - under ``hydro.model: bem`` the dense-mass path of :mod:`fast_bem` (A_inf couples the
   pontoons, which the per-link recursion cannot carry).
 
