@@ -50,7 +50,7 @@ from floating_bridge_twin.core.homogeneous import GRAVITY
 from floating_bridge_twin.core.vehicle import vehicle_table
 
 __all__ = ['params', 'step', 'rhs', 'solve_mass', 'accelerations', 'project_velocity',
-           'inverse_mass_diagonal', 'warm_up']
+           'inverse_mass_diagonal', 'warm_up', 'status_message']
 
 _CACHE: dict[int, tuple] = {}
 
@@ -105,6 +105,11 @@ _MESSAGES = {
 }
 
 
+def status_message(status: int) -> str:
+    """What a kernel's status code (``fast_layout.NOT_PD`` ...) means, for an error."""
+    return _MESSAGES.get(status, 'step failed')
+
+
 def step(model, state, dt: float | None = None):
     """Advance ``state`` in place by one fixed step dt (s) with the O(N) engine.
 
@@ -133,8 +138,7 @@ def step(model, state, dt: float | None = None):
     st = step_kernel(par, q, dq, warm, vehicle_table(model, state), float(dt),
                      q_out, dq_out, side, imp, QP_SWEEPS)
     if st:
-        raise NumericalError(f'{_MESSAGES.get(st, "step failed")} at t = {state.t:.6f} s '
-                             f'(fast engine)')
+        raise NumericalError(f'{status_message(st)} at t = {state.t:.6f} s (fast engine)')
     return commit(state, q_out, dq_out, side, imp, dt)
 
 

@@ -155,7 +155,7 @@ class CompiledCrossing:
         self.hist = (t_hist, x_hist, d_hist)
         self.keep_history = bool(keep_history)
         self.stats = fast.QP_SWEEPS
-        self._messages = fast._MESSAGES
+        self._message = fast.status_message
 
     @property
     def max_stops(self) -> int:
@@ -180,8 +180,8 @@ class CompiledCrossing:
         if st != OK:
             from floating_bridge_twin.core.errors import NumericalError
             self.finish()
-            raise NumericalError(f'{self._messages.get(st, "step failed")} at t = '
-                                 f'{self.state.t:.6f} s (fast engine)')
+            raise NumericalError(f'{self._message(st)} at t = {self.state.t:.6f} s '
+                                 f'(fast engine)')
 
     def finish(self):
         """Write the crossing's state into ``state`` (as ``engines.commit`` leaves it after
