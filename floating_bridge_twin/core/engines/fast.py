@@ -257,5 +257,7 @@ def warm_up(*, bem: bool = False) -> None:
     solve_mass(m, s.q, np.ones(m.n_coordinates))
     project_velocity(m, s.q, s.dq + 1.0, pdas_rounds=0)
     inverse_mass_diagonal(m, s.q)
+    from floating_bridge_twin.core.engines import ensemble   # imports this module
+    ensemble.warm_up()
     if bem:
         fast_bem.warm_up()

@@ -12,12 +12,13 @@ from numba import njit
 
 from floating_bridge_twin.core.engines.fast_layout import (
     NOT_FINITE, NOT_PD, OK, P_ALPHA0, W_ANX, W_ANZ, W_D, W_DG, W_IMP,
-    W_LAM, W_NX, W_NZ, W_OM, W_P, W_TAU, W_TH, W_U, W_VF, W_VNX, W_VNZ, W_X, workspace)
+    W_LAM, W_NX, W_NZ, W_OM, W_P, W_TAU, W_TH, W_U, W_VF, W_VNX, W_VNZ, W_X, W_ZERO,
+    workspace)
 from floating_bridge_twin.core.engines.fast_loads import loads
 from floating_bridge_twin.core.engines.fast_qp import project
 from floating_bridge_twin.core.engines.fast_sweep import inverse_diagonal, sweep
 
-__all__ = ['step_kernel']
+__all__ = ['step_kernel', 'step_in_workspace']
 
 
 @njit(cache=True)
@@ -26,9 +27,23 @@ def step_kernel(par, q, dq, warm, veh, dt, q_out, dq_out, side_out, imp_out, sta
     dq_out (n,), side_out (N-1,) int8, imp_out (N-1,) N m s; adds the QP's sweeps to
     stats (2,) int64 (PDAS, primal); veh (K, 5) the vehicle table (:func:`loads`).
     Returns a status code."""
+    wf, w6, w3, wb, wi = workspace(q.shape[0])
+    return step_in_workspace(par, q, dq, warm, veh, dt, q_out, dq_out, side_out, imp_out,
+                             stats, wf, w6, w3, wb, wi)
+
+
+@njit(cache=True)
+def step_in_workspace(par, q, dq, warm, veh, dt, q_out, dq_out, side_out, imp_out, stats,
+                      wf, w6, w3, wb, wi):
+    """:func:`step_kernel` on a given :func:`fast_layout.workspace` of this n (reused
+    from step to step or member to member: it first clears the two parts a step reads
+    before writing, the prescribed-joint flags and row W_ZERO, so a reused workspace
+    gives a fresh one's result bit for bit). Returns a status code."""
     n = q.shape[0]
     N = n - 1
-    wf, w6, w3, wb, wi = workspace(n)
+    for i in range(n):
+        wb[0, i] = False
+        wf[W_ZERO, i] = 0.0
     th = wf[W_TH, :N]
     om = wf[W_OM, :N]
     nx = wf[W_NX]
