@@ -12,11 +12,21 @@ accumulation over the horizon comes with it.
 **Advice.** The highest speed in ``[floor, top]`` (``top`` the current speed unless
 given) whose predicted accumulation stays below ``threshold_m - margin_m`` (the
 margin covers the prediction's own error, see test_predict): the top speed
-itself when it does; otherwise bisection between the floor (below) and the top
-(above) to ``tol_m_s``, returning the highest speed that was *simulated* below the
-threshold (so the advice is never an interpolation); the floor with
-``feasible = False`` when even the floor is predicted above the threshold (the
-wave is already there: slowing down cannot undo it within the horizon).
+itself when it does; otherwise a search by ensembles: the floor and
+``ADVICE_MEMBERS - 1`` equally spaced speeds above it are members of one ensemble
+(:mod:`floating_bridge_twin.analysis.prediction_ensemble`, one compiled kernel steps
+and measures them all), then ``ADVICE_MEMBERS`` speeds inside the highest interval
+whose lower end is good and upper end bad, again one ensemble, until that interval is
+within ``tol_m_s``. The advice is the interval's lower end, a speed that was
+*simulated* below the threshold (never an interpolation), with a simulated bad speed
+at most tol above it: the guarantee of the bisection it replaces (``_bisect_gen``, kept
+as its check; one member per level is that bisection). The floor with ``feasible =
+False`` when even the floor is predicted above the threshold (the wave is already
+there: slowing down cannot undo it within the horizon). A candidate decided bad
+(its accumulation, a running maximum, at the limit; or its class above normal)
+stops being stepped, so its prediction covers fewer steps; the top and the floor
+always run the whole horizon. Models the ensemble kernel cannot step (``engine:
+reference``, ``hydro.model: bem``) take the same search one prediction at a time.
 
 **Crossing classes.** With ``limits`` (a
 :class:`~floating_bridge_twin.analysis.crossing.ClassLimits`) the criterion is the
@@ -28,8 +38,10 @@ the advice is the highest speed whose predicted class stays ``normal``;
 ``feasible = False`` only when even the floor is predicted above normal, and
 ``reason`` then says which quantity and by how much.
 
-Every computation is a generator that yields after each core step, so a real-time
-caller can spread it over its ticks (:class:`AdviceJob`; the twin's scheduler is
+Every computation is a generator that yields after each core step (one prediction at a
+time) or after each compiled call of the ensemble (``CHUNK_CHECKS`` class checks,
+50 steps of every member), reporting the steps taken, so a real-time caller can spread
+it over its ticks (:class:`AdviceJob`; the twin's scheduler is
 :class:`floating_bridge_twin.runtime.advisor.SpeedAdvisor`);
 :func:`predict` and :func:`advise` simply run it to the end.
 """
@@ -179,15 +191,98 @@ def predict(model, state: State, *, speed_m_s: float | None = None, horizon_s: f
         return done.value
 
 
+def _advice_result(model, state, threshold_m, floor_m_s, preds, p_top, ok, adv, p_adv,
+                   limits) -> Advice:
+    if limits is None:
+        reason = '' if ok else (f'predicted accumulation {p_adv.accumulation_m * 100:.1f} cm '
+                                f'at the floor {floor_m_s:g} m/s')
+    else:
+        reason = p_adv.reason if ok else (f'at the floor {floor_m_s:g} m/s: {p_adv.reason}')
+    return Advice(adv, float(state.vehicle_speed), p_top.accumulation_m, p_adv.accumulation_m,
+                  threshold_m, floor_m_s, ok, len(preds), sum(p.steps for p in preds),
+                  float(state.t), tuple(preds), p_adv.crossing_class, reason)
+
+
+def _good(limits, limit_m):
+    if limits is not None:
+        return lambda p: p.crossing_class == NORMAL
+    return lambda p: p.accumulation_m < limit_m
+
+
+def _transition(speeds, flags) -> int:
+    """The highest i with flags[i] good and flags[i + 1] bad (flags[0] good, flags[-1] bad)."""
+    return max(i for i in range(len(flags) - 1) if flags[i] and not flags[i + 1])
+
+
+#: Candidate speeds per ensemble of the advice (members per level, benchmarks/README.md
+#: "ensemble advice" for the choice): the first level is the floor and ADVICE_MEMBERS - 1
+#: speeds above it, every later one ADVICE_MEMBERS speeds inside the interval kept.
+ADVICE_MEMBERS = 3
+
+
 def _advise_gen(model, state, threshold_m, floor_m_s, top_m_s, horizon_s, lookahead_m, dt_s,
-                tol_m_s, margin_m, table=None, limits=None) -> Generator[None, None, Advice]:
+                tol_m_s, margin_m, table=None, limits=None,
+                members: int | None = None) -> Generator[int, None, Advice]:
+    """The advice by candidate speeds as ensemble members (module doc): the top alone;
+    if it is not good, the floor and ``members - 1`` equally spaced speeds above it in one
+    ensemble, then ``members`` speeds inside the highest interval whose lower end is good
+    and upper end bad, in one ensemble, until that interval is within tol. Same guarantee
+    as the bisection (``members = 1`` is the bisection): the advice is a simulated good
+    speed and a simulated bad speed lies at most tol above it."""
+    from floating_bridge_twin.analysis.prediction_ensemble import predict_members, supported
+    k = ADVICE_MEMBERS if members is None else max(int(members), 1)
     preds = []
     limit = threshold_m - margin_m
+    good = _good(limits, limit)
+    ensemble = supported(model)
 
-    def good(p):
-        if limits is not None:
-            return p.crossing_class == NORMAL
-        return p.accumulation_m < limit
+    def run(speeds, keep=()):
+        if ensemble:
+            ds = yield from predict_members(model, state, speeds, horizon_s, lookahead_m,
+                                            dt_s, table, limits, limit_m=limit, keep=keep)
+            ps = [Prediction(**d) for d in ds]
+        else:
+            ps = []
+            for v in speeds:
+                p = yield from _predict_gen(model, state, v, horizon_s, lookahead_m, dt_s,
+                                            table, limits)
+                ps.append(p)
+        preds.extend(ps)
+        return ps
+
+    (p_top,) = yield from run([top_m_s], keep=(0,))      # the top runs its whole horizon
+    if good(p_top) or top_m_s <= floor_m_s:
+        ok, adv, p_adv = good(p_top), top_m_s, p_top
+    else:
+        span = top_m_s - floor_m_s
+        grid = [floor_m_s + span * i / k for i in range(k)]
+        ps = yield from run(grid, keep=(0,))             # the floor too (it may be the answer)
+        if not good(ps[0]):
+            ok, adv, p_adv = False, floor_m_s, ps[0]
+        else:
+            ok = True
+            speeds, cands = grid + [top_m_s], ps + [p_top]
+            while True:
+                i = _transition(speeds, [good(p) for p in cands])
+                lo, hi, p_adv, p_hi = speeds[i], speeds[i + 1], cands[i], cands[i + 1]
+                if hi - lo <= tol_m_s:
+                    break
+                fine = [0.5 * (lo + hi)] if k == 1 else \
+                    [lo + (hi - lo) * j / (k + 1) for j in range(1, k + 1)]
+                ps = yield from run(fine)
+                speeds, cands = [lo] + fine + [hi], [p_adv] + ps + [p_hi]
+            adv = lo
+    return _advice_result(model, state, threshold_m, floor_m_s, preds, p_top, ok, adv, p_adv,
+                          limits)
+
+
+def _bisect_gen(model, state, threshold_m, floor_m_s, top_m_s, horizon_s, lookahead_m, dt_s,
+                tol_m_s, margin_m, table=None, limits=None) -> Generator[None, None, Advice]:
+    """The advice by bisection, one prediction at a time (the previous algorithm: top,
+    floor, then halving [floor, top] to tol); kept as the check of the ensemble advice
+    (test_prediction_ensemble)."""
+    preds = []
+    good = _good(limits, threshold_m - margin_m)
 
     def run(v):
         p = yield from _predict_gen(model, state, v, horizon_s, lookahead_m, dt_s, table,
@@ -213,14 +308,8 @@ def _advise_gen(model, state, threshold_m, floor_m_s, top_m_s, horizon_s, lookah
                 else:
                     hi = mid
             adv = lo
-    if limits is None:
-        reason = '' if ok else (f'predicted accumulation {p_adv.accumulation_m * 100:.1f} cm '
-                                f'at the floor {floor_m_s:g} m/s')
-    else:
-        reason = p_adv.reason if ok else (f'at the floor {floor_m_s:g} m/s: {p_adv.reason}')
-    return Advice(adv, float(state.vehicle_speed), p_top.accumulation_m, p_adv.accumulation_m,
-                  threshold_m, floor_m_s, ok, len(preds), sum(p.steps for p in preds),
-                  float(state.t), tuple(preds), p_adv.crossing_class, reason)
+    return _advice_result(model, state, threshold_m, floor_m_s, preds, p_top, ok, adv, p_adv,
+                          limits)
 
 
 _TABLES: dict = {}
@@ -304,30 +393,36 @@ class AdviceJob:
         return self.step_s_sum / self.step_s_n if self.step_s_n else math.nan
 
     def run(self, max_steps: int, wall_budget_s: float | None = None) -> Advice | None:
-        """Advance by at most max_steps core steps within wall_budget_s (s) of wall time.
+        """Advance by about max_steps core steps within wall_budget_s (s) of wall time.
 
-        A step is not started when the running mean step time says it would end past
-        the budget (so a budget below one mean step runs none; before any step has been
-        timed one step is taken); the budget is also checked after each step."""
+        The unit is a slice: one core step of a one-at-a-time prediction, or one compiled
+        call of the ensemble (up to 50 steps of every member; the steps each slice
+        reports count towards max_steps, a slice is not cut). A slice is not started when
+        the running mean slice time (``step_s_*``) says it would end past the budget (so
+        a budget below one mean slice runs none; before any has been timed one is
+        taken); the budget is also checked after each slice."""
         if self.result is not None:
             return self.result
         perf = time.perf_counter
         t_end = None if wall_budget_s is None else perf() + wall_budget_s
-        for _ in range(max(int(max_steps), 1)):
+        max_steps, taken = max(int(max_steps), 1), 0
+        while True:
             t = perf()
             if t_end is not None and self.step_s_n and \
                     t + self.step_s_sum / self.step_s_n > t_end:
                 break
             try:
-                next(self._gen)
+                k = next(self._gen)
             except StopIteration as done:
                 self.result = done.value
                 return self.result
             t1 = perf()
             self.step_s_sum += t1 - t
             self.step_s_n += 1
-            self.steps += 1
-            if t_end is not None and t1 >= t_end:
+            k = 1 if k is None else int(k)
+            self.steps += k
+            taken += k
+            if (t_end is not None and t1 >= t_end) or taken >= max_steps:
                 break
         return None
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from floating_bridge_twin.core.engines import fast
 from floating_bridge_twin.core.engines import fast_layout as fl
-from floating_bridge_twin.core.engines.fast_ensemble import ensemble_kernel
+from floating_bridge_twin.core.engines.fast_ensemble import ensemble_kernel, predict_kernel
 from floating_bridge_twin.core.ensemble import EnsembleState
 from floating_bridge_twin.core.errors import InputError, NumericalError
 
@@ -134,6 +134,36 @@ def member_params(model, M: int, *, pontoon_mass_scale=None, hinge_play_m=None,
     return par
 
 
+#: The last (model, par) pair :func:`_checked_par` validated or built (the ensemble's
+#: caller passes the same objects at every step: checking them once saves ~25 us a call).
+_LAST: list = [None, None, None]
+
+
+def _checked_par(model, par, M: int) -> np.ndarray:
+    """par as the kernel takes it: (M, N_PARAMS) float64, C-contiguous and read-only (one
+    compiled signature), the model's topology; None: the model's for every member."""
+    if _LAST[0] is model and _LAST[1] is par and _LAST[2].shape[0] == M:
+        return _LAST[2]
+    given = par
+    if par is None:
+        par = np.tile(fast.params(model), (M, 1))
+    else:
+        par = np.ascontiguousarray(par, dtype=np.float64)
+        if par.shape != (M, fl.N_PARAMS):
+            raise InputError(f'par must have shape ({M}, {fl.N_PARAMS}) (member_params), '
+                             f'got shape {par.shape}')
+        if np.any(par[:, fl.P_N] != model.pontoons) or np.any(par[:, fl.P_L]
+                                                              != model.pontoon_length):
+            raise InputError(f'par: every member must have the model\'s topology '
+                             f'({model.pontoons} pontoons of {model.pontoon_length:g} m)')
+        if par.flags.writeable or par is given and not given.flags.owndata:
+            par = par.copy()      # a private copy: the caller cannot change it later
+    par.setflags(write=False)
+    if given is None or not given.flags.writeable:
+        _LAST[:] = [model, given, par]
+    return par
+
+
 def step_ensemble(model, ens: EnsembleState, dt: float | None = None,
                   par: np.ndarray | None = None) -> np.ndarray:
     """Advance every member of ``ens`` in place by one step dt (s, default ``model.dt``)
@@ -153,21 +183,7 @@ def step_ensemble(model, ens: EnsembleState, dt: float | None = None,
     dt = model.dt if dt is None else float(dt)
     if not (math.isfinite(dt) and 0.0 < dt <= 0.05):
         raise InputError(f'dt must be finite and in (0, 0.05] s, got {dt!r} s')
-    if par is None:
-        par = np.tile(fast.params(model), (M, 1))
-        par.setflags(write=False)
-    else:
-        par = np.ascontiguousarray(par, dtype=np.float64)
-        if par.shape != (M, fl.N_PARAMS):
-            raise InputError(f'par must have shape ({M}, {fl.N_PARAMS}) (member_params), '
-                             f'got shape {par.shape}')
-        if np.any(par[:, fl.P_N] != model.pontoons) or np.any(par[:, fl.P_L]
-                                                              != model.pontoon_length):
-            raise InputError(f'par: every member must have the model\'s topology '
-                             f'({model.pontoons} pontoons of {model.pontoon_length:g} m)')
-    if par.flags.writeable:     # one compiled signature: a read-only par, as member_params'
-        par = par.copy()
-        par.setflags(write=False)
+    par = _checked_par(model, par, M)
     status = np.empty(M, dtype=np.int8)
     ensemble_kernel(par, ens.q, ens.dq, ens.stop_side, ens.stop_impulse, ens.vehicles,
                     ens.n_vehicles, ens.t, ens.steps, dt, status, fast.QP_SWEEPS)
@@ -201,3 +217,14 @@ def warm_up() -> None:
     par = member_params(m, 2, hinge_play_m=[1e-3, 2e-3])
     for _ in range(3):
         step_ensemble(m, ens, par=par)
+    M, n1 = 2, m.pontoons + 1     # the prediction kernel of the ensemble advice
+    cls = np.array([1.0, 0.0, 2.0, 9.0, -0.5])
+    for tbl_x in (np.zeros(0), np.linspace(-1.0, 10.0, 3)):
+        predict_kernel(par, ens.q, ens.dq, ens.stop_side, ens.stop_impulse, ens.vehicles,
+                       ens.n_vehicles, ens.t, ens.steps, m.dt, 2, 0, 2, np.ones(M, np.bool_),
+                       np.zeros(M, np.bool_), 30.0, 0.5, 0.6, np.inf, np.zeros((M, n1)),
+                       np.zeros(M), np.zeros(M), np.zeros(M), cls, np.ones((5, 3)),
+                       np.ones(5), tbl_x, np.zeros((2, 3, n1)), np.zeros((2, 3, n1 - 1)),
+                       np.zeros(M, np.int64), np.zeros(M), np.zeros(M),
+                       np.zeros(M, np.int64), np.zeros((M, 5)), np.zeros(M, np.bool_),
+                       np.zeros(M, np.int8), fast.QP_SWEEPS)
