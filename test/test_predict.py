@@ -16,7 +16,7 @@ from floating_bridge_twin.core.errors import InputError
 from floating_bridge_twin.core.engines import step
 from floating_bridge_twin.core.kinematics import kinematics
 from floating_bridge_twin.core.model import BridgeModel
-from floating_bridge_twin.analysis.prediction import AdviceJob, advise, predict
+from floating_bridge_twin.analysis.prediction import ADVICE_MEMBERS, AdviceJob, advise, predict
 from floating_bridge_twin.runtime.advisor import SpeedAdvisor
 from floating_bridge_twin.analysis.simulate import simulate
 from floating_bridge_twin.core.state import equilibrium_state
@@ -90,7 +90,8 @@ def test_advice_when_safe_or_hopeless():
     assert now > 0.01
     bad = advise(m, st2, threshold_m=0.5 * now, floor_m_s=1.0, horizon_s=0.5, dt_s=0.004,
                  margin_m=0.0)
-    assert not bad.feasible and bad.advised_speed_m_s == 1.0 and bad.evaluations == 2
+    assert not bad.feasible and bad.advised_speed_m_s == 1.0
+    assert bad.evaluations == 1 + ADVICE_MEMBERS     # the top, then the floor and its grid
 
 
 def test_time_sliced_job_equals_one_shot_and_advisor_ticks():

@@ -222,7 +222,7 @@ ADVICE_MEMBERS = 3
 
 def _advise_gen(model, state, threshold_m, floor_m_s, top_m_s, horizon_s, lookahead_m, dt_s,
                 tol_m_s, margin_m, table=None, limits=None,
-                members: int | None = None) -> Generator[int, None, Advice]:
+                members: int | None = None, allow=None) -> Generator[int, None, Advice]:
     """The advice by candidate speeds as ensemble members (module doc): the top alone;
     if it is not good, the floor and ``members - 1`` equally spaced speeds above it in one
     ensemble, then ``members`` speeds inside the highest interval whose lower end is good
@@ -239,7 +239,8 @@ def _advise_gen(model, state, threshold_m, floor_m_s, top_m_s, horizon_s, lookah
     def run(speeds, keep=()):
         if ensemble:
             ds = yield from predict_members(model, state, speeds, horizon_s, lookahead_m,
-                                            dt_s, table, limits, limit_m=limit, keep=keep)
+                                            dt_s, table, limits, limit_m=limit, keep=keep,
+                                            allow=allow)
             ps = [Prediction(**d) for d in ds]
         else:
             ps = []
@@ -381,7 +382,8 @@ class AdviceJob:
                             kw.pop('table', None), kw.pop('limits', None))
         if kw:
             raise InputError(f'AdviceJob: unknown argument(s) {sorted(kw)}')
-        self._gen = _advise_gen(*args)
+        self._allow = [1 << 30]       # steps the next slice may take (run() sets it)
+        self._gen = _advise_gen(*args, allow=self._allow)
         self.result: Advice | None = None
         self.steps = 0
         self.step_s_sum = 0.0
@@ -393,36 +395,39 @@ class AdviceJob:
         return self.step_s_sum / self.step_s_n if self.step_s_n else math.nan
 
     def run(self, max_steps: int, wall_budget_s: float | None = None) -> Advice | None:
-        """Advance by about max_steps core steps within wall_budget_s (s) of wall time.
+        """Advance by at most max_steps steps within wall_budget_s (s) of wall time (a
+        step: one core step of a one-at-a-time prediction, or one step of every member of
+        the ensemble, taken by the compiled call in slices of up to 50).
 
-        The unit is a slice: one core step of a one-at-a-time prediction, or one compiled
-        call of the ensemble (up to 50 steps of every member; the steps each slice
-        reports count towards max_steps, a slice is not cut). A slice is not started when
-        the running mean slice time (``step_s_*``) says it would end past the budget (so
-        a budget below one mean slice runs none; before any has been timed one is
-        taken); the budget is also checked after each slice."""
+        No step is started that the running mean step time says would end past the
+        budget (so a budget below one mean step runs none; before any step has been
+        timed one slice is taken); the budget is also checked after each slice."""
         if self.result is not None:
             return self.result
         perf = time.perf_counter
         t_end = None if wall_budget_s is None else perf() + wall_budget_s
         max_steps, taken = max(int(max_steps), 1), 0
-        while True:
+        while taken < max_steps:
             t = perf()
-            if t_end is not None and self.step_s_n and \
-                    t + self.step_s_sum / self.step_s_n > t_end:
-                break
+            allow = max_steps - taken
+            if t_end is not None and self.step_s_n:
+                fit = int((t_end - t) / max(self.mean_step_s, 1e-12))
+                if fit < 1:
+                    break
+                allow = min(allow, fit)
+            self._allow[0] = allow
             try:
                 k = next(self._gen)
             except StopIteration as done:
                 self.result = done.value
                 return self.result
             t1 = perf()
-            self.step_s_sum += t1 - t
-            self.step_s_n += 1
             k = 1 if k is None else int(k)
+            self.step_s_sum += t1 - t
+            self.step_s_n += k
             self.steps += k
             taken += k
-            if (t_end is not None and t1 >= t_end) or taken >= max_steps:
+            if t_end is not None and t1 >= t_end:
                 break
         return None
 

@@ -54,7 +54,7 @@ def _limits_arrays(limits):
 
 def predict_members(model, state, speeds, horizon_s: float, lookahead_m: float, dt_s: float,
                     table=None, limits=None, check_every: int = 10, limit_m: float = math.inf,
-                    keep=()) -> Generator[int, None, list]:
+                    keep=(), allow=None) -> Generator[int, None, list]:
     """Predict from ``state`` at each of ``speeds`` (m/s, constant, acceleration 0) over
     ``n = prediction_steps(horizon_s, dt_s)`` steps, all members in one ensemble; yields the
     number of ensemble steps taken after every compiled call (``CHUNK_CHECKS`` class checks
@@ -62,7 +62,9 @@ def predict_members(model, state, speeds, horizon_s: float, lookahead_m: float, 
     :class:`~floating_bridge_twin.analysis.prediction.Prediction` fields per speed.
 
     A member is decided bad and stops (unless its index is in ``keep``) once its
-    accumulation reaches ``limit_m`` (m) or, with ``limits``, its class is above normal."""
+    accumulation reaches ``limit_m`` (m) or, with ``limits``, its class is above normal.
+    ``allow`` (a one-item list, set by :class:`~floating_bridge_twin.analysis.prediction.
+    AdviceJob`): at most that many steps in the next call."""
     speeds = [float(v) for v in speeds]
     M = len(speeds)
     n = max(int(round(horizon_s / dt_s)), 1)
@@ -107,7 +109,7 @@ def predict_members(model, state, speeds, horizon_s: float, lookahead_m: float, 
     chunk = CHUNK_CHECKS * int(check_every)
     i = 0
     while i < n and active.any():
-        k = min(chunk, n - i)
+        k = min(chunk, n - i, max(int(allow[0]), 1) if allow is not None else chunk)
         predict_kernel(par, ens.q, ens.dq, ens.stop_side, ens.stop_impulse, ens.vehicles,
                        ens.n_vehicles, ens.t, ens.steps, dt_s, k, i, n, active, keep_arr,
                        lookahead_m, z_eq, e, float(limit_m), acc, best, best_x, best_t, cls,
