@@ -10,7 +10,12 @@ bridge (a hill ahead). Measured within this one run:
   predictions) and 5 m before the bridge (a full bisection);
 - what that means for the node at 100 Hz: the share of a tick the core needs
   (10 steps), and the latency of one advice when it gets ADVICE_BUDGET_FRACTION
-  of every period.
+  of every period;
+- the ensemble advice (issue 15, item 3) against the bisection it replaced
+  (``prediction._bisect_gen``, one Python prediction at a time), same states, same run,
+  CPU time of this process (the wall time in brackets: on a loaded machine it includes
+  waiting): entering (accumulation rule), and three class-based cases with the static
+  table (entering, on the bridge at 12 and 18 m/s).
 
 Usage: python benchmarks/bench_predict.py [--repeat K]
 """
@@ -87,6 +92,49 @@ def main() -> None:
         print(f'{r[0]:<{w}}  {r[1]:>10}  {r[2]}')
     print(f'advice: {adv.advised_speed_m_s:.2f} m/s (current 15), predicted '
           f'{adv.predicted_at_current_m:.3f} m at 15 m/s, feasible {adv.feasible}')
+    ensemble_vs_bisection(m, a.repeat)
+
+
+def _run(gen):
+    try:
+        while True:
+            next(gen)
+    except StopIteration as done:
+        return done.value
+
+
+def ensemble_vs_bisection(m, repeat):
+    """The ensemble advice against the old bisection, same run (module doc)."""
+    import os
+    from floating_bridge_twin.analysis import prediction as P
+    from floating_bridge_twin.analysis.crossing import ClassLimits
+    from floating_bridge_twin.core.state import equilibrium_state
+    tbl = P.table_for(m, m.vehicle_mass)
+    cases = [('entering, accumulation', -5.0, 15.0, 3.0, None, None),
+             ('entering, classes', -5.0, 15.0, 1.0, tbl, ClassLimits()),
+             ('on at 20 m, 12 m/s, classes', 20.0, 12.0, 1.0, tbl, ClassLimits()),
+             ('on at 40 m, 18 m/s, classes', 40.0, 18.0, 1.0, tbl, ClassLimits())]
+    print(f'\nensemble advice (ADVICE_MEMBERS = {P.ADVICE_MEMBERS}) vs bisection, load '
+          f'average {os.getloadavg()[0]:.2f}; CPU ms (wall ms)')
+    print(f'{"case":<30} {"bisection":>18} {"ensemble":>18} {"ratio":>6}  advised (bis / ens), '
+          f'predictions, member-steps')
+    for name, x, v, floor, table, lim in cases:
+        st = equilibrium_state(m, vehicle_x=x, vehicle_speed=v)
+        args = P._advice_args(m, st, 0.055, floor, None, 3.0, 30.0, 0.004, 0.25, 0.002,
+                              table, lim)
+        out = {}
+        for label, fn in (('bis', P._bisect_gen), ('ens', P._advise_gen)):
+            cpu, wall = [], []
+            for _ in range(max(repeat // 2, 1)):
+                t0, c0 = time.perf_counter(), time.process_time()
+                res = _run(fn(*args))
+                cpu.append(time.process_time() - c0)
+                wall.append(time.perf_counter() - t0)
+            out[label] = (min(cpu), min(wall), res)
+        (cb, wb, rb), (ce, we, re_) = out['bis'], out['ens']
+        print(f'{name:<30} {cb * 1e3:8.1f} ({wb * 1e3:6.1f}) {ce * 1e3:8.1f} ({we * 1e3:6.1f}) '
+              f'{cb / ce:6.1f}  {rb.advised_speed_m_s:.3f} / {re_.advised_speed_m_s:.3f}, '
+              f'{rb.evaluations} / {re_.evaluations}, {rb.steps} / {re_.steps}')
 
 
 if __name__ == '__main__':

@@ -411,10 +411,11 @@ class AdviceJob:
             t = perf()
             allow = max_steps - taken
             if t_end is not None and self.step_s_n:
-                fit = int((t_end - t) / max(self.mean_step_s, 1e-12))
-                if fit < 1:
+                fit = (t_end - t) / max(self.mean_step_s, 1e-12)   # steps that fit (inf ok)
+                if fit < 1.0:
                     break
-                allow = min(allow, fit)
+                if fit < allow:
+                    allow = int(fit)
             self._allow[0] = allow
             try:
                 k = next(self._gen)

@@ -74,7 +74,7 @@ ADVICE_DEADLINE_FRACTION = 0.6
 ADVICE_SIM_STEPS = 20
 #: Speed advice in the child process: a new request at most every this many s, and the
 #: child busy at most this fraction of the time (benchmarks/README.md, bench_node.py).
-ADVICE_PROCESS_INTERVAL_S = 0.2
+ADVICE_PROCESS_INTERVAL_S = 0.08
 ADVICE_PROCESS_DUTY = 0.5
 #: Prediction horizon (s), step (s) and floor (m/s) of the speed advice.
 ADVICE_HORIZON_S, ADVICE_DT_S, ADVICE_FLOOR_M_S = 3.0, 0.004, 1.0
