@@ -1,7 +1,8 @@
 """Speed advice computed in a separate process, on the machine's other core.
 
-:func:`predict.advise` on the live bridge costs ~0.25 s of CPU at N = 15 and ~1.5 s at
-N = 1000 (a bisection over 3 s predictions). Time-sliced inside the node's tick it gets
+:func:`predict.advise` on the live bridge cost ~0.25 s of CPU at N = 15 and ~1.5 s at
+N = 1000 as a bisection over 3 s Python predictions (the ensemble search that replaced
+it is 11-28x cheaper at N = 15, benchmarks/README.md). Time-sliced inside the node's tick it gets
 a fifth of one core, so at N = 1000 an advice is ~7 s old when it is published; it also
 adds ~2 ms to every tick. An :class:`AdviceWorker` runs the same function, unchanged,
 in a child process with its own interpreter (no GIL shared with the node's tick): the
