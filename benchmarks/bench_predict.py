@@ -80,7 +80,7 @@ def main() -> None:
          f'{hor / t_pred:.0f}x faster than real time'),
         (f'one advice ({adv.evaluations} predictions)', f'{t_adv * 1e3:.1f} ms',
          f'{t_adv / t_pred:.1f}x one prediction'),
-        (f'one advice, bisection ({adv_b.evaluations} predictions, entering)',
+        (f'one advice, full search ({adv_b.evaluations} predictions, entering)',
          f'{t_bis * 1e3:.1f} ms', f'latency {t_bis / frac:.2f} s at {frac * 100:g} % of each period'),
         ('core share of a 100 Hz tick', f'{per_tick_core * 1e3:.2f} ms',
          f'{per_tick_core / period * 100:.1f} % of the period'),

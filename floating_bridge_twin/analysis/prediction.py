@@ -179,16 +179,24 @@ def _check_common(model, state, horizon_s, lookahead_m, dt_s):
 
 def predict(model, state: State, *, speed_m_s: float | None = None, horizon_s: float = 3.0,
             lookahead_m: float = 30.0, dt_s: float | None = None) -> Prediction:
-    """Predict from ``state`` (not modified) at a constant speed (default: the state's)."""
+    """Predict from ``state`` (not modified) at a constant speed (default: the state's);
+    a model the ensemble kernel steps (fast engine, coefficient water) runs it as a
+    one-member ensemble (the compiled measurements, test_prediction_ensemble), any
+    other one step by step."""
+    from floating_bridge_twin.analysis.prediction_ensemble import predict_members, supported
     horizon_s, lookahead_m, dt_s = _check_common(model, state, horizon_s, lookahead_m, dt_s)
     v = state.vehicle_speed if speed_m_s is None else _positive(speed_m_s, 'speed_m_s', 'm/s',
                                                                  True)
-    gen = _predict_gen(model, state, v, horizon_s, lookahead_m, dt_s)
+    if supported(model):
+        gen = predict_members(model, state, [v], horizon_s, lookahead_m, dt_s, keep=(0,))
+    else:
+        gen = _predict_gen(model, state, v, horizon_s, lookahead_m, dt_s)
     try:
         while True:
             next(gen)
     except StopIteration as done:
-        return done.value
+        res = done.value
+    return Prediction(**res[0]) if isinstance(res, list) else res
 
 
 def _advice_result(model, state, threshold_m, floor_m_s, preds, p_top, ok, adv, p_adv,
