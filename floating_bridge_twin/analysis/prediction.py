@@ -7,7 +7,10 @@ the model's; the node uses a coarser one, see docs/validation.md for its
 convergence). The predicted accumulation is the largest deck uplift ahead of the
 vehicle (:func:`detector.deck_uplift_ahead`, the quantity the warning levels are
 set on) over the horizon's steps, with where and when it happens; the per-node
-accumulation over the horizon comes with it.
+accumulation over the horizon comes with it. On the fast engine with coefficient water
+the steps and these measurements run compiled, the prediction a one-member ensemble
+(:mod:`floating_bridge_twin.analysis.prediction_ensemble`, the same core step bit for
+bit; the measurements equal this module's Python ones to 1e-12 m).
 
 **Advice.** The highest speed in ``[floor, top]`` (``top`` the current speed unless
 given) whose predicted accumulation stays below ``threshold_m - margin_m`` (the
