@@ -1,0 +1,314 @@
+"""The twin estimator: the fast engine over an ensemble, corrected by the pontoon sensors.
+
+Forecast: M members of the bridge, each with its own state, vehicle mass and slowly varying
+parameters, advanced together by :func:`floating_bridge_twin.core.engines.ensemble.step_ensemble`
+(one compiled call per step of ``solver.dt``) to each observation time; the IMU's
+acceleration is the mean acceleration of the step just taken, ``(dq_after - dq_before) / dt``,
+the same definition the truth runs and the sensor model use
+(:mod:`~floating_bridge_twin.analysis.estimation.sensors`).
+
+Analysis: the local ETKF of :mod:`~floating_bridge_twin.analysis.estimation.enkf` on the
+vector, per member (n_a = 2 (N + 1) + 4):
+
+    [u_0..u_N       node heights above the unloaded equilibrium (m), at node j
+     w_0..w_N       node vertical velocities (m/s), at node j
+     ln m_v         vehicle mass (kg), at the vehicle's place x_v / l
+     ln alpha0      hinge play (rad), global
+     ln s_d         damping scale (both damping ratios), global
+     ln s_a]        added-mass scale (both coefficients), global
+
+Locations are in pontoons along the chain (node j at j, pontoon k's sensors at k + 1/2).
+Node heights, not the coordinates ``(z1, th1, a2..aN)``, are analysed: a node height is
+local (an IMU's tilt and acceleration depend on the two nodes of its pontoon), while z1 and
+th1 move the whole chain, so localising them would cut correlations the physics has. The
+map is exact both ways (``z_{k+1} = z_k - l sin th_k``, ``w_{k+1} = w_k - l cos th_k om_k``);
+after the analysis each member's relative hinge angles are clipped to its own play (a
+hinge cannot be past its stop). The vehicle mass is localised at the vehicle, so before it
+drives on (and far from it) the sensors do not change it through sampling noise. The
+positive parameters are analysed as logarithms (log-normal priors, positive members) and
+walk randomly between analyses (``ln p += N(0, walk^2 dt)``); the members' engine
+parameters are rebuilt from them every ``param_refresh_s`` (:func:`member_params`).
+
+Sensor health: a sensor with no reading for ``stale_after_s`` is reported stale, for
+``dead_after_s`` dead (:data:`~floating_bridge_twin.analysis.estimation.enkf.OBS_STALE`,
+``OBS_DEAD``); an outlier is gated by the filter.
+
+The vehicle's position and speed come from outside (the vehicle topics) and are the same
+for every member.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from floating_bridge_twin.analysis.estimation.enkf import (OBS_DEAD, OBS_STALE, Analysis,
+                                                           FilterSettings, NisMonitor, analyse)
+from floating_bridge_twin.analysis.estimation.sensors import ObservationOperator, SensorLayout
+from floating_bridge_twin.core.engines.ensemble import (member_params, raise_failed,
+                                                        step_ensemble)
+from floating_bridge_twin.core.ensemble import EnsembleState
+from floating_bridge_twin.core.errors import InputError
+from floating_bridge_twin.core.state import equilibrium_node_height, equilibrium_state
+from floating_bridge_twin.core.vehicle import VM, VV, VX
+
+__all__ = ['EstimatorSettings', 'TwinEstimator', 'Posterior', 'PARAMETERS']
+
+#: The augmented parameters, in the order of the analysis vector's tail.
+PARAMETERS = ('vehicle_mass_kg', 'hinge_play_rad', 'damping_scale', 'added_mass_scale')
+
+
+@dataclass(frozen=True)
+class EstimatorSettings:
+    """The estimator's tuning (immutable; defaults as validated in docs/estimation.md).
+
+    members: M (>= 2); seed: the random streams (initial members, random walks);
+    filter: the LETKF settings; mass_prior_kg: prior mean of the vehicle mass (kg; None:
+    the model's ``vehicle.mass``); ``*_prior_rel``: prior standard deviation of each
+    parameter's logarithm (about a relative standard deviation); ``*_walk``: its random
+    walk (1/sqrt(s)); state_spread_m: initial spread of the node heights (m);
+    velocity_noise_m_s: additive noise on the node velocities at each analysis (m/s per
+    sqrt(s)), the model error the parameters do not cover; param_refresh_s (s);
+    stale_after_s, dead_after_s (s): sensor health thresholds; accel_window: the predicted
+    IMU acceleration is the mean over the last step (``step``, the sensor model's own
+    definition) or over the interval since the last analysis (``interval``: a hinge stop's
+    impulse, one step of ``solver.dt`` long, then does not dominate the members' spread;
+    the instant truth differs from it by a representation error, ``accel_repr_m_s2``
+    (m/s^2) added in quadrature to the accelerometer noise).
+    """
+
+    members: int = 32
+    seed: int = 0
+    filter: FilterSettings = field(default_factory=lambda: FilterSettings(
+        inflation=1.0, rtps=0.5, localisation_pontoons=4.0, gate_sigma=6.0))
+    mass_prior_kg: float | None = None
+    mass_prior_rel: float = 0.35
+    mass_walk: float = 0.01
+    play_prior_rel: float = 0.4
+    play_walk: float = 0.01
+    damping_prior_rel: float = 0.5
+    damping_walk: float = 0.01
+    added_mass_prior_rel: float = 0.2
+    added_mass_walk: float = 0.005
+    state_spread_m: float = 0.002
+    velocity_noise_m_s: float = 0.005
+    param_refresh_s: float = 0.2
+    stale_after_s: float = 0.1
+    dead_after_s: float = 1.0
+    accel_window: str = 'interval'
+    accel_repr_m_s2: float = 0.05
+
+    def __post_init__(self):
+        if isinstance(self.members, bool) or not isinstance(self.members, int) \
+                or self.members < 2:
+            raise InputError(f'members must be an integer >= 2, got {self.members!r}')
+        if self.mass_prior_kg is not None and not (math.isfinite(self.mass_prior_kg)
+                                                   and self.mass_prior_kg > 0):
+            raise InputError(f'mass_prior_kg must be > 0 kg, got {self.mass_prior_kg!r} kg')
+        for name in ('mass_prior_rel', 'mass_walk', 'play_prior_rel', 'play_walk',
+                     'damping_prior_rel', 'damping_walk', 'added_mass_prior_rel',
+                     'added_mass_walk', 'state_spread_m', 'velocity_noise_m_s',
+                     'accel_repr_m_s2'):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise InputError(f'{name} must be a finite number >= 0, got {v!r}')
+        if self.accel_window not in ('step', 'interval'):
+            raise InputError(f"accel_window must be 'step' or 'interval', got "
+                             f"{self.accel_window!r}")
+        for name in ('param_refresh_s', 'stale_after_s', 'dead_after_s'):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InputError(f'{name} must be > 0 s, got {v!r} s')
+
+
+@dataclass(frozen=True)
+class Posterior:
+    """The ensemble's summary at time t (s): node displacements ``mean_m``, ``std_m``
+    (N+1,) m; ``params_mean``, ``params_std`` (4,) in :data:`PARAMETERS` order and units;
+    ``members_m`` (M, N+1) every member's node displacements."""
+
+    t: float
+    mean_m: np.ndarray
+    std_m: np.ndarray
+    params_mean: np.ndarray
+    params_std: np.ndarray
+    members_m: np.ndarray
+
+
+class TwinEstimator:
+    """The ensemble twin (mutable): :meth:`forecast_to` then :meth:`assimilate`, repeated.
+
+    model: the bridge (``solver.engine: fast``, coefficient hydrodynamics); layout: its
+    sensors; vehicle_x_m, vehicle_speed_m_s: the vehicle at t = 0 (m, m/s; default the
+    model's ``vehicle.start_x``, ``vehicle.speed``). Every member starts in the unloaded
+    equilibrium at t = 0, as ``simulate`` and the truth runs do.
+    """
+
+    def __init__(self, model, layout: SensorLayout, settings: EstimatorSettings | None = None,
+                 *, vehicle_x_m: float | None = None, vehicle_speed_m_s: float | None = None):
+        self.model = model
+        self.settings = s = settings or EstimatorSettings()
+        self.op = ObservationOperator(layout, model)
+        self.layout = layout
+        M = s.members
+        self.M, self.N = M, model.pontoons
+        self.l = float(model.pontoon_length)
+        self.dt = float(model.dt)
+        self.z_eq = equilibrium_node_height(model)
+        self._rng = np.random.default_rng(np.random.SeedSequence(int(s.seed)))
+        st = equilibrium_state(model, vehicle_x=vehicle_x_m, vehicle_speed=vehicle_speed_m_s)
+        self.ens = EnsembleState.from_states([st] * M, model)
+        mass0 = model.vehicle_mass if s.mass_prior_kg is None else s.mass_prior_kg
+        play0 = model.hinge_play if model.has_stops else math.nan
+        prior = np.array([mass0, play0, 1.0, 1.0])
+        rel = np.array([s.mass_prior_rel, s.play_prior_rel, s.damping_prior_rel,
+                        s.added_mass_prior_rel])
+        self._walk = np.array([s.mass_walk, s.play_walk, s.damping_walk, s.added_mass_walk])
+        self._estimated = np.array([True, model.has_stops, True, True])
+        lnp = np.log(np.where(np.isfinite(prior), prior, 1.0))
+        self.log_params = lnp[None, :] + self._rng.standard_normal((M, 4)) * rel * self._estimated
+        u = self._rng.standard_normal((M, self.N + 1)) * s.state_spread_m
+        self._set_nodes(u, np.zeros_like(u))
+        self.ens.vehicles[:, 0, VM] = np.exp(self.log_params[:, 0])
+        self.ddq = np.zeros_like(self.ens.dq)
+        self.t = 0.0
+        self._t_params = -math.inf
+        self._t_analysis = 0.0
+        self._refresh_params()
+        self.nis = NisMonitor()
+        n_sensors = len(layout.imu_pontoons) + len(layout.gnss_pontoons)
+        self._last_seen = np.zeros(n_sensors)
+        self._row_sensor = np.array([i // 3 for i in range(3 * len(layout.imu_pontoons))]
+                                    + [len(layout.imu_pontoons) + g
+                                       for g in range(len(layout.gnss_pontoons))], dtype=int)
+        self.obs_loc = np.array([r.pontoon + 0.5 for r in layout.rows])
+        accel = np.array([r.component.startswith('linear_acceleration') for r in layout.rows])
+        self.r = self.op.noise_std ** 2 + np.where(accel, s.accel_repr_m_s2 ** 2, 0.0)
+
+    # ------------------------------------------------------------------ coordinates
+    def node_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Node displacements u (M, N+1) m and vertical velocities w (M, N+1) m/s."""
+        q, dq, l = self.ens.q, self.ens.dq, self.l
+        th = np.cumsum(q[:, 1:], axis=1)
+        om = np.cumsum(dq[:, 1:], axis=1)
+        z = np.concatenate([q[:, :1], q[:, :1] - l * np.cumsum(np.sin(th), axis=1)], axis=1)
+        w = np.concatenate([dq[:, :1], dq[:, :1] - l * np.cumsum(np.cos(th) * om, axis=1)],
+                           axis=1)
+        return z - self.z_eq, w
+
+    def _rates(self, dq) -> np.ndarray:
+        """(w_0 m/s, om_0..om_{N-1} rad/s) (M, N+1) of rates dq (M, n)."""
+        return np.concatenate([dq[:, :1], np.cumsum(dq[:, 1:], axis=1)], axis=1)
+
+    @staticmethod
+    def _dq_of(rates) -> np.ndarray:
+        """dq (M, n) of (w_0, om_0..om_{N-1}) (M, N+1): the inverse of :meth:`_rates`."""
+        dq = np.empty_like(rates)
+        dq[:, :2] = rates[:, :2]
+        dq[:, 2:] = np.diff(rates[:, 1:], axis=1)
+        return dq
+
+    def _set_nodes(self, u, rates):
+        """Members' q from node displacements u (M, N+1) m (the exact inverse of the
+        heights of :meth:`node_state`; relative angles clipped to each member's play) and
+        dq from the rates (w_0, om_k) (M, N+1)."""
+        l = self.l
+        z = u + self.z_eq
+        th = np.arcsin(np.clip(-(z[:, 1:] - z[:, :-1]) / l, -0.999, 0.999))
+        q = np.empty_like(z)
+        q[:, 0] = z[:, 0]
+        q[:, 1] = th[:, 0]
+        q[:, 2:] = np.diff(th, axis=1)
+        if self.model.has_stops:
+            play = np.exp(self.log_params[:, 1])[:, None]
+            q[:, 2:] = np.clip(q[:, 2:], -play, play)
+        self.ens.q[:] = q
+        self.ens.dq[:] = self._dq_of(rates)
+
+    def _refresh_params(self):
+        p = np.exp(self.log_params)
+        kw = {'damping_scale': np.clip(p[:, 2], 1e-3, 1e3),
+              'added_mass_scale': np.clip(p[:, 3], 1e-3, 1e3)}
+        if self.model.has_stops:
+            kw['hinge_play_m'] = np.clip(p[:, 1], 1e-5, math.pi / 4)
+        self.par = member_params(self.model, self.M, **kw)
+        self._t_params = self.t
+
+    # ------------------------------------------------------------------ forecast
+    def forecast_to(self, t_s: float, *, vehicle_x_m: float | None = None,
+                    vehicle_speed_m_s: float | None = None) -> int:
+        """Step every member to the step nearest ``t_s`` (s from the start); the vehicle,
+        if given, is placed at x (m) with speed (m/s) first. Returns the steps taken."""
+        if not math.isfinite(t_s):
+            raise InputError(f't_s must be finite (s), got {t_s!r}')
+        if vehicle_x_m is not None:
+            self.ens.vehicles[:, 0, VX] = float(vehicle_x_m)
+        if vehicle_speed_m_s is not None:
+            self.ens.vehicles[:, 0, VV] = float(vehicle_speed_m_s)
+        n = int(round((t_s - self.t) / self.dt))
+        dq0 = self.ens.dq.copy()
+        for _ in range(n):
+            if self.settings.accel_window == 'step':
+                dq0 = self.ens.dq.copy()
+            raise_failed(step_ensemble(self.model, self.ens, self.dt, self.par), self.ens)
+            self.t += self.dt
+        if n > 0:
+            span = self.dt if self.settings.accel_window == 'step' else n * self.dt
+            self.ddq = (self.ens.dq - dq0) / span
+        return max(n, 0)
+
+    # ------------------------------------------------------------------ analysis
+    def predicted(self) -> np.ndarray:
+        """The observation operator on every member now: (M, n_obs)."""
+        return self.op(self.ens.q, self.ens.dq, self.ddq)
+
+    def assimilate(self, y) -> Analysis:
+        """Analyse the readings y (n_obs,) (rows as ``layout.rows``; NaN: no reading)
+        taken now; returns the filter's :class:`Analysis` (also added to ``nis``)."""
+        s = self.settings
+        y = np.asarray(y, dtype=float)
+        if y.shape != (self.op.n_obs,):
+            raise InputError(f'y must have shape ({self.op.n_obs},) (one value per sensor '
+                             f'row), got {y.shape}')
+        seen = np.isfinite(y)
+        self._last_seen[np.unique(self._row_sensor[seen])] = self.t
+        age = self.t - self._last_seen[self._row_sensor]
+        exclude = np.zeros(y.size, dtype=np.int8)
+        exclude[~seen & (age > s.stale_after_s)] = OBS_STALE
+        exclude[~seen & (age > s.dead_after_s)] = OBS_DEAD
+        # parameters' random walk and the model-error noise over the time since the last
+        gap = max(self.t - self._t_analysis, 0.0)
+        self._t_analysis = self.t
+        self.log_params += (self._rng.standard_normal(self.log_params.shape)
+                            * self._walk * self._estimated * math.sqrt(gap))
+        u, _ = self.node_state()
+        rates = self._rates(self.ens.dq)
+        sd = s.velocity_noise_m_s * math.sqrt(gap)
+        rates = rates + self._rng.standard_normal(rates.shape) * np.r_[sd, np.full(self.N, sd / self.l)]
+        X = np.concatenate([u, rates, self.log_params], axis=1)
+        n1 = self.N + 1
+        x_v = float(self.ens.vehicles[0, 0, VX]) / self.l
+        loc = np.concatenate([np.arange(n1), [0.0], np.arange(self.N) + 0.5, [x_v],
+                              [np.nan] * 3]).astype(float)
+        Y = self.op(self.ens.q, self._dq_of(rates), self.ddq)
+        Xa, an = analyse(X, Y, y, self.r, settings=s.filter, state_loc=loc,
+                         obs_loc=self.obs_loc, exclude=exclude)
+        fixed = ~self._estimated
+        Xa[:, 2 * n1:][:, fixed] = X[:, 2 * n1:][:, fixed]
+        self.log_params = Xa[:, 2 * n1:]
+        self._set_nodes(Xa[:, :n1], Xa[:, n1:2 * n1])
+        self.ens.vehicles[:, 0, VM] = np.exp(self.log_params[:, 0])
+        self._dq_analysis = self.ens.dq.copy()
+        if self.t - self._t_params >= s.param_refresh_s:
+            self._refresh_params()
+        self.nis.update(an)
+        return an
+
+    # ------------------------------------------------------------------ output
+    def posterior(self) -> Posterior:
+        u, _ = self.node_state()
+        p = np.exp(self.log_params)
+        return Posterior(self.t, u.mean(axis=0), u.std(axis=0, ddof=1), p.mean(axis=0),
+                         p.std(axis=0, ddof=1), u)
