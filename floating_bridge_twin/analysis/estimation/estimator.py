@@ -70,7 +70,8 @@ class EstimatorSettings:
     parameter's logarithm (about a relative standard deviation); ``*_walk``: its random
     walk (1/sqrt(s)); state_spread_m: initial spread of the node heights (m);
     velocity_noise_m_s: additive noise on the node velocities at each analysis (m/s per
-    sqrt(s)), the model error the parameters do not cover; param_refresh_s (s);
+    sqrt(s)), the model error the parameters do not cover; param_spread_floor: the least
+    spread of each log-parameter, as a fraction of its prior's; param_refresh_s (s);
     stale_after_s, dead_after_s (s): sensor health thresholds; accel_window: the predicted
     IMU acceleration is the mean over the last step (``step``, the sensor model's own
     definition) or over the interval since the last analysis (``interval``: a hinge stop's
@@ -98,7 +99,8 @@ class EstimatorSettings:
     stale_after_s: float = 0.1
     dead_after_s: float = 1.0
     accel_window: str = 'interval'
-    accel_repr_m_s2: float = 0.05
+    param_spread_floor: float = 0.3
+    accel_repr_m_s2: float = 0.3
 
     def __post_init__(self):
         if isinstance(self.members, bool) or not isinstance(self.members, int) \
@@ -110,7 +112,7 @@ class EstimatorSettings:
         for name in ('mass_prior_rel', 'mass_walk', 'play_prior_rel', 'play_walk',
                      'damping_prior_rel', 'damping_walk', 'added_mass_prior_rel',
                      'added_mass_walk', 'state_spread_m', 'velocity_noise_m_s',
-                     'accel_repr_m_s2'):
+                     'accel_repr_m_s2', 'param_spread_floor'):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise InputError(f'{name} must be a finite number >= 0, got {v!r}')
@@ -165,6 +167,7 @@ class TwinEstimator:
         prior = np.array([mass0, play0, 1.0, 1.0])
         rel = np.array([s.mass_prior_rel, s.play_prior_rel, s.damping_prior_rel,
                         s.added_mass_prior_rel])
+        self._prior_rel = rel * np.array([True, model.has_stops, True, True])
         self._walk = np.array([s.mass_walk, s.play_walk, s.damping_walk, s.added_mass_walk])
         self._estimated = np.array([True, model.has_stops, True, True])
         lnp = np.log(np.where(np.isfinite(prior), prior, 1.0))
@@ -226,6 +229,18 @@ class TwinEstimator:
             q[:, 2:] = np.clip(q[:, 2:], -play, play)
         self.ens.q[:] = q
         self.ens.dq[:] = self._dq_of(rates)
+
+    def _floor_spread(self, lp):
+        """Members' log-parameters (M, 4) with each spread held at least
+        ``param_spread_floor`` times its prior's (perturbations scaled up, mean kept): the
+        parameters are observed by every sensor at every analysis, and without a floor
+        their spread collapses long before their error does."""
+        floor = self.settings.param_spread_floor * self._prior_rel
+        mean = lp.mean(axis=0)
+        dev = lp - mean
+        sd = dev.std(axis=0, ddof=1)
+        scale = np.where((sd > 0) & (sd < floor), floor / np.where(sd > 0, sd, 1.0), 1.0)
+        return mean + dev * scale
 
     def _refresh_params(self):
         p = np.exp(self.log_params)
@@ -297,7 +312,7 @@ class TwinEstimator:
                          obs_loc=self.obs_loc, exclude=exclude)
         fixed = ~self._estimated
         Xa[:, 2 * n1:][:, fixed] = X[:, 2 * n1:][:, fixed]
-        self.log_params = Xa[:, 2 * n1:]
+        self.log_params = self._floor_spread(Xa[:, 2 * n1:])
         self._set_nodes(Xa[:, :n1], Xa[:, n1:2 * n1])
         self.ens.vehicles[:, 0, VM] = np.exp(self.log_params[:, 0])
         self._dq_analysis = self.ens.dq.copy()
