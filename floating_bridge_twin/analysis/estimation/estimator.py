@@ -29,8 +29,8 @@ positive parameters are analysed as logarithms (log-normal priors, positive memb
 walk randomly between analyses (``ln p += N(0, walk^2 dt)``); the members' engine
 parameters are rebuilt from them every ``param_refresh_s`` (:func:`member_params`).
 
-Sensor health: a sensor with no reading for ``stale_after_s`` is reported stale, for
-``dead_after_s`` dead (:data:`~floating_bridge_twin.analysis.estimation.enkf.OBS_STALE`,
+Sensor health: a sensor with no reading for ``stale_after_s`` (at least 1.5 of its sample
+periods) is reported stale, for ``dead_after_s`` dead (:data:`~floating_bridge_twin.analysis.estimation.enkf.OBS_STALE`,
 ``OBS_DEAD``); an outlier is gated by the filter.
 
 The vehicle's position and speed come from outside (the vehicle topics) and are the same
@@ -186,6 +186,9 @@ class TwinEstimator:
         self._row_sensor = np.array([i // 3 for i in range(3 * len(layout.imu_pontoons))]
                                     + [len(layout.imu_pontoons) + g
                                        for g in range(len(layout.gnss_pontoons))], dtype=int)
+        # a sensor is not stale between its own samples (1.5 periods: GNSS at 10 Hz)
+        self._period = np.array([1.5 / (layout.rate_hz if r.kind == 'imu' else layout.gnss_rate_hz)
+                                 for r in layout.rows])
         self.obs_loc = np.array([r.pontoon + 0.5 for r in layout.rows])
         accel = np.array([r.component.startswith('linear_acceleration') for r in layout.rows])
         self.r = self.op.noise_std ** 2 + np.where(accel, s.accel_repr_m_s2 ** 2, 0.0)
@@ -291,8 +294,8 @@ class TwinEstimator:
         self._last_seen[np.unique(self._row_sensor[seen])] = self.t
         age = self.t - self._last_seen[self._row_sensor]
         exclude = np.zeros(y.size, dtype=np.int8)
-        exclude[~seen & (age > s.stale_after_s)] = OBS_STALE
-        exclude[~seen & (age > s.dead_after_s)] = OBS_DEAD
+        exclude[~seen & (age > np.maximum(s.stale_after_s, self._period))] = OBS_STALE
+        exclude[~seen & (age > np.maximum(s.dead_after_s, 2 * self._period))] = OBS_DEAD
         # parameters' random walk and the model-error noise over the time since the last
         gap = max(self.t - self._t_analysis, 0.0)
         self._t_analysis = self.t

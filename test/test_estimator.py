@@ -1,0 +1,119 @@
+"""The ensemble twin (analysis/estimation/estimator.py, experiment.py) and the ``estimate``
+command on small seeded twin experiments: a 5-pontoon bridge, short runs, few members."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from floating_bridge_twin.analysis.estimation.enkf import OBS_DEAD, OBS_MISSING, OBS_STALE
+from floating_bridge_twin.analysis.estimation.estimator import EstimatorSettings, TwinEstimator
+from floating_bridge_twin.analysis.estimation.experiment import readings_table
+from floating_bridge_twin.analysis.estimation.sensors import SensorLayout
+from floating_bridge_twin.analysis.estimation.truth_run import run_truth
+from floating_bridge_twin.cli.main import main
+from floating_bridge_twin.core.config import config_dir
+from floating_bridge_twin.core.errors import InputError
+from floating_bridge_twin.core.model import BridgeModel
+
+FIXED = dict(play_prior_rel=0.0, play_walk=0.0, damping_prior_rel=0.0, damping_walk=0.0,
+             added_mass_prior_rel=0.0, added_mass_walk=0.0)
+
+
+@pytest.fixture(scope='module')
+def small():
+    """A 5-pontoon bridge (reference sections), IMUs on pontoons 0 and 4, a GNSS (deck
+    height, 10 Hz) on pontoon 2; the vehicle at
+    6 m/s enters at 0.5 s; a perfect model (truth = prior), 1.5 s."""
+    prior = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml').replace(
+        pontoons=5, vehicle_speed=6.0, vehicle_start_x=-3.0, vehicle_mass=30000.0)
+    layout = SensorLayout(imu_pontoons=(0, 4), gnss_pontoons=(2,))
+    truth = run_truth(prior, layout, seed=7, duration_s=1.5)
+    return prior, layout, truth
+
+
+def test_node_coordinates_map_back_exactly(small):
+    """The analysis' coordinates (node heights, w_0 and pontoon pitch rates) map back to the
+    members' (z1, th1, a2..aN) and rates exactly (1e-12) for states inside the hinge play."""
+    prior, layout, _ = small
+    est = TwinEstimator(prior, layout, EstimatorSettings(members=4, **FIXED))
+    rng = np.random.default_rng(0)
+    q = est.ens.q + rng.uniform(-0.8, 0.8, est.ens.q.shape) * prior.hinge_play
+    dq = rng.normal(size=q.shape) * 0.05
+    est.ens.q[:], est.ens.dq[:] = q, dq
+    u, _ = est.node_state()
+    est._set_nodes(u, est._rates(dq))
+    np.testing.assert_allclose(est.ens.q, q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(est.ens.dq, dq, rtol=0, atol=1e-12)
+
+
+def test_perfect_model_filter_tracks_the_truth_consistently(small):
+    """Perfect model (truth = prior, parameters fixed), members around the truth's start
+    (2 mm spread), 1.5 s of IMU and GNSS readings with the vehicle driving on at 0.5 s:
+    the ensemble mean stays within 1 cm RMS of the truth's node displacements at every
+    analysis while the vehicle deflects the bridge by ~10 cm, and the NIS per degree of
+    freedom is within 0.3-3 (a wrong time alignment, observation operator or coordinate
+    map gives innovations of the size of the response itself: NIS >> 1 and drift)."""
+    prior, layout, truth = small
+    t, y = readings_table(layout, truth.imu, truth.gnss)
+    est = TwinEstimator(prior, layout, EstimatorSettings(members=8, seed=2, **FIXED),
+                        vehicle_x_m=-3.0, vehicle_speed_m_s=6.0)
+    err, peak = [], 0.0
+    for k in range(t.size):
+        est.forecast_to(t[k], vehicle_x_m=-3.0 + 6.0 * est.t, vehicle_speed_m_s=6.0)
+        est.assimilate(y[k])
+        d = truth.result.disp[int(round(t[k] / prior.dt))]
+        peak = max(peak, float(np.abs(d).max()))
+        err.append(np.sqrt(np.mean((est.posterior().mean_m - d) ** 2)))
+    assert peak > 0.05 and max(err) < 0.01, (peak, max(err))
+    assert 0.3 < est.nis.ratio() < 3.0, est.nis.ratio()
+
+
+def test_a_silent_sensor_is_reported_stale_then_dead(small):
+    """An IMU that stops sending is excluded: stale after stale_after_s (0.1 s), dead after
+    dead_after_s (1 s); the others stay in use; a y of the wrong length is an InputError."""
+    prior, layout, truth = small
+    t, y = readings_table(layout, truth.imu, truth.gnss)
+    y = y.copy()
+    y[t > 0.3, 3:6] = np.nan                    # pontoon 4's IMU goes silent at 0.3 s
+    est = TwinEstimator(prior, layout, EstimatorSettings(members=4, **FIXED))
+    seen = {}
+    for k in range(int(np.searchsorted(t, 1.5))):
+        est.forecast_to(t[k], vehicle_x_m=-3.0 + 6.0 * est.t, vehicle_speed_m_s=6.0)
+        an = est.assimilate(y[k])
+        seen[round(float(t[k]), 2)] = an.status.copy()
+    assert np.all(seen[0.35][3:6] == OBS_MISSING)
+    assert np.all(seen[0.5][3:6] == OBS_STALE) and np.all(seen[1.4][3:6] == OBS_DEAD)
+    assert np.all(seen[1.4][:3] == 0) and np.all(seen[1.4][6:] != OBS_STALE)
+    with pytest.raises(InputError, match='y must have shape'):
+        est.assimilate(np.zeros(4))
+
+
+def test_estimate_command_on_a_sensor_bag(tmp_path, capsys):
+    """make-sensor-bag then estimate: the CSV has t on the truth CSV's time base and the
+    columns t, node_0..node_15, std_0..std_15, mass_kg, mass_std_kg; the JSON summary has
+    the score against the truth; a corrupt bag is one line on stderr and exit 2."""
+    cfg = str(config_dir() / 'reference_50t.yaml')
+    bag = tmp_path / 's.mcap'
+    assert main(['make-sensor-bag', cfg, '--out', str(bag), '--duration', '1.0',
+                 '--truth', 'vehicle.mass=65000,vehicle.start_x=-3.0', '--truth-rate-hz',
+                 '100']) == 0
+    capsys.readouterr()
+    out = tmp_path / 'est.csv'
+    truth = tmp_path / 's_truth.csv'
+    assert main(['estimate', cfg, str(bag), '--csv', str(out), '--members', '4', '--truth',
+                 str(truth)]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert {'rms_measured_m', 'rms_unmeasured_m', 'spread_to_error'} <= set(summary['score'])
+    head = out.read_text().splitlines()[0].split(',')
+    assert head == (['t'] + [f'node_{j}' for j in range(16)] + [f'std_{j}' for j in range(16)]
+                    + ['mass_kg', 'mass_std_kg'])
+    est_t = np.loadtxt(out, delimiter=',', skiprows=1)[:, 0]
+    np.testing.assert_allclose(est_t, np.loadtxt(truth, delimiter=',', skiprows=1)[:, 0])
+    bad = tmp_path / 'bad.mcap'
+    bad.write_bytes(b'\x89MCAP0\r\n' + bytes(range(256)) * 4)
+    assert main(['estimate', cfg, str(bad), '--csv', str(tmp_path / 'x.csv')]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and 'estimate: error:' in err[0], err
