@@ -72,12 +72,15 @@ class EstimatorSettings:
     velocity_noise_m_s: additive noise on the node velocities at each analysis (m/s per
     sqrt(s)), the model error the parameters do not cover; param_spread_floor: the least
     spread of each log-parameter, as a fraction of its prior's; param_refresh_s (s);
-    stale_after_s, dead_after_s (s): sensor health thresholds; accel_window: the predicted
+    stale_after_s, dead_after_s (s): sensor health thresholds; analysis_every: analyse
+    every so many sample times (the others are forecast only: consecutive IMU readings
+    share their representation error, and analysing each over-counts it); accel_window: the predicted
     IMU acceleration is the mean over the last step (``step``, the sensor model's own
     definition) or over the interval since the last analysis (``interval``: a hinge stop's
     impulse, one step of ``solver.dt`` long, then does not dominate the members' spread;
     the instant truth differs from it by a representation error, ``accel_repr_m_s2``
-    (m/s^2) added in quadrature to the accelerometer noise).
+    (m/s^2) added in quadrature to the accelerometer noise); gyro_repr_rad_s (rad/s): the
+    same for the gyros (the model error a wrong play or damping makes in the pitch rates).
     """
 
     members: int = 32
@@ -100,7 +103,9 @@ class EstimatorSettings:
     dead_after_s: float = 1.0
     accel_window: str = 'interval'
     param_spread_floor: float = 0.3
+    analysis_every: int = 1
     accel_repr_m_s2: float = 0.3
+    gyro_repr_rad_s: float = 0.0
 
     def __post_init__(self):
         if isinstance(self.members, bool) or not isinstance(self.members, int) \
@@ -112,10 +117,14 @@ class EstimatorSettings:
         for name in ('mass_prior_rel', 'mass_walk', 'play_prior_rel', 'play_walk',
                      'damping_prior_rel', 'damping_walk', 'added_mass_prior_rel',
                      'added_mass_walk', 'state_spread_m', 'velocity_noise_m_s',
-                     'accel_repr_m_s2', 'param_spread_floor'):
+                     'accel_repr_m_s2', 'gyro_repr_rad_s', 'param_spread_floor'):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise InputError(f'{name} must be a finite number >= 0, got {v!r}')
+        if isinstance(self.analysis_every, bool) or not isinstance(self.analysis_every, int) \
+                or self.analysis_every < 1:
+            raise InputError(f'analysis_every must be an integer >= 1 (readings), got '
+                             f'{self.analysis_every!r}')
         if self.accel_window not in ('step', 'interval'):
             raise InputError(f"accel_window must be 'step' or 'interval', got "
                              f"{self.accel_window!r}")
@@ -191,7 +200,9 @@ class TwinEstimator:
                                  for r in layout.rows])
         self.obs_loc = np.array([r.pontoon + 0.5 for r in layout.rows])
         accel = np.array([r.component.startswith('linear_acceleration') for r in layout.rows])
-        self.r = self.op.noise_std ** 2 + np.where(accel, s.accel_repr_m_s2 ** 2, 0.0)
+        gyro = np.array([r.component.startswith('angular_velocity') for r in layout.rows])
+        self.r = (self.op.noise_std ** 2 + np.where(accel, s.accel_repr_m_s2 ** 2, 0.0)
+                  + np.where(gyro, s.gyro_repr_rad_s ** 2, 0.0))
 
     # ------------------------------------------------------------------ coordinates
     def node_state(self) -> tuple[np.ndarray, np.ndarray]:
