@@ -17,9 +17,6 @@ import json
 import os
 import time
 
-import numpy as np
-
-from floating_bridge_twin.analysis.estimation import estimator as est_mod
 from floating_bridge_twin.analysis.estimation.estimator import EstimatorSettings, TwinEstimator
 from floating_bridge_twin.analysis.estimation.experiment import readings_table
 from floating_bridge_twin.analysis.estimation.sensors import SensorLayout
@@ -33,6 +30,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--members', type=int, default=32)
     ap.add_argument('--seconds', type=float, default=4.0, help='data seconds (vehicle on at 1 s)')
+    ap.add_argument('--every', type=int, default=EstimatorSettings().analysis_every,
+                    help='analyse every so many readings (default: the estimator\'s)')
     args = ap.parse_args()
     model = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml').replace(
         vehicle_speed=6.0, vehicle_start_x=-6.0)
@@ -41,30 +40,36 @@ def main() -> None:
     truth = run_truth(model.replace(vehicle_mass=65000.0), layout, seed=1,
                       duration_s=args.seconds)
     t, y = readings_table(layout, truth.imu)
+    # untimed: the estimator's own kernel signatures compile (or load from numba's cache)
+    warm = TwinEstimator(model, layout, EstimatorSettings(members=args.members))
+    warm.forecast_to(0.02)
+    warm.assimilate(y[1])
     est = TwinEstimator(model, layout, EstimatorSettings(members=args.members,
-                                                         mass_prior_kg=50000.0))
+                                                         mass_prior_kg=50000.0,
+                                                         analysis_every=args.every))
     timers = {'forecast_s': 0.0, 'analysis_s': 0.0}
     t_all = time.perf_counter()
     for k in range(t.size):
         t0 = time.perf_counter()
         est.forecast_to(float(t[k]), vehicle_x_m=-6.0 + 6.0 * est.t, vehicle_speed_m_s=6.0)
         t1 = time.perf_counter()
-        est.assimilate(y[k])
+        if k % args.every == 0:
+            est.assimilate(y[k])
         est.posterior()
         timers['forecast_s'] += t1 - t0
         timers['analysis_s'] += time.perf_counter() - t1
     wall = time.perf_counter() - t_all
     data_s = float(t[-1])
-    out = {'members': args.members, 'pontoons': model.pontoons, 'imus': 5, 'rate_hz': 100.0,
+    n_an = (t.size + args.every - 1) // args.every
+    out = {'members': args.members, 'analysis_every': args.every, 'analyses_done': n_an, 'pontoons': model.pontoons, 'imus': 5, 'rate_hz': 100.0,
            'dt_s': model.dt, 'data_s': data_s, 'analyses': int(t.size), 'wall_s': wall,
            'wall_per_data_s': wall / data_s,
            'forecast_per_data_s': timers['forecast_s'] / data_s,
            'analysis_per_data_s': timers['analysis_s'] / data_s,
-           'analysis_ms_each': 1e3 * timers['analysis_s'] / t.size,
+           'analysis_ms_each': 1e3 * timers['analysis_s'] / n_an,
            'forecast_us_per_member_step': 1e6 * timers['forecast_s'] / (
                args.members * round(data_s / model.dt)),
            'load_average_1min': os.getloadavg()[0], 'cpus': os.cpu_count()}
-    del est_mod, np
     print(json.dumps(out, indent=1))
 
 

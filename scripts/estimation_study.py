@@ -133,6 +133,7 @@ def _figures(tracks) -> None:
     ax.semilogy(first[0], first[4], 'k--', label='open loop (model_error+20)')
     ax.set_xlabel('t (s)')
     ax.set_ylabel('RMS over nodes (m)')
+    ax.set_ylim(1e-4, 2.0)
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
     fig.savefig(figdir / 'estimation_rms.png', dpi=110)

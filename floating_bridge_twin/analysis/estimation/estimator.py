@@ -103,9 +103,9 @@ class EstimatorSettings:
     dead_after_s: float = 1.0
     accel_window: str = 'interval'
     param_spread_floor: float = 0.3
-    analysis_every: int = 1
-    accel_repr_m_s2: float = 0.3
-    gyro_repr_rad_s: float = 0.0
+    analysis_every: int = 5
+    accel_repr_m_s2: float = 0.5
+    gyro_repr_rad_s: float = 0.01
 
     def __post_init__(self):
         if isinstance(self.members, bool) or not isinstance(self.members, int) \
