@@ -32,7 +32,6 @@ def readings_table(layout: SensorLayout, imu=None, gnss=None, *, sample_times: b
     sample time (``sample_times``) or the mean header stamp of the sample; rows as
     ``layout.rows``; a lost message is NaN."""
     parts = []
-    ni = len(layout.imu_pontoons)
     for rd, sl, c in ((imu, layout.imu_slice, 3), (gnss, layout.gnss_slice, 1)):
         if rd is None or rd.value.shape[0] == 0:
             continue
@@ -46,7 +45,6 @@ def readings_table(layout: SensorLayout, imu=None, gnss=None, *, sample_times: b
     y = np.full((t_all.size, layout.n_obs), np.nan)
     for t, sl, v in parts:
         y[np.searchsorted(t_all, t), sl] = v
-    del ni
     return t_all, y
 
 
@@ -170,12 +168,11 @@ def score(result: EstimateResult, truth_t, truth_nodes, layout: SensorLayout, *,
         out['mass_final_rel_error'] = float(rel[-1])
         if entry_time_s is not None:
             bad = np.flatnonzero(rel > mass_tolerance)
-            after = result.t >= entry_time_s
-            last_bad = bad[-1] if bad.size else -1
-            if last_bad + 1 < result.t.size:
-                t_ok = max(float(result.t[last_bad + 1]), entry_time_s) if bad.size else entry_time_s
+            if bad.size == 0:
+                out['mass_within_tol_after_entry_s'] = 0.0
+            elif bad[-1] + 1 < result.t.size:
+                t_ok = max(float(result.t[bad[-1] + 1]), entry_time_s)
                 out['mass_within_tol_after_entry_s'] = t_ok - entry_time_s
             else:
                 out['mass_within_tol_after_entry_s'] = math.inf
-            del after
     return out
