@@ -144,11 +144,23 @@ def _true_mass(bag) -> float | None:
         return None
 
 
+def _finite(obj):
+    """``obj`` with every non-finite float as None (strict JSON: a mass that never came
+    within the tolerance is ``null``, not ``Infinity``)."""
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj
+
+
 def _cmd(args) -> int:
     summary = estimate(args.config, args.bag, args.csv, members=args.members, truth=args.truth,
                        seed=args.seed, mass_prior_from_bag=args.mass_prior_from_bag,
                        params=args.params)
-    json.dump(summary, sys.stdout, indent=2, default=lambda o: None if o != o else o)
+    json.dump(_finite(summary), sys.stdout, indent=2)
     sys.stdout.write('\n')
     return 0
 
