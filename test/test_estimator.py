@@ -58,7 +58,10 @@ def test_perfect_model_filter_tracks_the_truth_consistently(small):
     map gives innovations of the size of the response itself: NIS >> 1 and drift)."""
     prior, layout, truth = small
     t, y = readings_table(layout, truth.imu, truth.gnss)
-    est = TwinEstimator(prior, layout, EstimatorSettings(members=8, seed=2, **FIXED),
+    # a perfect model has only the interval-mean acceleration's representation error (the
+    # defaults' larger ones also cover model error and make NIS / dof ~0.1-0.4 here)
+    est = TwinEstimator(prior, layout, EstimatorSettings(members=8, seed=2, accel_repr_m_s2=0.3,
+                                                         gyro_repr_rad_s=0.0, **FIXED),
                         vehicle_x_m=-3.0, vehicle_speed_m_s=6.0)
     err, peak = [], 0.0
     for k in range(t.size):
