@@ -1,0 +1,188 @@
+"""Streaming assimilation for the node: sensor messages in, ensemble posterior out (ROS-free).
+
+:class:`SensorAssimilator` is what the twin node runs when a ``sensors`` section is
+configured (the hooks in ``runtime/twin.py`` and the subscriptions in ``ros/node.py`` are
+not wired yet: docs/estimation.md). Messages are added as they arrive
+(:meth:`add_imu`, :meth:`add_gnss`; stamps in s on the twin's time base) and binned into
+sample slots by stamp, as :mod:`floating_bridge_twin.io.sensor_input` bins a bag's: slot i
+of a kind is the stamp nearest ``i / rate``. :meth:`advance` to the clock time t then
+forecasts the ensemble to, and analyses, every slot older than ``t - latency_s`` in time
+order (``latency_s`` is how long a late message may still join its slot; the posterior
+lags the clock by it), so that fed the same readings the stream gives exactly what the
+offline ``run_estimator`` gives (``test/test_assimilation.py``).
+
+Outputs (:meth:`snapshot`): the posterior mean and spread of the node displacements, the
+chain coordinates of the mean (for poses and the deterministic warning), the vehicle
+mass' mean and standard deviation, ``probability_exceed_warn`` (the fraction of members
+whose deck uplift ahead of the vehicle is at least the warning level, by the wave
+detector's own measure, :func:`floating_bridge_twin.analysis.detector.measure_deck`) and
+the NIS statistics and excluded sensors for diagnostics.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from floating_bridge_twin.analysis.detector import measure_deck
+from floating_bridge_twin.analysis.estimation.enkf import OBS_REASONS, OBS_USED
+from floating_bridge_twin.analysis.estimation.estimator import EstimatorSettings, TwinEstimator
+from floating_bridge_twin.core.errors import InputError
+
+__all__ = ['SensorAssimilator', 'AssimilationSnapshot']
+
+
+@dataclass(frozen=True)
+class AssimilationSnapshot:
+    """The ensemble at time t (s): node displacements ``mean_m``, ``std_m`` (N+1,) m;
+    ``q_mean`` (n,) chain coordinates of the mean; ``mass_kg``, ``mass_std_kg``;
+    ``probability_exceed_warn`` (0..1); ``nis``, ``nis_dof`` of the last analysis and
+    ``nis_ratio`` (sum NIS / sum dof so far); ``excluded`` row name -> reason at the last
+    analysis; ``analyses`` so far."""
+
+    t: float
+    mean_m: np.ndarray
+    std_m: np.ndarray
+    q_mean: np.ndarray
+    mass_kg: float
+    mass_std_kg: float
+    probability_exceed_warn: float
+    nis: float
+    nis_dof: int
+    nis_ratio: float
+    excluded: dict
+    analyses: int
+
+
+class SensorAssimilator:
+    """The node's ensemble twin (mutable; module doc). model, layout as
+    :class:`TwinEstimator`; vehicle_x_m, vehicle_speed_m_s: the vehicle at t = 0 (m, m/s);
+    latency_s (s, >= 0): how long a slot waits for late messages; warn_m (m) and
+    lookahead_m (m): the wave warning's level and window."""
+
+    def __init__(self, model, layout, settings: EstimatorSettings | None = None, *,
+                 vehicle_x_m: float | None = None, vehicle_speed_m_s: float | None = None,
+                 latency_s: float = 0.02, warn_m: float = 0.05, lookahead_m: float = 30.0):
+        if not (math.isfinite(latency_s) and latency_s >= 0):
+            raise InputError(f'latency_s must be >= 0 s, got {latency_s!r} s')
+        self.est = TwinEstimator(model, layout, settings, vehicle_x_m=vehicle_x_m,
+                                 vehicle_speed_m_s=vehicle_speed_m_s)
+        self.model, self.layout = model, layout
+        self.latency_s, self.warn_m, self.lookahead_m = latency_s, warn_m, lookahead_m
+        self._slots: dict[tuple[str, int], np.ndarray] = {}
+        self._imu_col = {k: layout.imu_slice.start + 3 * j
+                         for j, k in enumerate(layout.imu_pontoons)}
+        self._gnss_col = {k: layout.gnss_slice.start + j
+                          for j, k in enumerate(layout.gnss_pontoons)}
+        self._done_t = -math.inf
+        self._next_imu = 1
+        self._count = 0
+        self._last = None
+        self.rejected = 0
+
+    # ------------------------------------------------------------------ input
+    def _slot(self, kind: str, stamp_s: float, rate: float) -> np.ndarray | None:
+        i = int(round(stamp_s * rate))
+        t = i / rate
+        if not math.isfinite(stamp_s) or t <= self._done_t or i < 0:
+            self.rejected += 1            # too late (its slot is analysed) or bad stamp
+            return None
+        key = (kind, i)
+        row = self._slots.get(key)
+        if row is None:
+            row = self._slots[key] = np.full(self.layout.n_obs, np.nan)
+        return row
+
+    def add_imu(self, stamp_s: float, pontoon: int, accel_x: float, accel_z: float,
+                gyro_y: float) -> bool:
+        """One IMU message (stamp s, pontoon k, m/s^2, m/s^2, rad/s); False if not taken
+        (not a configured IMU, a stamp whose slot is analysed, a non-finite value)."""
+        col = self._imu_col.get(int(pontoon))
+        vals = (accel_x, accel_z, gyro_y)
+        if col is None or not all(math.isfinite(v) for v in vals):
+            self.rejected += 1
+            return False
+        row = self._slot('imu', stamp_s, self.layout.rate_hz)
+        if row is None:
+            return False
+        row[col:col + 3] = vals
+        return True
+
+    def add_gnss(self, stamp_s: float, x_m: float, z_m: float) -> bool:
+        """One GNSS fix (stamp s, deck x m naming the pontoon, height z m); False if not
+        taken."""
+        if not (math.isfinite(x_m) and math.isfinite(z_m)):
+            self.rejected += 1
+            return False
+        col = self._gnss_col.get(int(math.floor(x_m / self.model.pontoon_length)))
+        if col is None:
+            self.rejected += 1
+            return False
+        row = self._slot('gnss', stamp_s, self.layout.gnss_rate_hz)
+        if row is None:
+            return False
+        row[col] = z_m
+        return True
+
+    # ------------------------------------------------------------------ stepping
+    def advance(self, t_s: float, vehicle) -> int:
+        """Analyse every slot older than ``t_s - latency_s`` (s) in time order, the vehicle
+        from ``vehicle(t) -> (x m, speed m/s)``; returns the analyses made."""
+        horizon = t_s - self.latency_s
+        if self.layout.imu_pontoons:
+            # every IMU sample time gets its analysis, even if all its messages are lost
+            # (a missing reading is news too: stale and dead sensors, the random walks)
+            rate = self.layout.rate_hz
+            for i in range(self._next_imu, int(math.floor(horizon * rate + 1e-9)) + 1):
+                self._slots.setdefault(('imu', i), np.full(self.layout.n_obs, np.nan))
+                self._next_imu = i + 1
+        ready = {}
+        for (kind, i), row in list(self._slots.items()):
+            rate = self.layout.rate_hz if kind == 'imu' else self.layout.gnss_rate_hz
+            t = i / rate
+            if t <= horizon:
+                key = round(t * 1e9)
+                merged = ready.get(key)
+                ready[key] = row if merged is None else np.where(np.isnan(merged), row, merged)
+                del self._slots[(kind, i)]
+        n = 0
+        est = self.est
+        for key in sorted(ready):
+            t = key * 1e-9
+            x, v = vehicle(float(est.t))
+            est.forecast_to(t, vehicle_x_m=x, vehicle_speed_m_s=v)
+            if self._count % est.settings.analysis_every == 0:
+                self._last = est.assimilate(ready[key])
+                n += 1
+            self._count += 1
+            self._done_t = t
+        return n
+
+    # ------------------------------------------------------------------ output
+    def snapshot(self, vehicle_x_m: float) -> AssimilationSnapshot:
+        """The posterior now (module doc); ``vehicle_x_m`` (m) places the warning window."""
+        est = self.est
+        post = est.posterior()
+        u, _ = est.node_state()
+        rates = est._rates(est.ens.dq)
+        keep_q, keep_dq = est.ens.q.copy(), est.ens.dq.copy()
+        est._set_nodes(u.mean(axis=0)[None].repeat(est.M, 0), rates.mean(axis=0)[None]
+                       .repeat(est.M, 0))
+        q_mean = est.ens.q[0].copy()
+        est.ens.q[:], est.ens.dq[:] = keep_q, keep_dq
+        above = 0
+        for i in range(est.M):
+            m = measure_deck(self.model, est.ens.q[i], est.ens.stop_side[i], vehicle_x_m,
+                             self.lookahead_m)
+            above += m.uplift_m >= self.warn_m
+        an = self._last
+        excluded = {} if an is None else {
+            self.layout.rows[j].name: OBS_REASONS[int(s)] for j, s in enumerate(an.status)
+            if s != OBS_USED}
+        return AssimilationSnapshot(
+            post.t, post.mean_m, post.std_m, q_mean, float(post.params_mean[0]),
+            float(post.params_std[0]), above / est.M,
+            math.nan if an is None else an.nis, 0 if an is None else an.dof,
+            est.nis.ratio(), excluded, est.nis.count)
