@@ -33,7 +33,9 @@ check it against finite differences of ``M_0k P`` (core.kinematics) and the stat
 
 For a run of the engines, ``ddq`` is the mean acceleration of the step that ended at the
 sample: ``(dq_after - dq_before) / dt`` (dt = ``solver.dt``). It includes the hinge-stop
-impulses (a stop's velocity jump divided by dt), as an accelerometer sees a shock.
+impulses and the moving mass's kink impulse at a hinge (docs/physics.md sections 4-5): on
+such a step the reading is the velocity jump divided by dt, a shock whose height depends
+on dt (a point sample, not an anti-aliased average).
 """
 
 from __future__ import annotations
@@ -235,6 +237,15 @@ class SensorLayout:
     def gnss_slice(self) -> slice:
         """Rows of the GNSS receivers."""
         return slice(3 * len(self.imu_pontoons), self.n_obs)
+
+    def rows_of(self, pontoon: int, kind: str = 'imu') -> np.ndarray:
+        """Indices (int, 3 for an IMU, 1 for a GNSS) of the rows of the ``kind`` sensor
+        on ``pontoon``: the rows one message fills (e.g. to drop a lost one)."""
+        idx = [i for i, r in enumerate(self._rows) if r.kind == kind and r.pontoon == pontoon]
+        if not idx:
+            raise InputError(f'no {kind} sensor on pontoon {pontoon!r}; {kind} pontoons: '
+                             f'{list(self.imu_pontoons if kind == "imu" else self.gnss_pontoons)}')
+        return np.asarray(idx, dtype=np.intp)
 
     def noise_std(self) -> np.ndarray:
         """Standard deviation (n_obs,) of each row's white noise (m/s^2, rad/s, m)."""
