@@ -9,6 +9,8 @@ data. The prior twin is the scenario with a 50 t vehicle; the truths:
 - ``model_error+20`` / ``model_error-20``: hinge play x 1.5, both damping ratios x 2, both
   added-mass coefficients x 1.2 / x 0.8, vehicle 65 t (the prior 30 % off); the filter
   estimates the mass, the play, a damping scale and an added-mass scale;
+- ``model_error+20_mass_only``: the ``model_error+20`` truth, the filter estimating the
+  mass only (play, damping and added mass held at the prior's);
 - ``mass_only``: the prior model but a 65 t vehicle; the filter estimates the mass only;
 - ``mass_only_dead``: as ``mass_only`` with the IMU of pontoon 7 silent from the start;
 - ``mass_only_dropout``: as ``mass_only`` with 10 % of the IMU messages lost.
@@ -54,6 +56,7 @@ def cases(prior):
     mass = prior.replace(vehicle_mass=TRUE_T)
     return [('model_error+20', model_error(1.2), {}, {}),
             ('model_error-20', model_error(0.8), {}, {}),
+            ('model_error+20_mass_only', model_error(1.2), FIXED, {}),
             ('mass_only', mass, FIXED, {}),
             ('mass_only_dead', mass, FIXED, {'dead': 7}),
             ('mass_only_dropout', mass, FIXED, {'dropout': 0.1})]
