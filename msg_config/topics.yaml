@@ -58,13 +58,19 @@ outputs:
     type: diagnostic_msgs/msg/DiagnosticArray
     frame_id: 'bridge'
     rate: 'markers_hz and on every level change'
-    meaning: 'level OK/WARN/ERROR/STALE from the crossing class (normal OK, caution and risk WARN, halt ERROR), message (why), key/values with units in their names (`crossing_class`, `class_quantity`, `dynamic_excess_ahead_m`, `max_grade_percent`, `min_freeboard_m`, `min_keel_depth_m`, `hinge_impact_rad_s`, `doctrine_spacing_m`, `vehicles`, `accumulation_level`, `accumulation_m`, `accumulation_x_m`, `accumulation_ahead_m`, `deck_grade_percent`, `pontoons_emerged`, `pontoons_awash`, `hinges_at_stops`, `vehicle_x_m`, `max_grade_ahead_percent`, `wave_speed_ratio`, `advised_speed_m_s`, `predicted_accumulation_m`, `advice_feasible`, `advice_class`, `advice_reason`, `advice_age_s`); transient-local: a late subscriber gets the current one'
+    meaning: 'level OK/WARN/ERROR/STALE from the crossing class (normal OK, caution and risk WARN, halt ERROR), message (why), key/values with units in their names (`crossing_class`, `class_quantity`, `dynamic_excess_ahead_m`, `max_grade_percent`, `min_freeboard_m`, `min_keel_depth_m`, `hinge_impact_rad_s`, `doctrine_spacing_m`, `vehicles`, `accumulation_level`, `accumulation_m`, `accumulation_x_m`, `accumulation_ahead_m`, `deck_grade_percent`, `pontoons_emerged`, `pontoons_awash`, `hinges_at_stops`, `vehicle_x_m`, `max_grade_ahead_percent`, `wave_speed_ratio`, `advised_speed_m_s`, `predicted_accumulation_m`, `advice_feasible`, `advice_class`, `advice_reason`, `advice_age_s`; with a live convoy: `convoy_spacing_m` (its smallest front-to-front gap), `convoy_advice_available`, then `convoy_column_speed_m_s`, `convoy_min_spacing_m` (the smallest spacing that keeps the column normal at the column speed; nan: none tried does), `convoy_spacing_class` (the class at the column''s own spacing), `convoy_advice_reason`); transient-local: a late subscriber gets the current one'
     qos: {reliability: reliable, durability: transient_local, history: keep_last, depth: 1}
   bridge/advised_speed:
     type: std_msgs/msg/Float64
     frame_id: ''
     rate: 'with bridge/wave_warning, once computed'
     meaning: 'm/s: the highest speed, down to a floor of 1 m/s, predicted over 3 s to keep the crossing class normal; nothing is published before the first advice'
+    qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 10}
+  convoy/advised_speeds:
+    type: std_msgs/msg/Float64MultiArray
+    frame_id: ''
+    rate: 'with bridge/wave_warning, once computed'
+    meaning: 'm/s per vehicle of `convoy/vehicles`, in its rows'' order (layout dim ''vehicle''): the highest speed whose full-step crossing of that mass stays normal (floating_bridge_twin/runtime/convoy_advice.py, computed once per column composition in a child process); the column drives at the smallest'
     qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 10}
   diagnostics:
     type: diagnostic_msgs/msg/DiagnosticArray

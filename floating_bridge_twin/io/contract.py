@@ -17,6 +17,7 @@ __all__ = ['FRAME_ID', 'INPUT_DEPTH', 'OUTPUT_DEPTH', 'Qos', 'Topic', 'TOPICS', 
            'OUTPUTS', 'VEHICLE_INPUTS', 'TOPIC_TYPES', 'TOPIC_SPEED', 'TOPIC_POSITION',
            'TOPIC_MASS', 'TOPIC_CLOCK', 'TOPIC_POSES', 'TOPIC_DISP', 'TOPIC_MARKERS',
            'TOPIC_WARNING', 'TOPIC_ADVISED', 'TOPIC_DIAG', 'TOPIC_VEHICLES', 'VEHICLES_FIELDS',
+           'TOPIC_CONVOY_ADVISED',
            'Service', 'SERVICES', 'SERVICE_RESET', 'SERVICE_GET_STATE', 'SERVICE_CHANGE_STATE',
            'topics_yaml', 'readme_table', 'services_table']
 
@@ -63,6 +64,7 @@ TOPIC_SPEED = 'vehicle/speed'
 TOPIC_POSITION = 'vehicle/position'
 TOPIC_MASS = 'vehicle/mass'
 TOPIC_VEHICLES = 'convoy/vehicles'
+TOPIC_CONVOY_ADVISED = 'convoy/advised_speeds'
 #: Columns of a ``vehicles`` row.
 VEHICLES_FIELDS = ('id', 'x_m', 'speed_m_s', 'mass_kg')
 TOPIC_CLOCK = '/clock'
@@ -111,12 +113,23 @@ OUTPUTS = (
           '`deck_grade_percent`, `pontoons_emerged`, `pontoons_awash`, `hinges_at_stops`, '
           '`vehicle_x_m`, `max_grade_ahead_percent`, `wave_speed_ratio`, '
           '`advised_speed_m_s`, `predicted_accumulation_m`, `advice_feasible`, '
-          '`advice_class`, `advice_reason`, `advice_age_s`); transient-local: a late '
-          'subscriber gets the current one'),
+          '`advice_class`, `advice_reason`, `advice_age_s`; with a live convoy: '
+          '`convoy_spacing_m` (its smallest front-to-front gap), `convoy_advice_available`, '
+          'then `convoy_column_speed_m_s`, `convoy_min_spacing_m` (the smallest spacing '
+          'that keeps the column normal at the column speed; nan: none tried does), '
+          '`convoy_spacing_class` (the class at the column\'s own spacing), '
+          '`convoy_advice_reason`); transient-local: a late subscriber gets the current one'),
     Topic(TOPIC_ADVISED, 'std_msgs/msg/Float64', 'out', _OUT, '',
           'with bridge/wave_warning, once computed',
           'm/s: the highest speed, down to a floor of 1 m/s, predicted over 3 s to keep the '
           'crossing class normal; nothing is published before the first advice'),
+    Topic(TOPIC_CONVOY_ADVISED, 'std_msgs/msg/Float64MultiArray', 'out', _OUT, '',
+          'with bridge/wave_warning, once computed',
+          "m/s per vehicle of `convoy/vehicles`, in its rows' order (layout dim 'vehicle'): "
+          'the highest speed whose full-step crossing of that mass stays normal '
+          '(floating_bridge_twin/runtime/convoy_advice.py, computed once per column '
+          'composition in a child '
+          'process); the column drives at the smallest'),
     Topic(TOPIC_DIAG, 'diagnostic_msgs/msg/DiagnosticArray', 'out', _OUT, FRAME_ID, '1 Hz',
           'node health: `step_time_us`, `tick_time_max_us`, `tick_time_p50_us` / '
           '`tick_time_p99_us` (last 1000 ticks), `ticks`, `overruns` (ticks longer than the '

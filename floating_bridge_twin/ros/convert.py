@@ -102,6 +102,12 @@ def displacements_cdr(model, q: np.ndarray) -> bytes:
     return float64_multiarray_cdr(node_displacements(model, q), 'node')
 
 
+def convoy_speeds_cdr(speeds_m_s) -> bytes:
+    """``convoy/advised_speeds``: m/s per vehicle of ``convoy/vehicles`` (rows' order), a
+    Float64MultiArray with one layout dimension 'vehicle', as CDR bytes."""
+    return float64_multiarray_cdr(np.asarray(speeds_m_s, dtype=float), 'vehicle')
+
+
 def displacements_msg(model, q: np.ndarray) -> Float64MultiArray:
     """Node displacements (m, nodes 0..N, up positive) with a one-dimension layout 'node'."""
     d = node_displacements(model, q)

@@ -57,6 +57,8 @@ def run_lockstep(bag: Path, out: Path, *, duration_s: float | None = None,
     try:
         twin = TwinNode(context=ctx, parameter_overrides=[
             Parameter('use_sim_time', value=True),
+            # the advice time-sliced in the ticks (fixed steps per tick): reproducible
+            Parameter('advice_process', value=False),
             Parameter('input_bag', value=str(bag)),
             Parameter('record_path', value=str(rec)),
             Parameter('record_overwrite', value=True)])

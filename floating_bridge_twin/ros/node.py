@@ -41,10 +41,10 @@ from floating_bridge_twin.core.config import config_dir
 from floating_bridge_twin.core.errors import BridgeTwinError, InputError
 from floating_bridge_twin.core.model import BridgeModel
 from floating_bridge_twin.io.bag_input import read_vehicle_bag
-from floating_bridge_twin.io.contract import (OUTPUTS, TOPIC_ADVISED, TOPIC_DIAG, TOPIC_DISP,
-                                              TOPIC_MARKERS, TOPIC_POSES, TOPIC_POSITION,
-                                              TOPIC_VEHICLES, TOPIC_WARNING, TOPICS,
-                                              VEHICLE_INPUTS)
+from floating_bridge_twin.io.contract import (OUTPUTS, TOPIC_ADVISED, TOPIC_CONVOY_ADVISED,
+                                              TOPIC_DIAG, TOPIC_DISP, TOPIC_MARKERS,
+                                              TOPIC_POSES, TOPIC_POSITION, TOPIC_VEHICLES,
+                                              TOPIC_WARNING, TOPICS, VEHICLE_INPUTS)
 from floating_bridge_twin.ros import convert as rc
 from floating_bridge_twin.ros.params import declare_all
 from floating_bridge_twin.ros.qos import topic_qos
@@ -122,11 +122,11 @@ class TwinNode(Node):
             subs = {t: self.create_subscription(
                 _MSG[TOPICS[t].type], t, lambda msg, t=t: self._on_input(t, msg),
                 topic_qos(t, depth)) for t in VEHICLE_INPUTS}
-            self._subs = list(subs.values())
             self._in_names = {t: s.topic_name for t, s in subs.items()}
-            self._vehicles_sub = self.create_subscription(
+            # released with the others by cleanup_twin (a convoy after it reaches no twin)
+            self._subs = list(subs.values()) + [self.create_subscription(
                 _MSG[TOPICS[TOPIC_VEHICLES].type], TOPIC_VEHICLES, self._on_vehicles,
-                topic_qos(TOPIC_VEHICLES, depth))
+                topic_qos(TOPIC_VEHICLES, depth))]
         record_path = self._value('record_path')
         if record_path:
             self._open_recording(record_path)
@@ -273,6 +273,9 @@ class TwinNode(Node):
                                        f'{msg.status[0].message}')
             if adv is not None:
                 self._send(TOPIC_ADVISED, Float64(data=float(adv)), now)
+            if o.convoy_speeds_m_s is not None:     # per vehicle, once computed
+                self._send(TOPIC_CONVOY_ADVISED, rc.convoy_speeds_cdr(o.convoy_speeds_m_s),
+                           now)
         if o.markers:
             self._send(TOPIC_MARKERS, rc.markers_cdr(m, o.q, o.vehicle_x_m, o.has_vehicle, now,
                                                      o.assessment.level, o.kin, fid), now)

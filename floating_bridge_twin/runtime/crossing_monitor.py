@@ -5,7 +5,9 @@ that turns each tick's state into a crossing class (analysis/crossing.py): the s
 table of the vehicle's mass (analysis/static_table.py), from the advice worker or
 built in slices of the tick's advice time; the quantities ahead of every vehicle; the class with its hysteresis, which
 sets the wave warning's level and message; and the ``vehicles`` input (a convoy,
-io/contract.py), whose rows are put on the state before every core step.
+io/contract.py), whose rows are put on the state before every core step, with its
+per-vehicle speed advice and column spacing (runtime/convoy_advice.py), asked for only
+when a wave warning is due (markers_hz), never in the steps.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from floating_bridge_twin.analysis.crossing import (CLASS_LEVEL, CLASS_NAMES, DO
 from floating_bridge_twin.analysis.detector import LEVEL_NAMES, Assessment
 from floating_bridge_twin.analysis.static_table import StaticTable
 from floating_bridge_twin.core.errors import BridgeTwinError, InputError
+from floating_bridge_twin.runtime.convoy_advice import column_spacing_m
 
 __all__ = ['CrossingMixin', 'STATIC_SIM_CHUNKS', 'MAX_CONVOY']
 
@@ -35,7 +38,20 @@ REJECTION_LOG_EVERY_S = 5.0
 class CrossingMixin:
     """Crossing class, static table and convoy input of the twin (module doc). Uses the
     twin's ``model``, ``state``, ``p``, ``sim_time``, ``classes``, ``impacts``,
-    ``static_table``, ``_static_build``, ``convoy``, ``advisor``, ``_log`` and ``_wall``."""
+    ``static_table``, ``_static_build``, ``convoy``, ``convoy_advisor``, ``advisor``,
+    ``_log`` and ``_wall``."""
+
+    def _convoy_keys(self, now_ns: int) -> tuple[dict, tuple | None]:
+        """The live convoy's warning keys and advised speeds (m/s, rows' order; None
+        until computed); ({}, None) without a live convoy. Dead-reckons the rows to the
+        clock time now_ns (ns) for the column's spacing."""
+        c = self.convoy
+        if c is None or (now_ns - c[0]) * 1e-9 > self.p['stale_after_s']:
+            return {}, None
+        rows = c[1]
+        adv = self.convoy_advisor.update(rows[:, 3])
+        sp = column_spacing_m(rows[:, 1] + rows[:, 2] * ((now_ns - c[0]) * 1e-9))
+        return self.convoy_advisor.keys(adv, sp), None if adv is None else adv.speeds_m_s
 
     def on_vehicles(self, t_ns: int, data, rows: int | None = None) -> bool:
         """A ``vehicles`` message received at clock time t_ns (ns): flat row-major data of

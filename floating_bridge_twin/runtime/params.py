@@ -71,8 +71,9 @@ PARAMS = (
           'vehicle input subscriptions: at R Hz a stall longer than depth/R s drops the '
           'oldest inputs', 1, 100_000, read_only=True),
     Param('advice_process', True, '', 'compute the speed advice in a child process (the '
-          'other core) instead of a time slice of each tick; under use_sim_time the advice '
-          'always stays time-sliced in the tick, so lock-step replays are reproducible',
+          'other core) instead of a time slice of each tick, on the wall clock and under '
+          'use_sim_time; false: time-sliced, under use_sim_time a fixed number of steps '
+          'per tick (reproducible; the lock-step replay runs so)',
           read_only=True),
     Param('input_bag', '', 'path', "'' = vehicle inputs from topics; a path = read them "
           'from this MCAP bag and feed them by node-clock time', read_only=True),

@@ -17,12 +17,14 @@ there is no wall budget: the ``/clock`` publisher sets the pace. A clock that ju
 back restarts the twin from its unloaded equilibrium with no vehicle.
 
 **Speed advice** (:class:`~floating_bridge_twin.runtime.advisor.SpeedAdvisor`): in a child
-process (``advice_process``, wall clock only; a request at most every
-``ADVICE_PROCESS_INTERVAL_S``, the child busy at most ``ADVICE_PROCESS_DUTY`` of the
-time), else in time slices of the tick's slack: at most ``ADVICE_BUDGET_FRACTION`` of the
-period and only until ``ADVICE_DEADLINE_FRACTION`` of the period after the tick started,
-nothing in a tick that carries a backlog; under sim time a fixed ``ADVICE_SIM_STEPS``
-steps per tick, so lock-step replays are reproducible.
+process (``advice_process``, on the wall clock and under sim time alike; a request at
+most every ``ADVICE_PROCESS_INTERVAL_S`` of wall time, the child busy at most
+``ADVICE_PROCESS_DUTY`` of the time), else in time slices of the tick's slack: at most
+``ADVICE_BUDGET_FRACTION`` of the period and only until ``ADVICE_DEADLINE_FRACTION`` of
+the period after the tick started, nothing in a tick that carries a backlog; under sim
+time a fixed ``ADVICE_SIM_STEPS`` steps per tick, so a lock-step replay
+(``ros/lockstep.py`` runs with ``advice_process`` false) is reproducible; a live sim-time
+twin keeps the clock's pace (benchmarks/README.md, "The sim-time twin fed by play").
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ from floating_bridge_twin.io.contract import (FRAME_ID, TOPIC_MASS, TOPIC_POSITI
                                               VEHICLE_INPUTS)
 from floating_bridge_twin.runtime.advice_worker import AdviceWorker
 from floating_bridge_twin.runtime.advisor import SpeedAdvisor
+from floating_bridge_twin.runtime.convoy_advice import ConvoyAdvisor
 from floating_bridge_twin.runtime.crossing_monitor import CrossingMixin
 from floating_bridge_twin.runtime.health import Status, node_health
 from floating_bridge_twin.runtime.input_guard import InputGuard, Rejection
@@ -110,7 +113,8 @@ class Outputs:
     """What one tick publishes: the state's coordinates ``q`` (the twin's own array: convert
     it before the next tick), the chain geometry ``kin``, the vehicle (x m, nan without
     one), the assessment, the advised speed (m/s), and what is due: the warning (or
-    None), the markers (bool), node health (or None)."""
+    None), the markers (bool), node health (or None), the convoy's advised speeds (m/s
+    per row of ``vehicles``, with the warning, once computed; else None)."""
 
     q: np.ndarray
     kin: object
@@ -121,6 +125,7 @@ class Outputs:
     warning: WaveWarning | None
     markers: bool
     health: Status | None
+    convoy_speeds_m_s: tuple | None = None
 
 
 @dataclass
@@ -179,6 +184,7 @@ class Twin(CrossingMixin):
         self._accumulation_level = OK
         self.convoy = None                     # (clock ns, rows (K, 4)) of `vehicles`
         self.convoy_received = self.convoy_rejected = 0
+        self.convoy_advisor = ConvoyAdvisor(model, log=self._log)
         self.advisor = SpeedAdvisor(threshold_m=self.p['warn_accumulation_m'],
                                     floor_m_s=ADVICE_FLOOR_M_S, horizon_s=ADVICE_HORIZON_S,
                                     lookahead_m=self.p['lookahead_m'], dt_s=ADVICE_DT_S,
@@ -215,10 +221,10 @@ class Twin(CrossingMixin):
     # ------------------------------------------------------------------ set-up
     def start(self, advice_process: bool) -> None:
         """Before the first tick: compute the wave speed (an eigen-analysis, ~45 ms at
-        N = 15) and, with ``advice_process`` on the wall clock, start the advice's child
-        process (staying time-sliced in the tick if processes cannot be started)."""
+        N = 15) and, with ``advice_process`` (wall clock or sim time), start the advice's
+        child process (staying time-sliced in the tick if processes cannot be started)."""
         self.detector.wave_speed_m_s(self.model)
-        if advice_process and not self.sim_time:
+        if advice_process:
             try:
                 self.advisor.worker = AdviceWorker(self.model)
             except (OSError, RuntimeError) as err:
@@ -316,6 +322,7 @@ class Twin(CrossingMixin):
     def close(self) -> None:
         """Finish the recording and stop the advice's child process (idempotent)."""
         self.recording.finish()
+        self.convoy_advisor.close()
         if self.advisor.worker is not None:
             self.advisor.worker.close()
 
@@ -549,22 +556,22 @@ class Twin(CrossingMixin):
         stale = self._stale_inputs(now_ns)
         # the gate: never OK (nor WARN/ERROR) on a vehicle state the twin cannot vouch for
         problem = vehicle_state_problem(has_vehicle=est.has_position, x_m=est.x_m,
-                                        speed_m_s=speed,
-                                        bridge_length_m=m.bridge_length,
+                                        speed_m_s=speed, bridge_length_m=m.bridge_length,
                                         last_rejected=self.last_rejected)
         topics = stale + ([problem[0]] if problem and problem[0] not in stale else [])
         level = STALE if topics else a.level
-        warning = None
+        warning = convoy = None
         if periodic or level != self._last_level:
             changed = level != self._last_level and self._last_level is not None
-            extra = {**self._class_keys(qs, table), **self.advisor.keys(st.t)}
-            warning = WaveWarning(level, changed, extra, topics,
-                                  self._stale_message(stale, problem, now_ns, a)
-                                  if topics else '')
+            ckeys, convoy = self._convoy_keys(now_ns)
+            extra = {**self._class_keys(qs, table), **self.advisor.keys(st.t), **ckeys}
+            warning = WaveWarning(level, changed, extra, topics, stale_message(
+                stale, problem, self.last_input_ns, now_ns, self.p['stale_after_s'],
+                a.message) if topics else '')
             self._last_level = level
         markers = self._due('_last_markers_ns', now_ns, 1.0 / self.p['markers_hz'])
         health = self.health(now_ns) if self._due('_last_diag_ns', now_ns, 1.0) else None
-        return Outputs(st.q, kin, vx, has, a, adv, warning, markers, health)
+        return Outputs(st.q, kin, vx, has, a, adv, warning, markers, health, convoy)
 
     def _due(self, attr: str, now_ns: int, period_s: float) -> bool:
         last = getattr(self, attr)
@@ -576,11 +583,6 @@ class Twin(CrossingMixin):
     def _stale_inputs(self, now_ns: int) -> list[str]:
         return stale_inputs(self.last_input_ns, self._first_tick_ns, now_ns,
                             self.p['stale_after_s'])
-
-    def _stale_message(self, stale: list, problem: tuple | None, now_ns: int,
-                       a: Assessment) -> str:
-        return stale_message(stale, problem, self.last_input_ns, now_ns,
-                             self.p['stale_after_s'], a.message)
 
     # ------------------------------------------------------------------ health
     @property
