@@ -209,9 +209,12 @@ class ImpactMonitor:
         self._side = state.stop_side.copy()
 
     def after(self, state) -> None:
-        if self._rate is None or self._side.shape != state.stop_side.shape:
+        side = state.stop_side
+        if self._rate is None or self._side.shape != side.shape:
             return
-        new = (self._side == 0) & (state.stop_side != 0)
+        if self._side.tobytes() == side.tobytes():
+            return                  # no hinge changed side (most steps: ~0.3 us, no numpy)
+        new = (self._side == 0) & (side != 0)
         if new.any():
             self.peak = max(self.peak, float(np.max(np.abs(self._rate[new]))))
 

@@ -232,11 +232,17 @@ class WaveDetector:
         self.level = OK
         self._below_since = None
         self._tracker: AccumulationTracker | None = None
+        self._config = cfg
 
     @property
     def config(self) -> DetectorConfig:
-        return DetectorConfig(self.warn_m, self.error_m, self.lookahead_m, self.hold_s,
-                              self.release_fraction)
+        """The current values as a checked DetectorConfig (built, and so checked, again
+        only when one of them changed: an update at 100 Hz need not re-validate)."""
+        c = self._config
+        now = (self.warn_m, self.error_m, self.lookahead_m, self.hold_s, self.release_fraction)
+        if (c.warn_m, c.error_m, c.lookahead_m, c.hold_s, c.release_fraction) != now:
+            c = self._config = DetectorConfig(*now)
+        return c
 
     def reset(self) -> None:
         """Forget the level, the hold timer and the per-node accumulation (new crossing)."""

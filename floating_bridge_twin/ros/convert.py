@@ -21,6 +21,7 @@ DiagnosticArrays here.
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
@@ -118,19 +119,31 @@ def displacements_msg(model, q: np.ndarray) -> Float64MultiArray:
     return msg
 
 
+def _marker_values(model, kin, vehicle_x_m: float, has_vehicle: bool):
+    """The numbers of the markers that change: box centres x, z (N,) m, their rotation
+    about y as quaternion (y, w) components (N,), and the vehicle box centre (x, z) m or
+    None (no position known: its marker is a DELETE)."""
+    l, D = model.pontoon_length, model.pontoon_depth
+    x, z = point_world(kin, np.arange(model.pontoons), 0.5 * l, 0.5 * D - model.hinge_height)
+    h = 0.5 * np.asarray(kin.theta, dtype=float)
+    veh = None
+    if has_vehicle and math.isfinite(vehicle_x_m):
+        veh = (float(vehicle_x_m), _deck_height(model, kin, vehicle_x_m) + 1.0)
+    return x, z, np.sin(h), np.cos(h), veh
+
+
 def markers_msg(model, q: np.ndarray, vehicle_x_m: float, has_vehicle: bool, t_ns: int,
                 level: int = OK, kin=None, _cube_points=None,
-                frame_id: str = FRAME_ID) -> MarkerArray:
+                frame_id: str = FRAME_ID, _values=None) -> MarkerArray:
     """Pontoon CUBEs (ns 'pontoons', id k), the water line (ns 'water') and the vehicle
     (ns 'vehicle'; DELETE when no position is known). Pontoon colour follows ``level``.
-    (``_cube_points``: for :func:`markers_cdr`, the CUBE_LIST's points instead of the
-    pontoon centres.)"""
+    (For :func:`markers_cdr`: ``_cube_points``, the CUBE_LIST's points instead of the
+    pontoon centres; ``_values``, :func:`_marker_values`' numbers instead of those of q.)"""
     kin = kinematics(q, np.zeros_like(q), model.pontoon_length) if kin is None else kin
     hdr = header(t_ns, frame_id)
     l, B, D = model.pontoon_length, model.pontoon_width, model.pontoon_depth
-    zc = 0.5 * D - model.hinge_height       # box centre in frame k
-    idx = np.arange(model.pontoons)
-    x, z = point_world(kin, idx, 0.5 * l, zc)
+    x, z, qy, qw, veh = (_marker_values(model, kin, vehicle_x_m, has_vehicle)
+                         if _values is None else _values)
     color = {OK: ColorRGBA(r=0.6, g=0.6, b=0.65, a=1.0),
              WARN: ColorRGBA(r=0.95, g=0.7, b=0.1, a=1.0),
              ERROR: ColorRGBA(r=0.9, g=0.15, b=0.1, a=1.0)}[level]
@@ -150,8 +163,7 @@ def markers_msg(model, q: np.ndarray, vehicle_x_m: float, has_vehicle: bool, t_n
     for k in range(model.pontoons if model.pontoons <= MARKER_CUBES_MAX else 0):
         m = Marker(header=hdr, ns='pontoons', id=k, type=Marker.CUBE, action=Marker.ADD)
         m.pose.position.x, m.pose.position.z = float(x[k]), float(z[k])
-        qx, qy, qz, qw = _quat_y(kin.theta[k])
-        m.pose.orientation.y, m.pose.orientation.w = qy, qw
+        m.pose.orientation.y, m.pose.orientation.w = float(qy[k]), float(qw[k])
         m.scale.x, m.scale.y, m.scale.z = l, B, D
         m.color = color
         out.append(m)
@@ -163,10 +175,9 @@ def markers_msg(model, q: np.ndarray, vehicle_x_m: float, has_vehicle: bool, t_n
     w.points = [Point(x=-0.1 * L, y=0.0, z=0.0), Point(x=1.1 * L, y=0.0, z=0.0)]
     out.append(w)
     v = Marker(header=hdr, ns='vehicle', id=0, type=Marker.CUBE)
-    if has_vehicle and math.isfinite(vehicle_x_m):
+    if veh is not None:
         v.action = Marker.ADD
-        zdeck = _deck_height(model, kin, vehicle_x_m)
-        v.pose.position.x, v.pose.position.z = float(vehicle_x_m), zdeck + 1.0
+        v.pose.position.x, v.pose.position.z = veh
         v.pose.orientation.w = 1.0
         v.scale.x, v.scale.y, v.scale.z = max(model.vehicle_footprint, 4.0), 2.5, 2.0
         v.color = ColorRGBA(r=0.2, g=0.7, b=0.2, a=1.0)
@@ -201,10 +212,9 @@ def markers_cdr(model, q: np.ndarray, vehicle_x_m: float, has_vehicle: bool, t_n
     objects and serialisation at N = 1000 become ~0.1 ms); a Point is 24 bytes, so every
     later field keeps its 8-byte alignment. test_cdr checks the bytes decode to
     markers_msg."""
-    if model.pontoons <= MARKER_CUBES_MAX:
-        return serialize_message(markers_msg(model, q, vehicle_x_m, has_vehicle, t_ns,
-                                             level, kin, frame_id=frame_id))
     kin = kinematics(q, np.zeros_like(q), model.pontoon_length) if kin is None else kin
+    if model.pontoons <= MARKER_CUBES_MAX:
+        return _cubes_cdr(model, kin, vehicle_x_m, has_vehicle, t_ns, level, frame_id)
     sx, sy, sz = _SENTINEL_XYZ
     raw = serialize_message(markers_msg(model, q, vehicle_x_m, has_vehicle, t_ns, level, kin,
                                         _cube_points=[Point(x=sx, y=sy, z=sz)],
@@ -223,6 +233,81 @@ def markers_cdr(model, q: np.ndarray, vehicle_x_m: float, has_vehicle: bool, t_n
     pts[:, 0], pts[:, 2] = x, z
     return b''.join((raw[:k], int(model.pontoons).to_bytes(4, 'little'), raw[k + 4:i],
                      pts.tobytes(), raw[i + 24:]))
+
+
+#: A stamp no twin publishes (s, ns), and the first of the placeholder doubles (huge,
+#: finite, each bit pattern once) that _cubes_cdr's templates carry in place of values.
+_STAMP_SENTINEL = (0x5EED5EED, 0x3A5A5A5A)
+_F64_SENTINEL0 = 0x7FE1_2345_6789_0000
+_CUBE_TEMPLATES: dict = {}          # (N, level, vehicle, frame) -> (model, raw, offsets)
+
+
+def _cube_template(model, level: int, vehicle: bool, frame_id: str):
+    """rclpy's serialisation of markers_msg with placeholders, and where they are: the
+    stamps (byte offsets of each header's sec), and the doubles (x, z, qy, qw per box,
+    then the vehicle's x, z) as indices into the body's 8-byte words; None when some
+    placeholder is not found exactly once at an aligned place."""
+    key = (model.pontoons, level, vehicle, frame_id)
+    got = _CUBE_TEMPLATES.get(key)
+    if got is not None and got[0] is model:
+        return got[1:]
+    n = model.pontoons
+    ph = struct.unpack(f'<{4 * n + 2}d', struct.pack(
+        f'<{4 * n + 2}Q', *range(_F64_SENTINEL0, _F64_SENTINEL0 + 4 * n + 2)))
+    ph = np.array(ph)
+    vals = (ph[0:n], ph[n:2 * n], ph[2 * n:3 * n], ph[3 * n:4 * n],
+            (ph[4 * n], ph[4 * n + 1]) if vehicle else None)
+    sec, nsec = _STAMP_SENTINEL
+    raw = serialize_message(markers_msg(model, np.zeros(n + 1), math.nan, False,
+                                        sec * 1_000_000_000 + nsec, level,
+                                        kin=_NO_KIN, frame_id=frame_id, _values=vals))
+    stamp = struct.pack('<iI', sec, nsec)
+    stamps, i = [], raw.find(stamp)
+    while i >= 0:
+        stamps.append(i)
+        i = raw.find(stamp, i + 1)
+    words = []
+    for v in ph[:4 * n + (2 if vehicle else 0)]:
+        b = struct.pack('<d', v)
+        i = raw.find(b)
+        if i < 0 or raw.count(b) != 1 or (i - 4) % 8:
+            return None
+        words.append((i - 4) // 8)
+    if len(stamps) != n + 2 or any((s - 4) % 4 for s in stamps):
+        return None
+    out = (raw, np.array(stamps), np.array(words))
+    _CUBE_TEMPLATES[key] = (model, *out)
+    return out
+
+
+class _NoKin:
+    """Stands for a chain geometry where markers_msg is given its numbers (_values)."""
+
+    theta = node_x = node_z = None
+
+
+_NO_KIN = _NoKin()
+
+
+def _cubes_cdr(model, kin, vehicle_x_m, has_vehicle, t_ns, level, frame_id) -> bytes:
+    """markers_cdr at or below MARKER_CUBES_MAX pontoons: the numbers written into a
+    cached rclpy serialisation of the message (the N + 2 markers' objects and their
+    serialisation cost ~1 ms a publish at N = 15; this ~20 us)."""
+    vals = _marker_values(model, kin, vehicle_x_m, has_vehicle)
+    tpl = _cube_template(model, level, vals[4] is not None, frame_id)
+    if tpl is None:                 # cannot happen with rclpy's CDR; kept correct anyway
+        return serialize_message(markers_msg(model, None, vehicle_x_m, has_vehicle, t_ns,
+                                             level, kin, frame_id=frame_id, _values=vals))
+    raw, stamps, words = tpl
+    buf = bytearray(raw)
+    f = np.frombuffer(buf, dtype='<f8', offset=4, count=(len(buf) - 4) // 8)
+    f[words] = np.concatenate(vals[:4] + ((np.array(vals[4]),) if vals[4] else ()))
+    sec, nsec = divmod(int(t_ns), 1_000_000_000)
+    u = np.frombuffer(buf, dtype='<u4', offset=4, count=(len(buf) - 4) // 4)
+    k = (stamps - 4) // 4
+    u[k] = np.uint32(sec & 0xFFFFFFFF)
+    u[k + 1] = nsec
+    return bytes(buf)
 
 
 def _deck_height(model, kin, x_m: float) -> float:
