@@ -1,6 +1,7 @@
 """Launch-free integration tests of the ``twin`` node (real rclpy, in this process).
 
-Each test makes a private ``rclpy.Context``, a SingleThreadedExecutor, spins
+Each test makes a private ``rclpy.Context`` with the twin and a test node
+(``proc_helpers.TwinContext``) on a SingleThreadedExecutor, spins
 for a bounded wall time and tears everything down in ``finally``. Discovery is
 kept on this machine on a random domain id (set before the first init).
 """
@@ -11,7 +12,7 @@ import statistics
 import time
 
 import pytest
-from proc_helpers import ros_domain
+from proc_helpers import TwinContext, ros_domain
 from offline_helpers import offline_q
 
 os.environ['ROS_DOMAIN_ID'] = str(ros_domain())
@@ -21,7 +22,6 @@ rclpy = pytest.importorskip('rclpy')
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from geometry_msgs.msg import PointStamped, PoseArray  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
@@ -32,23 +32,13 @@ INPUT_QOS = topic_qos('vehicle/speed')
 WARNING_QOS = topic_qos('bridge/wave_warning')
 
 
-class Rig:
-    """A private context with the twin node and a test node (publishers/subscribers)."""
+class Rig(TwinContext):
+    """A private context with the twin node and a test node ``test`` (publishers,
+    subscribers), spun by :meth:`spin_for`."""
 
     def __init__(self, parameter_overrides=()):
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.twin = None
-        self.test = None
-        try:
-            self.twin = TwinNode(context=self.ctx, parameter_overrides=list(parameter_overrides))
-            self.test = rclpy.create_node('twin_test', context=self.ctx)
-            self.executor.add_node(self.twin)
-            self.executor.add_node(self.test)
-        except Exception:
-            self.close()
-            raise
+        super().__init__(TwinNode, parameter_overrides, peer_name='twin_test')
+        self.test = self.peer
 
     def spin_for(self, seconds, every=None, period=0.1):
         """Spin for ``seconds`` of wall time; call ``every(elapsed)`` each ``period`` s."""
@@ -62,17 +52,6 @@ class Rig:
                 every(now - t0)
                 nxt += period
             self.executor.spin_once(timeout_sec=0.01)
-
-    def close(self):
-        try:
-            if self.twin is not None:
-                self.twin.destroy_node()
-            if self.test is not None:
-                self.test.destroy_node()
-            self.executor.shutdown(timeout_sec=1.0)
-        finally:
-            if self.ctx.ok():
-                rclpy.shutdown(context=self.ctx)
 
 
 def _drive(rig, speed, mass, start_x):

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from proc_helpers import ros_domain
+from proc_helpers import TwinContext, ros_domain
 
 os.environ['ROS_DOMAIN_ID'] = str(ros_domain())
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -35,8 +35,6 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from lifecycle_msgs.msg import Transition  # noqa: E402
 from lifecycle_msgs.srv import ChangeState, GetState  # noqa: E402
 from geometry_msgs.msg import PoseArray  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
@@ -50,23 +48,12 @@ ROOT = Path(__file__).resolve().parent.parent
 BAG = ROOT / 'bags' / 'realistic_crossing_50t.mcap'
 
 
-class Spinning:
+class Spinning(TwinContext):
     """A twin node and a peer node on a private context, spun by a background thread."""
 
     def __init__(self, cls, overrides):
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.twin = self.peer = None
-        try:
-            self.twin = cls(context=self.ctx, parameter_overrides=[
-                Parameter(k, value=v) for k, v in overrides.items()])
-            self.peer = rclpy.create_node('lifecycle_test_peer', context=self.ctx)
-            self.ex.add_node(self.twin)
-            self.ex.add_node(self.peer)
-        except BaseException:
-            self.close()
-            raise
+        super().__init__(cls, overrides, peer_name='lifecycle_test_peer')
+        self.ex = self.executor
         self.got, self._clients = {}, {}
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
@@ -94,15 +81,7 @@ class Spinning:
         return fut.result()
 
     def close(self):
-        try:
-            self.ex.shutdown(timeout_sec=2.0)
-            if self.twin is not None:
-                self.twin.destroy_node()
-            if self.peer is not None:
-                self.peer.destroy_node()
-        finally:
-            if self.ctx.ok():
-                rclpy.shutdown(context=self.ctx)
+        super().close()
         if hasattr(self, 'thread'):
             self.thread.join(timeout=5.0)
 

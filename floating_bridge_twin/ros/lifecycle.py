@@ -79,14 +79,17 @@ class ManagedTwinNode(TwinNode, LifecycleNode):
         return super().on_deactivate(state)
 
     def on_cleanup(self, state) -> TransitionCallbackReturn:
-        self.cleanup_twin()
-        self.get_logger().info('cleaned up (unconfigured)')
-        return super().on_cleanup(state)
+        return self._release(state, 'cleaned up (unconfigured)', LifecycleNode.on_cleanup)
 
     def on_shutdown(self, state) -> TransitionCallbackReturn:
+        return self._release(state, 'shut down (finalized)', LifecycleNode.on_shutdown)
+
+    def _release(self, state, done: str, parent) -> TransitionCallbackReturn:
+        """cleanup and shutdown: release what configure built, say so, then the
+        lifecycle's own handler ``parent`` (which releases the managed entities)."""
         self.cleanup_twin()
-        self.get_logger().info('shut down (finalized)')
-        return super().on_shutdown(state)
+        self.get_logger().info(done)
+        return parent(self, state)
 
     def on_error(self, state) -> TransitionCallbackReturn:
         self.cleanup_twin()
