@@ -227,10 +227,11 @@ def test_installed_twin_fed_by_installed_play(workspace, tmp_path):
     assert span_s > 3.0, span_s
     # 100 Hz of sim time: the median pose interval (a stall of this machine's vCPU makes
     # the sim-time timer skip periods, which moves the mean rate but not the median),
-    # and at least half the ticks of the span. The upper bound is 20 ms since the
-    # session-4 merges: the installed sim-time twin fed by play at rate 0.5 now skips
-    # every other period in some runs (median 15 ms, the in-tree wall-clock twin keeps
-    # 10 ms: test_node); open work, see benchmarks/README.md (the node at N = 15).
+    # and at least half the ticks of the span. Back to 11 ms: the skipped periods of the
+    # session-4 merges came from ~230 advice and static-table steps in every sim-time
+    # tick; the advice (and the table) now run in the child process under sim time too
+    # (benchmarks/README.md, "The sim-time twin fed by play": median 10.0-10.1 ms in
+    # 4 of 5 runs at load 10-12, against 10-25 ms with the advice in the tick).
     period_ms = statistics.median(b - a for a, b in zip(t_poses, t_poses[1:])) * 1e-6
-    assert 9.0 <= period_ms <= 20.0, f'{period_ms:.2f} ms of sim time between poses'
+    assert 9.0 <= period_ms <= 11.0, f'{period_ms:.2f} ms of sim time between poses'
     assert len(t_poses) - 1 >= 50.0 * span_s, (len(t_poses), span_s)
