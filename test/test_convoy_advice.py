@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from floating_bridge_twin.analysis.crossing import CAUTION, NORMAL
 from floating_bridge_twin.analysis.crossing_run import run_crossing
@@ -95,3 +96,16 @@ def test_twin_advises_each_vehicle_and_the_column_spacing_from_the_convoy_bags()
     assert run_crossing(tw.model, None, v, [50_000.0], **one)['class'] == NORMAL
     assert run_crossing(tw.model, None, v + COARSE['tol_m_s'], [50_000.0],
                         **one)['class'] != NORMAL
+
+
+def test_convoy_speeds_message_decodes_to_the_speeds_in_row_order():
+    """convoy/advised_speeds as the node publishes it (ros/convert.convoy_speeds_cdr) is
+    a std_msgs/Float64MultiArray of the speeds in the rows' order with one layout
+    dimension 'vehicle' of size K, as rclpy decodes it."""
+    ser = pytest.importorskip('rclpy.serialization')
+    from std_msgs.msg import Float64MultiArray
+
+    from floating_bridge_twin.ros.convert import convoy_speeds_cdr
+    msg = ser.deserialize_message(convoy_speeds_cdr((3.5, 2.25, 3.0)), Float64MultiArray)
+    assert list(msg.data) == [3.5, 2.25, 3.0]
+    assert [(d.label, d.size, d.stride) for d in msg.layout.dim] == [('vehicle', 3, 3)]
