@@ -47,8 +47,10 @@ class LockStep:
         rclpy.init(context=self.ctx, domain_id=ros_domain())
         self.twin = self.drv = None
         try:
+            # lock-step: the advice time-sliced in the ticks, as ros/lockstep.py runs it
             self.twin = TwinNode(context=self.ctx, parameter_overrides=[
-                Parameter('use_sim_time', value=True), *params])
+                Parameter('use_sim_time', value=True),
+                Parameter('advice_process', value=False), *params])
             self.drv = rclpy.create_node('fault_driver', context=self.ctx)
             self.ex = SingleThreadedExecutor(context=self.ctx)
             self.ex.add_node(self.twin)

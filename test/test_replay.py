@@ -46,7 +46,8 @@ def record_twin(bag: Path, out: Path, sim_s: float, period_ns: int = 10_000_000)
     try:
         twin = TwinNode(context=ctx, parameter_overrides=[
             Parameter('use_sim_time', value=True), Parameter('input_bag', value=str(bag)),
-            Parameter('record_path', value=str(out))])
+            # lock-step: the advice time-sliced in the ticks, as ros/lockstep.py runs it
+            Parameter('advice_process', value=False), Parameter('record_path', value=str(out))])
         clock_node = rclpy.create_node('replay_test_clock', context=ctx)
         ex.add_node(twin)
         ex.add_node(clock_node)
