@@ -6,7 +6,10 @@ The convoy bags (``bags/convoy_4x50t_30p5m.mcap``: four 50 t at the doctrine's 3
 (sim time) on ``convoy/vehicles``; the advice is computed by the real child process, on
 coarse settings to stay cheap (spacings 15.25 and 30.5 m, speeds 2.5..3.5 m/s to 1 m/s,
 full-step runs at 4 ms assessed every 0.1 s): one computation serves both bags (same
-composition).
+composition). The margins are thin and real: at the column speed 3.5 m/s the 15.25 m
+column reaches a dynamic excess of 4.09 cm against the 4.0 cm caution threshold, the
+30.5 m one stays at 3.69 cm and a hinge impact of 0.48 rad/s against 0.5 (measured with
+analysis/crossing_run.spacing_table on these settings).
 """
 
 import math
