@@ -257,15 +257,16 @@ def assess(model, table, q: np.ndarray, stop_side: np.ndarray, vehicle_x_m: floa
     node_z[1:] = q[0] + np.cumsum(-l * sn)
     zl = node_z[:-1]
     e, kz = model.deck_z_in_pontoon, model.keel_z_in_pontoon
-    deck = min(float(np.min(zl + e * c)), float(np.min(zl - l * sn + e * c)))
-    keel = -max(float(np.max(zl + kz * c)), float(np.max(zl - l * sn + kz * c)))
+    # array methods, not np.min/np.max (their dispatch is most of the cost at N = 15)
+    deck = min(float((zl + e * c).min()), float((zl - l * sn + e * c).min()))
+    keel = -max(float((zl + kz * c).max()), float((zl - l * sn + kz * c).max()))
     known = math.isfinite(vehicle_x_m)
     if known:
         k0 = min(max(int(vehicle_x_m // l), 0), N - 1)
         k1 = min(max(int((vehicle_x_m + lookahead_m) // l), 0), N - 1)
     else:
         k0, k1 = 0, N - 1
-    grade = float(np.max(np.abs(100.0 * np.tan(theta[k0:k1 + 1]))))
+    grade = float(np.abs(100.0 * np.tan(theta[k0:k1 + 1])).max())
     excess = math.nan
     if table is not None and known and -lookahead_m < vehicle_x_m <= model.bridge_length:
         excess = split(model, table, q, vehicle_x_m, mass_kg, lookahead_m).excess_ahead_m

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from floating_bridge_twin.core.errors import ConfigError, InputError
-from floating_bridge_twin.core.kinematics import Kinematics, kinematics, point_world
+from floating_bridge_twin.core.kinematics import Kinematics, kinematics
 from floating_bridge_twin.analysis.accumulation import AccumulationTracker
 from floating_bridge_twin.core.state import equilibrium_node_height
 
@@ -127,8 +127,12 @@ def assess_pontoons(model, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
     """Per pontoon (N,) bool: ``emerged`` (a keel end above z = 0), ``awash`` (a deck end below)."""
     idx = np.arange(model.pontoons)
     l = model.pontoon_length
-    keel = [point_world(kin, idx, s, model.keel_z_in_pontoon)[1] for s in (0.0, l)]
-    deck = [point_world(kin, idx, s, model.deck_z_in_pontoon)[1] for s in (0.0, l)]
+    # core.kinematics.point_world's z, term for term, with the pitches' cos and sin taken
+    # once for the four points (the same bits; a third of the cost)
+    th = kin.theta[idx]
+    c, sn, nz = np.cos(th), np.sin(th), kin.node_z[idx]
+    keel = [nz - sn * s + c * model.keel_z_in_pontoon for s in (0.0, l)]
+    deck = [nz - sn * s + c * model.deck_z_in_pontoon for s in (0.0, l)]
     return (keel[0] > 0.0) | (keel[1] > 0.0), (deck[0] < 0.0) | (deck[1] < 0.0)
 
 
@@ -154,7 +158,7 @@ def deck_uplift_ahead(model, theta: np.ndarray, node_z: np.ndarray, lo_m: float,
     if k1 > k0:                 # nodes k0+1..k1 inside (lo, hi]: two deck ends each
         c = e * np.cos(theta[k0:k1 + 1])
         z = node_z[k0 + 1:k1 + 1] + np.maximum(c[:-1], c[1:])
-        i = int(np.argmax(z))
+        i = int(z.argmax())
         best, best_x = float(z[i]), (k0 + 1 + i) * l
         best_k = k0 + i if c[i] >= c[i + 1] else k0 + 1 + i
     # the window's ends, on their pontoons: the upper one, then the lower one (a limit
@@ -184,10 +188,10 @@ def measure_deck(model, q: np.ndarray, stop_side: np.ndarray, vehicle_x_m: float
         lo, hi = -1.0, N * l
     up, x_up, k_up = deck_uplift_ahead(model, kin.theta, kin.node_z, lo, hi)
     if k_up >= 0:
-        node = int(np.clip(round(x_up / l), 0, N))
+        node = min(max(int(round(x_up / l)), 0), N)     # (np.clip costs ~5 us)
         k0 = min(int(math.floor(max(lo, 0.0) / l)), N - 1)
         k1 = min(int(math.floor(min(hi, N * l) / l)), N - 1)
-        gmax = float(np.max(np.abs(100.0 * np.tan(kin.theta[k0:k1 + 1]))))
+        gmax = float(np.abs(100.0 * np.tan(kin.theta[k0:k1 + 1])).max())
     else:
         node, gmax, up = -1, 0.0, 0.0
     if known and 0.0 <= vehicle_x_m <= N * l:
