@@ -3,7 +3,10 @@
 ``Mq ddq + Cd dq + K q = 0`` about the unloaded static equilibrium (no vehicle):
 
 - ``Mq`` from :func:`dynamics.mass_matrix` (rigid + added mass and inertia; under
-  ``hydro.model: bem`` rigid + ``G^T A_inf G``, docs/physics.md section 10);
+  ``hydro.model: bem`` rigid + ``G^T A_inf G``, docs/physics.md section 10; with
+  A(omega) and B(omega) at each mode's own frequency in
+  :mod:`floating_bridge_twin.analysis.linear_bem`, ``frequency_dependent`` in
+  :func:`analyse`);
 - ``K = -d(Q - C)/dq`` and ``Cd = -d(Q - C)/d(dq)`` by central finite differences of
   the generalised forces of :func:`dynamics.assemble` (buoyancy, gravity, end
   supports, damping), so the linear model is the twin's own, not a re-derivation;
@@ -233,6 +236,7 @@ def analyse(model) -> dict:
         'max_group_speed_m_s': float(np.max(cg_eig)) if cg_eig.size else None,
         'band_rad_s': [float(dispersion_omega(model, 0.0)), float(dispersion_omega(model, edge))],
         'locked_wave_speed_m_s': None,
+        'hydro_model': model.hydro_model,
         'notes': {
             'wave_speed_m_s': 'least phase speed omega/kappa over the free-hinge modes '
                               '(kappa from the half-waves of each mode shape); a moving load at this '
@@ -242,6 +246,14 @@ def analyse(model) -> dict:
                              'bending stiffness, so no finite locked wave speed',
         },
     }
+    if model.hydro_model == 'bem':
+        # the periods above carry A_inf; these, A(omega) and B(omega) at each mode's own
+        # frequency (analysis/linear_bem.py)
+        from floating_bridge_twin.analysis.linear_bem import frequency_dependent
+        out['frequency_dependent'] = frequency_dependent(model, lin)
+        out['notes']['frequency_dependent'] = out['frequency_dependent']['method']
+        out['notes']['wave_speed_m_s'] += ('; under hydro.model: bem with A_inf in the mass '
+                                           'matrix (frequency_dependent: with A(omega))')
     return out
 
 

@@ -2,7 +2,9 @@
 
 ``floating-bridge-twin modes CONFIG.yaml [--json] [--speed M_PER_S]``: natural periods (undamped,
 descending; damped beside them), mode shapes and deflection-wave speed about the
-unloaded equilibrium, hinges free and all locked (see :mod:`linear`).
+unloaded equilibrium, hinges free and all locked (see :mod:`linear`); under
+``hydro.model: bem`` also the free-hinge periods, damping ratios and wave speed with
+A(omega) and B(omega) at each mode's own frequency (:mod:`linear_bem`).
 
 ``floating-bridge-twin sweep CONFIG.yaml --speeds 3,6,9 --masses 50000,135000
 [--node 6] [--out DIR] [--workers N] [--dt S] [--vehicle-model M]
@@ -43,6 +45,9 @@ def _cmd_modes(args) -> int:
         from floating_bridge_twin.analysis.linear import speed_ratio
         out['vehicle_speed_m_s'] = args.speed
         out['speed_ratio'] = speed_ratio(args.speed, out['wave_speed_m_s'])
+        if 'frequency_dependent' in out:
+            fd = out['frequency_dependent']
+            fd['speed_ratio'] = speed_ratio(args.speed, fd['wave_speed_m_s'])
     if args.json:
         json.dump(out, sys.stdout, indent=1)
         sys.stdout.write('\n')
@@ -56,11 +61,32 @@ def _cmd_modes(args) -> int:
           + '\n  damping ratios:       ' + ' '.join(f'{z:.3f}' for z in d['damping_ratios'])
           + '\n')
     lo, hi = out['band_rad_s']
-    w(f'free-hinge band (docs/physics.md section 7): {lo:.3f} .. {hi:.3f} rad/s\n')
-    w(f'wave speed (least phase speed of the modes): {out["wave_speed_m_s"]:.2f} m/s '
-      f'(dispersion formula at the zone edge: {out["wave_speed_dispersion_m_s"]:.2f} m/s; '
-      f'largest group speed {out["max_group_speed_m_s"]:.2f} m/s, formula '
-      f'{out["max_group_speed_dispersion_m_s"]:.2f} m/s)\n')
+    if out['hydro_model'] == 'bem':
+        # the dispersion formula of section 7 is per pontoon, without the water's coupling
+        w(f'wave speed (least phase speed of the modes, A_inf): {out["wave_speed_m_s"]:.2f} m/s '
+          f'(largest group speed {out["max_group_speed_m_s"]:.2f} m/s; the per-pontoon '
+          'dispersion formula of docs/physics.md section 7 has no coupling through the '
+          'water and is not given under bem)\n')
+    else:
+        w(f'free-hinge band (docs/physics.md section 7): {lo:.3f} .. {hi:.3f} rad/s\n')
+        w(f'wave speed (least phase speed of the modes): {out["wave_speed_m_s"]:.2f} m/s '
+          f'(dispersion formula at the zone edge: {out["wave_speed_dispersion_m_s"]:.2f} m/s; '
+          f'largest group speed {out["max_group_speed_m_s"]:.2f} m/s, formula '
+          f'{out["max_group_speed_dispersion_m_s"]:.2f} m/s)\n')
+    fd = out.get('frequency_dependent')
+    if fd is not None:
+        w(f'hydro.model bem: the periods above carry A_inf; with A(omega) and B(omega) at each '
+          f'mode\'s own frequency ({fd["source"]}):\n')
+        ms = sorted(fd['modes'], key=lambda m: -m['period_s'])
+        w('  undamped periods (s): ' + ' '.join(f'{m["period_s"]:.4f}' for m in ms) + '\n')
+        w('  damped periods (s):   ' + ' '.join(
+            '-' if m['damped_period_s'] is None else f'{m["damped_period_s"]:.4f}' for m in ms)
+          + '\n  damping ratios:       ' + ' '.join(f'{m["damping_ratio"]:.3f}' for m in ms)
+          + '\n  of them radiation:    '
+          + ' '.join(f'{m["radiation_damping_ratio"]:.3f}' for m in ms) + '\n')
+        w(f'  wave speed (least phase speed): {fd["wave_speed_m_s"]:.2f} m/s\n')
+        if args.speed is not None:
+            w(f'  vehicle speed {args.speed:g} m/s / this wave speed = {fd["speed_ratio"]:.2f}\n')
     if args.speed is not None:
         w(f'vehicle speed {args.speed:g} m/s / wave speed = {out["speed_ratio"]:.2f}\n')
     return 0
