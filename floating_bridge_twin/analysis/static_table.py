@@ -48,10 +48,13 @@ SETTLE_DT_S, SETTLE_MAX_S = 0.01, 60.0
 
 def settling_model(model):
     """The model the static solve settles: same bridge, critically damped (damping
-    forces vanish at rest, so the equilibrium is the model's), step SETTLE_DT_S."""
+    forces vanish at rest, so the equilibrium is the model's), step SETTLE_DT_S, and
+    the coefficient water model: the water's dynamics (added mass, radiation memory)
+    vanish at rest too, and under ``hydro.model: bem`` the memory would only slow the
+    settling (no change for a coefficient model: the same object's values)."""
     return model.replace(heave_damping_ratio=SETTLE_DAMPING_RATIO,
                          pitch_damping_ratio=SETTLE_DAMPING_RATIO, dt=SETTLE_DT_S,
-                         damping_model='critical_fraction')
+                         damping_model='critical_fraction', hydro_model='coefficients')
 
 
 def _settle_gen(sm, x_m, mass_kg, start, tol_m_s=1e-6, chunk=25):
