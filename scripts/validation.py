@@ -15,7 +15,9 @@ vehicle entering at x = 0 and lasts until the vehicle reaches the far end plus
 Both water models: the coefficient model of the reference scenario, and ``hydro.model:
 bem`` with the shipped deep-water database (``BEM``; viscous ratios kept, and zeroed for
 potential flow alone), for Tables 1b, 4b, 8b and 11 (docs/validation.md section 0).
-``--quick`` runs only the main tables (a smoke test).
+``--quick`` runs only the main tables (a smoke test); ``--depth`` only the water-depth
+rows of section 0b (``scripts/validation_depth.py``: the shipped finite-depth databases
+and the mesh-check ones, cached per database in ``OUT/depth_runs.json``).
 """
 
 from __future__ import annotations
@@ -40,10 +42,9 @@ from floating_bridge_twin.core.model import BridgeModel  # noqa: E402
 from floating_bridge_twin.analysis.simulate import simulate  # noqa: E402
 from floating_bridge_twin.core.statics import static_equilibrium  # noqa: E402
 from floating_bridge_twin.analysis.sweep import crossing_duration  # noqa: E402
-from floating_bridge_twin.core.hydro_db import load_database  # noqa: E402
+from floating_bridge_twin.analysis.linear_bem import frequency_dependent  # noqa: E402
 
 sys.path.insert(0, str(ROOT / 'scripts'))
-from bem_first_run import frequency_consistent  # noqa: E402
 
 REF50 = ROOT / 'msg_config' / 'reference_50t.yaml'
 #: the shipped deep-water BEM database (docs/hydro_database.md); the bem runs are the
@@ -356,30 +357,7 @@ def bem_rest_tables(R, W) -> str:
         out.append(f"| {name} | {fmt(r['node_accumulation_m'])} | {fmt(r['node_min_m'])} | "
                    f"{fmt(r['node_oscillation_m'])} | {fmt(r['bridge_accumulation_m'])} | "
                    f"{r['bridge_accumulation_node']} |")
-    wc, wb, wf = W[('ref',)], W[('bem',)], W[('bem_omega',)]
-    out += ['\n### Table 8b: linear analysis, both water models (free hinges unless noted)\n',
-            '| quantity | coefficients | bem, A_inf | bem, A(omega) per mode |',
-            '|---|---|---|---|']
-    pc = wc['free_hinges']['periods_s']
-    pb = wb['free_hinges']['periods_s']
-    pf = sorted((2 * math.pi / m['omega_rad_s'] for m in wf['modes']), reverse=True)
-    out.append(f"| least phase speed, eigen-solution (m/s) | {wc['wave_speed_m_s']:.2f} | "
-               f"{wb['wave_speed_m_s']:.2f} | {wf['wave_speed_m_s']:.2f} |")
-    out.append(f"| longest undamped period (s) | {pc[0]:.3f} | {pb[0]:.3f} | {pf[0]:.3f} |")
-    out.append(f"| shortest chain period (s) | {wc['chain_shortest_s']:.3f} | "
-               f"{wb['chain_shortest_s']:.3f} | - |")
-    out.append('| first 8 periods (s) | ' + ', '.join(f'{p:.2f}' for p in pc[:8]) + ' | '
-               + ', '.join(f'{p:.2f}' for p in pb[:8]) + ' | '
-               + ', '.join(f'{p:.2f}' for p in pf[:8]) + ' |')
-    out.append(f"| largest group speed, eigen-solution (m/s) | {wc['max_group_speed_m_s']:.2f} | "
-               f"{wb['max_group_speed_m_s']:.2f} | - |")
-    out.append('| locked hinges (rigid bridge) periods (s) | ' + ', '.join(
-        f'{p:.3f}' for p in wc['locked_hinges']['periods_s']) + ' | ' + ', '.join(
-        f'{p:.3f}' for p in wb['locked_hinges']['periods_s']) + ' | - |')
-    out.append('| v / c at 3, 6, 9, 10, 15 m/s | ' + ', '.join(
-        f"{v / wc['wave_speed_m_s']:.2f}" for v in SPEEDS) + ' | ' + ', '.join(
-        f"{v / wb['wave_speed_m_s']:.2f}" for v in SPEEDS) + ' | ' + ', '.join(
-        f"{v / wf['wave_speed_m_s']:.2f}" for v in SPEEDS) + ' |')
+    out.append(linear_table(W))
     out += ['\n### Table 11: checks of the bem runs (bem + viscous, 50 t, moving mass; '
             'node 6, m)\n',
             '| variant | 3 m/s | 9 m/s | 15 m/s |', '|---|---|---|---|']
@@ -395,6 +373,43 @@ def bem_rest_tables(R, W) -> str:
     for f in (0.0, 2.0):
         out.append(f'| play x {f:g} | ' + ' | '.join(g(('bemplay', f, v))
                                                     for v in (3.0, 9.0, 15.0)) + ' |')
+    return '\n'.join(out) + '\n'
+
+
+def linear_table(W) -> str:
+    """Table 8b: the linear analysis under both water models; under bem with A_inf and
+    with A(omega), B(omega) at each mode's own frequency (analysis/linear_bem.py)."""
+    out = []
+    wc, wb, wf = W[('ref',)], W[('bem',)], W[('bem_omega',)]
+    out += ['\n### Table 8b: linear analysis, both water models (free hinges unless noted)\n',
+            '| quantity | coefficients | bem, A_inf | bem, A(omega) per mode |',
+            '|---|---|---|---|']
+    pc = wc['free_hinges']['periods_s']
+    pb = wb['free_hinges']['periods_s']
+    fm = sorted(wf['modes'], key=lambda m: -m['period_s'])
+    pf = [m['period_s'] for m in fm]
+    out.append(f"| least phase speed, eigen-solution (m/s) | {wc['wave_speed_m_s']:.2f} | "
+               f"{wb['wave_speed_m_s']:.2f} | {wf['wave_speed_m_s']:.2f} |")
+    out.append(f"| longest undamped period (s) | {pc[0]:.3f} | {pb[0]:.3f} | {pf[0]:.3f} |")
+    out.append('| longest damped period (s), its damping ratio (radiation part) | - | - | '
+               f"{fm[0]['damped_period_s']:.3f}, {fm[0]['damping_ratio']:.3f} "
+               f"({fm[0]['radiation_damping_ratio']:.3f}) |")
+    out.append('| damping ratios of the first 8 | - | - | ' + ', '.join(
+        f"{m['damping_ratio']:.2f}" for m in fm[:8]) + ' |')
+    out.append(f"| shortest chain period (s) | {wc['chain_shortest_s']:.3f} | "
+               f"{wb['chain_shortest_s']:.3f} | - |")
+    out.append('| first 8 periods (s) | ' + ', '.join(f'{p:.2f}' for p in pc[:8]) + ' | '
+               + ', '.join(f'{p:.2f}' for p in pb[:8]) + ' | '
+               + ', '.join(f'{p:.2f}' for p in pf[:8]) + ' |')
+    out.append(f"| largest group speed, eigen-solution (m/s) | {wc['max_group_speed_m_s']:.2f} | "
+               f"{wb['max_group_speed_m_s']:.2f} | - |")
+    out.append('| locked hinges (rigid bridge) periods (s) | ' + ', '.join(
+        f'{p:.3f}' for p in wc['locked_hinges']['periods_s']) + ' | ' + ', '.join(
+        f'{p:.3f}' for p in wb['locked_hinges']['periods_s']) + ' | - |')
+    out.append('| v / c at 3, 6, 9, 10, 15 m/s | ' + ', '.join(
+        f"{v / wc['wave_speed_m_s']:.2f}" for v in SPEEDS) + ' | ' + ', '.join(
+        f"{v / wb['wave_speed_m_s']:.2f}" for v in SPEEDS) + ' | ' + ', '.join(
+        f"{v / wf['wave_speed_m_s']:.2f}" for v in SPEEDS) + ' |')
     return '\n'.join(out) + '\n'
 
 
@@ -417,15 +432,34 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--out', default=str(ROOT / 'out' / 'validation'))
     ap.add_argument('--quick', action='store_true')
+    ap.add_argument('--depth', action='store_true',
+                    help='only the water-depth rows (section 0b, scripts/validation_depth.py), '
+                         'written to OUT/depth.md; cached per database')
     add_backend_arguments(ap)
     a = ap.parse_args(argv)
     try:
         with make_backend(a.backend, address=a.address, workers=a.workers,
                           cache_dir=a.cache_dir, timeout_s=a.timeout) as backend:
+            if a.depth:
+                return depth_only(a, backend)
             return study(a, backend)
     except BridgeTwinError as err:
         print(f'validation: error: {err}', file=sys.stderr)
         return 2
+
+
+def depth_only(a, backend) -> int:
+    """Section 0b alone: the depth rows (scripts/validation_depth.py) to OUT/depth.md."""
+    from validation_depth import depth_study
+    W = {('ref',): analyse(base()), ('bem',): bem_linear(),
+         ('bem_omega',): frequency_dependent(base(**BEM))}
+    p = np.array(W[('ref',)]['free_hinges']['periods_s'])
+    band = 2 * math.pi / np.array(W[('ref',)]['band_rad_s'])
+    W[('ref',)]['chain_shortest_s'] = float(p[p >= band[1] * 0.999].min())
+    text = linear_table(W) + depth_study(a, backend, run, base, SPEEDS, rms_vs_source)
+    (Path(a.out) / 'depth.md').write_text(text)
+    print(text)
+    return 0
 
 
 def study(a, backend) -> int:
@@ -452,9 +486,11 @@ def study(a, backend) -> int:
         W[key] = w
     if not a.quick:
         W[('bem',)] = bem_linear()
-        W[('bem_omega',)] = frequency_consistent(base(**BEM), load_database(str(BEM_DB)))
+        W[('bem_omega',)] = frequency_dependent(base(**BEM))
     text = tables(R, QS, W)
     if not a.quick:
+        from validation_depth import depth_study
+        text += depth_study(a, backend, run, base, SPEEDS, rms_vs_source)
         from floating_bridge_twin.analysis.sweep import sweep, write_markdown
         from floating_bridge_twin.viz.sweep_plot import write_plot
         rows = sweep(base(), (1.87, 3.0, 6.0, 9.0, 10.0, 15.0), (50000.0, 135000.0), node=6,
