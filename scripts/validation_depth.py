@@ -1,10 +1,13 @@
 """The water-depth rows of docs/validation.md section 0b (``scripts/validation.py --depth``).
 
-For each BEM database of :data:`DEPTH_DBS` that exists: the reference scenario under
-``hydro.model: bem`` with that database (viscous ratios kept), node 6 at the source's five
-speeds, the bridge-wide largest, and 135 t at 1.87 m/s node 3 (the runs of Table 1b/4b);
-the linear analysis with A(omega) at each mode's own frequency (analysis/linear_bem.py);
-and each database's heave added mass and damping of the middle pontoon at 1 and 2 rad/s.
+For each BEM database of :data:`DEPTH_DBS` that exists: the linear analysis with
+A(omega), B(omega) at each mode's own frequency (analysis/linear_bem.py, from the
+database itself); each database's heave added mass and damping of the middle pontoon at
+1 and 2 rad/s; and, where the time domain can realise the database (a passive
+state-space fit, core/radiation.py; otherwise the loader's refusal is recorded), the
+reference scenario under ``hydro.model: bem`` with it (viscous ratios kept): node 6 at
+the source's five speeds, the bridge-wide largest, and 135 t at 1.87 m/s node 3 (the
+runs of Table 1b/4b).
 Runs are cached in ``OUT/depth_runs.json`` under the database's name, size and mtime, so
 a database made later adds its rows without redoing the others.
 
@@ -72,6 +75,7 @@ def water_numbers(path: Path) -> dict:
         out[f'B77_{w:g}'] = float(db.radiation_damping[i, 2 * k, 2 * k])
         out[f'Asum_{w:g}'] = float(db.added_mass[i, ::2, ::2].sum())
     out['A77_inf'] = float(db.added_mass_inf[2 * k, 2 * k])
+    out['Bsum_0.1'] = float(db.radiation_damping[0, ::2, ::2].sum())
     out['repair'] = db.repair
     return out
 
@@ -93,23 +97,30 @@ def depth_study(a, backend, run, base, speeds, rms_vs_source) -> str:
         else:
             todo.append((label, depth, panel, path, key))
     for label, depth, panel, path, key in todo:
-        jobs = [j for j in depth_jobs(speeds) if j[0][1] == (label, panel)]
-        done = dict(backend.map(run, jobs, warm_up=True, desc=f'depth {label} {panel}'))
-        m = base(hydro_model='bem', hydro_database=str(path))
-        fd = frequency_dependent(m)
-        rec = {'node6_m': [done[('depth', (label, panel), v)]['node_accumulation_m']
-                           for v in speeds],
-               'bridge_m': [done[('depth', (label, panel), v)]['bridge_accumulation_m']
-                            for v in speeds],
-               'bridge_node': [done[('depth', (label, panel), v)]['bridge_accumulation_node']
-                               for v in speeds],
-               'r135': done[('depth135', (label, panel))],
-               'wave_speed_m_s': fd['wave_speed_m_s'], 'longest_period_s': fd['periods_s'][0],
+        from floating_bridge_twin.core.errors import BridgeTwinError
+        from floating_bridge_twin.core.hydro_db import load_database
+        db = load_database(path)
+        fd = frequency_dependent(base(), database=db)    # no time-domain realisation needed
+        rec = {'wave_speed_m_s': fd['wave_speed_m_s'], 'longest_period_s': fd['periods_s'][0],
                'longest_damping_ratio': max(fd['modes'], key=lambda r: r['period_s'])[
-                   'damping_ratio'],
-               'water': water_numbers(path), 'fit_db_error': m.radiation.db_error,
-               'fit_states': int(m.radiation.n_states),
-               'passivity': float(m.radiation.passivity)}
+                   'damping_ratio'], 'water': water_numbers(path)}
+        try:
+            m = base(hydro_model='bem', hydro_database=str(path))
+        except BridgeTwinError as err:      # the loader refuses a non-passive realisation
+            rec['refused'] = str(err)
+        else:
+            jobs = [j for j in depth_jobs(speeds) if j[0][1] == (label, panel)]
+            done = dict(backend.map(run, jobs, warm_up=True, desc=f'depth {label} {panel}'))
+            rec.update({
+                'node6_m': [done[('depth', (label, panel), v)]['node_accumulation_m']
+                            for v in speeds],
+                'bridge_m': [done[('depth', (label, panel), v)]['bridge_accumulation_m']
+                             for v in speeds],
+                'bridge_node': [done[('depth', (label, panel), v)]['bridge_accumulation_node']
+                                for v in speeds],
+                'r135': done[('depth135', (label, panel))],
+                'fit_states': int(m.radiation.n_states),
+                'passivity': float(m.radiation.passivity)})
         cache[key] = rec
         rows[(label, panel)] = rec
         cache_path.write_text(json.dumps(cache, indent=1))
@@ -126,23 +137,33 @@ def depth_tables(rows, speeds, rms_vs_source) -> str:
            'longest period (s), damping ratio |',
            '|---|---|' + '---|' * len(speeds) + '---|---|---|---|---|']
     for (label, panel), r in rows.items():
+        lin = (f"{r['wave_speed_m_s']:.2f} | {r['longest_period_s']:.3f}, "
+               f"{r['longest_damping_ratio']:.3f} |")
+        if 'refused' in r:
+            out.append(f'| {label} | {panel:g} | ' + ' | '.join('refused' for _ in speeds)
+                       + ' | - | - | - | ' + lin)
+            continue
         out.append(f'| {label} | {panel:g} | ' + ' | '.join(f3(x) for x in r['node6_m'])
                    + f" | {f3(rms_vs_source(r['node6_m']))} | "
                    + ', '.join(f'{f3(x)} ({n})' for x, n in zip(r['bridge_m'], r['bridge_node']))
-                   + f" | {f3(r['r135']['node_accumulation_m'])} | {r['wave_speed_m_s']:.2f} | "
-                   f"{r['longest_period_s']:.3f}, {r['longest_damping_ratio']:.3f} |")
+                   + f" | {f3(r['r135']['node_accumulation_m'])} | " + lin)
+    refused = [(lab, p, r['refused']) for (lab, p), r in rows.items() if 'refused' in r]
+    if refused:
+        out.append('\n"refused": the time domain cannot use the database (the loader\'s '
+                   'message): ' + '; '.join(f'{lab} at {p:g} m: {msg}' for lab, p, msg in refused))
     out += ['\n### Table 13: the databases (middle pontoon k = 7, heave; whole-bridge heave '
             'added mass = sum of the heave block)\n',
             '| water | panels (m) | A77 at 1 rad/s (kg) | A77 at 2 rad/s (kg) | A77 inf (kg) | '
             'B77 at 1 rad/s (N s/m) | B77 at 2 rad/s (N s/m) | whole bridge A at 1 rad/s (kg) | '
-            'realisation: states, passivity | repair |',
-            '|---|---|---|---|---|---|---|---|---|---|']
+            'whole bridge B at 0.1 rad/s (N s/m) | realisation: states, passivity | repair |',
+            '|---|---|---|---|---|---|---|---|---|---|---|']
     for (label, panel), r in rows.items():
         w = r['water']
+        fit = ('none passive' if 'refused' in r
+               else f"{r['fit_states']}, {r['passivity']:.1e}")
         out.append(f"| {label} | {panel:g} | {w['A77_1']:,.0f} | {w['A77_2']:,.0f} | "
                    f"{w['A77_inf']:,.0f} | {w['B77_1']:,.0f} | {w['B77_2']:,.0f} | "
-                   f"{w['Asum_1']:.3g} | {r['fit_states']}, {r['passivity']:.1e} | "
-                   f"{w['repair']} |")
+                   f"{w['Asum_1']:.3g} | {w['Bsum_0.1']:.3g} | {fit} | {w['repair']} |")
     missing = [(lab, d, p, path) for lab, d, p, path in DEPTH_DBS
                if (lab, p) not in rows]
     if missing:

@@ -89,3 +89,18 @@ def test_realisation_agrees_with_the_database_and_analyse_carries_it(known):
         water_at(coef, 1.0)
     with pytest.raises(InputError, match='omega = 0.0 rad/s'):
         water_at(model, 0.0)
+
+
+def test_a_database_given_directly_replaces_the_models_water(known):
+    """``database=`` (used for water depths whose radiation the time domain cannot
+    realise) gives, on the same bridge built with the coefficient model, the same modes
+    as the bem model reading that database itself (1e-9): the structure is the bridge's,
+    the water the database's alone."""
+    from floating_bridge_twin.core.hydro_db import load_database
+    model, _ = known
+    own = frequency_dependent(model, source='database')
+    coef = model.replace(hydro_model='coefficients')
+    other = frequency_dependent(coef, database=load_database(model.hydro_database))
+    for a, b in zip(own['modes'], other['modes']):
+        assert b['omega_rad_s'] == pytest.approx(a['omega_rad_s'], rel=1e-9)
+        assert b['damping_ratio'] == pytest.approx(a['damping_ratio'], rel=1e-9)

@@ -45,7 +45,7 @@ __all__ = ['water_at', 'frequency_dependent']
 WATER_SOURCES = ('database', 'realisation')
 
 
-def water_at(model, omega_rad_s: float, source: str = 'database'
+def water_at(model, omega_rad_s: float, source: str = 'database', database=None
              ) -> tuple[np.ndarray, np.ndarray]:
     """(A(omega), B(omega)), each (2N, 2N) in kg.. and N s/m.., of ``model``'s BEM water
     (``hydro.model: bem``) at omega (rad/s, > 0).
@@ -55,8 +55,11 @@ def water_at(model, omega_rad_s: float, source: str = 'database'
     own pontoon count. ``'realisation'``: ``A_inf + dA(omega)``, ``B(omega)`` of the
     radiation realisation (:func:`core.radiation.realised_frequency_response`), defined
     for any omega and for a bridge longer than the database (extended along the chain).
+    ``database``: a :class:`core.hydro_db.HydroDatabase` of this bridge to use instead of
+    ``hydro.database`` (``source='database'`` only; e.g. another water depth whose
+    radiation has no passive realisation for the time domain).
     """
-    if model.hydro_model != 'bem':
+    if model.hydro_model != 'bem' and database is None:
         raise InputError(f'hydro.model = {model.hydro_model!r}: the frequency-dependent water '
                          'needs hydro.model: bem')
     w = float(omega_rad_s)
@@ -69,7 +72,7 @@ def water_at(model, omega_rad_s: float, source: str = 'database'
         return rad.A_inf + dA[0], B[0]
     if source != 'database':
         raise InputError(f'source = {source!r}: expected one of {WATER_SOURCES}')
-    db = _database(model)
+    db = _database(model) if database is None else database
     om = db.omega
     if w >= om[-1]:
         return (db.added_mass[-1], db.radiation_damping[-1]) if w == om[-1] else \
@@ -106,8 +109,8 @@ def _jacobian(model, q0):
     return dof_jacobian(model, kinematics(q0, np.zeros_like(q0), model.pontoon_length))[0]
 
 
-def frequency_dependent(model, lin=None, *, source: str | None = None, tol: float = 1e-10
-                        ) -> dict:
+def frequency_dependent(model, lin=None, *, source: str | None = None, tol: float = 1e-10,
+                        database=None) -> dict:
     """Free-hinge modes with A(omega) and B(omega) at each mode's own frequency.
 
     ``lin``: the :class:`analysis.linear.LinearModel` of ``model`` (computed if None);
@@ -117,7 +120,11 @@ def frequency_dependent(model, lin=None, *, source: str | None = None, tol: floa
     ``omega_A_inf_rad_s``, ``kappa_rad_m``, ``phase_speed_m_s``, ``damping_ratio``,
     ``radiation_damping_ratio``, ``damped_period_s``, ``slope``), ``wave_speed_m_s``
     (the least phase speed, as :func:`analysis.linear.analyse`'s), ``periods_s``
-    (descending), ``source`` and ``method``.
+    (descending), ``source`` and ``method``. ``database``: a
+    :class:`core.hydro_db.HydroDatabase` of the same bridge (pontoon count and hull as
+    the model's) whose A(omega), B(omega) and A_inf replace ``hydro.database``'s, so a
+    database the time domain cannot realise can still be analysed (``model`` may then be
+    any water model of this bridge: its own water is not used).
 
     Each mode's frequency is the root of ``f(omega) = omega_j(A(omega)) - omega``
     (Brent's method, relative tolerance ``tol``), bracketed from the A_inf frequency
@@ -129,22 +136,38 @@ def frequency_dependent(model, lin=None, *, source: str | None = None, tol: floa
 
     from floating_bridge_twin.analysis.linear import half_waves, linearise
     from floating_bridge_twin.core.dynamics import mass_matrix
-    if model.hydro_model != 'bem':
+    if database is not None:
+        from floating_bridge_twin.core.hydro_db import check_matches
+        check_matches(database, model)
+        if database.n_pontoons != model.pontoons:
+            raise InputError(f'database {database.path}: n_pontoons = {database.n_pontoons}, '
+                             f'the bridge has {model.pontoons}')
+        source = 'database'
+    elif model.hydro_model != 'bem':
         raise InputError(f'hydro.model = {model.hydro_model!r}: the frequency-dependent modes '
                          'need hydro.model: bem')
     if source is None:
         from floating_bridge_twin.core.hydro_db import load_database
         own = load_database(model.hydro_database).n_pontoons == model.pontoons
         source = 'database' if own else 'realisation'
-    lin = linearise(model) if lin is None else lin
+    if database is not None:
+        # the structure (stiffness, rigid inertia, damping ratios) of the bridge without
+        # any water inertia; the water is the database's alone
+        model_w = model.replace(hydro_model='coefficients', added_mass_coefficient=0.0,
+                                added_pitch_inertia_coefficient=0.0)
+    lin = linearise(model if database is None else model_w) if lin is None else lin
     q0 = lin.q_eq
     G = _jacobian(model, q0)
     M0 = mass_matrix(model, q0, added=False)    # rigid inertia only
     N, l = model.pontoons, model.pontoon_length
-    w_inf = np.sqrt(eigh(lin.K, lin.M, eigvals_only=True))
+    A_inf = model.radiation.A_inf if database is None else database.added_mass_inf
+    w_inf = np.sqrt(eigh(lin.K, M0 + G.T @ A_inf @ G, eigvals_only=True))
+
+    def water(w):
+        return water_at(model, w, source, database)
 
     def omega_j(w, j):
-        A, _ = water_at(model, w, source)
+        A, _ = water(w)
         w2, V = eigh(lin.K, M0 + G.T @ A @ G)
         return math.sqrt(w2[j]), V[:, j]
 
@@ -170,7 +193,7 @@ def frequency_dependent(model, lin=None, *, source: str | None = None, tol: floa
         h = 1e-4 * w
         slope = (omega_j(w + h, j)[0] - omega_j(w - h, j)[0]) / (2 * h)
         _, v = omega_j(w, j)
-        A, B = water_at(model, w, source)
+        A, B = water(w)
         mm = float(v @ (M0 + G.T @ A @ G) @ v)
         z_rad = float(v @ (G.T @ B @ G) @ v) / (2 * w * mm)
         zeta = float(v @ lin.C @ v) / (2 * w * mm) + z_rad
