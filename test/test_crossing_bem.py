@@ -29,7 +29,8 @@ BEM_LIMITS = ClassLimits(excess_ahead_m=(0.07, 0.10, 0.15))
 def bem():
     m = BridgeModel.from_yaml(config_dir() / 'reference_50t_bem.yaml').replace(dt=0.004)
     assert m.hydro_model == 'bem'
-    return m, StaticTable.for_model(m, [MASS])
+    # a quarter-pontoon grid (the default eighth moves the 3 m/s peak by 0.08 cm)
+    return m, StaticTable.for_model(m, [MASS], per_pontoon=4)
 
 
 def test_bem_reference_3_ms_excess_sits_between_the_thresholds_and_grows_by_6_ms(bem):
