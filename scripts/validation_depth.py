@@ -29,19 +29,35 @@ ROOT = Path(__file__).resolve().parent.parent
 HYDRO = ROOT / 'msg_config' / 'hydro'
 MESH = ROOT / 'out' / 'depth'
 
-#: (label, depth m, panel m, database path); the 1.4 m finite-depth ones ship.
+#: (label, depth m, panel m, top frequency rad/s, database path, made from): the
+#: finite-depth ones ship (1.4 m panels, cut to 4 rad/s by scripts/truncate_hydro_db.py);
+#: the mesh checks are cut from the hydro command's output in out/depth/ when present.
 DEPTH_DBS = (
-    ('deep', math.inf, 0.7, HYDRO / 'reference_deep.npz'),
-    ('deep', math.inf, 1.4, MESH / 'reference_deep_1m4.npz'),
-    ('20 m', 20.0, 1.4, HYDRO / 'reference_20m.npz'),
-    ('10 m', 10.0, 1.4, HYDRO / 'reference_10m.npz'),
-    ('10 m', 10.0, 1.0, MESH / 'reference_10m.npz'),
-    ('5 m', 5.0, 1.4, HYDRO / 'reference_5m.npz'),
+    ('deep', math.inf, 0.7, 6.0, HYDRO / 'reference_deep.npz', None),
+    ('deep', math.inf, 1.4, 4.0, MESH / 'reference_deep_1m4_w4.npz',
+     MESH / 'reference_deep_1m4.npz'),
+    ('20 m', 20.0, 1.4, 4.0, HYDRO / 'reference_20m.npz', MESH / 'reference_20m_1m4.npz'),
+    ('10 m', 10.0, 1.4, 4.0, HYDRO / 'reference_10m.npz', MESH / 'reference_10m_1m4.npz'),
+    ('10 m', 10.0, 1.0, 4.0, MESH / 'reference_10m_w4.npz', MESH / 'reference_10m.npz'),
+    ('5 m', 5.0, 1.4, 4.0, HYDRO / 'reference_5m.npz', MESH / 'reference_5m_1m4.npz'),
 )
-#: how to make a missing one (the hydro command; ~13 min each at 1.4 m on the loaded
-#: 2-core machine, 28 min at 1.0 m)
+#: how to make a missing one (the hydro command, then the cut; ~7 to 10 min each at
+#: 1.4 m on the loaded 2-core machine, 24 min at 1.0 m)
 RECIPE = ('floating-bridge-twin hydro msg_config/reference_50t.yaml --depth {depth} '
-          '--omega 0.1:6.0:0.1 --panel-size {panel} --out {path}')
+          '--omega 0.1:6.0:0.1 --panel-size {panel} --out {src}; '
+          'python scripts/truncate_hydro_db.py {src} {path} --max-omega 4')
+
+
+def _available():
+    """DEPTH_DBS whose file exists, cutting the mesh checks from their source if needed."""
+    from truncate_hydro_db import truncate
+    out = []
+    for label, depth, panel, top, path, src in DEPTH_DBS:
+        if not path.exists() and src is not None and src.exists() and path.parent == MESH:
+            truncate(src, path, top)
+        if path.exists():
+            out.append((label, depth, panel, top, path))
+    return out
 
 
 def _key(path: Path) -> str:
@@ -52,9 +68,7 @@ def _key(path: Path) -> str:
 def depth_jobs(speeds):
     """(key, changes, speed, mass, node) jobs of validation.run for each existing database."""
     J = []
-    for label, depth, panel, path in DEPTH_DBS:
-        if not path.exists():
-            continue
+    for label, depth, panel, _top, path in _available():
         ch = {'hydro_model': 'bem', 'hydro_database': str(path)}
         tag = (label, panel)
         for v in speeds:
@@ -88,22 +102,20 @@ def depth_study(a, backend, run, base, speeds, rms_vs_source) -> str:
     cache_path = out / 'depth_runs.json'
     cache = json.loads(cache_path.read_text()) if cache_path.exists() else {}
     todo, rows = [], {}
-    for label, depth, panel, path in DEPTH_DBS:
-        if not path.exists():
-            continue
+    for label, depth, panel, top, path in _available():
         key = _key(path)
         if key in cache:
             rows[(label, panel)] = cache[key]
         else:
-            todo.append((label, depth, panel, path, key))
-    for label, depth, panel, path, key in todo:
+            todo.append((label, depth, panel, top, path, key))
+    for label, depth, panel, top, path, key in todo:
         from floating_bridge_twin.core.errors import BridgeTwinError
         from floating_bridge_twin.core.hydro_db import load_database
         db = load_database(path)
         fd = frequency_dependent(base(), database=db)    # no time-domain realisation needed
         rec = {'wave_speed_m_s': fd['wave_speed_m_s'], 'longest_period_s': fd['periods_s'][0],
                'longest_damping_ratio': max(fd['modes'], key=lambda r: r['period_s'])[
-                   'damping_ratio'], 'water': water_numbers(path)}
+                   'damping_ratio'], 'water': water_numbers(path), 'top_rad_s': top}
         try:
             m = base(hydro_model='bem', hydro_database=str(path))
         except BridgeTwinError as err:      # the loader refuses a non-passive realisation
@@ -131,7 +143,7 @@ def depth_tables(rows, speeds, rms_vs_source) -> str:
     f3 = lambda x: f'{x:.3f}'     # noqa: E731
     out = ['\n### Table 12: water depth (bem + viscous, 50 t, moving mass, critical; '
            'accumulation, m)\n',
-           '| water | panels (m) | ' + ' | '.join(f'node 6 at {v:g} m/s' for v in speeds)
+           '| water | panels (m), top rad/s | ' + ' | '.join(f'node 6 at {v:g} m/s' for v in speeds)
            + ' | RMS vs source (m) | bridge-wide at ' + ', '.join(f'{v:g}' for v in speeds)
            + ' m/s (node) | 135 t, 1.87 m/s, node 3 | wave speed, A(omega) (m/s) | '
            'longest period (s), damping ratio |',
@@ -139,11 +151,12 @@ def depth_tables(rows, speeds, rms_vs_source) -> str:
     for (label, panel), r in rows.items():
         lin = (f"{r['wave_speed_m_s']:.2f} | {r['longest_period_s']:.3f}, "
                f"{r['longest_damping_ratio']:.3f} |")
+        pl = f"{panel:g}, {r['top_rad_s']:g}"
         if 'refused' in r:
-            out.append(f'| {label} | {panel:g} | ' + ' | '.join('refused' for _ in speeds)
+            out.append(f'| {label} | {pl} | ' + ' | '.join('refused' for _ in speeds)
                        + ' | - | - | - | ' + lin)
             continue
-        out.append(f'| {label} | {panel:g} | ' + ' | '.join(f3(x) for x in r['node6_m'])
+        out.append(f'| {label} | {pl} | ' + ' | '.join(f3(x) for x in r['node6_m'])
                    + f" | {f3(rms_vs_source(r['node6_m']))} | "
                    + ', '.join(f'{f3(x)} ({n})' for x, n in zip(r['bridge_m'], r['bridge_node']))
                    + f" | {f3(r['r135']['node_accumulation_m'])} | " + lin)
@@ -155,20 +168,21 @@ def depth_tables(rows, speeds, rms_vs_source) -> str:
             'added mass = sum of the heave block)\n',
             '| water | panels (m) | A77 at 1 rad/s (kg) | A77 at 2 rad/s (kg) | A77 inf (kg) | '
             'B77 at 1 rad/s (N s/m) | B77 at 2 rad/s (N s/m) | whole bridge A at 1 rad/s (kg) | '
-            'whole bridge B at 0.1 rad/s (N s/m) | realisation: states, passivity | repair |',
-            '|---|---|---|---|---|---|---|---|---|---|---|']
+            'whole bridge B at 0.1 rad/s (N s/m) | realisation: states, passivity |',
+            '|---|---|---|---|---|---|---|---|---|---|']
     for (label, panel), r in rows.items():
         w = r['water']
         fit = ('none passive' if 'refused' in r
                else f"{r['fit_states']}, {r['passivity']:.1e}")
         out.append(f"| {label} | {panel:g} | {w['A77_1']:,.0f} | {w['A77_2']:,.0f} | "
                    f"{w['A77_inf']:,.0f} | {w['B77_1']:,.0f} | {w['B77_2']:,.0f} | "
-                   f"{w['Asum_1']:.3g} | {w['Bsum_0.1']:.3g} | {fit} | {w['repair']} |")
-    missing = [(lab, d, p, path) for lab, d, p, path in DEPTH_DBS
+                   f"{w['Asum_1']:.3g} | {w['Bsum_0.1']:.3g} | {fit} |")
+    missing = [(lab, d, p, path, src) for lab, d, p, _t, path, src in DEPTH_DBS
                if (lab, p) not in rows]
     if missing:
         out.append('\nNot computed here: ' + '; '.join(
-            f'{lab} at {p:g} m (`' + RECIPE.format(depth='inf' if math.isinf(d) else f'{d:g}',
-                                                    panel=p, path=path.relative_to(ROOT)) + '`)'
-            for lab, d, p, path in missing))
+            f'{lab} at {p:g} m (`' + RECIPE.format(
+                depth='inf' if math.isinf(d) else f'{d:g}', panel=p,
+                src=(src or path).relative_to(ROOT), path=path.relative_to(ROOT)) + '`)'
+            for lab, d, p, path, src in missing))
     return '\n'.join(out) + '\n'

@@ -34,7 +34,7 @@ _OUTSIDE = [re.compile(p) for p in (
     r'(?<![\w.])/work' + r'/')]
 
 #: ``*.md`` names the code writes as outputs, not files of the repository.
-_GENERATED_MD = {'summary.md', 'sweep.md', 'tables.md'}
+_GENERATED_MD = {'summary.md', 'sweep.md', 'tables.md', 'depth.md'}
 
 #: Files of changes being merged separately that still cite a bare ``physics.md``; the
 #: lead points them at docs/physics.md after merging and then removes them here (the
