@@ -136,6 +136,8 @@ def depth_study(a, backend, run, base, speeds, rms_vs_source) -> str:
         cache[key] = rec
         rows[(label, panel)] = rec
         cache_path.write_text(json.dumps(cache, indent=1))
+    order = [(lab, p) for lab, _d, p, _t, _path in _available()]
+    rows = {k: rows[k] for k in order if k in rows}      # the order of DEPTH_DBS
     return depth_tables(rows, speeds, rms_vs_source)
 
 
