@@ -87,11 +87,11 @@ def main(argv=None):
         u = rng.standard_normal(2 * N) * 1e-2
         F = np.empty(2 * N)
         z_out = np.empty_like(z)
-        Cr, Ci = fast_bem.flat_band(rad)
-        wr, wi = np.empty(z.size), np.empty(z.size)
+        W, row = fast_bem.band_weights(rad, dt)
+        zf = fast_bem.state_floats(z)
 
         def mem():
-            fast_bem.memory_force(Cr, Ci, z, g, dt, wr, wi, F)
+            fast_bem.memory_force(W, row, R, zf, F)
             fast_bem.advance(z, e, g, u, z_out)
 
         t_mem = per_call(mem, reps * 5)

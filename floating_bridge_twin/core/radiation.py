@@ -279,7 +279,7 @@ class Radiation:
         with np.errstate(divide='ignore', invalid='ignore'):
             g = np.where(small, dt * (1 + lam * dt / 2), (e - 1.0) / lam)
             h = np.where(small, dt * dt / 2 * (1 + lam * dt / 3), (g - dt) / lam)
-        D0 = np.real(self.dense_residues() @ h)
+        D0 = np.ascontiguousarray(np.real(self.dense_residues() @ h))
         band = np.real(self.blocks @ h)                            # (N, 2R+1, 2, 2)
         out = (e, g, h, D0, band)
         self._disc[dt] = out

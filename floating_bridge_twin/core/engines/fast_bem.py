@@ -26,13 +26,15 @@ import math
 import numpy as np
 from numba import njit
 
+from floating_bridge_twin.core.engines.fast_common import advance_positions, no_stops
 from floating_bridge_twin.core.engines.fast_dense import cho_solve_into, cholesky, project_dense
 from floating_bridge_twin.core.engines.fast_layout import (
     NOT_FINITE, NOT_PD, OK, P_ALPHA0, P_L, QP_FAIL)
 from floating_bridge_twin.core.engines.fast_loads import loads
 from floating_bridge_twin.core.vehicle import vehicle_table
 
-__all__ = ['dense_mass', 'dof_jacobian', 'memory_force', 'advance', 'flat_band', 'bem_kernel',
+__all__ = ['dense_mass', 'dof_jacobian', 'memory_force', 'advance', 'band_weights', 'state_floats',
+           'bem_kernel',
            'bem_step', 'warm_up']
 
 
@@ -80,33 +82,30 @@ def dof_jacobian(par, zeta, th, om, nx, nz, anz, G, gd):
         gd[2 * k + 1] = 0.0
 
 
-@njit(cache=True)
-def memory_force(Cr, Ci, z, g, dt, gzr, gzi, out):
+@njit(cache=True, fastmath={'reassoc', 'nsz', 'contract'})
+def memory_force(W, row, R, zf, out):
     """Explicit step-mean memory force out (2N,) ``-(1/dt) Re sum C g z`` (N, N m).
 
-    Cr, Ci (N, 2, (2R+1) 2 r): real and imaginary residues of pontoon i's two DOFs on the
-    DOFs of pontoons i-R..i+R, laid out as the flattened state rows they multiply, so each
-    force is one contiguous dot product; z (2N, r) complex, g (r,) complex; work arrays
-    gzr, gzi (2N r,)."""
-    N = Cr.shape[0]
-    m, r = z.shape
-    R = (Cr.shape[2] // (2 * r) - 1) // 2
-    for j in range(m):
-        for p in range(r):
-            w = g[p] * z[j, p]
-            gzr[j * r + p] = w.real
-            gzi[j * r + p] = w.imag
+    zf (2N 2r,): the radiation state z (2N, r) complex viewed as interleaved floats (re, im
+    of each pole, DOF after DOF); W (U, 2, (2R+1) 2 2r): for each distinct pontoon row the
+    weights of its two DOFs on the states of pontoons i-R..i+R, ``-(1/dt) (Re (C g), -Im (C g))``
+    interleaved as zf, so each force is one contiguous dot product (vectorised: the
+    reassociation of the sum is allowed here and nowhere else); row (N,) int64: the row of W
+    of each pontoon (the interior of a long bridge shares one, :func:`band_weights`)."""
+    N = row.shape[0]
+    stride = zf.shape[0] // N                    # floats of state per pontoon (2 DOFs)
     for i in range(N):
         jlo = max(0, i - R)
         jhi = min(N - 1, i + R)
-        k0 = (jlo - (i - R)) * 2 * r
-        g0 = 2 * jlo * r
-        L = (jhi - jlo + 1) * 2 * r
+        k0 = (jlo - (i - R)) * stride
+        g0 = jlo * stride
+        L = (jhi - jlo + 1) * stride
+        w = W[row[i]]
         for a in range(2):
             acc = 0.0
             for k in range(L):
-                acc += Cr[i, a, k0 + k] * gzr[g0 + k] - Ci[i, a, k0 + k] * gzi[g0 + k]
-            out[2 * i + a] = -acc / dt
+                acc += w[a, k0 + k] * zf[g0 + k]
+            out[2 * i + a] = acc
 
 
 @njit(cache=True)
@@ -118,23 +117,46 @@ def advance(z, e, g, u, out):
             out[j, p] = e[p] * z[j, p] + g[p] * u[j]
 
 
-def flat_band(rad):
-    """(Cr, Ci) of :func:`memory_force` from the realisation's blocks (cached on it)."""
-    hit = rad._disc.get('flat')
+def band_weights(rad, dt):
+    """(W, row) of :func:`memory_force` for step dt (s), cached on the realisation: W (U, 2,
+    (2R+1) 2 2r) the distinct pontoon rows of ``-(1/dt) (Re C g, -Im C g)``, row (N,) int64.
+    A row equal (bit for bit) to the previous distinct one is shared, so the interior of a
+    bridge extended from a shorter database (identical rows, :func:`radiation.build_radiation`)
+    costs one row of residues, whatever N."""
+    key = ('band', dt)
+    hit = rad._disc.get(key)
     if hit is None:
-        N = rad.n_pontoons
-        flat = np.ascontiguousarray(rad.blocks.transpose(0, 2, 1, 3, 4)).reshape(N, 2, -1)
-        hit = (np.ascontiguousarray(flat.real), np.ascontiguousarray(flat.imag))
-        rad._disc['flat'] = hit
+        N, r = rad.n_pontoons, rad.poles.size
+        g = rad.discrete(dt)[1]
+        Cg = rad.blocks * g                                   # (N, 2R+1, 2, 2, r)
+        Cg = np.ascontiguousarray(Cg.transpose(0, 2, 1, 3, 4))   # (N, a, d, b, p)
+        w = np.stack([Cg.real, -Cg.imag], axis=-1).reshape(N, 2, -1) * (-1.0 / dt)
+        row = np.zeros(N, np.int64)
+        keep = [0]
+        for i in range(1, N):
+            if np.array_equal(w[i], w[keep[-1]]):
+                row[i] = len(keep) - 1
+            else:
+                keep.append(i)
+                row[i] = len(keep) - 1
+        hit = (np.ascontiguousarray(w[keep]), row)
+        rad._disc[key] = hit
     return hit
 
 
+def state_floats(z):
+    """The complex radiation state z (2N, r) as the interleaved floats (2N 2r,) of
+    :func:`memory_force` (a view, no copy)."""
+    return np.ascontiguousarray(z).view(np.float64).reshape(-1)
+
+
 @njit(cache=True)
-def bem_kernel(par, zeta, q, dq, warm, veh, dt, A_inf, A_eff, D0,
-               Cr, Ci, z, e, g, q_out, dq_out, side, imp_out, z_out):
+def bem_kernel(par, zeta, q, dq, warm, veh, dt, A_inf, A_eff, D0, W, row, R, z, e, g,
+               q_out, dq_out, side, imp_out, z_out):
     """One Moreau-Jean step under ``bem`` (the reference's :func:`reference.step` with
     :func:`cummins.bem_terms`): writes q_out, dq_out (n,), side (N-1,) int8, imp_out
     (N-1,), z_out (2N, r); veh (K, 5) the vehicle table (:func:`fast_loads.loads`);
+    W, row, R the memory force's weights (:func:`band_weights`, :func:`memory_force`);
     returns a status code of :mod:`fast_layout`."""
     N = q.shape[0] - 1
     n = N + 1
@@ -152,42 +174,15 @@ def bem_kernel(par, zeta, q, dq, warm, veh, dt, A_inf, A_eff, D0,
     gd = np.empty(m)
     dof_jacobian(par, zeta, th, om, nx, nz, anz, G, gd)
     F = np.empty(m)
-    r = z.shape[1]
-    memory_force(Cr, Ci, z, g, dt, np.empty(m * r), np.empty(m * r), F)
-    # DOF force f = -A_inf gd + F - D0 u / dt, u = G dq; Mq += G^T A_eff G
-    u = np.zeros(m)
-    for a in range(m):
-        s = 0.0
-        for i in range(n):
-            s += G[a, i] * dq[i]
-        u[a] = s
-    f = np.empty(m)
-    for a in range(m):
-        s = F[a]
-        for b in range(m):
-            s -= A_inf[a, b] * gd[b] + D0[a, b] * u[b] / dt
-        f[a] = s
-    T = np.zeros((m, n))
-    for a in range(m):
-        for b in range(m):
-            w = A_eff[a, b]
-            if w != 0.0:
-                for i in range(n):
-                    T[a, i] += w * G[b, i]
-    for i in range(n):
-        for j in range(i, n):
-            s = 0.0
-            for a in range(m):
-                s += G[a, i] * T[a, j]
-            Mq[i, j] += s
-            if j != i:
-                Mq[j, i] += s
+    memory_force(W, row, R, z.view(np.float64).reshape(-1), F)
+    # DOF force f = F - A_inf gd - D0 u / dt, u = G dq; Mq += G^T A_eff G (BLAS)
+    u = np.dot(G, dq)
+    f = F - np.dot(A_inf, gd) - np.dot(D0, u) / dt
+    Mq += np.dot(G.T, np.dot(A_eff, G))
     p = np.empty(n)
+    Gf = np.dot(G.T, f)
     for i in range(n):
-        s = tau[i]
-        for a in range(m):
-            s += G[a, i] * f[a]
-        p[i] = dt * s + imp[i]
+        p[i] = dt * (tau[i] + Gf[i]) + imp[i]
     L = np.empty((n, n))
     if not cholesky(Mq, L):
         return NOT_PD
@@ -201,21 +196,11 @@ def bem_kernel(par, zeta, q, dq, warm, veh, dt, A_inf, A_eff, D0,
         if st != OK:
             return st
     else:
-        for i in range(n):
-            dq_out[i] = vf[i]
-        for k in range(N - 1):
-            side[k] = 0
-            imp_out[k] = 0.0
-    for i in range(n):
-        q_out[i] = q[i] + dt * dq_out[i]
-        if not (math.isfinite(q_out[i]) and math.isfinite(dq_out[i])):
-            return NOT_FINITE
-    for a in range(m):
-        s = 0.0
-        for i in range(n):
-            s += G[a, i] * dq_out[i]
-        u[a] = s
-    advance(z, e, g, u, z_out)
+        no_stops(vf, dq_out, side, imp_out)
+    st = advance_positions(q, dq_out, dt, q_out)
+    if st != OK:
+        return st
+    advance(z, e, g, np.dot(G, dq_out), z_out)
     return OK
 
 
@@ -235,14 +220,14 @@ def bem_step(model, par, state, q, dq, warm, dt):
     A_eff = rad._disc.get(('A_eff', dt))
     if A_eff is None:
         A_eff = rad._disc[('A_eff', dt)] = rad.A_inf + D0
-    Cr, Ci = flat_band(rad)
+    W, row = band_weights(rad, dt)
     z = rad.zero_state() if state.radiation is None else np.ascontiguousarray(state.radiation)
     q_out, dq_out = np.empty(n), np.empty(n)
     side, imp = np.empty(max(N - 1, 0), np.int8), np.empty(max(N - 1, 0))
     z_out = np.empty_like(z)
     st = bem_kernel(par, model.draft - model.hinge_height, q, dq, warm,
-                    vehicle_table(model, state), dt, rad.A_inf, A_eff, D0, Cr, Ci, z, e, g, q_out, dq_out,
-                    side, imp, z_out)
+                    vehicle_table(model, state), dt, rad.A_inf, A_eff, D0, W, row,
+                    rad.coupling_range, z, e, g, q_out, dq_out, side, imp, z_out)
     if st:
         raise NumericalError(f'{_MESSAGES.get(st, "step failed")} at t = {state.t:.6f} s '
                              f'(fast engine, bem)')
@@ -266,9 +251,10 @@ def warm_up() -> None:
     s.dq[2:] = 1.0
     dt = m.dt
     e, g, h, D0, band = rad.discrete(dt)
-    Cr, Ci = flat_band(rad)
+    W, row = band_weights(rad, dt)
     z = rad.zero_state()
     out = (np.empty(N + 1), np.empty(N + 1), np.empty(N - 1, np.int8), np.empty(N - 1),
            np.empty_like(z))
     veh = np.array([[-0.001, 10.0, 0.0, 5e4, 0.0]])
-    bem_kernel(params(m), -1.1, s.q, s.dq, np.zeros(N - 1, np.int8), veh, dt, rad.A_inf, rad.A_inf + D0, D0, Cr, Ci, z, e, g, *out)
+    bem_kernel(params(m), -1.1, s.q, s.dq, np.zeros(N - 1, np.int8), veh, dt, rad.A_inf,
+               rad.A_inf + D0, D0, W, row, R, z, e, g, *out)

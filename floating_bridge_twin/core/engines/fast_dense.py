@@ -15,6 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
+from floating_bridge_twin.core.engines.fast_common import no_stops, stop_bounds
 from floating_bridge_twin.core.engines.fast_layout import OK, QP_FAIL
 
 __all__ = ['cholesky', 'cho_solve_into', 'project_dense']
@@ -188,22 +189,9 @@ def project_dense(L, v_free, a, alpha0, dt, warm, tol, v_next, side, impulse):
     h = a.shape[0]
     lo = np.empty(h)
     hi = np.empty(h)
-    vmax = 0.0
-    for k in range(h):
-        lo[k] = (-alpha0 - a[k]) / dt - v_free[k + 2]
-        hi[k] = (alpha0 - a[k]) / dt - v_free[k + 2]
-        vmax = max(vmax, abs(v_free[k + 2]))
-    scale = tol * max(1.0, vmax, alpha0 / dt)
-    shortcut = True
-    for k in range(h):
-        if warm[k] != 0 or lo[k] > scale or hi[k] < -scale:
-            shortcut = False
-    if h == 0 or shortcut:
-        for i in range(n):
-            v_next[i] = v_free[i]
-        for k in range(h):
-            side[k] = 0
-            impulse[k] = 0.0
+    scale, inside = stop_bounds(v_free, a, alpha0, dt, warm, tol, lo, hi)
+    if h == 0 or inside:
+        no_stops(v_free, v_next, side, impulse)
         return OK
     MinvH = np.empty((n, h))
     e = np.zeros(n)
