@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from floating_bridge_twin.core.engines.fast_common import no_stops, stop_bounds
 from floating_bridge_twin.core.engines.fast_layout import (
     NOT_PD, OK, QP_FAIL, W_D, W_HI, W_LAM, W_LO, W_U, W_VAL, W_X, W_Y, W_ZERO)
 from floating_bridge_twin.core.engines.fast_sweep import sweep_from
@@ -197,25 +198,9 @@ def project(Ilink, S, vf, a, alpha0, dt, warm, invD, side, imp, vnext, tol, pdas
     h = n - 2
     lo = wf[W_LO, :h]
     hi = wf[W_HI, :h]
-    vmax = 0.0
-    for k in range(h):
-        lo[k] = (-alpha0 - a[k]) / dt - vf[k + 2]
-        hi[k] = (alpha0 - a[k]) / dt - vf[k + 2]
-        vmax = max(vmax, abs(vf[k + 2]))
-    scale = tol * max(1.0, vmax, alpha0 / dt)
-    no_warm = True
-    inside = True
-    for k in range(h):
-        if warm[k] != 0:
-            no_warm = False
-        if lo[k] > scale or hi[k] < -scale:
-            inside = False
-    if h == 0 or (no_warm and inside):
-        for i in range(n):
-            vnext[i] = vf[i]
-        for k in range(h):
-            side[k] = 0
-            imp[k] = 0.0
+    scale, inside = stop_bounds(vf, a, alpha0, dt, warm, tol, lo, hi)
+    if h == 0 or inside:
+        no_stops(vf, vnext, side, imp)
         return OK
     zero = wf[W_ZERO]
     presc = wb[0]

@@ -6,12 +6,11 @@
 
 from __future__ import annotations
 
-import math
-
 from numba import njit
 
+from floating_bridge_twin.core.engines.fast_common import advance_positions, no_stops
 from floating_bridge_twin.core.engines.fast_layout import (
-    NOT_FINITE, NOT_PD, OK, P_ALPHA0, W_ANX, W_ANZ, W_D, W_DG, W_IMP,
+    NOT_PD, OK, P_ALPHA0, W_ANX, W_ANZ, W_D, W_DG, W_IMP,
     W_LAM, W_NX, W_NZ, W_OM, W_P, W_TAU, W_TH, W_U, W_VF, W_VNX, W_VNZ, W_X, workspace)
 from floating_bridge_twin.core.engines.fast_loads import loads
 from floating_bridge_twin.core.engines.fast_qp import project
@@ -61,13 +60,5 @@ def step_kernel(par, q, dq, warm, veh, dt, q_out, dq_out, side_out, imp_out, sta
         if st != OK:
             return st
     else:
-        for i in range(n):
-            dq_out[i] = vf[i]
-        for k in range(N - 1):
-            side_out[k] = 0
-            imp_out[k] = 0.0
-    for i in range(n):
-        q_out[i] = q[i] + dt * dq_out[i]
-        if not (math.isfinite(q_out[i]) and math.isfinite(dq_out[i])):
-            return NOT_FINITE
-    return OK
+        no_stops(vf, dq_out, side_out, imp_out)
+    return advance_positions(q, dq_out, dt, q_out)
