@@ -100,11 +100,12 @@ def memory_force(W, row, R, zf, out):
         k0 = (jlo - (i - R)) * stride
         g0 = jlo * stride
         L = (jhi - jlo + 1) * stride
-        w = W[row[i]]
+        zs = zf[g0:g0 + L]
         for a in range(2):
-            acc = 0.0
+            ws = W[row[i], a, k0:k0 + L]       # 1-d slices: the loop vectorises (2-d
+            acc = 0.0                           # indexing here ran 20x slower)
             for k in range(L):
-                acc += w[a, k0 + k] * zf[g0 + k]
+                acc += ws[k] * zs[k]
             out[2 * i + a] = acc
 
 
