@@ -279,8 +279,13 @@ class Radiation:
         with np.errstate(divide='ignore', invalid='ignore'):
             g = np.where(small, dt * (1 + lam * dt / 2), (e - 1.0) / lam)
             h = np.where(small, dt * dt / 2 * (1 + lam * dt / 3), (g - dt) / lam)
-        D0 = np.ascontiguousarray(np.real(self.dense_residues() @ h))
         band = np.real(self.blocks @ h)                            # (N, 2R+1, 2, 2)
+        N, R = self.n_pontoons, self.coupling_range
+        D0 = np.zeros((N, 2, N, 2))                # from the band: no dense residues (2N, 2N, r)
+        for i in range(N):
+            lo, hi = max(0, i - R), min(N - 1, i + R)
+            D0[i, :, lo:hi + 1, :] = band[i, lo - i + R:hi - i + R + 1].transpose(1, 0, 2)
+        D0 = D0.reshape(2 * N, 2 * N)
         out = (e, g, h, D0, band)
         self._disc[dt] = out
         return out

@@ -82,31 +82,83 @@ def dof_jacobian(par, zeta, th, om, nx, nz, anz, G, gd):
         gd[2 * k + 1] = 0.0
 
 
-@njit(cache=True, fastmath={'reassoc', 'nsz', 'contract'})
+_FM = {'reassoc', 'nsz', 'contract'}     # reassociation of the memory force's sums only
+#: Chunk (floats) of a shared row's weights kept in L1 while the rows that share it pass.
+_CHUNK = 512
+
+
+@njit(cache=True, fastmath=_FM)
+def _band_row(W, u, R, zf, out, i, stride):
+    """Memory force of pontoon i's two DOFs from row u of W (band clipped at the ends)."""
+    N = zf.shape[0] // stride
+    jlo = max(0, i - R)
+    jhi = min(N - 1, i + R)
+    k0 = (jlo - (i - R)) * stride
+    g0 = jlo * stride
+    L = (jhi - jlo + 1) * stride
+    # 1-d slices, both DOFs in one pass over the state: the loop vectorises (2-d
+    # indexing here ran 20x slower) and reads the state once
+    zs = zf[g0:g0 + L]
+    w0 = W[u, 0, k0:k0 + L]
+    w1 = W[u, 1, k0:k0 + L]
+    acc0 = 0.0
+    acc1 = 0.0
+    for k in range(L):
+        acc0 += w0[k] * zs[k]
+        acc1 += w1[k] * zs[k]
+    out[2 * i] = acc0
+    out[2 * i + 1] = acc1
+
+
+@njit(cache=True, fastmath=_FM)
 def memory_force(W, row, R, zf, out):
     """Explicit step-mean memory force out (2N,) ``-(1/dt) Re sum C g z`` (N, N m).
 
     zf (2N 2r,): the radiation state z (2N, r) complex viewed as interleaved floats (re, im
     of each pole, DOF after DOF); W (U, 2, (2R+1) 2 2r): for each distinct pontoon row the
     weights of its two DOFs on the states of pontoons i-R..i+R, ``-(1/dt) (Re (C g), -Im (C g))``
-    interleaved as zf, so each force is one contiguous dot product (vectorised: the
-    reassociation of the sum is allowed here and nowhere else); row (N,) int64: the row of W
-    of each pontoon (the interior of a long bridge shares one, :func:`band_weights`)."""
+    interleaved as zf, so each force is a contiguous dot product (vectorised: the
+    reassociation of these sums is allowed here and nowhere else); row (N,) int64: the row of
+    W of each pontoon (the interior of a long bridge shares one, :func:`band_weights`).
+    Consecutive pontoons sharing a row with its full band are done chunk by chunk of the
+    row (:data:`_CHUNK` floats), so the shared weights stay in L1 instead of streaming from
+    L2 once per pontoon (at N = 1000, R = 14, r = 28: 3.2 ms against 5.0 ms, loaded machine)."""
     N = row.shape[0]
     stride = zf.shape[0] // N                    # floats of state per pontoon (2 DOFs)
-    for i in range(N):
-        jlo = max(0, i - R)
-        jhi = min(N - 1, i + R)
-        k0 = (jlo - (i - R)) * stride
-        g0 = jlo * stride
-        L = (jhi - jlo + 1) * stride
-        zs = zf[g0:g0 + L]
-        for a in range(2):
-            ws = W[row[i], a, k0:k0 + L]       # 1-d slices: the loop vectorises (2-d
-            acc = 0.0                           # indexing here ran 20x slower)
-            for k in range(L):
-                acc += ws[k] * zs[k]
-            out[2 * i + a] = acc
+    Lf = (2 * R + 1) * stride
+    i = 0
+    while i < N:
+        j = i
+        while j + 1 < N and row[j + 1] == row[i]:
+            j += 1
+        a = max(i, R)                            # rows i..j share W[row[i]]; a..b have
+        b = min(j, N - 1 - R)                    # their full band
+        if b - a < 4:
+            for k in range(i, j + 1):
+                _band_row(W, row[k], R, zf, out, k, stride)
+        else:
+            for k in range(i, a):
+                _band_row(W, row[k], R, zf, out, k, stride)
+            for k in range(b + 1, j + 1):
+                _band_row(W, row[k], R, zf, out, k, stride)
+            for k in range(a, b + 1):
+                out[2 * k] = 0.0
+                out[2 * k + 1] = 0.0
+            for c0 in range(0, Lf, _CHUNK):
+                c1 = min(Lf, c0 + _CHUNK)
+                w0 = W[row[i], 0, c0:c1]
+                w1 = W[row[i], 1, c0:c1]
+                for k in range(a, b + 1):
+                    base = (k - R) * stride
+                    zs = zf[base + c0:base + c1]
+                    acc0 = 0.0
+                    acc1 = 0.0
+                    for q in range(c1 - c0):
+                        acc0 += w0[q] * zs[q]
+                        acc1 += w1[q] * zs[q]
+                    out[2 * k] += acc0
+                    out[2 * k + 1] += acc1
+        i = j + 1
 
 
 @njit(cache=True)
@@ -205,6 +257,10 @@ def bem_kernel(par, zeta, q, dq, warm, veh, dt, A_inf, A_eff, D0, W, row, R, z, 
     return OK
 
 
+#: (id(model), dt) -> (model, its realisation, e, g, D0, A_inf + D0, W, row, zeta): the
+#: step's constants, so a step neither re-stats the database nor rebuilds a cache key.
+_STEP_CACHE: dict = {}
+
 _MESSAGES = {NOT_PD: 'mass matrix not positive definite or not finite',
              QP_FAIL: 'hinge stop projection did not converge',
              NOT_FINITE: 'non-finite state after the step'}
@@ -216,17 +272,21 @@ def bem_step(model, par, state, q, dq, warm, dt):
     from floating_bridge_twin.core.errors import NumericalError
     N = model.pontoons
     n = N + 1
-    rad = model.radiation
-    e, g, h, D0, band = rad.discrete(dt)
-    A_eff = rad._disc.get(('A_eff', dt))
-    if A_eff is None:
-        A_eff = rad._disc[('A_eff', dt)] = rad.A_inf + D0
-    W, row = band_weights(rad, dt)
+    hit = _STEP_CACHE.get((id(model), dt))
+    if hit is None or hit[0] is not model:
+        rad = model.radiation                  # loads and realises once per model
+        e, g, h, D0, band = rad.discrete(dt)
+        W, row = band_weights(rad, dt)
+        if len(_STEP_CACHE) >= 16:
+            _STEP_CACHE.clear()
+        hit = _STEP_CACHE[(id(model), dt)] = (model, rad, e, g, D0, rad.A_inf + D0, W, row,
+                                              model.draft - model.hinge_height)
+    _, rad, e, g, D0, A_eff, W, row, zeta = hit
     z = rad.zero_state() if state.radiation is None else np.ascontiguousarray(state.radiation)
     q_out, dq_out = np.empty(n), np.empty(n)
     side, imp = np.empty(max(N - 1, 0), np.int8), np.empty(max(N - 1, 0))
     z_out = np.empty_like(z)
-    st = bem_kernel(par, model.draft - model.hinge_height, q, dq, warm,
+    st = bem_kernel(par, zeta, q, dq, warm,
                     vehicle_table(model, state), dt, rad.A_inf, A_eff, D0, W, row,
                     rad.coupling_range, z, e, g, q_out, dq_out, side, imp, z_out)
     if st:
