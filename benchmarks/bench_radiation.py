@@ -18,7 +18,8 @@ Then the parts of one bem step at N = 15, each timed alone (:func:`profile_bem_k
 and the error of the coupling range R on the database's own bridge
 (:func:`truncation_table`).
 
-Usage: python benchmarks/bench_radiation.py [--db PATH] [--range R] [--quick] [--no-extras]
+Usage: python benchmarks/bench_radiation.py [--db PATH] [--range R] [--long-range R] [--quick]
+       [--no-extras]
 """
 
 import argparse
@@ -124,7 +125,7 @@ def profile_bem_kernel(dbp, N, reps):
     warm = np.zeros(N - 1, np.int8)
     parts['project_dense (hinges at stops)'] = per_call(lambda: fast_dense.project_dense(
         L, vf, s.q[2:], m.hinge_play, dt, warm, 1e-12, out[0], out[1], out[2]), reps)
-    parts['whole fast.step (bem)'] = per_call(lambda: fast.step(m, s.copy()), reps)
+    parts['whole fast.step (bem), stepping on'] = per_call(lambda: fast.step(m, s), reps)
     print(f'profile of the bem step at N = {N} (us per call):')
     for k, v in parts.items():
         print(f'  {k} | {v:.1f}')
@@ -134,6 +135,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument('--db', default=None)
     ap.add_argument('--range', type=int, default=None)
+    ap.add_argument('--long-range', type=int, default=None,
+                    help='coupling range of the bridges longer than the database (default --range)')
     ap.add_argument('--quick', action='store_true')
     ap.add_argument('--no-extras', action='store_true',
                     help='skip the profile of the bem step and the coupling-range table')
@@ -166,6 +169,8 @@ def main(argv=None):
 
         t_coef = per_call(coef_step, reps)
         R = a.range if a.range is not None else db.n_pontoons - 1
+        if N > db.n_pontoons and a.long_range is not None:
+            R = a.long_range
         rad = rd.build_radiation(db, N, R)
         e, g, h, D0, band = rad.discrete(dt)
         rng = np.random.default_rng(0)
@@ -185,7 +190,7 @@ def main(argv=None):
         t_bem = float('nan')
         if N <= 100:
             m = BridgeModel(pontoons=N, hydro_model='bem', hydro_database=str(dbp),
-                            coupling_range=a.range)
+                            coupling_range=R)
             sb = equilibrium_state(m, vehicle_x=min(40.0, 0.4 * m.bridge_length),
                                    vehicle_speed=10.0)
 
