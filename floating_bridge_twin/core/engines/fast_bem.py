@@ -26,13 +26,15 @@ import math
 import numpy as np
 from numba import njit
 
+from floating_bridge_twin.core.engines.fast_common import advance_positions, no_stops
 from floating_bridge_twin.core.engines.fast_dense import cho_solve_into, cholesky, project_dense
 from floating_bridge_twin.core.engines.fast_layout import (
     NOT_FINITE, NOT_PD, OK, P_ALPHA0, P_L, QP_FAIL)
 from floating_bridge_twin.core.engines.fast_loads import loads
 from floating_bridge_twin.core.vehicle import vehicle_table
 
-__all__ = ['dense_mass', 'dof_jacobian', 'memory_force', 'advance', 'flat_band', 'bem_kernel',
+__all__ = ['dense_mass', 'dof_jacobian', 'memory_force', 'advance', 'band_weights', 'state_floats',
+           'bem_kernel',
            'bem_step', 'warm_up']
 
 
@@ -80,33 +82,83 @@ def dof_jacobian(par, zeta, th, om, nx, nz, anz, G, gd):
         gd[2 * k + 1] = 0.0
 
 
-@njit(cache=True)
-def memory_force(Cr, Ci, z, g, dt, gzr, gzi, out):
+_FM = {'reassoc', 'nsz', 'contract'}     # reassociation of the memory force's sums only
+#: Chunk (floats) of a shared row's weights kept in L1 while the rows that share it pass.
+_CHUNK = 512
+
+
+@njit(cache=True, fastmath=_FM)
+def _band_row(W, u, R, zf, out, i, stride):
+    """Memory force of pontoon i's two DOFs from row u of W (band clipped at the ends)."""
+    N = zf.shape[0] // stride
+    jlo = max(0, i - R)
+    jhi = min(N - 1, i + R)
+    k0 = (jlo - (i - R)) * stride
+    g0 = jlo * stride
+    L = (jhi - jlo + 1) * stride
+    # 1-d slices, both DOFs in one pass over the state: the loop vectorises (2-d
+    # indexing here ran 20x slower) and reads the state once
+    zs = zf[g0:g0 + L]
+    w0 = W[u, 0, k0:k0 + L]
+    w1 = W[u, 1, k0:k0 + L]
+    acc0 = 0.0
+    acc1 = 0.0
+    for k in range(L):
+        acc0 += w0[k] * zs[k]
+        acc1 += w1[k] * zs[k]
+    out[2 * i] = acc0
+    out[2 * i + 1] = acc1
+
+
+@njit(cache=True, fastmath=_FM)
+def memory_force(W, row, R, zf, out):
     """Explicit step-mean memory force out (2N,) ``-(1/dt) Re sum C g z`` (N, N m).
 
-    Cr, Ci (N, 2, (2R+1) 2 r): real and imaginary residues of pontoon i's two DOFs on the
-    DOFs of pontoons i-R..i+R, laid out as the flattened state rows they multiply, so each
-    force is one contiguous dot product; z (2N, r) complex, g (r,) complex; work arrays
-    gzr, gzi (2N r,)."""
-    N = Cr.shape[0]
-    m, r = z.shape
-    R = (Cr.shape[2] // (2 * r) - 1) // 2
-    for j in range(m):
-        for p in range(r):
-            w = g[p] * z[j, p]
-            gzr[j * r + p] = w.real
-            gzi[j * r + p] = w.imag
-    for i in range(N):
-        jlo = max(0, i - R)
-        jhi = min(N - 1, i + R)
-        k0 = (jlo - (i - R)) * 2 * r
-        g0 = 2 * jlo * r
-        L = (jhi - jlo + 1) * 2 * r
-        for a in range(2):
-            acc = 0.0
-            for k in range(L):
-                acc += Cr[i, a, k0 + k] * gzr[g0 + k] - Ci[i, a, k0 + k] * gzi[g0 + k]
-            out[2 * i + a] = -acc / dt
+    zf (2N 2r,): the radiation state z (2N, r) complex viewed as interleaved floats (re, im
+    of each pole, DOF after DOF); W (U, 2, (2R+1) 2 2r): for each distinct pontoon row the
+    weights of its two DOFs on the states of pontoons i-R..i+R, ``-(1/dt) (Re (C g), -Im (C g))``
+    interleaved as zf, so each force is a contiguous dot product (vectorised: the
+    reassociation of these sums is allowed here and nowhere else); row (N,) int64: the row of
+    W of each pontoon (the interior of a long bridge shares one, :func:`band_weights`).
+    Consecutive pontoons sharing a row with its full band are done chunk by chunk of the
+    row (:data:`_CHUNK` floats), so the shared weights stay in L1 instead of streaming from
+    L2 once per pontoon (at N = 1000, R = 14, r = 28: 3.2 ms against 5.0 ms, loaded machine)."""
+    N = row.shape[0]
+    stride = zf.shape[0] // N                    # floats of state per pontoon (2 DOFs)
+    Lf = (2 * R + 1) * stride
+    i = 0
+    while i < N:
+        j = i
+        while j + 1 < N and row[j + 1] == row[i]:
+            j += 1
+        a = max(i, R)                            # rows i..j share W[row[i]]; a..b have
+        b = min(j, N - 1 - R)                    # their full band
+        if b - a < 4:
+            for k in range(i, j + 1):
+                _band_row(W, row[k], R, zf, out, k, stride)
+        else:
+            for k in range(i, a):
+                _band_row(W, row[k], R, zf, out, k, stride)
+            for k in range(b + 1, j + 1):
+                _band_row(W, row[k], R, zf, out, k, stride)
+            for k in range(a, b + 1):
+                out[2 * k] = 0.0
+                out[2 * k + 1] = 0.0
+            for c0 in range(0, Lf, _CHUNK):
+                c1 = min(Lf, c0 + _CHUNK)
+                w0 = W[row[i], 0, c0:c1]
+                w1 = W[row[i], 1, c0:c1]
+                for k in range(a, b + 1):
+                    base = (k - R) * stride
+                    zs = zf[base + c0:base + c1]
+                    acc0 = 0.0
+                    acc1 = 0.0
+                    for q in range(c1 - c0):
+                        acc0 += w0[q] * zs[q]
+                        acc1 += w1[q] * zs[q]
+                    out[2 * k] += acc0
+                    out[2 * k + 1] += acc1
+        i = j + 1
 
 
 @njit(cache=True)
@@ -118,23 +170,46 @@ def advance(z, e, g, u, out):
             out[j, p] = e[p] * z[j, p] + g[p] * u[j]
 
 
-def flat_band(rad):
-    """(Cr, Ci) of :func:`memory_force` from the realisation's blocks (cached on it)."""
-    hit = rad._disc.get('flat')
+def band_weights(rad, dt):
+    """(W, row) of :func:`memory_force` for step dt (s), cached on the realisation: W (U, 2,
+    (2R+1) 2 2r) the distinct pontoon rows of ``-(1/dt) (Re C g, -Im C g)``, row (N,) int64.
+    A row equal (bit for bit) to the previous distinct one is shared, so the interior of a
+    bridge extended from a shorter database (identical rows, :func:`radiation.build_radiation`)
+    costs one row of residues, whatever N."""
+    key = ('band', dt)
+    hit = rad._disc.get(key)
     if hit is None:
-        N = rad.n_pontoons
-        flat = np.ascontiguousarray(rad.blocks.transpose(0, 2, 1, 3, 4)).reshape(N, 2, -1)
-        hit = (np.ascontiguousarray(flat.real), np.ascontiguousarray(flat.imag))
-        rad._disc['flat'] = hit
+        N, r = rad.n_pontoons, rad.poles.size
+        g = rad.discrete(dt)[1]
+        Cg = rad.blocks * g                                   # (N, 2R+1, 2, 2, r)
+        Cg = np.ascontiguousarray(Cg.transpose(0, 2, 1, 3, 4))   # (N, a, d, b, p)
+        w = np.stack([Cg.real, -Cg.imag], axis=-1).reshape(N, 2, -1) * (-1.0 / dt)
+        row = np.zeros(N, np.int64)
+        keep = [0]
+        for i in range(1, N):
+            if np.array_equal(w[i], w[keep[-1]]):
+                row[i] = len(keep) - 1
+            else:
+                keep.append(i)
+                row[i] = len(keep) - 1
+        hit = (np.ascontiguousarray(w[keep]), row)
+        rad._disc[key] = hit
     return hit
 
 
+def state_floats(z):
+    """The complex radiation state z (2N, r) as the interleaved floats (2N 2r,) of
+    :func:`memory_force` (a view, no copy)."""
+    return np.ascontiguousarray(z).view(np.float64).reshape(-1)
+
+
 @njit(cache=True)
-def bem_kernel(par, zeta, q, dq, warm, veh, dt, A_inf, A_eff, D0,
-               Cr, Ci, z, e, g, q_out, dq_out, side, imp_out, z_out):
+def bem_kernel(par, zeta, q, dq, warm, veh, dt, A_inf, A_eff, D0, W, row, R, z, e, g,
+               q_out, dq_out, side, imp_out, z_out):
     """One Moreau-Jean step under ``bem`` (the reference's :func:`reference.step` with
     :func:`cummins.bem_terms`): writes q_out, dq_out (n,), side (N-1,) int8, imp_out
     (N-1,), z_out (2N, r); veh (K, 5) the vehicle table (:func:`fast_loads.loads`);
+    W, row, R the memory force's weights (:func:`band_weights`, :func:`memory_force`);
     returns a status code of :mod:`fast_layout`."""
     N = q.shape[0] - 1
     n = N + 1
@@ -152,42 +227,15 @@ def bem_kernel(par, zeta, q, dq, warm, veh, dt, A_inf, A_eff, D0,
     gd = np.empty(m)
     dof_jacobian(par, zeta, th, om, nx, nz, anz, G, gd)
     F = np.empty(m)
-    r = z.shape[1]
-    memory_force(Cr, Ci, z, g, dt, np.empty(m * r), np.empty(m * r), F)
-    # DOF force f = -A_inf gd + F - D0 u / dt, u = G dq; Mq += G^T A_eff G
-    u = np.zeros(m)
-    for a in range(m):
-        s = 0.0
-        for i in range(n):
-            s += G[a, i] * dq[i]
-        u[a] = s
-    f = np.empty(m)
-    for a in range(m):
-        s = F[a]
-        for b in range(m):
-            s -= A_inf[a, b] * gd[b] + D0[a, b] * u[b] / dt
-        f[a] = s
-    T = np.zeros((m, n))
-    for a in range(m):
-        for b in range(m):
-            w = A_eff[a, b]
-            if w != 0.0:
-                for i in range(n):
-                    T[a, i] += w * G[b, i]
-    for i in range(n):
-        for j in range(i, n):
-            s = 0.0
-            for a in range(m):
-                s += G[a, i] * T[a, j]
-            Mq[i, j] += s
-            if j != i:
-                Mq[j, i] += s
+    memory_force(W, row, R, z.view(np.float64).reshape(-1), F)
+    # DOF force f = F - A_inf gd - D0 u / dt, u = G dq; Mq += G^T A_eff G (BLAS)
+    u = np.dot(G, dq)
+    f = F - np.dot(A_inf, gd) - np.dot(D0, u) / dt
+    Mq += np.dot(G.T, np.dot(A_eff, G))
     p = np.empty(n)
+    Gf = np.dot(G.T, f)
     for i in range(n):
-        s = tau[i]
-        for a in range(m):
-            s += G[a, i] * f[a]
-        p[i] = dt * s + imp[i]
+        p[i] = dt * (tau[i] + Gf[i]) + imp[i]
     L = np.empty((n, n))
     if not cholesky(Mq, L):
         return NOT_PD
@@ -201,23 +249,17 @@ def bem_kernel(par, zeta, q, dq, warm, veh, dt, A_inf, A_eff, D0,
         if st != OK:
             return st
     else:
-        for i in range(n):
-            dq_out[i] = vf[i]
-        for k in range(N - 1):
-            side[k] = 0
-            imp_out[k] = 0.0
-    for i in range(n):
-        q_out[i] = q[i] + dt * dq_out[i]
-        if not (math.isfinite(q_out[i]) and math.isfinite(dq_out[i])):
-            return NOT_FINITE
-    for a in range(m):
-        s = 0.0
-        for i in range(n):
-            s += G[a, i] * dq_out[i]
-        u[a] = s
-    advance(z, e, g, u, z_out)
+        no_stops(vf, dq_out, side, imp_out)
+    st = advance_positions(q, dq_out, dt, q_out)
+    if st != OK:
+        return st
+    advance(z, e, g, np.dot(G, dq_out), z_out)
     return OK
 
+
+#: (id(model), dt) -> (model, its realisation, e, g, D0, A_inf + D0, W, row, zeta): the
+#: step's constants, so a step neither re-stats the database nor rebuilds a cache key.
+_STEP_CACHE: dict = {}
 
 _MESSAGES = {NOT_PD: 'mass matrix not positive definite or not finite',
              QP_FAIL: 'hinge stop projection did not converge',
@@ -230,19 +272,23 @@ def bem_step(model, par, state, q, dq, warm, dt):
     from floating_bridge_twin.core.errors import NumericalError
     N = model.pontoons
     n = N + 1
-    rad = model.radiation
-    e, g, h, D0, band = rad.discrete(dt)
-    A_eff = rad._disc.get(('A_eff', dt))
-    if A_eff is None:
-        A_eff = rad._disc[('A_eff', dt)] = rad.A_inf + D0
-    Cr, Ci = flat_band(rad)
+    hit = _STEP_CACHE.get((id(model), dt))
+    if hit is None or hit[0] is not model:
+        rad = model.radiation                  # loads and realises once per model
+        e, g, h, D0, band = rad.discrete(dt)
+        W, row = band_weights(rad, dt)
+        if len(_STEP_CACHE) >= 16:
+            _STEP_CACHE.clear()
+        hit = _STEP_CACHE[(id(model), dt)] = (model, rad, e, g, D0, rad.A_inf + D0, W, row,
+                                              model.draft - model.hinge_height)
+    _, rad, e, g, D0, A_eff, W, row, zeta = hit
     z = rad.zero_state() if state.radiation is None else np.ascontiguousarray(state.radiation)
     q_out, dq_out = np.empty(n), np.empty(n)
     side, imp = np.empty(max(N - 1, 0), np.int8), np.empty(max(N - 1, 0))
     z_out = np.empty_like(z)
-    st = bem_kernel(par, model.draft - model.hinge_height, q, dq, warm,
-                    vehicle_table(model, state), dt, rad.A_inf, A_eff, D0, Cr, Ci, z, e, g, q_out, dq_out,
-                    side, imp, z_out)
+    st = bem_kernel(par, zeta, q, dq, warm,
+                    vehicle_table(model, state), dt, rad.A_inf, A_eff, D0, W, row,
+                    rad.coupling_range, z, e, g, q_out, dq_out, side, imp, z_out)
     if st:
         raise NumericalError(f'{_MESSAGES.get(st, "step failed")} at t = {state.t:.6f} s '
                              f'(fast engine, bem)')
@@ -266,9 +312,10 @@ def warm_up() -> None:
     s.dq[2:] = 1.0
     dt = m.dt
     e, g, h, D0, band = rad.discrete(dt)
-    Cr, Ci = flat_band(rad)
+    W, row = band_weights(rad, dt)
     z = rad.zero_state()
     out = (np.empty(N + 1), np.empty(N + 1), np.empty(N - 1, np.int8), np.empty(N - 1),
            np.empty_like(z))
     veh = np.array([[-0.001, 10.0, 0.0, 5e4, 0.0]])
-    bem_kernel(params(m), -1.1, s.q, s.dq, np.zeros(N - 1, np.int8), veh, dt, rad.A_inf, rad.A_inf + D0, D0, Cr, Ci, z, e, g, *out)
+    bem_kernel(params(m), -1.1, s.q, s.dq, np.zeros(N - 1, np.int8), veh, dt, rad.A_inf,
+               rad.A_inf + D0, D0, W, row, R, z, e, g, *out)
