@@ -25,7 +25,7 @@ __all__ = ['drop_stale_cache', 'numba_cache_dir', 'sources_digest', 'cache_ready
 
 #: The kernel modules the coefficient-water fast engine runs (``fast.warm_up()`` compiles
 #: them all); ``hydro.model: bem`` adds :data:`BEM_MODULES` (``fast.warm_up(bem=True)``).
-COEFFICIENT_MODULES = ('fast_crossing', 'fast_ensemble', 'fast_layout', 'fast_loads', 'fast_qp',
+COEFFICIENT_MODULES = ('fast_common', 'fast_crossing', 'fast_ensemble', 'fast_layout', 'fast_loads', 'fast_qp',
                        'fast_step_kernel', 'fast_sweep')
 BEM_MODULES = ('fast_bem', 'fast_dense')
 
