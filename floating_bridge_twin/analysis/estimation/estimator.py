@@ -43,6 +43,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.optimize import lsq_linear
 
 from floating_bridge_twin.analysis.estimation.enkf import (OBS_DEAD, OBS_STALE, Analysis,
                                                            FilterSettings, NisMonitor, analyse)
@@ -98,7 +99,7 @@ class EstimatorSettings:
     added_mass_walk: float = 0.005
     state_spread_m: float = 0.002
     velocity_noise_m_s: float = 0.005
-    param_refresh_s: float = 0.2
+    param_refresh_s: float = 0.0
     stale_after_s: float = 0.1
     dead_after_s: float = 1.0
     accel_window: str = 'interval'
@@ -128,7 +129,10 @@ class EstimatorSettings:
         if self.accel_window not in ('step', 'interval'):
             raise InputError(f"accel_window must be 'step' or 'interval', got "
                              f"{self.accel_window!r}")
-        for name in ('param_refresh_s', 'stale_after_s', 'dead_after_s'):
+        if not (isinstance(self.param_refresh_s, (int, float))
+                and math.isfinite(self.param_refresh_s) and self.param_refresh_s >= 0):
+            raise InputError(f'param_refresh_s must be >= 0 s, got {self.param_refresh_s!r} s')
+        for name in ('stale_after_s', 'dead_after_s'):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise InputError(f'{name} must be > 0 s, got {v!r} s')
@@ -182,13 +186,13 @@ class TwinEstimator:
         lnp = np.log(np.where(np.isfinite(prior), prior, 1.0))
         self.log_params = lnp[None, :] + self._rng.standard_normal((M, 4)) * rel * self._estimated
         u = self._rng.standard_normal((M, self.N + 1)) * s.state_spread_m
-        self._set_nodes(u, np.zeros_like(u))
-        self.ens.vehicles[:, 0, VM] = np.exp(self.log_params[:, 0])
-        self.ddq = np.zeros_like(self.ens.dq)
         self.t = 0.0
         self._t_params = -math.inf
         self._t_analysis = 0.0
         self._refresh_params()
+        self._set_nodes(u, np.zeros_like(u))
+        self.ens.vehicles[:, 0, VM] = np.exp(self.log_params[:, 0])
+        self.ddq = np.zeros_like(self.ens.dq)
         self.nis = NisMonitor()
         n_sensors = len(layout.imu_pontoons) + len(layout.gnss_pontoons)
         self._last_seen = np.zeros(n_sensors)
@@ -239,10 +243,38 @@ class TwinEstimator:
         q[:, 1] = th[:, 0]
         q[:, 2:] = np.diff(th, axis=1)
         if self.model.has_stops:
-            play = np.exp(self.log_params[:, 1])[:, None]
-            q[:, 2:] = np.clip(q[:, 2:], -play, play)
+            # the play the engine steps with (not the analysed log-parameter, which reaches
+            # the engine only at the next refresh): a hinge past its engine stop is hit by
+            # a spurious impulse at the next step
+            play = self._engine_play
+            out = np.flatnonzero(np.any(np.abs(q[:, 2:]) > play[:, None], axis=1))
+            for i in out:
+                q[i] = self._project_heights(q[i], play[i])
+            q[:, 2:] = np.clip(q[:, 2:], -play[:, None], play[:, None])
         self.ens.q[:] = q
         self.ens.dq[:] = self._dq_of(rates)
+
+    def _project_heights(self, q, play):
+        """The coordinates q (n,) moved to the nearest state (in the node heights, least
+        squares, linearised at q) whose relative hinge angles are within +-play (rad).
+
+        Clipping an angle alone would move every node beyond that hinge by up to
+        ``l * excess`` (a rigid rotation of the rest of the chain): 0.1-1 m of spread
+        made by one analysis in the model-error experiments of docs/estimation.md. The
+        projection instead spreads the correction over the unbounded z1, th1 and the free
+        hinges, moving the analysed heights as little as the stops allow."""
+        l = self.l
+        th = np.cumsum(q[1:])                                   # (N,) pontoon pitch
+        # J[j, m] = dz_j / dq_m: z_j = z1 - l sum_{k<j} sin th_k, th_k = th1 + sum a_{2..k+1}
+        c = np.cos(th)
+        dth = np.tril(np.ones((self.N, self.N)))                 # dth_k / dq_{m+1}
+        J = np.zeros((self.N + 1, q.size))
+        J[:, 0] = 1.0
+        J[1:, 1:] = -l * np.cumsum(c[:, None] * dth, axis=0)
+        lo = np.r_[-np.inf, -np.inf, np.full(q.size - 2, -play) - q[2:]]
+        hi = np.r_[np.inf, np.inf, np.full(q.size - 2, play) - q[2:]]
+        sol = lsq_linear(J, np.zeros(self.N + 1), bounds=(lo, hi), method='bvls')
+        return q + sol.x
 
     def _floor_spread(self, lp):
         """Members' log-parameters (M, 4) with each spread held at least
@@ -261,7 +293,7 @@ class TwinEstimator:
         kw = {'damping_scale': np.clip(p[:, 2], 1e-3, 1e3),
               'added_mass_scale': np.clip(p[:, 3], 1e-3, 1e3)}
         if self.model.has_stops:
-            kw['hinge_play_m'] = np.clip(p[:, 1], 1e-5, math.pi / 4)
+            kw['hinge_play_m'] = self._engine_play = np.clip(p[:, 1], 1e-5, math.pi / 4)
         self.par = member_params(self.model, self.M, **kw)
         self._t_params = self.t
 
@@ -327,11 +359,11 @@ class TwinEstimator:
         fixed = ~self._estimated
         Xa[:, 2 * n1:][:, fixed] = X[:, 2 * n1:][:, fixed]
         self.log_params = self._floor_spread(Xa[:, 2 * n1:])
+        if self._estimated[1:].any() and self.t - self._t_params >= s.param_refresh_s:
+            self._refresh_params()
         self._set_nodes(Xa[:, :n1], Xa[:, n1:2 * n1])
         self.ens.vehicles[:, 0, VM] = np.exp(self.log_params[:, 0])
         self._dq_analysis = self.ens.dq.copy()
-        if self.t - self._t_params >= s.param_refresh_s:
-            self._refresh_params()
         self.nis.update(an)
         return an
 
