@@ -120,3 +120,59 @@ def test_estimate_command_on_a_sensor_bag(tmp_path, capsys):
     assert main(['estimate', cfg, str(bad), '--csv', str(tmp_path / 'x.csv')]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and 'estimate: error:' in err[0], err
+
+
+def test_hinges_past_the_play_are_projected_not_clipped(small):
+    """Analysed node heights whose hinge angles exceed the play (up to 2x) are mapped to the
+    feasible state nearest in the heights: every relative angle within the play, the
+    height misfit within 1 % of an independent nonlinear bounded least-squares solve on
+    the exact chain geometry (scipy least_squares on node_state; the projection solves a
+    problem linearised at the analysed angles) and its heights within 0.5 mm of that
+    solve's, and moved far less than by clipping the angles alone (which
+    rotates the rest of the chain)."""
+    from scipy.optimize import least_squares
+    prior, layout, _ = small
+    est = TwinEstimator(prior, layout, EstimatorSettings(members=2, **FIXED))
+    play = prior.hinge_play
+    q0 = est.ens.q[0].copy()
+    q0[2:] += np.array([2.0, -1.5, 1.8, 0.5]) * play
+    est.ens.q[:] = q0
+    target = est.node_state()[0][0]
+
+    def heights(q):
+        est.ens.q[:] = q
+        return est.node_state()[0][0]
+
+    proj = est._project_heights(q0.copy(), play)
+    assert np.all(np.abs(proj[2:]) <= play * (1 + 1e-9))
+    lo = np.r_[-np.inf, -np.inf, np.full(q0.size - 2, -play)]
+    hi = np.r_[np.inf, np.inf, np.full(q0.size - 2, play)]
+    ref = least_squares(lambda q: heights(q) - target, np.clip(q0, lo, hi), bounds=(lo, hi),
+                        xtol=1e-14, ftol=1e-14, gtol=1e-14).x
+    misfit_proj = np.linalg.norm(heights(proj) - target)
+    misfit_ref = np.linalg.norm(heights(ref) - target)
+    assert misfit_proj <= 1.01 * misfit_ref, (misfit_proj, misfit_ref)
+    np.testing.assert_allclose(heights(proj), heights(ref), rtol=0, atol=5e-4)
+    clipped = q0.copy()
+    clipped[2:] = np.clip(clipped[2:], -play, play)
+    moved_proj = np.abs(heights(proj) - target).max()
+    moved_clip = np.abs(heights(clipped) - target).max()
+    assert moved_proj < 0.2 * moved_clip, (moved_proj, moved_clip)
+
+
+def test_estimated_play_keeps_members_within_the_engine_stops(small):
+    """With the hinge play estimated, after every analysis each member's relative hinge
+    angles are within the play its engine steps with (the parameters reach the engine at
+    every analysis: the engine's P_ALPHA0 equals the clipped estimate), so no analysis
+    leaves a hinge past a stop for the next step to hit."""
+    from floating_bridge_twin.core.engines import fast_layout as fl
+    prior, layout, truth = small
+    t, y = readings_table(layout, truth.imu, truth.gnss)
+    est = TwinEstimator(prior, layout, EstimatorSettings(members=6, seed=3),
+                        vehicle_x_m=-3.0, vehicle_speed_m_s=6.0)
+    for k in range(0, int(np.searchsorted(t, 1.0)), 5):
+        est.forecast_to(t[k], vehicle_x_m=-3.0 + 6.0 * est.t, vehicle_speed_m_s=6.0)
+        est.assimilate(y[k])
+        play = np.exp(est.log_params[:, 1])
+        np.testing.assert_allclose(est.par[:, fl.P_ALPHA0], np.clip(play, 1e-5, np.pi / 4))
+        assert np.all(np.abs(est.ens.q[:, 2:]) <= est.par[:, fl.P_ALPHA0][:, None] + 1e-12)
