@@ -22,12 +22,17 @@ Node heights, not the coordinates ``(z1, th1, a2..aN)``, are analysed: a node he
 local (an IMU's tilt and acceleration depend on the two nodes of its pontoon), while z1 and
 th1 move the whole chain, so localising them would cut correlations the physics has. The
 map is exact both ways (``z_{k+1} = z_k - l sin th_k``, ``w_{k+1} = w_k - l cos th_k om_k``);
-after the analysis each member's relative hinge angles are clipped to its own play (a
-hinge cannot be past its stop). The vehicle mass is localised at the vehicle, so before it
+after the analysis a member whose relative hinge angles exceed its play (a hinge cannot be
+past its stop) is moved to the nearest state, in the node heights, that respects them
+(:meth:`TwinEstimator._project_heights`, bounded least squares): clipping the angles alone
+rotates the whole chain beyond the hinge, and that made 0.1-1 m of spread per analysis
+under model error (docs/estimation.md). The vehicle mass is localised at the vehicle, so before it
 drives on (and far from it) the sensors do not change it through sampling noise. The
 positive parameters are analysed as logarithms (log-normal priors, positive members) and
 walk randomly between analyses (``ln p += N(0, walk^2 dt)``); the members' engine
-parameters are rebuilt from them every ``param_refresh_s`` (:func:`member_params`).
+parameters are rebuilt from them every ``param_refresh_s`` (:func:`member_params`; 0, the
+default: at every analysis, so the play a member's hinges are held to is the play its
+engine steps with).
 
 Sensor health: a sensor with no reading for ``stale_after_s`` (at least 1.5 of its sample
 periods) is reported stale, for ``dead_after_s`` dead (:data:`~floating_bridge_twin.analysis.estimation.enkf.OBS_STALE`,
@@ -72,7 +77,8 @@ class EstimatorSettings:
     walk (1/sqrt(s)); state_spread_m: initial spread of the node heights (m);
     velocity_noise_m_s: additive noise on the node velocities at each analysis (m/s per
     sqrt(s)), the model error the parameters do not cover; param_spread_floor: the least
-    spread of each log-parameter, as a fraction of its prior's; param_refresh_s (s);
+    spread of each log-parameter, as a fraction of its prior's; param_refresh_s (s, >= 0;
+    0: at every analysis);
     stale_after_s, dead_after_s (s): sensor health thresholds; analysis_every: analyse
     every so many sample times (the others are forecast only: consecutive IMU readings
     share their representation error, and analysing each over-counts it); accel_window: the predicted
