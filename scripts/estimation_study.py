@@ -13,12 +13,15 @@ data. The prior twin is the scenario with a 50 t vehicle; the truths:
   mass only (play, damping and added mass held at the prior's);
 - ``mass_only``: the prior model but a 65 t vehicle; the filter estimates the mass only;
 - ``mass_only_dead``: as ``mass_only`` with the IMU of pontoon 7 silent from the start;
-- ``mass_only_dropout``: as ``mass_only`` with 10 % of the IMU messages lost.
+- ``mass_only_dropout``: as ``mass_only`` with 10 % of the IMU messages lost;
+- ``model_error+-20_seed1/2``: the model-error cases with other filter seeds (5 elsewhere).
 
 Writes docs/figures/estimation_mass.png, docs/figures/estimation_rms.png and
 docs/estimation_study.json, and prints the table of docs/estimation.md.
 
     nice -n 10 .venv/bin/python scripts/estimation_study.py [--members 32] [--seconds 8]
+
+(~6 min under load ~7.)
 """
 
 from __future__ import annotations
@@ -59,7 +62,13 @@ def cases(prior):
             ('model_error+20_mass_only', model_error(1.2), FIXED, {}),
             ('mass_only', mass, FIXED, {}),
             ('mass_only_dead', mass, FIXED, {'dead': 7}),
-            ('mass_only_dropout', mass, FIXED, {'dropout': 0.1})]
+            ('mass_only_dropout', mass, FIXED, {'dropout': 0.1}),
+            # the same truths, other seeds of the filter's random streams (initial members,
+            # random walks): how much the model-error results depend on the draw
+            ('model_error+20_seed1', model_error(1.2), {}, {'seed': 1}),
+            ('model_error+20_seed2', model_error(1.2), {}, {'seed': 2}),
+            ('model_error-20_seed1', model_error(0.8), {}, {'seed': 1}),
+            ('model_error-20_seed2', model_error(0.8), {}, {'seed': 2})]
 
 
 def main() -> None:
@@ -85,7 +94,8 @@ def main() -> None:
             j = imus.index(opts['dead'])
             y[:, 3 * j:3 * j + 3] = np.nan
         res = run_estimator(prior, layout, t, y, vehicle=lambda s: (START_X + SPEED * s, SPEED),
-                            settings=EstimatorSettings(members=args.members, seed=5,
+                            settings=EstimatorSettings(members=args.members,
+                                                       seed=opts.get('seed', 5),
                                                        mass_prior_kg=PRIOR_T, **fixed))
         sc = score(res, truth.result.t, truth.result.disp, layout, true_mass_kg=TRUE_T,
                    entry_time_s=-START_X / SPEED, open_loop_nodes=ol.disp)
@@ -95,6 +105,8 @@ def main() -> None:
         results[name] = sc
         truth_on = on_time_base(truth.result.t, truth.result.disp, res.t)
         ol_on = on_time_base(truth.result.t, ol.disp, res.t)
+        if 'seed' in opts:
+            continue                        # in the table and the JSON, not the figures
         tracks[name] = (res.t, res.params_mean[:, 0], res.params_std[:, 0],
                         np.sqrt(np.mean((res.mean_m - truth_on) ** 2, axis=1)),
                         np.sqrt(np.mean((ol_on - truth_on) ** 2, axis=1)),
