@@ -109,7 +109,7 @@ class EstimatorSettings:
     stale_after_s: float = 0.1
     dead_after_s: float = 1.0
     accel_window: str = 'interval'
-    param_spread_floor: float = 0.3
+    param_spread_floor: float = 0.15
     analysis_every: int = 5
     accel_repr_m_s2: float = 0.5
     gyro_repr_rad_s: float = 0.01
