@@ -14,6 +14,8 @@ data. The prior twin is the scenario with a 50 t vehicle; the truths:
 - ``mass_only``: the prior model but a 65 t vehicle; the filter estimates the mass only;
 - ``mass_only_dead``: as ``mass_only`` with the IMU of pontoon 7 silent from the start;
 - ``mass_only_dropout``: as ``mass_only`` with 10 % of the IMU messages lost;
+- ``model_error+20_dead`` / ``_dropout``: the model-error truth with pontoon 7's IMU silent /
+  10 % of the IMU messages lost;
 - ``model_error+-20_seed1/2``: the model-error cases with other filter seeds (5 elsewhere).
 
 Writes docs/figures/estimation_mass.png, docs/figures/estimation_rms.png and
@@ -21,7 +23,7 @@ docs/estimation_study.json, and prints the table of docs/estimation.md.
 
     nice -n 10 .venv/bin/python scripts/estimation_study.py [--members 32] [--seconds 8]
 
-(~6 min under load ~7.)
+(~8 min under load ~7.)
 """
 
 from __future__ import annotations
@@ -63,6 +65,8 @@ def cases(prior):
             ('mass_only', mass, FIXED, {}),
             ('mass_only_dead', mass, FIXED, {'dead': 7}),
             ('mass_only_dropout', mass, FIXED, {'dropout': 0.1}),
+            ('model_error+20_dead', model_error(1.2), {}, {'dead': 7}),
+            ('model_error+20_dropout', model_error(1.2), {}, {'dropout': 0.1}),
             # the same truths, other seeds of the filter's random streams (initial members,
             # random walks): how much the model-error results depend on the draw
             ('model_error+20_seed1', model_error(1.2), {}, {'seed': 1}),
