@@ -29,7 +29,7 @@ import numpy as np
 from floating_bridge_twin.runtime import twin as runtime_twin
 from floating_bridge_twin.core.engines import step
 from floating_bridge_twin.core.model import BridgeModel
-from floating_bridge_twin.analysis.prediction import advise, predict
+from floating_bridge_twin.analysis.prediction import advise, predict, run_to_end
 from floating_bridge_twin.analysis.simulate import simulate
 
 REF = 'msg_config/reference_50t.yaml'
@@ -95,14 +95,6 @@ def main() -> None:
     ensemble_vs_bisection(m, a.repeat)
 
 
-def _run(gen):
-    try:
-        while True:
-            next(gen)
-    except StopIteration as done:
-        return done.value
-
-
 def ensemble_vs_bisection(m, repeat):
     """The ensemble advice against the old bisection, same run (module doc)."""
     import os
@@ -127,7 +119,7 @@ def ensemble_vs_bisection(m, repeat):
             cpu, wall = [], []
             for _ in range(max(repeat // 2, 1)):
                 t0, c0 = time.perf_counter(), time.process_time()
-                res = _run(fn(*args))
+                res = run_to_end(fn(*args))
                 cpu.append(time.process_time() - c0)
                 wall.append(time.perf_counter() - t0)
             out[label] = (min(cpu), min(wall), res)

@@ -19,6 +19,7 @@ import pytest
 
 from floating_bridge_twin.analysis import prediction as P
 from floating_bridge_twin.analysis.crossing import NORMAL, ClassLimits
+from floating_bridge_twin.analysis.prediction import run_to_end
 from floating_bridge_twin.analysis.prediction_ensemble import predict_members
 from floating_bridge_twin.analysis.simulate import simulate
 from floating_bridge_twin.core.engines import fast
@@ -40,14 +41,6 @@ def bridge():
     return m, tbl, st_in, st_on
 
 
-def _run(gen):
-    try:
-        while True:
-            next(gen)
-    except StopIteration as done:
-        return done.value
-
-
 def test_ensemble_members_equal_one_prediction_per_speed(bridge):
     """Five speeds as ensemble members (none dropped), with crossing classes and the static
     table: each member's accumulation, where and when, per-node accumulation, end position,
@@ -56,10 +49,10 @@ def test_ensemble_members_equal_one_prediction_per_speed(bridge):
     m, tbl, _, st = bridge
     lim = ClassLimits(excess_ahead_m=(0.01, 0.03, 0.06))
     speeds = [2.0, 5.0, 9.0, 12.0, 16.0]
-    got = _run(predict_members(m, st, speeds, 0.8, 30.0, 0.004, tbl, lim, keep=range(5)))
+    got = run_to_end(predict_members(m, st, speeds, 0.8, 30.0, 0.004, tbl, lim, keep=range(5)))
     classes = []
     for v, g in zip(speeds, got):
-        p = _run(P._predict_gen(m, st, v, 0.8, 30.0, 0.004, tbl, lim))
+        p = run_to_end(P._predict_gen(m, st, v, 0.8, 30.0, 0.004, tbl, lim))
         assert g['steps'] == p.steps == 200
         assert g['crossing_class'] == p.crossing_class and g['reason'] == p.reason, v
         assert g['accumulation_m'] == pytest.approx(p.accumulation_m, abs=1e-12)
@@ -86,8 +79,8 @@ def test_ensemble_advice_agrees_with_the_bisection_within_tol(bridge, case):
     else:
         st, thr, table, lim = st_on, 0.04, None, None
     args = P._advice_args(m, st, thr, 1.0, 14.0, 1.0, 30.0, 0.004, tol, 0.002, table, lim)
-    ens = _run(P._advise_gen(*args))
-    bis = _run(P._bisect_gen(*args))
+    ens = run_to_end(P._advise_gen(*args))
+    bis = run_to_end(P._bisect_gen(*args))
     assert ens.feasible == bis.feasible
     assert abs(ens.advised_speed_m_s - bis.advised_speed_m_s) <= tol, (ens, bis)
     assert ens.predicted_at_current_m == bis.predicted_at_current_m

@@ -66,7 +66,7 @@ from floating_bridge_twin.analysis.accumulation import AccumulationTracker
 from floating_bridge_twin.core.state import State, equilibrium_node_height
 
 __all__ = ['Prediction', 'Advice', 'predict', 'advise', 'AdviceJob', 'prediction_steps',
-           'table_for', 'cached_table']
+           'table_for', 'cached_table', 'run_to_end']
 
 
 @dataclass(frozen=True)
@@ -194,12 +194,18 @@ def predict(model, state: State, *, speed_m_s: float | None = None, horizon_s: f
         gen = predict_members(model, state, [v], horizon_s, lookahead_m, dt_s, keep=(0,))
     else:
         gen = _predict_gen(model, state, v, horizon_s, lookahead_m, dt_s)
+    res = run_to_end(gen)
+    return Prediction(**res[0]) if isinstance(res, list) else res
+
+
+def run_to_end(gen: Generator):
+    """Run a prediction or advice generator (``_predict_gen``, ``_advise_gen``, ...) to its
+    end in one go and return its value (what :class:`AdviceJob` does in time slices)."""
     try:
         while True:
             next(gen)
     except StopIteration as done:
-        res = done.value
-    return Prediction(**res[0]) if isinstance(res, list) else res
+        return done.value
 
 
 def _advice_result(model, state, threshold_m, floor_m_s, preds, p_top, ok, adv, p_adv,

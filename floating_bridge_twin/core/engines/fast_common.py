@@ -7,7 +7,10 @@ per-link recursion and :func:`fast_qp.project`) and the ``hydro.model: bem`` ker
   correction of the free velocity, its tolerance scale, and whether the free velocity
   already satisfies them with no stop held (the QP's shortcut);
 - :func:`no_stops`: the step's velocity when no hinge stop acts;
-- :func:`advance_positions`: ``q_out = q + dt v_next`` and the finiteness check.
+- :func:`advance_positions`: ``q_out = q + dt v_next`` and the finiteness check;
+- :func:`advance_vehicles`: the vehicles' constant-acceleration advance after a step (as
+  ``engines.commit``), for the compiled loops of :mod:`fast_crossing` and
+  :mod:`fast_ensemble`.
 
 Same arithmetic, in the same order, as the code they replace, so the coefficient path stays
 bit-identical (test/test_golden.py).
@@ -21,7 +24,7 @@ from numba import njit
 
 from floating_bridge_twin.core.engines.fast_layout import NOT_FINITE, OK
 
-__all__ = ['stop_bounds', 'no_stops', 'advance_positions']
+__all__ = ['stop_bounds', 'no_stops', 'advance_positions', 'advance_vehicles']
 
 
 @njit(cache=True)
@@ -63,3 +66,16 @@ def advance_positions(q, v_next, dt, q_out):
         if not (math.isfinite(q_out[i]) and math.isfinite(v_next[i])):
             return NOT_FINITE
     return OK
+
+
+@njit(cache=True)
+def advance_vehicles(veh, k, dt):
+    """The first k rows of the vehicle table veh (K, 5) [x m, speed m/s, accel m/s^2, ...]
+    advanced by dt (s) at constant acceleration: ``x += v dt + a dt^2 / 2``, ``v += a dt``
+    (the arithmetic of ``engines.commit``, so compiled and Python loops agree bit for bit)."""
+    for r in range(k):
+        x = veh[r, 0]
+        v = veh[r, 1]
+        a = veh[r, 2]
+        veh[r, 0] = x + v * dt + 0.5 * a * dt * dt
+        veh[r, 1] = v + a * dt

@@ -30,6 +30,7 @@ import math
 import numpy as np
 from numba import njit
 
+from floating_bridge_twin.core.engines.fast_common import advance_vehicles
 from floating_bridge_twin.core.engines.fast_layout import OK, P_L
 from floating_bridge_twin.core.engines.fast_step_kernel import step_kernel
 
@@ -77,9 +78,7 @@ def crossing_kernel(par, q, dq, side, imp, veh, dt, clock, counts, i0, i1, keep_
         for j in range(n):
             q[j] = q_out[j]
             dq[j] = dq_out[j]
-        for r in range(K):
-            veh[r, 0] = veh[r, 0] + veh[r, 1] * dt + 0.5 * veh[r, 2] * dt * dt
-            veh[r, 1] = veh[r, 1] + veh[r, 2] * dt
+        advance_vehicles(veh, K, dt)
         t = t + dt
         counts[0] += 1
         if stops > counts[1]:

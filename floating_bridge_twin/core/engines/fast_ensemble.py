@@ -15,6 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
+from floating_bridge_twin.core.engines.fast_common import advance_vehicles
 from floating_bridge_twin.core.engines.fast_layout import OK, P_L, workspace
 from floating_bridge_twin.core.engines.fast_step_kernel import step_in_workspace
 
@@ -51,12 +52,7 @@ def ensemble_kernel(par, q, dq, side, imp, veh, nveh, t, steps, dt, status, stat
         for j in range(h):
             side[m, j] = side_out[j]
             imp[m, j] = imp_out[j]
-        for r in range(k):
-            x = veh[m, r, 0]
-            v = veh[m, r, 1]
-            a = veh[m, r, 2]
-            veh[m, r, 0] = x + v * dt + 0.5 * a * dt * dt
-            veh[m, r, 1] = v + a * dt
+        advance_vehicles(veh[m], k, dt)
         t[m] = t[m] + dt
         steps[m] += 1
     return failed
@@ -225,12 +221,7 @@ def predict_kernel(par, q, dq, side, imp, veh, nveh, t, steps, dt, nsteps, i0, n
             for j in range(n):
                 q[m, j] = q_out[j]
                 dq[m, j] = dq_out[j]
-            for r in range(k):
-                x = veh[m, r, 0]
-                v = veh[m, r, 1]
-                a = veh[m, r, 2]
-                veh[m, r, 0] = x + v * dt + 0.5 * a * dt * dt
-                veh[m, r, 1] = v + a * dt
+            advance_vehicles(veh[m], k, dt)
             t[m] = t[m] + dt
             steps[m] += 1
             # node heights and pitches (as prediction.py: cumulative sums)
