@@ -166,12 +166,8 @@ class SensorAssimilator:
         est = self.est
         post = est.posterior()
         u, _ = est.node_state()
-        rates = est._rates(est.ens.dq)
-        keep_q, keep_dq = est.ens.q.copy(), est.ens.dq.copy()
-        est._set_nodes(u.mean(axis=0)[None].repeat(est.M, 0), rates.mean(axis=0)[None]
-                       .repeat(est.M, 0))
-        q_mean = est.ens.q[0].copy()
-        est.ens.q[:], est.ens.dq[:] = keep_q, keep_dq
+        play = est._engine_play[:1] if self.model.has_stops else None   # member 0's, as before
+        q_mean = est.coordinates_of(u.mean(axis=0)[None], play)[0]
         above = 0
         for i in range(est.M):
             m = measure_deck(self.model, est.ens.q[i], est.ens.stop_side[i], vehicle_x_m,

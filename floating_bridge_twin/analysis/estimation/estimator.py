@@ -238,9 +238,16 @@ class TwinEstimator:
         return dq
 
     def _set_nodes(self, u, rates):
-        """Members' q from node displacements u (M, N+1) m (the exact inverse of the
-        heights of :meth:`node_state`; relative angles clipped to each member's play) and
-        dq from the rates (w_0, om_k) (M, N+1)."""
+        """Members' q from node displacements u (M, N+1) m (:meth:`coordinates_of`, with
+        each member's engine play) and dq from the rates (w_0, om_k) (M, N+1)."""
+        self.ens.q[:] = self.coordinates_of(u, self._engine_play if self.model.has_stops
+                                            else None)
+        self.ens.dq[:] = self._dq_of(rates)
+
+    def coordinates_of(self, u, play):
+        """Coordinates q (R, n) of node displacements u (R, N+1) m: the exact inverse of the
+        heights of :meth:`node_state`, a row whose relative angles pass its play (R,) rad
+        moved by :meth:`_project_heights` and clipped (``play`` None: no stops)."""
         l = self.l
         z = u + self.z_eq
         th = np.arcsin(np.clip(-(z[:, 1:] - z[:, :-1]) / l, -0.999, 0.999))
@@ -248,17 +255,15 @@ class TwinEstimator:
         q[:, 0] = z[:, 0]
         q[:, 1] = th[:, 0]
         q[:, 2:] = np.diff(th, axis=1)
-        if self.model.has_stops:
+        if play is not None:
             # the play the engine steps with (not the analysed log-parameter, which reaches
             # the engine only at the next refresh): a hinge past its engine stop is hit by
             # a spurious impulse at the next step
-            play = self._engine_play
             out = np.flatnonzero(np.any(np.abs(q[:, 2:]) > play[:, None], axis=1))
             for i in out:
                 q[i] = self._project_heights(q[i], play[i])
             q[:, 2:] = np.clip(q[:, 2:], -play[:, None], play[:, None])
-        self.ens.q[:] = q
-        self.ens.dq[:] = self._dq_of(rates)
+        return q
 
     def _project_heights(self, q, play):
         """The coordinates q (n,) moved to the nearest state (in the node heights, least
