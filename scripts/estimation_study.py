@@ -45,6 +45,9 @@ from floating_bridge_twin.core.config import config_dir
 from floating_bridge_twin.core.model import BridgeModel
 
 ROOT = Path(__file__).resolve().parents[1]
+#: The prior twin's scenario: a coefficient-water config (the ensemble kernel refuses bem
+#: water). The one place the study names it.
+PRIOR_CONFIG = 'reference_50t.yaml'
 FIXED = dict(play_prior_rel=0.0, play_walk=0.0, damping_prior_rel=0.0, damping_walk=0.0,
              added_mass_prior_rel=0.0, added_mass_walk=0.0)
 SPEED, START_X, PRIOR_T, TRUE_T = 6.0, -6.0, 50000.0, 65000.0
@@ -79,15 +82,22 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--members', type=int, default=32)
     ap.add_argument('--seconds', type=float, default=8.0)
-    ap.add_argument('--only', help='run one case (name)')
+    ap.add_argument('--only', help='run only these cases (comma-separated names); the '
+                    'docs JSON and figures are then not written')
+    ap.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
+                    help='an EstimatorSettings field (filter.<field> for FilterSettings) '
+                    'for every case, e.g. --set param_spread_floor=0.1 (trials)')
+    ap.add_argument('--json', help='also write the results to this JSON file')
     args = ap.parse_args()
-    prior = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml').replace(
+    only = set(args.only.split(',')) if args.only else None
+    overrides, filt = _overrides(args.set)
+    prior = BridgeModel.from_yaml(config_dir() / PRIOR_CONFIG).replace(
         vehicle_speed=SPEED, vehicle_start_x=START_X, vehicle_mass=PRIOR_T)
     imus = (0, 4, 7, 10, 14)
     ol = simulate(prior, duration_s=args.seconds)
     results, tracks = {}, {}
     for name, truth_model, fixed, opts in cases(prior):
-        if args.only and name != args.only:
+        if only is not None and name not in only:
             continue
         layout = SensorLayout(imu_pontoons=imus, timestamp_jitter_s=0.0005,
                               dropout_probability=opts.get('dropout', 0.0))
@@ -100,13 +110,16 @@ def main() -> None:
         res = run_estimator(prior, layout, t, y, vehicle=lambda s: (START_X + SPEED * s, SPEED),
                             settings=EstimatorSettings(members=args.members,
                                                        seed=opts.get('seed', 5),
-                                                       mass_prior_kg=PRIOR_T, **fixed))
+                                                       mass_prior_kg=PRIOR_T,
+                                                       **{**overrides, **fixed}, **filt))
         sc = score(res, truth.result.t, truth.result.disp, layout, true_mass_kg=TRUE_T,
                    entry_time_s=-START_X / SPEED, open_loop_nodes=ol.disp)
         sc['excluded'] = res.excluded
         sc['data_s'] = float(t[-1])
         sc['case_wall_s'] = time.perf_counter() - t0
         results[name] = sc
+        print(name, json.dumps({k: v for k, v in sc.items() if k != 'measured_nodes'}),
+              flush=True)
         truth_on = on_time_base(truth.result.t, truth.result.disp, res.t)
         ol_on = on_time_base(truth.result.t, ol.disp, res.t)
         if 'seed' in opts:
@@ -115,14 +128,35 @@ def main() -> None:
                         np.sqrt(np.mean((res.mean_m - truth_on) ** 2, axis=1)),
                         np.sqrt(np.mean((ol_on - truth_on) ** 2, axis=1)),
                         np.sqrt(np.mean(res.std_m ** 2, axis=1)))
-        print(name, json.dumps({k: v for k, v in sc.items() if k != 'measured_nodes'}),
-              flush=True)
     out = ROOT / 'docs' / 'estimation_study.json'
-    if not args.only:
+    if args.json:
+        Path(args.json).write_text(json.dumps({'members': args.members, 'set': args.set,
+                                               'cases': results}, indent=1, default=str))
+    if not args.only and not args.set:
         out.write_text(json.dumps({'members': args.members, 'seconds': args.seconds,
                                    'cases': results}, indent=1, default=str) + '\n')
         _figures(tracks)
     _table(results)
+
+
+def _overrides(items):
+    """``--set`` items -> (EstimatorSettings keywords, {'filter': FilterSettings} or {})."""
+    import dataclasses
+
+    import yaml
+
+    from floating_bridge_twin.analysis.estimation.enkf import FilterSettings
+    est, filt = {}, {}
+    for item in items:
+        key, sep, value = item.partition('=')
+        if not sep:
+            raise SystemExit(f'--set {item!r}: want KEY=VALUE')
+        (filt if key.startswith('filter.') else est)[key.removeprefix('filter.')] = \
+            yaml.safe_load(value)
+    if not filt:
+        return est, {}
+    base = EstimatorSettings().filter
+    return est, {'filter': dataclasses.replace(base, **filt)}
 
 
 def _figures(tracks) -> None:

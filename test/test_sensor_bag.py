@@ -76,15 +76,16 @@ def truth():
 
 
 def test_truth_history_is_simulate_and_clean_readings_match_it(truth):
-    """The truth history equals simulate()'s (same model, start and duration, 1e-12 m); the
+    """The truth history equals simulate()'s bit for bit (same model, start and duration:
+    run_truth is simulate's loop with the sampler as observer, this the compiled loop); the
     clean IMU readings match finite differences of that history (pitch rate to 1e-6
     rad/s, vertical specific force to 5e-3 m/s^2 + 1e-3 of the centroid's vertical
     acceleration, which reaches > 0.2 m/s^2); clean GNSS heights are the mid-chord heights (deck on the hinge line)."""
     model, res = truth.model, truth.result
     ref = simulate(model, duration_s=3.0)
-    np.testing.assert_allclose(res.disp, ref.disp, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(res.disp, ref.disp)
     np.testing.assert_array_equal(res.t, ref.t)
-    np.testing.assert_allclose(res.vehicle_x, ref.vehicle_x, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(res.vehicle_x, ref.vehicle_x)
     amax = _check_clean_against_history(model, res.t, res.disp, truth.imu.t_s, truth.imu.clean,
                                         truth.imu.pontoons, atol_a=5e-3)
     assert amax > 0.2                   # the crossing moves the bridge: not a trivial case

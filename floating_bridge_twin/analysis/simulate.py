@@ -26,7 +26,13 @@ from floating_bridge_twin.core.engines import ensure_loaded, step
 from floating_bridge_twin.core.state import State, equilibrium_state, node_displacements
 
 __all__ = ['SimulationResult', 'simulate', 'default_duration', 'write_csv', 'parse_vehicles',
-           'PROGRESS_EVERY_STEPS', 'compiled_loop']
+           'PROGRESS_EVERY_STEPS', 'compiled_loop', 'StepObserver']
+
+#: ``observer(i, state, ddq)``, called by :func:`simulate` after step i (1..n_steps) with
+#: the state at its end (``t`` s, ``q`` (n,), ``dq`` (n,), ``vehicle_x`` m, ...; read it,
+#: do not change it) and ``ddq`` (n,), the step's mean acceleration ``(dq_after -
+#: dq_before) / dt`` (hinge-stop impulses included).
+StepObserver = Callable[[int, State, np.ndarray], None]
 
 #: simulate() reports progress every this many steps.
 PROGRESS_EVERY_STEPS = 1000
@@ -97,7 +103,8 @@ def simulate(model, *, speed_m_s: float | None = None, mass_kg: float | None = N
              schedule: Callable[[float], tuple[float, float, float] | None] | None = None,
              keep_history: bool = True, vehicles=None,
              progress: Callable[[float], None] | None = None,
-             compiled: bool | None = None) -> SimulationResult:
+             compiled: bool | None = None,
+             observer: StepObserver | None = None) -> SimulationResult:
     """Run one crossing with fixed steps of ``model.dt``.
 
     speed (m/s), mass (kg), start_x (m) default to the model's vehicle section;
@@ -110,13 +117,20 @@ def simulate(model, *, speed_m_s: float | None = None, mass_kg: float | None = N
     ``compiled``: None (default) runs the steps in the compiled crossing loop where it
     applies (:func:`compiled_loop`), False in the Python loop (same results bit for bit;
     the independent check), True requires the compiled loop.
+    ``observer`` (:data:`StepObserver`): sees every step's state (the sensor sampler of
+    the truth runs); it runs the Python loop (the compiled loop has no per-step call
+    back), whose results are the compiled loop's bit for bit.
     """
     if compiled not in (None, True, False):
         raise InputError(f'compiled must be None, True or False, got {compiled!r}')
-    if compiled and not compiled_loop(model, schedule):
-        raise InputError(f'compiled=True needs solver.engine fast, hydro.model coefficients '
-                         f'and no schedule, got engine {model.engine!r}, hydro.model '
-                         f'{model.hydro_model!r}, schedule {"set" if schedule else "none"}')
+    if observer is not None and not callable(observer):
+        raise InputError(f'observer must be a callable (i, state, ddq), got {observer!r}')
+    if compiled and (observer is not None or not compiled_loop(model, schedule)):
+        raise InputError(f'compiled=True needs solver.engine fast, hydro.model coefficients, '
+                         f'no schedule and no observer, got engine {model.engine!r}, '
+                         f'hydro.model {model.hydro_model!r}, schedule '
+                         f'{"set" if schedule else "none"}, observer '
+                         f'{"set" if observer is not None else "none"}')
     convoy = None
     if vehicles is not None:
         convoy = parse_vehicles(vehicles, model, model.vehicle_speed if speed_m_s is None
@@ -151,12 +165,12 @@ def simulate(model, *, speed_m_s: float | None = None, mass_kg: float | None = N
     acc.update(disp, state.vehicle_x, 0.0)
     t_hist[0], x_hist[0], d_hist[0] = 0.0, state.vehicle_x, disp
     wall0 = time.perf_counter()
-    if compiled is not False and compiled_loop(model, schedule):
+    if compiled is not False and observer is None and compiled_loop(model, schedule):
         disp, max_stops = _compiled_loop(model, state, acc, n_steps, keep_history,
                                          (t_hist, x_hist, d_hist), progress)
     else:
         disp, max_stops = _python_loop(model, state, acc, n_steps, keep_history,
-                                       (t_hist, x_hist, d_hist), progress, schedule)
+                                       (t_hist, x_hist, d_hist), progress, schedule, observer)
     wall = time.perf_counter() - wall0
     if not keep_history:
         t_hist[0], x_hist[0], d_hist[0] = state.t, state.vehicle_x, disp
@@ -194,19 +208,26 @@ def compiled_loop(model, schedule=None) -> bool:
     return schedule is None and model.engine == 'fast' and model.hydro_model != 'bem'
 
 
-def _python_loop(model, state, acc, n_steps, keep_history, hist, progress, schedule):
-    """Steps 1..n_steps in Python: schedule, step, displacements, tracker, history.
-    Returns (last displacements (N+1,) m, most hinges at their stops)."""
+def _python_loop(model, state, acc, n_steps, keep_history, hist, progress, schedule,
+                 observer=None):
+    """Steps 1..n_steps in Python: schedule, step, observer, displacements, tracker,
+    history. Returns (last displacements (N+1,) m, most hinges at their stops)."""
     t_hist, x_hist, d_hist = hist
     disp = d_hist[0]
     max_stops = 0
     reported = 0
+    dt = model.dt
     for i in range(1, n_steps + 1):
         if schedule is not None:
             cmd = schedule(state.t)
             if cmd is not None:
                 state.vehicle_x, state.vehicle_speed, state.vehicle_mass = cmd
-        step(model, state)
+        if observer is not None:
+            dq_before = state.dq.copy()
+            step(model, state)
+            observer(i, state, (state.dq - dq_before) / dt)
+        else:
+            step(model, state)
         disp = node_displacements(model, state.q)
         acc.update(disp, state.vehicle_x, state.t)
         max_stops = max(max_stops, int(np.count_nonzero(state.stop_side)))

@@ -4,9 +4,9 @@
 scenario (``bridge.hinge_play``, ``hydro.heave_damping_ratio``, ``vehicle.mass`` ...), to
 a :class:`~floating_bridge_twin.core.model.BridgeModel`. :func:`run_truth` runs the
 crossing as ``simulate`` does (t = 0, the unloaded equilibrium, the vehicle at
-``vehicle.start_x`` at ``vehicle.speed``, fixed steps of ``solver.dt`` through
-``core.engines.step``), records the node displacements at every step (the history
-``simulate --csv`` writes) and samples the sensors of a :class:`SensorLayout`:
+``vehicle.start_x`` at ``vehicle.speed``, fixed steps of ``solver.dt``): it *is*
+``simulate``'s loop, with the sensor sampler as its per-step observer, so the history is
+the one ``simulate --csv`` writes; it samples the sensors of a :class:`SensorLayout`:
 
 - sample times: the steps nearest ``i / rate_hz`` (i = 1, 2, ...), the IMU at
   ``rate_hz``, the GNSS at ``gnss_rate_hz``; at each, the observation operator of
@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import math
 import re
-import time
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
@@ -32,12 +31,10 @@ import numpy as np
 import yaml
 
 from floating_bridge_twin.analysis.estimation.sensors import ObservationOperator, SensorLayout
-from floating_bridge_twin.analysis.simulate import (PROGRESS_EVERY_STEPS, SimulationResult,
-                                                    default_duration)
-from floating_bridge_twin.core.engines import step
+from floating_bridge_twin.analysis.simulate import (SimulationResult, default_duration,
+                                                    simulate)
 from floating_bridge_twin.core.errors import ConfigError, InputError
 from floating_bridge_twin.core.model import _SECTIONS, BridgeModel
-from floating_bridge_twin.core.state import equilibrium_state, node_displacements
 
 __all__ = ['TRUTH_KEYS', 'parse_truth', 'truth_model', 'SensorReadings', 'TruthRun', 'run_truth']
 
@@ -147,8 +144,12 @@ def run_truth(model: BridgeModel, layout: SensorLayout, *, seed: int = 0,
               progress: Callable[[float], None] | None = None) -> TruthRun:
     """Run the truth crossing of ``model`` and sample ``layout``'s sensors (module doc).
     duration_s (s) defaults to the crossing time plus 5 s (``simulate``'s default);
-    ``progress(dt_s)`` is told every ``PROGRESS_EVERY_STEPS`` steps how much simulated
-    time (s) has passed since its last call (a progress bar)."""
+    ``progress(dt_s)`` is told every ``simulate.PROGRESS_EVERY_STEPS`` steps how much simulated
+    time (s) has passed since its last call (a progress bar).
+
+    The crossing is :func:`~floating_bridge_twin.analysis.simulate.simulate`'s own loop
+    (its Python loop, which the per-step observer needs; bit for bit the compiled one's):
+    the sampler is its observer and keeps (q, dq, ddq) at the sample steps."""
     op = ObservationOperator(layout, model)
     v, x0 = model.vehicle_speed, model.vehicle_start_x
     if v <= 0.0:
@@ -158,30 +159,12 @@ def run_truth(model: BridgeModel, layout: SensorLayout, *, seed: int = 0,
         raise InputError(f'duration must be in (0, 86400] s, got {duration_s!r}')
     dt = model.dt
     n_steps = int(round(dur / dt))
-    state = equilibrium_state(model)
-    N1 = model.pontoons + 1
-    t_hist, x_hist, d_hist = np.empty(n_steps + 1), np.empty(n_steps + 1), np.empty((n_steps + 1, N1))
-    t_hist[0], x_hist[0], d_hist[0] = 0.0, state.vehicle_x, node_displacements(model, state.q)
     i_imu = _sample_steps(layout.rate_hz, dt, n_steps) if layout.imu_pontoons else np.zeros(0, int)
     i_gnss = (_sample_steps(layout.gnss_rate_hz, dt, n_steps) if layout.gnss_pontoons
               else np.zeros(0, int))
-    wanted = np.union1d(i_imu, i_gnss)
-    n = model.n_coordinates
-    Q, DQ, DDQ = (np.empty((wanted.size, n)) for _ in range(3))
-    j = reported = 0
-    wall0 = time.perf_counter()
-    for i in range(1, n_steps + 1):
-        dq_before = state.dq.copy()
-        step(model, state)
-        t_hist[i], x_hist[i], d_hist[i] = state.t, state.vehicle_x, node_displacements(model, state.q)
-        if j < wanted.size and wanted[j] == i:
-            Q[j], DQ[j] = state.q, state.dq
-            DDQ[j] = (state.dq - dq_before) / dt
-            j += 1
-        if progress is not None and (i % PROGRESS_EVERY_STEPS == 0 or i == n_steps):
-            progress((i - reported) * dt)
-            reported = i
-    wall = time.perf_counter() - wall0
+    sampler = _Sampler(np.union1d(i_imu, i_gnss), model.n_coordinates)
+    result = simulate(model, duration_s=dur, progress=progress, observer=sampler)
+    wanted, Q, DQ, DDQ = sampler.wanted, sampler.q, sampler.dq, sampler.ddq
     Y = op(Q, DQ, DDQ) if wanted.size else np.zeros((0, op.n_obs))
     streams = [np.random.default_rng(s) for s in np.random.SeedSequence(int(seed)).spawn(8)]
     noise, bias_sd = layout.noise_std(), layout.bias_std()
@@ -202,9 +185,21 @@ def run_truth(model: BridgeModel, layout: SensorLayout, *, seed: int = 0,
         value, valid, stamp, bias = _errors(clean, t, noise[-1:], bias_sd[-1:], layout,
                                             layout.gnss_rate_hz, streams[4:])
         gnss = SensorReadings(t, stamp, value, clean, valid, bias, layout.gnss_pontoons)
-    summary = {'run': {'duration_s': n_steps * dt, 'dt_s': dt, 'steps': n_steps,
-                       'wall_time_s': wall, 'vehicle_mass_kg': model.vehicle_mass,
-                       'vehicle_speed_m_s': v, 'vehicle_start_x_m': x0},
-               'model': model.to_dict()}
-    result = SimulationResult(t_hist, x_hist, d_hist, summary, state)
-    return TruthRun(model, layout, result, imu, gnss, int(seed), wall)
+    return TruthRun(model, layout, result, imu, gnss, int(seed),
+                    float(result.summary['run']['wall_time_s']))
+
+
+class _Sampler:
+    """The sensor sampler as a :data:`~floating_bridge_twin.analysis.simulate.StepObserver`:
+    keeps q, dq, ddq (K, n) at the steps ``wanted`` (K,) (increasing step indices)."""
+
+    def __init__(self, wanted: np.ndarray, n: int):
+        self.wanted = wanted
+        self.q, self.dq, self.ddq = (np.empty((wanted.size, n)) for _ in range(3))
+        self.j = 0
+
+    def __call__(self, i: int, state, ddq: np.ndarray) -> None:
+        j = self.j
+        if j < self.wanted.size and self.wanted[j] == i:
+            self.q[j], self.dq[j], self.ddq[j] = state.q, state.dq, ddq
+            self.j = j + 1
