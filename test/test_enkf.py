@@ -11,7 +11,8 @@ import pytest
 
 from floating_bridge_twin.analysis.estimation.enkf import (OBS_DEAD, OBS_GATED, OBS_MISSING,
                                                            OBS_STALE, OBS_USED, FilterSettings,
-                                                           NisMonitor, analyse, gaspari_cohn)
+                                                           NisMonitor, ObsErrorEstimator, analyse,
+                                                           gaspari_cohn)
 from floating_bridge_twin.core.errors import InputError
 
 
@@ -45,7 +46,8 @@ def _linear_system(n=6, p=3, seed=0):
 def test_single_analysis_is_the_kalman_update_of_the_prior_sample():
     """Without localisation, with and without inflation rho: the analysis ensemble's mean and
     covariance equal the exact Kalman update of the prior sample's mean and rho * covariance
-    (to round-off): the ETKF transform is the Kalman filter in ensemble space."""
+    (to round-off): the ETKF transform is the Kalman filter in ensemble space; the
+    residual it reports is y - H xa of that update, its prior variance diag(H rho Pb H^T)."""
     rng = np.random.default_rng(1)
     m, n, p = 9, 6, 3
     X = rng.normal(size=(m, n)) @ rng.normal(size=(n, n)) + rng.normal(size=n)
@@ -61,6 +63,9 @@ def test_single_analysis_is_the_kalman_update_of_the_prior_sample():
         assert an.dof == p and np.all(an.status == OBS_USED)
         d = y - (X @ H.T).mean(0)
         assert an.nis == pytest.approx(d @ np.linalg.solve(H @ Pb @ H.T + np.diag(r), d))
+        # the residual in observation space is y - H xa of the Kalman analysis
+        np.testing.assert_allclose(an.residual, y - H @ xa, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(an.prior_var, np.diag(H @ Pb @ H.T), rtol=1e-12)
 
 
 def _cycle(m, seed, steps=25):
@@ -107,6 +112,62 @@ def test_nis_of_a_consistent_filter_is_its_degrees_of_freedom():
     M = 64 (the standard error of that ratio here is ~0.05)."""
     ratios = [_cycle(64, s, steps=60)[2].ratio() for s in range(4)]
     assert 0.8 <= np.mean(ratios) <= 1.25, ratios
+
+
+def test_desroziers_estimate_recovers_the_true_observation_error():
+    """Desroziers et al. (2005): cycling the linear-Gaussian filter with R prescribed 9 times
+    too large (sigma x 3) and replacing R by the estimate E[(y - ya)(y - yb)] after each
+    analysis (memory 50 analyses, 200 cycles, M = 32), the estimate comes down to the true
+    variance (within -20 / +45 %; measured 1.18-1.32 of it over 4 seeds: the 32-member
+    sample covariance's error is attributed to R) and the NIS per degree of freedom of
+    the last 100 cycles is within 0.8-1.25 (measured 0.95-1.06); with R held at 9 times the
+    truth it is below 0.45 (measured 0.24-0.33: the diagnostic of a miscalibrated R, as
+    docs/estimation.md's 0.05-0.1)."""
+    F, H, Q, R = _linear_system()
+    n, p = F.shape[0], H.shape[0]
+    r_true = np.diag(R)
+    out = {}
+    for adapt in (True, False):
+        rng = np.random.default_rng(50)
+        truth = np.zeros(n)
+        X = rng.multivariate_normal(np.zeros(n), 0.01 * np.eye(n), size=32)
+        est = ObsErrorEstimator(np.zeros(p, dtype=int), memory=50.0, min_count=30.0)
+        r = 9.0 * r_true
+        late = NisMonitor()
+        for k in range(200):
+            truth = F @ truth + rng.multivariate_normal(np.zeros(n), Q)
+            y = H @ truth + rng.multivariate_normal(np.zeros(p), R)
+            X = X @ F.T + rng.multivariate_normal(np.zeros(n), Q, size=32)
+            X, an = analyse(X, X @ H.T, y, r)
+            est.update(an)
+            if adapt and not np.isnan(est.variances()[0]):
+                r = np.full(p, est.variances()[0])
+            if k >= 100:
+                late.update(an)
+        out[adapt] = (r[0] / r_true[0], late.ratio())
+    assert 0.8 < out[True][0] < 1.45, out
+    assert 0.8 <= out[True][1] <= 1.25, out
+    assert out[False][1] < 0.45, out
+
+
+def test_obs_error_estimator_classes_bounds_and_bad_input():
+    """Per class: the estimate is the memory-weighted mean of (y - ya)(y - yb) over the used
+    observations only (a gated or missing one adds nothing), NaN below min_count, clipped
+    to [lower, upper]; bad classes / memory are InputErrors naming the argument."""
+    est = ObsErrorEstimator(np.array([0, 1, 1]), memory=2.0, min_count=1.5,
+                            lower=np.array([0.0, 0.5]), upper=np.array([10.0, 3.0]))
+    from floating_bridge_twin.analysis.estimation.enkf import Analysis
+    an = Analysis(np.array([OBS_USED, OBS_USED, OBS_GATED], dtype=np.int8),
+                  np.array([2.0, 1.0, 9.0]), np.zeros(3), 0.0, 2, np.array([1.0, 0.1, 9.0]),
+                  np.zeros(3))
+    est.update(an)
+    assert np.isnan(est.variances()).all()            # one observation per class < 1.5
+    est.update(an)                                     # weights 0.5 + 1: 1.5 each
+    np.testing.assert_allclose(est.variances(), [2.0, 0.5])   # 2*1; 0.1 -> lower 0.5
+    with pytest.raises(InputError, match='memory'):
+        ObsErrorEstimator(np.zeros(2, dtype=int), memory=0.5)
+    with pytest.raises(InputError, match='classes'):
+        ObsErrorEstimator(np.array([-1, 0]))
 
 
 def test_gaspari_cohn_values_and_support():

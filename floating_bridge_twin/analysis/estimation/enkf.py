@@ -55,7 +55,8 @@ import numpy as np
 
 from floating_bridge_twin.core.errors import InputError, NumericalError
 
-__all__ = ['FilterSettings', 'Analysis', 'NisMonitor', 'gaspari_cohn', 'analyse',
+__all__ = ['FilterSettings', 'Analysis', 'NisMonitor', 'ObsErrorEstimator', 'gaspari_cohn',
+           'analyse',
            'ensemble_mean_std', 'OBS_USED', 'OBS_MISSING', 'OBS_STALE', 'OBS_DEAD', 'OBS_GATED',
            'OBS_REASONS']
 
@@ -99,7 +100,12 @@ class Analysis:
     status (p,) int8: an ``OBS_*`` code per observation; innovation (p,): ``y - yb`` in the
     observation's unit (NaN where missing); normalised (p,): innovation over
     ``sqrt(r + var(Y))`` (dimensionless); nis: normalised innovation squared of the used
-    observations; dof: their number.
+    observations; dof: their number; residual (p,): ``y - ya``, the observation minus the
+    analysis in observation space, ``ya_j = yb_j + Yp[:, j] . wbar_l`` with the weights of
+    observation j's own location (the LETKF's linear estimate; the exact Kalman analysis
+    mean of a linear observation without localisation), for Desroziers et al.'s (2005)
+    diagnostic ``E[(y - ya)(y - yb)] = R``; prior_var (p,): ``var(Y) rho``, the prior
+    ensemble's variance in observation space (inflated).
     """
 
     status: np.ndarray
@@ -107,6 +113,8 @@ class Analysis:
     normalised: np.ndarray
     nis: float
     dof: int
+    residual: np.ndarray | None = None
+    prior_var: np.ndarray | None = None
 
     def excluded(self) -> dict[int, str]:
         """Observation index -> reason, for every observation not used."""
@@ -138,6 +146,63 @@ class NisMonitor:
 
     def ratio(self) -> float:
         return self.nis_sum / self.dof_sum if self.dof_sum else math.nan
+
+
+@dataclass
+class ObsErrorEstimator:
+    """Observation-error variances estimated from the filter's own residuals (mutable).
+
+    Desroziers, Berre, Chapnik and Poli (2005, QJRMS 131, "Diagnosis of observation,
+    background and analysis-error statistics in observation space"): for an optimal
+    analysis ``E[(y - ya)(y - yb)] = R``. The observations fall in classes (``classes``
+    (p,) int in 0..C-1: e.g. accelerometer x, accelerometer z, gyro); per class, the sum of
+    ``(y - ya)(y - yb)`` and the count over the used observations of each analysis are
+    averaged with an exponential memory of ``memory`` analyses (e-folding; the statistic
+    of one analysis is noisy, and the representation error changes along a crossing).
+    :meth:`variances` gives the estimate per class (NaN while the class's weighted count of
+    observations is below ``min_count``), bounded to
+    [``lower``, ``upper``] (C,) unit^2 when given: the sensor noise alone below, the
+    prescribed variance above. Iterating R -> the estimate converges to the true R of a
+    linear-Gaussian system (Desroziers et al. section 3; ``test/test_enkf.py``).
+    """
+
+    classes: np.ndarray
+    memory: float = 50.0
+    min_count: float = 0.0
+    lower: np.ndarray | None = None
+    upper: np.ndarray | None = None
+    _ab: np.ndarray = field(init=False, repr=False)
+    _n: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self):
+        self.classes = np.asarray(self.classes, dtype=int)
+        if self.classes.ndim != 1 or (self.classes.size and self.classes.min() < 0):
+            raise InputError(f'classes must be (p,) ints >= 0, got {self.classes!r}')
+        if not (isinstance(self.memory, (int, float)) and self.memory >= 1):
+            raise InputError(f'memory must be >= 1 (analyses), got {self.memory!r}')
+        c = int(self.classes.max()) + 1 if self.classes.size else 0
+        self._ab, self._n = np.zeros(c), np.zeros(c)
+
+    def update(self, analysis: Analysis) -> None:
+        """Add one analysis' residuals (its ``residual`` and ``innovation``)."""
+        if analysis.residual is None:
+            raise InputError('the Analysis has no residual (y - ya): made by an old analyse()')
+        used = analysis.status == OBS_USED
+        ab = np.where(used, analysis.residual * analysis.innovation, 0.0)
+        keep = 1.0 - 1.0 / self.memory
+        self._ab = keep * self._ab + np.bincount(self.classes, ab, self._ab.size)
+        self._n = keep * self._n + np.bincount(self.classes, used, self._n.size)
+
+    def variances(self) -> np.ndarray:
+        """(C,) estimated error variances (unit^2), NaN for a class without enough data."""
+        with np.errstate(invalid='ignore', divide='ignore'):
+            ok = (self._n > 0) & (self._n >= self.min_count)
+            v = np.where(ok, self._ab / np.where(ok, self._n, 1.0), np.nan)
+        if self.lower is not None:
+            v = np.where(np.isnan(v), v, np.maximum(v, self.lower))
+        if self.upper is not None:
+            v = np.where(np.isnan(v), v, np.minimum(v, self.upper))
+        return v
 
 
 def gaspari_cohn(distance, half_width):
@@ -228,9 +293,12 @@ def analyse(X, Y, y, r, *, settings: FilterSettings = FilterSettings(), state_lo
     used = status == OBS_USED
     nis, dof = _nis(Yp[:, used], innov[used], r[used], rho)
 
-    # analysis locations: the distinct state locations (NaN: one global group)
+    # analysis locations: the distinct state and observation locations (NaN: one global
+    # group); an observation's own location gives its analysis in observation space
     keys = np.where(np.isnan(s_loc), np.inf, s_loc)
-    uniq, group = np.unique(keys, return_inverse=True)
+    o_keys = np.where(np.isnan(o_loc), np.inf, o_loc)
+    uniq, inv = np.unique(np.concatenate([keys, o_keys]), return_inverse=True)
+    group, o_group = inv[:n], inv[n:]
     weights = np.zeros((uniq.size, p))
     if np.any(used):
         c = settings.localisation_pontoons
@@ -258,10 +326,12 @@ def analyse(X, Y, y, r, *, settings: FilterSettings = FilterSettings(), state_lo
     Xa = np.empty_like(X)
     for g in range(uniq.size):
         cols = group == g
-        Xa[:, cols] = xb[cols][None, :] + W[g].T @ Xp[:, cols]
+        if cols.any():
+            Xa[:, cols] = xb[cols][None, :] + W[g].T @ Xp[:, cols]
     if settings.rtps > 0:
         Xa = _rtps(Xp, Xa, settings.rtps)
-    return Xa, Analysis(status, innov, normalised, nis, dof)
+    ya = yb + np.einsum('mj,jm->j', Yp, wbar[o_group])
+    return Xa, Analysis(status, innov, normalised, nis, dof, y - ya, var_y)
 
 
 def _nis(Yp, d, r, rho):

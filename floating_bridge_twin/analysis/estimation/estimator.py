@@ -51,7 +51,8 @@ import numpy as np
 from scipy.optimize import lsq_linear
 
 from floating_bridge_twin.analysis.estimation.enkf import (OBS_DEAD, OBS_STALE, Analysis,
-                                                           FilterSettings, NisMonitor, analyse)
+                                                           FilterSettings, NisMonitor,
+                                                           ObsErrorEstimator, analyse)
 from floating_bridge_twin.analysis.estimation.sensors import ObservationOperator, SensorLayout
 from floating_bridge_twin.core.engines.ensemble import (member_params, raise_failed,
                                                         step_ensemble)
@@ -113,6 +114,10 @@ class EstimatorSettings:
     analysis_every: int = 5
     accel_repr_m_s2: float = 0.5
     gyro_repr_rad_s: float = 0.01
+    adaptive_r: bool = False
+    adaptive_r_memory: float = 50.0
+    mass_floor_decay_s: float = math.inf
+    param_floor_decay_s: float = math.inf
 
     def __post_init__(self):
         if isinstance(self.members, bool) or not isinstance(self.members, int) \
@@ -138,9 +143,17 @@ class EstimatorSettings:
         if not (isinstance(self.param_refresh_s, (int, float))
                 and math.isfinite(self.param_refresh_s) and self.param_refresh_s >= 0):
             raise InputError(f'param_refresh_s must be >= 0 s, got {self.param_refresh_s!r} s')
-        for name in ('stale_after_s', 'dead_after_s'):
+        if not isinstance(self.adaptive_r, bool):
+            raise InputError(f'adaptive_r must be True or False, got {self.adaptive_r!r}')
+        if not (isinstance(self.adaptive_r_memory, (int, float))
+                and math.isfinite(self.adaptive_r_memory) and self.adaptive_r_memory >= 1):
+            raise InputError(f'adaptive_r_memory must be >= 1 (analyses), got '
+                             f'{self.adaptive_r_memory!r}')
+        for name in ('mass_floor_decay_s', 'param_floor_decay_s', 'stale_after_s',
+                     'dead_after_s'):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            if not (isinstance(v, (int, float)) and not math.isnan(v) and v > 0
+                    and (math.isfinite(v) or name.endswith('decay_s'))):
                 raise InputError(f'{name} must be > 0 s, got {v!r} s')
 
 
@@ -211,8 +224,20 @@ class TwinEstimator:
         self.obs_loc = np.array([r.pontoon + 0.5 for r in layout.rows])
         accel = np.array([r.component.startswith('linear_acceleration') for r in layout.rows])
         gyro = np.array([r.component.startswith('angular_velocity') for r in layout.rows])
-        self.r = (self.op.noise_std ** 2 + np.where(accel, s.accel_repr_m_s2 ** 2, 0.0)
-                  + np.where(gyro, s.gyro_repr_rad_s ** 2, 0.0))
+        self.r_nominal = (self.op.noise_std ** 2 + np.where(accel, s.accel_repr_m_s2 ** 2, 0.0)
+                          + np.where(gyro, s.gyro_repr_rad_s ** 2, 0.0))
+        self.r = self.r_nominal.copy()
+        # the observation classes of the adaptive R: one per component (accelerometer x,
+        # accelerometer z, gyro, GNSS), bounded to [sensor noise^2, prescribed r]
+        names = [r.component for r in layout.rows]
+        kinds = sorted(set(names))
+        self.obs_class = np.array([kinds.index(c) for c in names], dtype=int)
+        lo = np.array([np.min(self.op.noise_std[self.obs_class == c] ** 2) for c in range(len(kinds))])
+        hi = np.array([np.max(self.r_nominal[self.obs_class == c]) for c in range(len(kinds))])
+        per = np.bincount(self.obs_class)
+        self.r_estimator = ObsErrorEstimator(self.obs_class, memory=s.adaptive_r_memory,
+                                             min_count=10.0 * per.max(), lower=lo, upper=hi)
+        self._t_entry = math.nan
 
     # ------------------------------------------------------------------ coordinates
     def node_state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -292,7 +317,13 @@ class TwinEstimator:
         ``param_spread_floor`` times its prior's (perturbations scaled up, mean kept): the
         parameters are observed by every sensor at every analysis, and without a floor
         their spread collapses long before their error does."""
-        floor = self.settings.param_spread_floor * self._prior_rel
+        s = self.settings
+        floor = s.param_spread_floor * self._prior_rel
+        # decaying floors: the mass's from the vehicle's entry (before it, nothing observes
+        # it), the other parameters' from the start
+        t_mass = self.t - self._t_entry if math.isfinite(self._t_entry) else 0.0
+        floor = floor * np.exp(-np.array([t_mass / s.mass_floor_decay_s]
+                                         + [self.t / s.param_floor_decay_s] * 3))
         mean = lp.mean(axis=0)
         dev = lp - mean
         sd = dev.std(axis=0, ddof=1)
@@ -364,9 +395,17 @@ class TwinEstimator:
         x_v = float(self.ens.vehicles[0, 0, VX]) / self.l
         loc = np.concatenate([np.arange(n1), [0.0], np.arange(self.N) + 0.5, [x_v],
                               [np.nan] * 3]).astype(float)
+        if math.isnan(self._t_entry) and (x_v + 0.5 * self.model.vehicle_footprint / self.l
+                                          >= 0.0):
+            self._t_entry = self.t
         Y = self.op(self.ens.q, self._dq_of(rates), self.ddq)
         Xa, an = analyse(X, Y, y, self.r, settings=s.filter, state_loc=loc,
                          obs_loc=self.obs_loc, exclude=exclude)
+        if s.adaptive_r:
+            # Desroziers: the next analysis uses the residual statistics so far
+            self.r_estimator.update(an)
+            est = self.r_estimator.variances()[self.obs_class]
+            self.r = np.where(np.isnan(est), self.r_nominal, est)
         fixed = ~self._estimated
         Xa[:, 2 * n1:][:, fixed] = X[:, 2 * n1:][:, fixed]
         self.log_params = self._floor_spread(Xa[:, 2 * n1:])
