@@ -45,7 +45,7 @@ for every member.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import lsq_linear
@@ -89,6 +89,17 @@ class EstimatorSettings:
     the instant truth differs from it by a representation error, ``accel_repr_m_s2``
     (m/s^2) added in quadrature to the accelerometer noise); gyro_repr_rad_s (rad/s): the
     same for the gyros (the model error a wrong play or damping makes in the pitch rates).
+    adaptive_r: replace the prescribed observation-error variances, per component, by
+    Desroziers et al.'s (2005) estimate from the filter's own residuals
+    (:class:`~floating_bridge_twin.analysis.estimation.enkf.ObsErrorEstimator`, memory
+    ``adaptive_r_memory`` analyses), between the sensor noise plus ``adaptive_r_floor``^2
+    times the representation variance and the prescribed variance;
+    mass_floor_decay_s (s): the mass's spread floor decays as exp(-t / tau) from the
+    vehicle's entry (inf: held; before the entry it is held); param_floor_decay_s (s): the
+    same for the other parameters' floors, from the start; adaptive_inflation: estimate
+    the prior inflation from the innovations (:meth:`TwinEstimator._adapt_inflation`,
+    memory ``adaptive_inflation_memory`` analyses, at most ``inflation_max``), starting
+    from ``filter.inflation``. docs/estimation.md "What was tried" gives what each did.
     """
 
     members: int = 32
@@ -116,8 +127,12 @@ class EstimatorSettings:
     gyro_repr_rad_s: float = 0.01
     adaptive_r: bool = False
     adaptive_r_memory: float = 50.0
+    adaptive_r_floor: float = 0.0
     mass_floor_decay_s: float = math.inf
     param_floor_decay_s: float = math.inf
+    adaptive_inflation: bool = False
+    adaptive_inflation_memory: float = 50.0
+    inflation_max: float = 3.0
 
     def __post_init__(self):
         if isinstance(self.members, bool) or not isinstance(self.members, int) \
@@ -129,7 +144,8 @@ class EstimatorSettings:
         for name in ('mass_prior_rel', 'mass_walk', 'play_prior_rel', 'play_walk',
                      'damping_prior_rel', 'damping_walk', 'added_mass_prior_rel',
                      'added_mass_walk', 'state_spread_m', 'velocity_noise_m_s',
-                     'accel_repr_m_s2', 'gyro_repr_rad_s', 'param_spread_floor'):
+                     'accel_repr_m_s2', 'gyro_repr_rad_s', 'param_spread_floor',
+                     'adaptive_r_floor'):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise InputError(f'{name} must be a finite number >= 0, got {v!r}')
@@ -143,12 +159,13 @@ class EstimatorSettings:
         if not (isinstance(self.param_refresh_s, (int, float))
                 and math.isfinite(self.param_refresh_s) and self.param_refresh_s >= 0):
             raise InputError(f'param_refresh_s must be >= 0 s, got {self.param_refresh_s!r} s')
-        if not isinstance(self.adaptive_r, bool):
-            raise InputError(f'adaptive_r must be True or False, got {self.adaptive_r!r}')
-        if not (isinstance(self.adaptive_r_memory, (int, float))
-                and math.isfinite(self.adaptive_r_memory) and self.adaptive_r_memory >= 1):
-            raise InputError(f'adaptive_r_memory must be >= 1 (analyses), got '
-                             f'{self.adaptive_r_memory!r}')
+        for name in ('adaptive_r', 'adaptive_inflation'):
+            if not isinstance(getattr(self, name), bool):
+                raise InputError(f'{name} must be True or False, got {getattr(self, name)!r}')
+        for name in ('adaptive_r_memory', 'adaptive_inflation_memory', 'inflation_max'):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 1):
+                raise InputError(f'{name} must be a finite number >= 1, got {v!r}')
         for name in ('mass_floor_decay_s', 'param_floor_decay_s', 'stale_after_s',
                      'dead_after_s'):
             v = getattr(self, name)
@@ -232,12 +249,16 @@ class TwinEstimator:
         names = [r.component for r in layout.rows]
         kinds = sorted(set(names))
         self.obs_class = np.array([kinds.index(c) for c in names], dtype=int)
-        lo = np.array([np.min(self.op.noise_std[self.obs_class == c] ** 2) for c in range(len(kinds))])
+        # the least: the sensor noise plus adaptive_r_floor^2 of the representation error
+        lo_row = (self.op.noise_std ** 2
+                  + s.adaptive_r_floor ** 2 * (self.r_nominal - self.op.noise_std ** 2))
+        lo = np.array([np.min(lo_row[self.obs_class == c]) for c in range(len(kinds))])
         hi = np.array([np.max(self.r_nominal[self.obs_class == c]) for c in range(len(kinds))])
         per = np.bincount(self.obs_class)
         self.r_estimator = ObsErrorEstimator(self.obs_class, memory=s.adaptive_r_memory,
                                              min_count=10.0 * per.max(), lower=lo, upper=hi)
         self._t_entry = math.nan
+        self.inflation = s.filter.inflation
 
     # ------------------------------------------------------------------ coordinates
     def node_state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -399,8 +420,13 @@ class TwinEstimator:
                                           >= 0.0):
             self._t_entry = self.t
         Y = self.op(self.ens.q, self._dq_of(rates), self.ddq)
-        Xa, an = analyse(X, Y, y, self.r, settings=s.filter, state_loc=loc,
+        filt = s.filter if self.inflation == s.filter.inflation else replace(
+            s.filter, inflation=self.inflation)
+        r_used = self.r
+        Xa, an = analyse(X, Y, y, r_used, settings=filt, state_loc=loc,
                          obs_loc=self.obs_loc, exclude=exclude)
+        if s.adaptive_inflation:
+            self._adapt_inflation(an, r_used)
         if s.adaptive_r:
             # Desroziers: the next analysis uses the residual statistics so far
             self.r_estimator.update(an)
@@ -416,6 +442,25 @@ class TwinEstimator:
         self._dq_analysis = self.ens.dq.copy()
         self.nis.update(an)
         return an
+
+    def _adapt_inflation(self, an: Analysis, r) -> None:
+        """Adaptive multiplicative inflation from the innovations (Li, Kalnay and Miyoshi
+        2009, QJRMS 135, eq. 6, in the R-normalised form of Miyoshi 2011, MWR 139):
+        ``E[d^T R^-1 d] = rho tr(R^-1 H B H^T) + p`` gives this analysis' estimate
+        ``rho_o = (d^T R^-1 d - p) / tr(R^-1 H B H^T)`` (B the un-inflated prior sample
+        covariance), averaged with an exponential memory of ``adaptive_inflation_memory``
+        analyses and bounded to [1, ``inflation_max``] (the filter deflates nothing)."""
+        used = an.status == 0
+        if not used.any():
+            return
+        hbh = an.prior_var[used] / self.inflation / r[used]
+        tr = float(hbh.sum())
+        if not tr > 0:
+            return
+        rho_o = (float(np.sum(an.innovation[used] ** 2 / r[used])) - used.sum()) / tr
+        keep = 1.0 - 1.0 / self.settings.adaptive_inflation_memory
+        rho = keep * self.inflation + (1.0 - keep) * rho_o
+        self.inflation = float(min(max(rho, 1.0), self.settings.inflation_max))
 
     # ------------------------------------------------------------------ output
     def posterior(self) -> Posterior:

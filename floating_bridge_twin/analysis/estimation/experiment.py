@@ -53,7 +53,9 @@ class EstimateResult:
     """The posterior after each analysis: t (K,) s; mean_m, std_m (K, N+1) node
     displacements (m); params_mean, params_std (K, 4) (estimator.PARAMETERS); nis (K,),
     dof (K,) int; excluded: sensor row -> analyses it was excluded from, by reason;
-    members_m (K, M, N+1) when kept; wall_time_s (s)."""
+    members_m (K, M, N+1) when kept; wall_time_s (s); obs_std_final: observation-error
+    standard deviation per component (unit of the reading) the filter ended with (the
+    prescribed one, or the adaptive estimate); inflation_final: its last prior inflation."""
 
     t: np.ndarray
     mean_m: np.ndarray
@@ -65,6 +67,8 @@ class EstimateResult:
     excluded: dict
     members_m: np.ndarray | None
     wall_time_s: float
+    obs_std_final: dict | None = None
+    inflation_final: float = math.nan
 
 
 def run_estimator(model, layout: SensorLayout, t_s, y, *,
@@ -114,8 +118,11 @@ def run_estimator(model, layout: SensorLayout, t_s, y, *,
             members[k] = post.members_m
         if progress is not None and k % 100 == 0:
             progress(float(t_s[k]))
+    obs_std = {}
+    for row, r in zip(layout.rows, est.r):
+        obs_std.setdefault(row.component, float(np.sqrt(r)))
     return EstimateResult(t_s, mean, std, pm, ps, nis, dof, excluded, members,
-                          time.perf_counter() - wall0)
+                          time.perf_counter() - wall0, obs_std, float(est.inflation))
 
 
 def on_time_base(t_src, values, t_dst) -> np.ndarray:
