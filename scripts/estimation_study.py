@@ -116,7 +116,6 @@ def main() -> None:
                    entry_time_s=-START_X / SPEED, open_loop_nodes=ol.disp)
         sc['excluded'] = res.excluded
         sc['obs_std_final'] = res.obs_std_final
-        sc['inflation_final'] = res.inflation_final
         sc['data_s'] = float(t[-1])
         sc['case_wall_s'] = time.perf_counter() - t0
         results[name] = sc

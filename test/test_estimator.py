@@ -181,7 +181,7 @@ def test_estimated_play_keeps_members_within_the_engine_stops(small):
 def test_mass_spread_floor_decays_from_the_vehicle_entry(small):
     """With mass_floor_decay_s = tau the mass's spread floor is held (param_spread_floor
     times its prior's) until the vehicle is on the bridge, then is floor * exp(-(t -
-    t_entry) / tau); the other parameters' floors stay (param_floor_decay_s = inf); the
+    t_entry) / tau); the other parameters' floors stay; the
     members' mean log-parameters are kept. Checked on members drawn with a tiny spread,
     so the floor binds, before and 2 s after the entry (spreads 1e-12 relative, means 1e-9:
     the perturbations are scaled up 1e4 times)."""
@@ -201,29 +201,3 @@ def test_mass_spread_floor_decays_from_the_vehicle_entry(small):
     want = floor0 * np.array([np.exp(-2.0 / 1.5), 1.0, 1.0, 1.0])
     np.testing.assert_allclose(out.std(axis=0, ddof=1), want, rtol=1e-12)
 
-
-def test_adaptive_inflation_follows_the_innovations_within_its_bounds(small):
-    """The innovation estimate of the inflation (Li, Kalnay and Miyoshi 2009): fed analyses
-    whose innovations are exactly those of a prior spread 2 times too small in variance
-    (d^T R^-1 d = p + 2 tr(R^-1 HBH)), the inflation climbs from 1 toward 2 (within 1 %
-    after 300 analyses at memory 50); with innovations smaller than R alone it stays at 1
-    (no deflation); the bound inflation_max caps it."""
-    from floating_bridge_twin.analysis.estimation.enkf import OBS_USED, Analysis
-    prior, layout, _ = small
-    p = layout.n_obs
-    r = np.full(p, 0.04)
-    hbh = np.full(p, 0.01)
-
-    def feed(est, nis_per_obs, n):
-        for _ in range(n):
-            an = Analysis(np.full(p, OBS_USED, dtype=np.int8),
-                          np.full(p, np.sqrt(nis_per_obs * 0.04)), np.zeros(p), 0.0, p,
-                          np.zeros(p), hbh * est.inflation)
-            est._adapt_inflation(an, r)
-        return est.inflation
-
-    mk = lambda **kw: TwinEstimator(prior, layout, EstimatorSettings(  # noqa: E731
-        members=2, adaptive_inflation=True, adaptive_inflation_memory=50.0, **kw))
-    assert feed(mk(), 1.0 + 2.0 * 0.25, 300) == pytest.approx(2.0, rel=0.01)
-    assert feed(mk(), 0.2, 50) == 1.0
-    assert feed(mk(inflation_max=1.5), 1.0 + 2.0 * 0.25, 300) == 1.5

@@ -45,7 +45,7 @@ for every member.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import lsq_linear
@@ -95,11 +95,8 @@ class EstimatorSettings:
     ``adaptive_r_memory`` analyses), between the sensor noise plus ``adaptive_r_floor``^2
     times the representation variance and the prescribed variance;
     mass_floor_decay_s (s): the mass's spread floor decays as exp(-t / tau) from the
-    vehicle's entry (inf: held; before the entry it is held); param_floor_decay_s (s): the
-    same for the other parameters' floors, from the start; adaptive_inflation: estimate
-    the prior inflation from the innovations (:meth:`TwinEstimator._adapt_inflation`,
-    memory ``adaptive_inflation_memory`` analyses, at most ``inflation_max``), starting
-    from ``filter.inflation``. docs/estimation.md "What was tried" gives what each did.
+    vehicle's entry (inf: held; before the entry it is held). docs/estimation.md "What
+    was tried" gives what each did.
     """
 
     members: int = 32
@@ -129,10 +126,6 @@ class EstimatorSettings:
     adaptive_r_memory: float = 50.0
     adaptive_r_floor: float = 0.0
     mass_floor_decay_s: float = math.inf
-    param_floor_decay_s: float = math.inf
-    adaptive_inflation: bool = False
-    adaptive_inflation_memory: float = 50.0
-    inflation_max: float = 3.0
 
     def __post_init__(self):
         if isinstance(self.members, bool) or not isinstance(self.members, int) \
@@ -159,15 +152,13 @@ class EstimatorSettings:
         if not (isinstance(self.param_refresh_s, (int, float))
                 and math.isfinite(self.param_refresh_s) and self.param_refresh_s >= 0):
             raise InputError(f'param_refresh_s must be >= 0 s, got {self.param_refresh_s!r} s')
-        for name in ('adaptive_r', 'adaptive_inflation'):
-            if not isinstance(getattr(self, name), bool):
-                raise InputError(f'{name} must be True or False, got {getattr(self, name)!r}')
-        for name in ('adaptive_r_memory', 'adaptive_inflation_memory', 'inflation_max'):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 1):
-                raise InputError(f'{name} must be a finite number >= 1, got {v!r}')
-        for name in ('mass_floor_decay_s', 'param_floor_decay_s', 'stale_after_s',
-                     'dead_after_s'):
+        if not isinstance(self.adaptive_r, bool):
+            raise InputError(f'adaptive_r must be True or False, got {self.adaptive_r!r}')
+        if not (isinstance(self.adaptive_r_memory, (int, float))
+                and math.isfinite(self.adaptive_r_memory) and self.adaptive_r_memory >= 1):
+            raise InputError(f'adaptive_r_memory must be >= 1 (analyses), got '
+                             f'{self.adaptive_r_memory!r}')
+        for name in ('mass_floor_decay_s', 'stale_after_s', 'dead_after_s'):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and not math.isnan(v) and v > 0
                     and (math.isfinite(v) or name.endswith('decay_s'))):
@@ -258,7 +249,6 @@ class TwinEstimator:
         self.r_estimator = ObsErrorEstimator(self.obs_class, memory=s.adaptive_r_memory,
                                              min_count=10.0 * per.max(), lower=lo, upper=hi)
         self._t_entry = math.nan
-        self.inflation = s.filter.inflation
 
     # ------------------------------------------------------------------ coordinates
     def node_state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -340,11 +330,9 @@ class TwinEstimator:
         their spread collapses long before their error does."""
         s = self.settings
         floor = s.param_spread_floor * self._prior_rel
-        # decaying floors: the mass's from the vehicle's entry (before it, nothing observes
-        # it), the other parameters' from the start
+        # the mass's floor decays from the vehicle's entry (before it, nothing observes it)
         t_mass = self.t - self._t_entry if math.isfinite(self._t_entry) else 0.0
-        floor = floor * np.exp(-np.array([t_mass / s.mass_floor_decay_s]
-                                         + [self.t / s.param_floor_decay_s] * 3))
+        floor = floor * np.array([math.exp(-t_mass / s.mass_floor_decay_s), 1.0, 1.0, 1.0])
         mean = lp.mean(axis=0)
         dev = lp - mean
         sd = dev.std(axis=0, ddof=1)
@@ -420,13 +408,8 @@ class TwinEstimator:
                                           >= 0.0):
             self._t_entry = self.t
         Y = self.op(self.ens.q, self._dq_of(rates), self.ddq)
-        filt = s.filter if self.inflation == s.filter.inflation else replace(
-            s.filter, inflation=self.inflation)
-        r_used = self.r
-        Xa, an = analyse(X, Y, y, r_used, settings=filt, state_loc=loc,
+        Xa, an = analyse(X, Y, y, self.r, settings=s.filter, state_loc=loc,
                          obs_loc=self.obs_loc, exclude=exclude)
-        if s.adaptive_inflation:
-            self._adapt_inflation(an, r_used)
         if s.adaptive_r:
             # Desroziers: the next analysis uses the residual statistics so far
             self.r_estimator.update(an)
@@ -442,25 +425,6 @@ class TwinEstimator:
         self._dq_analysis = self.ens.dq.copy()
         self.nis.update(an)
         return an
-
-    def _adapt_inflation(self, an: Analysis, r) -> None:
-        """Adaptive multiplicative inflation from the innovations (Li, Kalnay and Miyoshi
-        2009, QJRMS 135, eq. 6, in the R-normalised form of Miyoshi 2011, MWR 139):
-        ``E[d^T R^-1 d] = rho tr(R^-1 H B H^T) + p`` gives this analysis' estimate
-        ``rho_o = (d^T R^-1 d - p) / tr(R^-1 H B H^T)`` (B the un-inflated prior sample
-        covariance), averaged with an exponential memory of ``adaptive_inflation_memory``
-        analyses and bounded to [1, ``inflation_max``] (the filter deflates nothing)."""
-        used = an.status == 0
-        if not used.any():
-            return
-        hbh = an.prior_var[used] / self.inflation / r[used]
-        tr = float(hbh.sum())
-        if not tr > 0:
-            return
-        rho_o = (float(np.sum(an.innovation[used] ** 2 / r[used])) - used.sum()) / tr
-        keep = 1.0 - 1.0 / self.settings.adaptive_inflation_memory
-        rho = keep * self.inflation + (1.0 - keep) * rho_o
-        self.inflation = float(min(max(rho, 1.0), self.settings.inflation_max))
 
     # ------------------------------------------------------------------ output
     def posterior(self) -> Posterior:

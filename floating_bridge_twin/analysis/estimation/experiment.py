@@ -55,7 +55,7 @@ class EstimateResult:
     dof (K,) int; excluded: sensor row -> analyses it was excluded from, by reason;
     members_m (K, M, N+1) when kept; wall_time_s (s); obs_std_final: observation-error
     standard deviation per component (unit of the reading) the filter ended with (the
-    prescribed one, or the adaptive estimate); inflation_final: its last prior inflation."""
+    prescribed one, or the adaptive estimate)."""
 
     t: np.ndarray
     mean_m: np.ndarray
@@ -68,7 +68,6 @@ class EstimateResult:
     members_m: np.ndarray | None
     wall_time_s: float
     obs_std_final: dict | None = None
-    inflation_final: float = math.nan
 
 
 def run_estimator(model, layout: SensorLayout, t_s, y, *,
@@ -122,7 +121,7 @@ def run_estimator(model, layout: SensorLayout, t_s, y, *,
     for row, r in zip(layout.rows, est.r):
         obs_std.setdefault(row.component, float(np.sqrt(r)))
     return EstimateResult(t_s, mean, std, pm, ps, nis, dof, excluded, members,
-                          time.perf_counter() - wall0, obs_std, float(est.inflation))
+                          time.perf_counter() - wall0, obs_std)
 
 
 def on_time_base(t_src, values, t_dst) -> np.ndarray:
