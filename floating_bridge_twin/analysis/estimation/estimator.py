@@ -125,7 +125,7 @@ class EstimatorSettings:
     adaptive_r: bool = False
     adaptive_r_memory: float = 50.0
     adaptive_r_floor: float = 0.0
-    mass_floor_decay_s: float = math.inf
+    mass_floor_decay_s: float = 5.0
 
     def __post_init__(self):
         if isinstance(self.members, bool) or not isinstance(self.members, int) \
