@@ -23,7 +23,10 @@ docs/estimation_study.json, and prints the table of docs/estimation.md.
 
     nice -n 10 .venv/bin/python scripts/estimation_study.py [--members 32] [--seconds 8]
 
-(~8 min under load ~7.)
+(~8 min under load ~7.) Trials (docs/estimation.md "Calibrating the spread"): ``--only
+a,b`` runs those cases, ``--set KEY=VALUE`` (repeatable; ``filter.KEY`` for the LETKF's
+settings) changes an EstimatorSettings field for every case, ``--json OUT`` writes the
+results there; with --only or --set the docs' JSON and figures are left alone.
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from floating_bridge_twin.analysis.estimation.estimator import EstimatorSettings
+from floating_bridge_twin.analysis.estimation.estimator import PARAMETERS, EstimatorSettings
 from floating_bridge_twin.analysis.estimation.experiment import (on_time_base, readings_table,
                                                                  run_estimator, score)
 from floating_bridge_twin.analysis.estimation.sensors import SensorLayout
@@ -116,6 +119,9 @@ def main() -> None:
                    entry_time_s=-START_X / SPEED, open_loop_nodes=ol.disp)
         sc['excluded'] = res.excluded
         sc['obs_std_final'] = res.obs_std_final
+        sc['obs_std_diagnosed'] = res.obs_std_diagnosed
+        sc['params_final'] = dict(zip(PARAMETERS, res.params_mean[-1].tolist()))
+        sc['params_final_std'] = dict(zip(PARAMETERS, res.params_std[-1].tolist()))
         sc['data_s'] = float(t[-1])
         sc['case_wall_s'] = time.perf_counter() - t0
         results[name] = sc

@@ -410,9 +410,10 @@ class TwinEstimator:
         Y = self.op(self.ens.q, self._dq_of(rates), self.ddq)
         Xa, an = analyse(X, Y, y, self.r, settings=s.filter, state_loc=loc,
                          obs_loc=self.obs_loc, exclude=exclude)
+        # Desroziers' estimate of R is kept as a diagnostic (``r_diagnosed``); with
+        # adaptive_r the next analysis uses it
+        self.r_estimator.update(an)
         if s.adaptive_r:
-            # Desroziers: the next analysis uses the residual statistics so far
-            self.r_estimator.update(an)
             est = self.r_estimator.variances()[self.obs_class]
             self.r = np.where(np.isnan(est), self.r_nominal, est)
         fixed = ~self._estimated
@@ -425,6 +426,12 @@ class TwinEstimator:
         self._dq_analysis = self.ens.dq.copy()
         self.nis.update(an)
         return an
+
+    def r_diagnosed(self) -> np.ndarray:
+        """Desroziers et al.'s (2005) estimate of the observation-error variances (n_obs,)
+        from this run's residuals (unit^2; NaN before enough analyses): what the
+        innovations say R is, beside the ``r`` the filter analyses with."""
+        return self.r_estimator.variances()[self.obs_class]
 
     # ------------------------------------------------------------------ output
     def posterior(self) -> Posterior:

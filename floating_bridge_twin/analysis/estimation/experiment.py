@@ -55,7 +55,8 @@ class EstimateResult:
     dof (K,) int; excluded: sensor row -> analyses it was excluded from, by reason;
     members_m (K, M, N+1) when kept; wall_time_s (s); obs_std_final: observation-error
     standard deviation per component (unit of the reading) the filter ended with (the
-    prescribed one, or the adaptive estimate)."""
+    prescribed one, or the adaptive estimate); obs_std_diagnosed: Desroziers' estimate of
+    it from the run's residuals (:meth:`TwinEstimator.r_diagnosed`)."""
 
     t: np.ndarray
     mean_m: np.ndarray
@@ -68,6 +69,7 @@ class EstimateResult:
     members_m: np.ndarray | None
     wall_time_s: float
     obs_std_final: dict | None = None
+    obs_std_diagnosed: dict | None = None
 
 
 def run_estimator(model, layout: SensorLayout, t_s, y, *,
@@ -117,11 +119,12 @@ def run_estimator(model, layout: SensorLayout, t_s, y, *,
             members[k] = post.members_m
         if progress is not None and k % 100 == 0:
             progress(float(t_s[k]))
-    obs_std = {}
-    for row, r in zip(layout.rows, est.r):
+    obs_std, obs_diag = {}, {}
+    for row, r, rd in zip(layout.rows, est.r, est.r_diagnosed()):
         obs_std.setdefault(row.component, float(np.sqrt(r)))
+        obs_diag.setdefault(row.component, float(np.sqrt(rd)))
     return EstimateResult(t_s, mean, std, pm, ps, nis, dof, excluded, members,
-                          time.perf_counter() - wall0, obs_std)
+                          time.perf_counter() - wall0, obs_std, obs_diag)
 
 
 def on_time_base(t_src, values, t_dst) -> np.ndarray:
