@@ -94,9 +94,9 @@ class EstimatorSettings:
     (:class:`~floating_bridge_twin.analysis.estimation.enkf.ObsErrorEstimator`, memory
     ``adaptive_r_memory`` analyses), between the sensor noise plus ``adaptive_r_floor``^2
     times the representation variance and the prescribed variance;
-    mass_floor_decay_s (s): the mass's spread floor decays as exp(-t / tau) from the
-    vehicle's entry (inf: held; before the entry it is held). docs/estimation.md "What
-    was tried" gives what each did.
+    mass_floor_decay_s (s): the mass's spread floor decays as exp(-(t - t_entry) / tau)
+    from the vehicle's entry (inf: held; before the entry it is held). docs/estimation.md
+    "Calibrating the spread" gives what each did.
     """
 
     members: int = 32
@@ -429,8 +429,9 @@ class TwinEstimator:
 
     def r_diagnosed(self) -> np.ndarray:
         """Desroziers et al.'s (2005) estimate of the observation-error variances (n_obs,)
-        from this run's residuals (unit^2; NaN before enough analyses): what the
-        innovations say R is, beside the ``r`` the filter analyses with."""
+        from this run's residuals (unit^2; NaN before enough analyses; bounded to [sensor
+        noise^2 (+ ``adaptive_r_floor``), prescribed r]): what the innovations say R is,
+        beside the ``r`` the filter analyses with."""
         return self.r_estimator.variances()[self.obs_class]
 
     # ------------------------------------------------------------------ output
