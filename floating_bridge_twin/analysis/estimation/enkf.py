@@ -162,8 +162,9 @@ class ObsErrorEstimator:
     :meth:`variances` gives the estimate per class (NaN while the class's weighted count of
     observations is below ``min_count``), bounded to
     [``lower``, ``upper``] (C,) unit^2 when given: the sensor noise alone below, the
-    prescribed variance above. Iterating R -> the estimate converges to the true R of a
-    linear-Gaussian system (Desroziers et al. section 3; ``test/test_enkf.py``).
+    prescribed variance above. Iterating R -> the estimate, a linear-Gaussian filter's R
+    comes from 9 times the truth to 1.18-1.32 of it at 32 members (the sample
+    covariance's error is attributed to R; ``test/test_enkf.py``).
     """
 
     classes: np.ndarray
