@@ -40,3 +40,12 @@ vehicle:
   start_x: 0.0                 # m, deck abscissa at t = 0
 solver:
   dt: 0.001                    # s, fixed step
+# Crossing-class thresholds of this bridge under this water (core/crossing_limits.py;
+# absent keys keep the defaults; README.md "Crossing classes", docs/validation.md
+# section 0c): the dynamic excess ahead (m) at caution / risk / halt. Under bem the
+# heavily water-loaded, radiation-damped bridge lags the load by 5.4-6.4 cm below its
+# 4.86 m/s wave speed (2 to 4 m/s); caution at 7 cm sits above that plateau and below
+# its growth past the wave speed (7.3, 8.0 cm at 5, 6 m/s); risk at 10 cm below 9 m/s's
+# 11.6 cm; halt stays 15 cm.
+crossing:
+  excess_ahead_m: [0.07, 0.10, 0.15]

@@ -138,3 +138,66 @@ def test_assessed_quantities_are_the_detectors_measures():
     for key in ('grade_percent', 'freeboard_m', 'keel_depth_m', 'impact_rad_s'):
         assert getattr(a, key) == pytest.approx(getattr(b, key), abs=1e-12), key
     assert np.isfinite(a.freeboard_m) and a.freeboard_m < 1.1
+
+
+def test_crossing_section_sets_the_bridges_limits_and_bad_values_are_named():
+    """A scenario's ``crossing:`` section (core/crossing_limits.py) sets the bridge's class
+    thresholds: the keys given replace the defaults, the others (bands given in part
+    included) keep them; no section is exactly ClassLimits() and writes no section back
+    (every existing YAML keeps its form); a section round-trips through to_dict (the
+    advice and convoy children rebuild the model from it) and the model stays hashable.
+    Bad values are ConfigErrors naming the key, the value and the unit."""
+    base = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml')
+    assert base.crossing_limits == ClassLimits() and 'crossing' not in base.to_dict()
+    cfg = base.to_dict()
+    cfg['crossing'] = {'excess_ahead_m': [0.07, 0.10, 0.15], 'bands': {'grade_percent': 1.0},
+                       'hold_s': '1.5'}
+    m = BridgeModel.from_dict(cfg)
+    lim = m.crossing_limits
+    assert lim.excess_ahead_m == (0.07, 0.10, 0.15) and lim.hold_s == 1.5
+    assert lim.grade_percent == ClassLimits().grade_percent
+    assert lim.bands['grade_percent'] == 1.0 and lim.bands['excess_ahead_m'] == 0.01
+    assert BridgeModel.from_dict(m.to_dict()) == m and hash(m) == hash(m.replace())
+    assert m.replace(crossing_limits=None).crossing_limits == ClassLimits()
+    bad = [({'excess': [1, 2, 3]}, r"unknown key\(s\) crossing.\['excess'\]"),
+           ({'excess_ahead_m': [0.07, 0.05, 0.15]},
+            r'crossing.excess_ahead_m thresholds must increase from caution to halt \(m\)'),
+           ({'excess_ahead_m': [0.07, 'x', 0.15]},
+            r"crossing.excess_ahead_m\[1\] must be a number \(m\), got 'x'"),
+           ({'freeboard_m': [0.3, 0.15]}, r'crossing.freeboard_m must be three numbers '
+                                           r'\(caution, risk, halt; m\), got 2'),
+           ({'impact_rad_s': 0.5}, r'crossing.impact_rad_s must be three numbers'),
+           ({'grade_percent': [6, 8, True]}, r'crossing.grade_percent\[2\] must be a number'),
+           ({'hold_s': -1}, r'crossing.hold_s must be >= 0 s, got -1 s'),
+           ({'bands': {'impact_rad_s': -0.1}},
+            r'crossing.bands.impact_rad_s must be >= 0 rad/s, got -0.1 rad/s'),
+           ({'bands': {'speed': 1}}, r"crossing.bands: unknown quantity \['speed'\]"),
+           ([0.07, 0.1, 0.15], r'section crossing must be a mapping')]
+    for body, match in bad:
+        with pytest.raises(ConfigError, match=match):
+            BridgeModel.from_dict({**cfg, 'crossing': body}, source='s.yaml')
+
+
+def test_run_crossing_and_the_twin_use_the_bridges_own_limits(reference):
+    """run_crossing without ``limits`` classifies against model.crossing_limits (the same
+    3 m/s crossing is normal under the defaults and caution on the excess once the
+    scenario's caution threshold is below its excess; an explicit ``limits`` overrides the
+    model's: the default bridge with the tight limits given is caution at the same step),
+    and the running twin's class rule and speed advisor hold the model's limits object."""
+    from floating_bridge_twin.runtime.params import MUTABLE, PARAMS
+    from floating_bridge_twin.runtime.twin import Twin
+    m, table = reference
+    tight = m.replace(crossing_limits={'excess_ahead_m': [0.002, 0.5, 0.6]})
+    base = run_crossing(m, table, 3.0, [MASS], every=10)
+    assert base['class'] == NORMAL and base['max']['excess_ahead_m'] > 0.002, base
+    got = run_crossing(tight, table, 3.0, [MASS], every=10, stop_at_class=CAUTION)
+    assert got['class'] == CAUTION and 'dynamic excess ahead' in got['reason'], got
+    assert 'caution threshold' in got['reason'] and '0.2 cm' in got['reason'], got
+    over = run_crossing(m, table, 3.0, [MASS], every=10, limits=tight.crossing_limits,
+                        stop_at_class=CAUTION)
+    assert over['class'] == CAUTION and over['steps'] == got['steps'], (over, got)
+    p = {x.name: x.default for x in PARAMS if x.name in MUTABLE}
+    p['vehicle_mass'] = MASS
+    twin = Twin(tight, p, sim_time=True, log=lambda level, text: None)
+    assert twin.classes.limits is tight.crossing_limits
+    assert twin.advisor.limits is tight.crossing_limits

@@ -5,7 +5,9 @@ are the table of README.md "Crossing classes" (normal: 30.5 m between vehicles;
 caution: 45.7 m, at most 3.6 m/s, on the centreline; risk: one vehicle at a time,
 below 3 mph = 1.34 m/s; halt: nobody on). The twin puts a crossing in a class from
 four measured quantities, each against thresholds (caution, risk, halt) that are
-parameters (:class:`ClassLimits`; the README gives the reasoning of each default):
+parameters of the bridge (:class:`ClassLimits`, the scenario's ``crossing:`` section,
+carried as ``model.crossing_limits``: core/crossing_limits.py; the README gives the
+reasoning of each default):
 
 - ``excess_ahead_m``: the dynamic excess ahead (m, dynamic minus static deck uplift
   ahead of the vehicle, :mod:`floating_bridge_twin.analysis.split`): what speed adds;
@@ -27,12 +29,12 @@ diagnostic level follows the class: normal OK, caution and risk WARN, halt ERROR
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from floating_bridge_twin.analysis.detector import ERROR, OK, WARN
-from floating_bridge_twin.core.errors import ConfigError
+from floating_bridge_twin.core.crossing_limits import QUANTITIES, ClassLimits
 
 __all__ = ['NORMAL', 'CAUTION', 'RISK', 'HALT', 'CLASS_NAMES', 'CLASS_LEVEL', 'DOCTRINE',
            'ClassLimits', 'Quantities', 'ClassRule', 'classify', 'ImpactMonitor',
@@ -48,59 +50,10 @@ DOCTRINE = {NORMAL: (30.5, math.inf), CAUTION: (45.7, 3.6), RISK: (math.inf, 1.3
             HALT: (math.nan, 0.0)}
 
 #: quantity -> (unit, sign: +1 worse when bigger, -1 worse when smaller)
-_QUANTITIES = {'excess_ahead_m': ('m', 1.0), 'grade_percent': ('%', 1.0),
-               'freeboard_m': ('m', -1.0), 'keel_depth_m': ('m', -1.0),
-               'impact_rad_s': ('rad/s', 1.0)}
+_QUANTITIES = QUANTITIES
 _TEXT = {'excess_ahead_m': 'dynamic excess ahead', 'grade_percent': 'deck grade',
          'freeboard_m': 'freeboard', 'keel_depth_m': 'keel immersion',
          'impact_rad_s': 'hinge-stop impact'}
-
-
-def _triple(value, name, unit, sign):
-    try:
-        t = tuple(float(v) for v in value)
-    except (TypeError, ValueError) as err:
-        raise ConfigError(f'{name} must be three numbers (caution, risk, halt; {unit}), '
-                          f'got {value!r}') from err
-    if len(t) != 3 or not all(math.isfinite(v) for v in t):
-        raise ConfigError(f'{name} must be three finite numbers (caution, risk, halt; '
-                          f'{unit}), got {value!r}')
-    if not all(sign * (b - a) > 0 for a, b in zip(t, t[1:])):
-        order = 'increase' if sign > 0 else 'decrease'
-        raise ConfigError(f'{name} thresholds must {order} from caution to halt ({unit}), '
-                          f'got {t}')
-    return t
-
-
-@dataclass(frozen=True)
-class ClassLimits:
-    """Thresholds (caution, risk, halt) per quantity and hysteresis bands (same units).
-
-    Defaults (README.md "Crossing classes" gives the reasoning):
-    excess 4 / 8 / 15 cm; grade 6 / 8 / 10 % (a 10 % vehicle limit); freeboard
-    0.30 / 0.15 / 0.0 m; keel immersion 0.0 / -0.10 / -0.30 m; impact 0.5 / 1.0 /
-    2.0 rad/s; hold 2 s.
-    """
-
-    excess_ahead_m: tuple = (0.04, 0.08, 0.15)
-    grade_percent: tuple = (6.0, 8.0, 10.0)
-    freeboard_m: tuple = (0.30, 0.15, 0.0)
-    keel_depth_m: tuple = (0.0, -0.10, -0.30)
-    impact_rad_s: tuple = (0.5, 1.0, 2.0)
-    bands: dict = field(default_factory=lambda: {
-        'excess_ahead_m': 0.01, 'grade_percent': 0.5, 'freeboard_m': 0.05,
-        'keel_depth_m': 0.02, 'impact_rad_s': 0.1})
-    hold_s: float = 2.0
-
-    def __post_init__(self):
-        for q, (unit, sign) in _QUANTITIES.items():
-            object.__setattr__(self, q, _triple(getattr(self, q), f'crossing.{q}', unit, sign))
-            b = self.bands.get(q, 0.0)
-            if not (isinstance(b, (int, float)) and math.isfinite(b) and b >= 0.0):
-                raise ConfigError(f'crossing.bands.{q} must be finite and >= 0 {unit}, '
-                                  f'got {b!r}')
-        if not (math.isfinite(self.hold_s) and self.hold_s >= 0.0):
-            raise ConfigError(f'crossing.hold_s must be finite and >= 0 s, got {self.hold_s!r}')
 
 
 @dataclass(frozen=True)
@@ -157,8 +110,8 @@ def _fmt(q, v) -> str:
 class ClassRule:
     """The crossing class over time, with hysteresis (module doc)."""
 
-    def __init__(self, limits: ClassLimits | None = None):
-        self.limits = ClassLimits() if limits is None else limits
+    def __init__(self, limits: ClassLimits):
+        self.limits = limits
         self.cls = NORMAL
         self._below_since: float | None = None
         self.reason = ''

@@ -4,7 +4,8 @@ The full-step run (the core step at ``model.dt`` or a given dt) of a vehicle, or
 column of K vehicles ``spacing_m`` apart (front to front, the lead entering at x = 0),
 at constant speed over the bridge; every ``every`` steps the quantities of
 :mod:`floating_bridge_twin.analysis.crossing` are assessed ahead of each vehicle on the
-bridge and the worst class over the run is reported with its reason.
+bridge and the worst class over the run is reported with its reason, against the
+bridge's own thresholds (``model.crossing_limits``) unless others are given.
 
 For a column, the static part of each vehicle's uplift ahead is that vehicle's own
 (the table is per vehicle): the other vehicles' static lever is counted as dynamic,
@@ -49,8 +50,10 @@ def run_crossing(model, table, speed_m_s: float, masses_kg, *, spacing_m: float 
     """Run the crossing until the last vehicle has left the bridge; return the worst
     class (``crossing_class`` name and ``class`` int), its ``reason``, the largest
     value of each quantity (``max``), steps and simulated time. ``stop_at_class``:
-    stop as soon as that class is reached (a search needs no more)."""
-    lim = ClassLimits() if limits is None else limits
+    stop as soon as that class is reached (a search needs no more). ``limits``: the
+    class thresholds, by default the bridge's own (``model.crossing_limits``, the
+    scenario's ``crossing:`` section)."""
+    lim = model.crossing_limits if limits is None else limits
     dt = model.dt if dt_s is None else float(dt_s)
     masses = [float(m) for m in np.atleast_1d(masses_kg)]
     st = column_state(model, speed_m_s, masses, spacing_m)

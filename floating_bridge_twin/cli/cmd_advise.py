@@ -7,7 +7,8 @@ whose whole full-step crossing stays in the normal crossing class
 (:func:`floating_bridge_twin.analysis.crossing_run.advise_speed`) and, at that speed,
 runs a column of N vehicles (default 4) at each spacing of the table (the doctrine's
 30.5 and 45.7 m among them, plus ``--spacing``), printing each run's class and the
-smallest spacing that keeps the column normal.
+smallest spacing that keeps the column normal. The classes use the scenario's own
+thresholds (its ``crossing:`` section, ``model.crossing_limits``), printed with the advice.
 """
 
 from __future__ import annotations
@@ -43,7 +44,8 @@ def _cmd_advise(args) -> int:
     out = {'config': str(args.config), 'mass_kg': args.mass,
            'advised_speed_m_s': adv['advised_speed_m_s'], 'advice_feasible': adv['feasible'],
            'reason': adv['reason'], 'vehicles': args.vehicles,
-           'min_spacing_m': sp['min_spacing_m'], 'spacing_table': sp['rows']}
+           'min_spacing_m': sp['min_spacing_m'], 'spacing_table': sp['rows'],
+           'class_limits': model.crossing_limits.to_config()}
     if args.json:
         json.dump(out, sys.stdout, indent=1)
         sys.stdout.write('\n')
@@ -51,6 +53,9 @@ def _cmd_advise(args) -> int:
     w = sys.stdout.write
     w(f'advised speed: {adv["advised_speed_m_s"]:.2f} m/s for {args.mass / 1000:g} t '
       f'(feasible: {str(adv["feasible"]).lower()}; {adv["reason"]})\n')
+    ex = model.crossing_limits.excess_ahead_m
+    w(f'thresholds (the scenario\'s crossing section): dynamic excess ahead caution / risk / '
+      f'halt {ex[0] * 100:g} / {ex[1] * 100:g} / {ex[2] * 100:g} cm\n')
     w(f'column of {args.vehicles} at {adv["advised_speed_m_s"]:.2f} m/s:\n')
     w('| spacing (m) | class | excess ahead (cm) | freeboard (m) | grade (%) |\n'
       '|---|---|---|---|---|\n')

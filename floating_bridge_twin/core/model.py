@@ -3,7 +3,8 @@
 ``BridgeModel`` holds geometry, masses, hydrodynamic coefficients, hinge play,
 end supports, the vehicle model and the solver step. It is built from keywords
 or from a YAML scenario (:meth:`BridgeModel.from_yaml`, sections ``bridge``,
-``water``, ``hydro``, ``vehicle``, ``solver``; see ``msg_config/reference_50t.yaml``).
+``water``, ``hydro``, ``vehicle``, ``solver`` and the optional ``crossing``, the bridge's
+crossing-class thresholds (core/crossing_limits.py); see ``msg_config/reference_50t.yaml``).
 Every value is checked at construction; an error names the field, the value
 and the unit. The mutable half is :class:`floating_bridge_twin.core.state.State`.
 """
@@ -20,6 +21,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from floating_bridge_twin.core.crossing_limits import ClassLimits
 from floating_bridge_twin.core.errors import ConfigError
 from floating_bridge_twin.core.homogeneous import GRAVITY, pseudo_inertia
 
@@ -41,6 +43,8 @@ _HYDRO_MODELS = ('coefficients', 'bem')
 #: The keys of the BEM hydrodynamics, written by :meth:`BridgeModel.to_dict` only under
 #: ``hydro.model: bem`` (a coefficient model's YAML form is unchanged without them).
 _BEM_KEYS = ('model', 'database', 'coupling_range')
+#: The optional section of the crossing-class thresholds (ClassLimits.from_config).
+_CROSSING = 'crossing'
 
 
 @dataclass(frozen=True)
@@ -152,7 +156,9 @@ class BridgeModel:
     ``c_z = mu_y (m + dm)``, ``c_th = mu_th (I + dI)`` (1/s times inertia).
     ``engine`` (``solver.engine``): ``fast`` (default, the O(N) compiled step of
     :mod:`floating_bridge_twin.core.engines.fast`) or ``reference`` (dense pure-numpy
-    step); same physics.
+    step); same physics. ``crossing_limits`` (YAML section ``crossing``, a mapping or a
+    :class:`~floating_bridge_twin.core.crossing_limits.ClassLimits`): the thresholds of this
+    bridge's crossing classes (default: ``ClassLimits()``).
     """
 
     pontoons: int = 15
@@ -183,6 +189,7 @@ class BridgeModel:
     hydro_model: str = 'coefficients'
     hydro_database: str | None = None
     coupling_range: int | None = None
+    crossing_limits: ClassLimits = field(default_factory=ClassLimits)
 
     def __post_init__(self):
         n = self.pontoons
@@ -227,6 +234,8 @@ class BridgeModel:
         object.__setattr__(self, 'left_end', EndSupport.parse(self.left_end, 'bridge.left_end'))
         object.__setattr__(self, 'right_end', EndSupport.parse(self.right_end, 'bridge.right_end'))
         self._check_hydro()
+        object.__setattr__(self, 'crossing_limits',
+                           ClassLimits.from_config(self.crossing_limits, 'crossing_limits'))
 
     def _check_hydro(self):
         """``hydro.model``: ``coefficients`` (default) or ``bem`` with ``hydro.database``
@@ -274,9 +283,12 @@ class BridgeModel:
                               f'{list(_SECTIONS)}, got {type(config).__name__}')
         kwargs: dict[str, Any] = {}
         for section, body in config.items():
+            if section == _CROSSING:
+                kwargs['crossing_limits'] = ClassLimits.from_config(body, source)
+                continue
             if section not in _SECTIONS:
                 raise ConfigError(f'{source}: unknown section {section!r}; '
-                                  f'expected one of {list(_SECTIONS)}')
+                                  f'expected one of {[*_SECTIONS, _CROSSING]}')
             if body is None:
                 continue
             if not isinstance(body, Mapping):
@@ -300,7 +312,9 @@ class BridgeModel:
         return cls.from_dict(data, source=str(path), base_dir=Path(path).resolve().parent)
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
-        """The nested YAML form (round-trips through :meth:`from_dict`)."""
+        """The nested YAML form (round-trips through :meth:`from_dict`); the ``crossing``
+        section only when its limits are not the defaults (so a scenario without one keeps
+        its form)."""
         out: dict[str, dict[str, Any]] = {}
         for section, keys in _SECTIONS.items():
             out[section] = {}
@@ -309,6 +323,8 @@ class BridgeModel:
                     continue
                 v = getattr(self, fname)
                 out[section][yaml_key] = v.to_config() if isinstance(v, EndSupport) else v
+        if self.crossing_limits != ClassLimits():
+            out[_CROSSING] = self.crossing_limits.to_config()
         return out
 
     def replace(self, **changes) -> 'BridgeModel':

@@ -176,7 +176,7 @@ class Twin(CrossingMixin):
         self.detector = WaveDetector(self.p['warn_accumulation_m'],
                                      self.p['error_accumulation_m'], self.p['lookahead_m'],
                                      hold_s=DETECTOR_HOLD_S)
-        self.classes = ClassRule()
+        self.classes = ClassRule(model.crossing_limits)   # the scenario's thresholds
         self.impacts = ImpactMonitor()
         self.static_table = None               # StaticTable of the vehicle's mass
         self._static_build = None            # (mass kg, table, generator) being built
