@@ -6,9 +6,11 @@ independent reader and decoder of the file the node wrote, not the node's code).
 A real node (rclpy, private context, ``proc_helpers.TwinContext``) on a 5-bay copy of the
 reference scenario (its static tables and full-step runs are short); the node's convoy
 advisor is the real one (its child process, analysis/crossing_run.py) with coarse options
-(one speed tried, the 3 m/s of the column; two spacings, 15.25 and 30.5 m) so the
-advice comes within seconds. The column: three vehicles, masses 50, 30 and 50 t, 30.5 m
-apart at 3 m/s, the lead entering the bridge.
+(one speed tried, the 3 m/s of the column; one spacing, 30.5 m; one static table, of
+50 t: ~4 s of CPU in the niced child, of which 2.2 s the table) so the advice comes
+within seconds, and the node's timer runs at 20 Hz. The column: three 50 t vehicles
+(ids 7, 8, 9), 30.5 m apart at 3 m/s, the lead entering the bridge. Per-vehicle advice
+for mixed masses is test_convoy_advice's (ROS-free); this test is the ROS path.
 """
 
 import math
@@ -34,9 +36,9 @@ from floating_bridge_twin.ros.node import TwinNode  # noqa: E402
 from floating_bridge_twin.ros.qos import topic_qos  # noqa: E402
 from floating_bridge_twin.runtime.convoy_advice import ConvoyAdvisor  # noqa: E402
 
-COARSE = dict(spacings_m=(15.25, 30.5), floor_m_s=3.0, top_m_s=3.0, tol_m_s=1.0,
+COARSE = dict(spacings_m=(30.5,), floor_m_s=3.0, top_m_s=3.0, tol_m_s=1.0,
               dt_s=0.004, every=25)
-MASSES = (50_000.0, 30_000.0, 50_000.0)
+MASSES = (50_000.0, 50_000.0, 50_000.0)
 SPACING_M, SPEED = 30.5, 3.0
 #: wall time (s) the niced child may take on a loaded machine (~3 s of CPU)
 CHILD_TIMEOUT_S = 120.0
@@ -50,13 +52,12 @@ def _rows(t_s: float) -> list:
 
 def test_node_publishes_per_vehicle_advice_and_convoy_keys_in_its_recording(tmp_path):
     """Fed convoy/vehicles (3 rows, Float64MultiArray), the node's recording holds
-    convoy/advised_speeds messages of exactly 3 speeds in the rows' order (the two 50 t
-    equal; the column's speed, the slowest, in the warning), none before the convoy
-    advice was computed, and wave warnings with convoy_spacing_m 30.5 m,
-    convoy_advice_available true and the column's minimum spacing and class at its own
-    spacing as the node's convoy advisor computed them (30 t is not heavier than 50 t, so
-    the column's spacing rows are those of 3 x 50 t); the wave warning also says 3
-    vehicles on the bridge or behind it."""
+    convoy/advised_speeds messages of exactly 3 speeds (layout dim 'vehicle' of 3), the
+    ones the node's convoy advisor computed, none before the first wave warning that has
+    the advice (convoy_advice_available true), and wave warnings with convoy_spacing_m
+    30.5 m (the column's own gap, dead-reckoned), the column speed (the slowest advised),
+    the minimum spacing, the class at the column's spacing and the reason as the advisor
+    computed them, and 3 vehicles."""
     from mcap_ros2.reader import read_ros2_messages
     cfg = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml').replace(pontoons=5)
     path = tmp_path / 'scenario.yaml'
@@ -64,7 +65,8 @@ def test_node_publishes_per_vehicle_advice_and_convoy_keys_in_its_recording(tmp_
     rec = tmp_path / 'convoy.mcap'
     rig = TwinContext(TwinNode, [Parameter('config', value=str(path)),
                                  Parameter('record_path', value=str(rec)),
-                                 Parameter('advice_process', value=False)])
+                                 Parameter('advice_process', value=False),
+                                 Parameter('rate_hz', value=20.0)])
     advice = None
     try:
         rt = rig.twin.runtime
@@ -108,7 +110,7 @@ def test_node_publishes_per_vehicle_advice_and_convoy_keys_in_its_recording(tmp_
     assert speeds, 'no convoy/advised_speeds in the recording'
     assert all(s == list(advice.speeds_m_s) and dims == [('vehicle', 3)]
                for _, s, dims in speeds), speeds[:3]
-    assert len(advice.speeds_m_s) == 3 and advice.speeds_m_s[0] == advice.speeds_m_s[2]
+    assert len(advice.speeds_m_s) == 3 and advice.speeds_m_s == (3.0,) * 3, advice
     with_convoy = [(t, kv) for t, kv in warnings if 'convoy_spacing_m' in kv]
     assert with_convoy, 'no wave warning with convoy keys'
     done = [(t, kv) for t, kv in with_convoy if kv['convoy_advice_available'] == 'True']
