@@ -44,13 +44,16 @@ def _column(name: str):
 
 def test_spacing_class_and_column_spacing():
     """The class at a column's spacing is that of the largest spacing tried not above
-    it (unknown below the smallest); the column's spacing is its smallest neighbour gap
+    it, to 1 mm (unknown below the smallest); the column's spacing is its smallest neighbour gap
     whatever the rows' order."""
     a = ConvoyAdvice((1.0, 1.0), (3.0, 3.0), (True, True), 3.0, 30.5,
                      ((15.25, CAUTION), (30.5, NORMAL)), '')
     assert a.spacing_class(10.0) is None
     assert a.spacing_class(15.25) == CAUTION and a.spacing_class(20.0) == CAUTION
     assert a.spacing_class(30.5) == NORMAL and a.spacing_class(99.0) == NORMAL
+    # a dead-reckoned column at 30.5 m (2 - 30.5 + 3 t against 2 + 3 t) is at 30.5 m
+    assert a.spacing_class(30.499999999999996) == NORMAL
+    assert a.spacing_class(30.49) == CAUTION
     assert column_spacing_m([50.0, 0.0, 30.5, 80.0]) == 19.5
     assert math.isnan(column_spacing_m([3.0]))
 

@@ -3,13 +3,13 @@ on ``convoy/vehicles`` publishes ``convoy/advised_speeds`` and the ``convoy_*`` 
 wave warning, read back from the node's own MCAP recording with mcap and mcap_ros2 (an
 independent reader and decoder of the file the node wrote, not the node's code).
 
-A real node (rclpy, private context, ``proc_helpers.TwinContext``) on a 5-bay copy of the
-reference scenario (its static tables and full-step runs are short); the node's convoy
-advisor is the real one (its child process, analysis/crossing_run.py) with coarse options
-(one speed tried, the 3 m/s of the column; one spacing, 30.5 m; one static table, of
-50 t: ~4 s of CPU in the niced child, of which 2.2 s the table) so the advice comes
-within seconds, and the node's timer runs at 20 Hz. The column: three 50 t vehicles
-(ids 7, 8, 9), 30.5 m apart at 3 m/s, the lead entering the bridge. Per-vehicle advice
+A real node (rclpy, private context, ``proc_helpers.TwinContext``) on a 3-bay (20.1 m)
+copy of the reference scenario (its static table and full-step runs are short); the
+node's convoy advisor is the real one (its child process, analysis/crossing_run.py) with
+coarse options (one speed tried, the 3 m/s of the column; one spacing, the column's
+15.25 m; one static table, of 50 t) so the advice comes within seconds, and the node's
+timer runs at 20 Hz. The column: three 50 t vehicles (ids 7, 8, 9), 15.25 m apart at
+3 m/s, the lead entering the bridge. Per-vehicle advice
 for mixed masses is test_convoy_advice's (ROS-free); this test is the ROS path.
 """
 
@@ -36,10 +36,10 @@ from floating_bridge_twin.ros.node import TwinNode  # noqa: E402
 from floating_bridge_twin.ros.qos import topic_qos  # noqa: E402
 from floating_bridge_twin.runtime.convoy_advice import ConvoyAdvisor  # noqa: E402
 
-COARSE = dict(spacings_m=(30.5,), floor_m_s=3.0, top_m_s=3.0, tol_m_s=1.0,
+COARSE = dict(spacings_m=(15.25,), floor_m_s=3.0, top_m_s=3.0, tol_m_s=1.0,
               dt_s=0.004, every=25)
 MASSES = (50_000.0, 50_000.0, 50_000.0)
-SPACING_M, SPEED = 30.5, 3.0
+SPACING_M, SPEED = 15.25, 3.0
 #: wall time (s) the niced child may take on a loaded machine (~3 s of CPU)
 CHILD_TIMEOUT_S = 120.0
 
@@ -55,11 +55,11 @@ def test_node_publishes_per_vehicle_advice_and_convoy_keys_in_its_recording(tmp_
     convoy/advised_speeds messages of exactly 3 speeds (layout dim 'vehicle' of 3), the
     ones the node's convoy advisor computed, none before the first wave warning that has
     the advice (convoy_advice_available true), and wave warnings with convoy_spacing_m
-    30.5 m (the column's own gap, dead-reckoned), the column speed (the slowest advised),
+    15.25 m (the column's own gap, dead-reckoned, which selects the spacing tried), the column speed (the slowest advised),
     the minimum spacing, the class at the column's spacing and the reason as the advisor
     computed them, and 3 vehicles."""
     from mcap_ros2.reader import read_ros2_messages
-    cfg = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml').replace(pontoons=5)
+    cfg = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml').replace(pontoons=3)
     path = tmp_path / 'scenario.yaml'
     path.write_text(yaml.safe_dump(cfg.to_dict()))
     rec = tmp_path / 'convoy.mcap'

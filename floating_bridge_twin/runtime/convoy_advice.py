@@ -41,6 +41,9 @@ __all__ = ['ConvoyAdvice', 'ConvoyAdvisor', 'convoy_advice', 'column_spacing_m']
 
 #: niceness of the convoy advice's child: the node's tick and the speed advice first
 CONVOY_NICE = 10
+#: a column's measured spacing within this of a spacing tried counts as that spacing (m):
+#: dead-reckoned positions put a column at 30.5 m at 30.499999999999996 m
+SPACING_TOL_M = 1.0e-3
 
 
 @dataclass(frozen=True)
@@ -63,10 +66,11 @@ class ConvoyAdvice:
 
     def spacing_class(self, spacing_m: float) -> int | None:
         """The class of the column at ``spacing_m`` (m, front to front): that of the
-        largest spacing tried not above it; None below the smallest tried (unknown)."""
+        largest spacing tried not above it (within SPACING_TOL_M); None below the smallest
+        tried (unknown)."""
         cls = None
         for sp, c in self.spacings:
-            if sp <= spacing_m:
+            if sp <= spacing_m + SPACING_TOL_M:
                 cls = c
         return cls
 
