@@ -10,7 +10,7 @@ the dynamic excess ahead (analysis/crossing.assess, static table) every
 the far end (after the entry transient), its ratio to the 1 m/s crossing's (for the
 15-bay slow-wave bridge, run at 3 m/s only, to its own largest), and its growth
 along the crossing (largest over the second half minus over the first, from 10 m).
-Writes out/crossing_excess/table.md and profiles.json (x m, excess m per run); ~12 min of
+Writes out/crossing_excess/tables.md and profiles.json (x m, excess m per run); ~12 min of
 CPU under load (the bem runs and table dominate).
 
     .venv/bin/python scripts/crossing_excess.py
@@ -78,7 +78,7 @@ def main():
              'ratio to 1 m/s | growth along (cm) |', '|---|---|---|---|---|---|---|']
     lines += [f'| {n} | {v} | {a * 100:.1f} | {x:.1f} | {b * 100:.1f} | {r:.2f} | '
               f'{g * 100:+.1f} |' for n, v, a, x, b, r, g in rows]
-    (OUT / 'table.md').write_text('\n'.join(lines) + '\n')
+    (OUT / 'tables.md').write_text('\n'.join(lines) + '\n')
     (OUT / 'profiles.json').write_text(json.dumps(prof))
     print('\n'.join(lines))
 
