@@ -5,15 +5,16 @@ The whole 15-bay reference bridge with the shipped deep-water database
 (msg_config/reference_50t_bem.yaml, the future default; a database does not shrink to
 fewer bays), 50 t, the 4 ms step of the predictions (1 ms and 4 ms agree to 0.1 mm at
 3 m/s). The scenario carries its own class thresholds (``crossing: {excess_ahead_m:
-[0.07, 0.10, 0.15]}``): measured, the largest dynamic excess ahead is 5.8, 6.3, 6.0,
-7.3, 8.0 and 11.8 cm at 2, 3, 4, 5, 6 and 9 m/s: below the 4.86 m/s wave speed a lag of
+[0.07, 0.10, 0.15]}``): measured on this test's quarter-pontoon static table, the
+largest dynamic excess ahead is 5.8, 6.3, 6.0, 7.3, 8.0 and 11.8 cm at 2, 3, 4, 5, 6 and
+9 m/s (the default eighth-pontoon table: 5.8, 6.4, 6.0, 7.3, 8.0, 11.6 cm): below the 4.86 m/s wave speed a lag of
 the heavily water-loaded, radiation-damped bridge (5.4-6.0 cm over the bridge from 2 to
 4 m/s), growing again past it. The default 4 cm caution threshold was set on the
 coefficient model (3.4 cm at 3 m/s) and would put every bem crossing from 1 m/s on in
 caution; caution at 7 cm sits between the plateau and the growth. The slow-wave
 coefficient bridge of test_crossing.py keeps the default 4 cm (its excess peaks at
-4.6 cm at 3 m/s and falls past its wave speed), so no one set of limits serves both:
-the limits are the bridge's.
+4.6 cm at 3 m/s and falls past its wave speed), so no one bare threshold serves both:
+the limits are the bridge's (docs/validation.md section 0c).
 """
 
 import pytest
