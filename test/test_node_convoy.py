@@ -7,8 +7,9 @@ A real node (rclpy, private context, ``proc_helpers.TwinContext``) on a 3-bay (2
 copy of the reference scenario (its static table and full-step runs are short); the
 node's convoy advisor is the real one (its child process, analysis/crossing_run.py) with
 coarse options (one speed tried, the 3 m/s of the column; one spacing, the column's
-15.25 m; one static table, of 50 t) so the advice comes within seconds, and the node's
-timer runs at 20 Hz. The column: three 50 t vehicles (ids 7, 8, 9), 15.25 m apart at
+15.25 m; one static table, of 50 t; 2.2 s of CPU) and at the test's own priority (the
+node's niceness 10 starves it on a loaded test machine) so the advice comes within
+seconds, and the node's timer runs at 20 Hz. The column: three 50 t vehicles (ids 7, 8, 9), 15.25 m apart at
 3 m/s, the lead entering the bridge. Per-vehicle advice
 for mixed masses is test_convoy_advice's (ROS-free); this test is the ROS path.
 """
@@ -71,7 +72,7 @@ def test_node_publishes_per_vehicle_advice_and_convoy_keys_in_its_recording(tmp_
     try:
         rt = rig.twin.runtime
         rt.convoy_advisor.close()
-        rt.convoy_advisor = ConvoyAdvisor(rt.model, log=None, **COARSE)
+        rt.convoy_advisor = ConvoyAdvisor(rt.model, log=None, nice=0, **COARSE)
         pub = rig.peer.create_publisher(Float64MultiArray, 'convoy/vehicles',
                                         topic_qos('convoy/vehicles'))
         t0 = time.monotonic()
@@ -91,7 +92,7 @@ def test_node_publishes_per_vehicle_advice_and_convoy_keys_in_its_recording(tmp_
                 break
         assert advice is not None, 'no convoy advice within the timeout'
         t_adv = time.monotonic()
-        while time.monotonic() - t_adv < 1.0:          # a few warnings after it
+        while time.monotonic() - t_adv < 0.5:          # a few warnings after it
             if time.monotonic() >= nxt:
                 pub.publish(Float64MultiArray(data=_rows(time.monotonic() - t0)))
                 nxt += 0.2

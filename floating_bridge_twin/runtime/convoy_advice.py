@@ -127,9 +127,9 @@ def column_spacing_m(x_m) -> float:
     return float(np.min(np.diff(x))) if x.size > 1 else math.nan
 
 
-def _nice() -> None:
+def _nice(level: int = CONVOY_NICE) -> None:
     try:
-        os.nice(CONVOY_NICE)
+        os.nice(level)
     except OSError:
         pass
 
@@ -148,11 +148,13 @@ class ConvoyAdvisor:
     changed meanwhile is asked next) and returns the advice of exactly these masses, or
     None while it is being computed. ``errors`` / ``last_error`` count and keep failed
     computations (a failed composition is not asked again); ``options`` go to
-    :func:`convoy_advice`.
+    :func:`convoy_advice`; ``nice``: the child's niceness increment (default
+    CONVOY_NICE; 0 for a test that waits for the answer on a loaded machine).
     """
 
-    def __init__(self, model, log=None, **options):
+    def __init__(self, model, log=None, nice: int = CONVOY_NICE, **options):
         self.model, self.options, self._log = model, options, log
+        self.nice = int(nice)
         self._pool = None
         self._done: dict = {}                 # masses -> ConvoyAdvice or error text
         self._flight = None                   # (masses, AsyncResult)
@@ -175,7 +177,8 @@ class ConvoyAdvisor:
     def _submit(self, k: tuple) -> None:
         try:
             if self._pool is None:
-                self._pool = mp.get_context('spawn').Pool(1, initializer=_nice)
+                self._pool = mp.get_context('spawn').Pool(1, initializer=_nice,
+                                                          initargs=(self.nice,))
             self._flight = (k, self._pool.apply_async(
                 _compute, (self.model.to_dict(), k, self.options)))
         except (OSError, RuntimeError, ValueError) as err:
