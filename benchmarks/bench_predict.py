@@ -99,13 +99,13 @@ def ensemble_vs_bisection(m, repeat):
     """The ensemble advice against the old bisection, same run (module doc)."""
     import os
     from floating_bridge_twin.analysis import prediction as P
-    from floating_bridge_twin.analysis.crossing import ClassLimits
     from floating_bridge_twin.core.state import equilibrium_state
     tbl = P.table_for(m, m.vehicle_mass)
+    lim = m.crossing_limits                     # the scenario's class thresholds
     cases = [('entering, accumulation', -5.0, 15.0, 3.0, None, None),
-             ('entering, classes', -5.0, 15.0, 1.0, tbl, ClassLimits()),
-             ('on at 20 m, 12 m/s, classes', 20.0, 12.0, 1.0, tbl, ClassLimits()),
-             ('on at 40 m, 18 m/s, classes', 40.0, 18.0, 1.0, tbl, ClassLimits())]
+             ('entering, classes', -5.0, 15.0, 1.0, tbl, lim),
+             ('on at 20 m, 12 m/s, classes', 20.0, 12.0, 1.0, tbl, lim),
+             ('on at 40 m, 18 m/s, classes', 40.0, 18.0, 1.0, tbl, lim)]
     print(f'\nensemble advice (ADVICE_MEMBERS = {P.ADVICE_MEMBERS}) vs bisection, load '
           f'average {os.getloadavg()[0]:.2f}; CPU ms (wall ms)')
     print(f'{"case":<30} {"bisection":>18} {"ensemble":>18} {"ratio":>6}  advised (bis / ens), '
