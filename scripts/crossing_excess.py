@@ -1,8 +1,9 @@
 """The dynamic excess ahead along whole 50 t crossings, for docs/validation.md section 0c.
 
-For the reference bridge under the bem water (msg_config/reference_50t_bem.yaml, 15 bays)
-and the slow-wave coefficient bridge of test/test_crossing.py (reference_50t.yaml with
-added heave mass 10 m and added pitch inertia 20 I; 8 and 15 bays), at each speed: a
+For the reference bridge under the bem water (the reference pontoons of
+msg_config/reference_50t.yaml with the shipped deep-water database, 15 bays) and the
+slow-wave coefficient bridge of test/test_crossing.py (the same pontoons under the
+coefficient water with added heave mass 10 m and added pitch inertia 20 I; 8 and 15 bays), at each speed: a
 full-step crossing at the 4 ms step (analysis/crossing_run.column_state and the core step),
 the dynamic excess ahead (analysis/crossing.assess, static table) every
 10 steps (the default eighth-pontoon static table: a quarter-pontoon one adds up to
@@ -49,9 +50,12 @@ def profile(m, table, v, every=10):
 
 
 def bridges():
-    bem = BridgeModel.from_yaml(config_dir() / 'reference_50t_bem.yaml').replace(dt=0.004)
+    # the reference pontoons under each water, whichever the reference file has
+    ref = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml')
+    bem = ref.replace(dt=0.004, hydro_model='bem',
+                      hydro_database=str(config_dir() / 'hydro' / 'reference_deep.npz'))
     yield 'bem reference, 15 bays', bem, (1, 2, 3, 4, 5, 6, 9)
-    coef = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml')
+    coef = ref.replace(hydro_model='coefficients', hydro_database=None)
     for n, speeds in ((8, (1, 2, 3, 4, 5, 6)), (15, (3,))):
         slow = coef.replace(pontoons=n, dt=0.004, added_mass_coefficient=10.0,
                             added_pitch_inertia_coefficient=20.0)

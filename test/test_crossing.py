@@ -147,7 +147,7 @@ def test_crossing_section_sets_the_bridges_limits_and_bad_values_are_named():
     (every existing YAML keeps its form); a section round-trips through to_dict (the
     advice and convoy children rebuild the model from it) and the model stays hashable.
     Bad values are ConfigErrors naming the key, the value and the unit."""
-    base = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml')
+    base = _bridge()            # the coefficient reference file: no crossing section
     assert base.crossing_limits == ClassLimits() and 'crossing' not in base.to_dict()
     cfg = base.to_dict()
     cfg['crossing'] = {'excess_ahead_m': [0.07, 0.10, 0.15], 'bands': {'grade_percent': 1.0},

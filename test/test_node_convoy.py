@@ -4,7 +4,7 @@ wave warning, read back from the node's own MCAP recording with mcap and mcap_ro
 independent reader and decoder of the file the node wrote, not the node's code).
 
 A real node (rclpy, private context, ``proc_helpers.TwinContext``) on a 3-bay (20.1 m)
-copy of the reference scenario (its static table and full-step runs are short); the
+copy of the reference pontoons under the coefficient water (its static table and full-step runs are short); the
 node's convoy advisor is the real one (its child process, analysis/crossing_run.py) with
 coarse options (one speed tried, the 3 m/s of the column; one spacing, the column's
 15.25 m; one static table, of 50 t; 2.2 s of CPU) and at the test's own priority (the
@@ -60,7 +60,10 @@ def test_node_publishes_per_vehicle_advice_and_convoy_keys_in_its_recording(tmp_
     the minimum spacing, the class at the column's spacing and the reason as the advisor
     computed them, and 3 vehicles."""
     from mcap_ros2.reader import read_ros2_messages
-    cfg = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml').replace(pontoons=3)
+    # the reference pontoons under the coefficient water and default thresholds, whichever
+    # water the reference file has (a bem database does not shrink to 3 bays)
+    cfg = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml').replace(
+        pontoons=3, hydro_model='coefficients', hydro_database=None, crossing_limits=None)
     path = tmp_path / 'scenario.yaml'
     path.write_text(yaml.safe_dump(cfg.to_dict()))
     rec = tmp_path / 'convoy.mcap'
