@@ -41,6 +41,9 @@ __all__ = ['ConvoyAdvice', 'ConvoyAdvisor', 'convoy_advice', 'column_spacing_m']
 
 #: niceness of the convoy advice's child: the node's tick and the speed advice first
 CONVOY_NICE = 10
+#: a column's measured spacing within this of a spacing tried counts as that spacing (m):
+#: dead-reckoned positions put a column at 30.5 m at 30.499999999999996 m
+SPACING_TOL_M = 1.0e-3
 
 
 @dataclass(frozen=True)
@@ -63,10 +66,11 @@ class ConvoyAdvice:
 
     def spacing_class(self, spacing_m: float) -> int | None:
         """The class of the column at ``spacing_m`` (m, front to front): that of the
-        largest spacing tried not above it; None below the smallest tried (unknown)."""
+        largest spacing tried not above it (within SPACING_TOL_M); None below the smallest
+        tried (unknown)."""
         cls = None
         for sp, c in self.spacings:
-            if sp <= spacing_m:
+            if sp <= spacing_m + SPACING_TOL_M:
                 cls = c
         return cls
 
@@ -123,9 +127,9 @@ def column_spacing_m(x_m) -> float:
     return float(np.min(np.diff(x))) if x.size > 1 else math.nan
 
 
-def _nice() -> None:
+def _nice(level: int = CONVOY_NICE) -> None:
     try:
-        os.nice(CONVOY_NICE)
+        os.nice(level)
     except OSError:
         pass
 
@@ -144,11 +148,13 @@ class ConvoyAdvisor:
     changed meanwhile is asked next) and returns the advice of exactly these masses, or
     None while it is being computed. ``errors`` / ``last_error`` count and keep failed
     computations (a failed composition is not asked again); ``options`` go to
-    :func:`convoy_advice`.
+    :func:`convoy_advice`; ``nice``: the child's niceness increment (default
+    CONVOY_NICE; 0 for a test that waits for the answer on a loaded machine).
     """
 
-    def __init__(self, model, log=None, **options):
+    def __init__(self, model, log=None, nice: int = CONVOY_NICE, **options):
         self.model, self.options, self._log = model, options, log
+        self.nice = int(nice)
         self._pool = None
         self._done: dict = {}                 # masses -> ConvoyAdvice or error text
         self._flight = None                   # (masses, AsyncResult)
@@ -171,7 +177,8 @@ class ConvoyAdvisor:
     def _submit(self, k: tuple) -> None:
         try:
             if self._pool is None:
-                self._pool = mp.get_context('spawn').Pool(1, initializer=_nice)
+                self._pool = mp.get_context('spawn').Pool(1, initializer=_nice,
+                                                          initargs=(self.nice,))
             self._flight = (k, self._pool.apply_async(
                 _compute, (self.model.to_dict(), k, self.options)))
         except (OSError, RuntimeError, ValueError) as err:
