@@ -34,13 +34,10 @@ import time
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
-import numpy as np
-
 from floating_bridge_twin.analysis.crossing import ClassRule, ImpactMonitor, Quantities
-from floating_bridge_twin.analysis.detector import ERROR, OK, WARN, Assessment
+from floating_bridge_twin.analysis.detector import ERROR, OK
 from floating_bridge_twin.core.engines import step
 from floating_bridge_twin.core.errors import BridgeTwinError, InputError, NumericalError
-from floating_bridge_twin.core.kinematics import chain_geometry
 from floating_bridge_twin.core.state import equilibrium_state
 from floating_bridge_twin.io.bag_input import InputEvent, VehicleTracker
 from floating_bridge_twin.io.contract import (FRAME_ID, TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED,
@@ -54,8 +51,10 @@ from floating_bridge_twin.runtime.input_guard import InputGuard, Rejection
 from floating_bridge_twin.runtime.log import LimitedLog, python_log
 from floating_bridge_twin.runtime.recording_sink import RecordingSink
 from floating_bridge_twin.runtime.tick_stats import TickStats
-from floating_bridge_twin.runtime.warning_gate import (stale_inputs, stale_message,
-                                                       vehicle_state_problem)
+# re-exported: the node, the tests and the docs name them as runtime.twin's
+from floating_bridge_twin.runtime.twin_outputs import (  # noqa: F401
+    ADVICE_BUDGET_FRACTION, ADVICE_DEADLINE_FRACTION, ADVICE_SIM_STEPS, LEVEL_TEXT, STALE,
+    Outputs, OutputsMixin, WaveWarning)
 from floating_bridge_twin.runtime.wave_detector import WaveDetector
 
 __all__ = ['Twin', 'TickResult', 'Outputs', 'WaveWarning', 'STALE', 'LEVEL_TEXT']
@@ -70,20 +69,14 @@ WALL_BUDGET_FRACTION = 0.4
 MAX_LAG_S = 0.5
 #: Wave warning: a level falls only after this long below its release level (s).
 DETECTOR_HOLD_S = 2.0
-#: Speed advice in the tick: wall-time slice (fraction of the period), no later than this
-#: fraction of the period after the tick started, and the steps per tick under sim time.
-ADVICE_BUDGET_FRACTION = 0.2
-ADVICE_DEADLINE_FRACTION = 0.6
-ADVICE_SIM_STEPS = 20
+#: Speed advice in the tick (ADVICE_BUDGET_FRACTION, ADVICE_DEADLINE_FRACTION,
+#: ADVICE_SIM_STEPS) and the warning levels (STALE, LEVEL_TEXT): runtime/twin_outputs.py.
 #: Speed advice in the child process: a new request at most every this many s, and the
 #: child busy at most this fraction of the time (benchmarks/README.md, bench_node.py).
 ADVICE_PROCESS_INTERVAL_S = 0.08
 ADVICE_PROCESS_DUTY = 0.5
 #: Prediction horizon (s), step (s) and floor (m/s) of the speed advice.
 ADVICE_HORIZON_S, ADVICE_DT_S, ADVICE_FLOOR_M_S = 3.0, 0.004, 1.0
-#: Level of a wave warning whose inputs are stale (diagnostic_msgs STALE).
-STALE = 3
-LEVEL_TEXT = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR', STALE: 'STALE'}
 #: Rejected inputs are logged at most this often (s; each is counted on diagnostics).
 REJECTION_LOG_EVERY_S = 5.0
 #: Inputs received before the clock runs (sim time, no /clock yet) that wait for the first
@@ -91,41 +84,6 @@ REJECTION_LOG_EVERY_S = 5.0
 PRE_CLOCK_MAX = 1000
 #: Tick times kept in Twin.tick_times_ns (the oldest half is dropped beyond it).
 TICK_TIMES_MAX = 100_000
-
-
-@dataclass
-class WaveWarning:
-    """A wave warning due this tick: ``level`` (STALE when inputs are stale or the
-    vehicle's state is unknown, rejected or implausible (``runtime/warning_gate.py``),
-    else the assessed one), whether it ``changed``, the advisor's key/values ``extra``,
-    the ``stale`` topics (never empty when STALE) and, when STALE, the
-    ``stale_message`` replacing the assessment's."""
-
-    level: int
-    changed: bool
-    extra: dict
-    stale: list
-    stale_message: str = ''
-
-
-@dataclass
-class Outputs:
-    """What one tick publishes: the state's coordinates ``q`` (the twin's own array: convert
-    it before the next tick), the chain geometry ``kin``, the vehicle (x m, nan without
-    one), the assessment, the advised speed (m/s), and what is due: the warning (or
-    None), the markers (bool), node health (or None), the convoy's advised speeds (m/s
-    per row of ``vehicles``, with the warning, once computed; else None)."""
-
-    q: np.ndarray
-    kin: object
-    vehicle_x_m: float
-    has_vehicle: bool
-    assessment: Assessment
-    advised_speed_m_s: float
-    warning: WaveWarning | None
-    markers: bool
-    health: Status | None
-    convoy_speeds_m_s: tuple | None = None
 
 
 @dataclass
@@ -145,7 +103,7 @@ class TickResult:
     dropped: int = 0
 
 
-class Twin(CrossingMixin):
+class Twin(CrossingMixin, OutputsMixin):
     """The floating-bridge twin as a running program.
 
     :param model: the bridge model.
@@ -519,70 +477,6 @@ class Twin(CrossingMixin):
         fresh.t, fresh.steps = bad.t, bad.steps
         self.state = fresh
         return report
-
-    def _outputs(self, now_ns: int, tick_start_s: float | None) -> Outputs | None:
-        """Assess the state and run the advisor; ``tick_start_s`` (wall s): the advisor
-        gets only the slack before ADVICE_DEADLINE_FRACTION of the period after it; None
-        (a tick that carries a backlog) gives it nothing (sim time: fixed steps)."""
-        m, st = self.model, self.state
-        if not st.is_finite():          # never publish NaN (the core refuses such steps)
-            return None
-        # positions only (theta, node x/z), bit-equal to kinematics() without its 4x4
-        # matrices (0.26 ms per tick at N = 1000)
-        kin = chain_geometry(st.q, m.pontoon_length)
-        has = self.has_vehicle
-        vx = st.vehicle_x if has else math.nan
-        est = self.tracker.estimate(now_ns)
-        speed = est.speed_m_s
-        a = self.detector.update(m, st.q, st.stop_side, vx, has, kin, t_s=st.t,
-                                 speed_m_s=speed)
-        self.last_assessment = a
-        if self.sim_time:
-            adv_wall, adv_steps = math.inf, ADVICE_SIM_STEPS
-        else:
-            adv_wall, adv_steps = ADVICE_BUDGET_FRACTION * self.period_s, 1 << 30
-            if tick_start_s is None:
-                adv_wall = 0.0                          # catching up: no advice step
-            else:
-                slack = ADVICE_DEADLINE_FRACTION * self.period_s - (self._wall() - tick_start_s)
-                adv_wall = min(adv_wall, slack)        # <= 0: no advice step this tick
-        adv_wall = self._build_static(st, has, adv_wall)
-        table = self.static_table if self._table_fits(st) else None
-        qs = self._classify(a, st, has, table)
-        # time-sliced advice without the table yet: the excess is unknown to it (the
-        # other quantities count); the worker builds its own table
-        adv = self.advisor.advised_speed(m, st, speed, has, adv_wall, adv_steps, table)
-        periodic = self._due('_last_warning_ns', now_ns, 1.0 / self.p['markers_hz'])
-        stale = self._stale_inputs(now_ns)
-        # the gate: never OK (nor WARN/ERROR) on a vehicle state the twin cannot vouch for
-        problem = vehicle_state_problem(has_vehicle=est.has_position, x_m=est.x_m,
-                                        speed_m_s=speed, bridge_length_m=m.bridge_length,
-                                        last_rejected=self.last_rejected)
-        topics = stale + ([problem[0]] if problem and problem[0] not in stale else [])
-        level = STALE if topics else a.level
-        warning = convoy = None
-        if periodic or level != self._last_level:
-            changed = level != self._last_level and self._last_level is not None
-            ckeys, convoy = self._convoy_keys(now_ns)
-            extra = {**self._class_keys(qs, table), **self.advisor.keys(st.t), **ckeys}
-            warning = WaveWarning(level, changed, extra, topics, stale_message(
-                stale, problem, self.last_input_ns, now_ns, self.p['stale_after_s'],
-                a.message) if topics else '')
-            self._last_level = level
-        markers = self._due('_last_markers_ns', now_ns, 1.0 / self.p['markers_hz'])
-        health = self.health(now_ns) if self._due('_last_diag_ns', now_ns, 1.0) else None
-        return Outputs(st.q, kin, vx, has, a, adv, warning, markers, health, convoy)
-
-    def _due(self, attr: str, now_ns: int, period_s: float) -> bool:
-        last = getattr(self, attr)
-        if last is None or now_ns - last >= period_s * 1e9 * 0.999 or now_ns < last:
-            setattr(self, attr, now_ns)
-            return True
-        return False
-
-    def _stale_inputs(self, now_ns: int) -> list[str]:
-        return stale_inputs(self.last_input_ns, self._first_tick_ns, now_ns,
-                            self.p['stale_after_s'])
 
     # ------------------------------------------------------------------ health
     @property
