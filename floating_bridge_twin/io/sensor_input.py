@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -22,7 +23,7 @@ from floating_bridge_twin.core.errors import BagError, BridgeTwinError
 from floating_bridge_twin.io.contract import IMU_FRAME_PREFIX, TOPIC_GNSS, TOPIC_IMU
 from floating_bridge_twin.io.mcap_read import read_messages, read_metadata
 
-__all__ = ['SensorBag', 'read_sensor_bag']
+__all__ = ['SensorBag', 'read_sensor_bag', 'SensorEvent', 'read_sensor_events']
 
 
 @dataclass(frozen=True)
@@ -110,3 +111,45 @@ def read_sensor_bag(path: str | os.PathLike, layout, pontoon_length_m: float, *,
             y[r, c + w] = a[ok, 2 + w]
     return SensorBag(t_all, y, int(t0), {TOPIC_IMU: len(imu), TOPIC_GNSS: len(gnss)},
                      tuple(sorted(unknown)))
+
+
+class SensorEvent(NamedTuple):
+    """One sensor message of a bag as the node receives it: ``t_ns`` its log time (ns),
+    ``topic`` (:data:`TOPIC_IMU` | :data:`TOPIC_GNSS`), ``stamp_ns`` its header stamp (ns),
+    ``frame_id``, ``values``: IMU (a_x, a_y, a_z m/s^2, w_x, w_y, w_z rad/s), GNSS
+    (x, y, z m)."""
+
+    t_ns: int
+    topic: str
+    stamp_ns: int
+    frame_id: str
+    values: tuple
+
+
+def read_sensor_events(path: str | os.PathLike, *, namespace: str = '/') -> list[SensorEvent]:
+    """Every ``bridge/pontoon_imu`` and ``bridge/pontoon_gnss`` message of the MCAP bag
+    ``path`` in log-time order, as recorded (frames and values are not checked here: the node's
+    :class:`~floating_bridge_twin.runtime.sensor_fusion.SensorFusion` checks them as it
+    checks live messages); [] if it has none. A missing or corrupt bag is a BagError."""
+    ns = namespace.strip('/')
+    names = {('/' + (f'{ns}/' if ns else '') + t): t for t in (TOPIC_IMU, TOPIC_GNSS)}
+    want = set(names) | {n.lstrip('/') for n in names}
+    out = []
+    try:
+        for topic, log_ns, msg in read_messages(path, want):
+            st = msg.header.stamp
+            stamp = int(st.sec) * 1_000_000_000 + int(st.nanosec)
+            name = names.get(topic) or names.get('/' + topic)
+            if name == TOPIC_IMU:
+                a, w = msg.linear_acceleration, msg.angular_velocity
+                vals = (float(a.x), float(a.y), float(a.z), float(w.x), float(w.y), float(w.z))
+            else:
+                p = msg.point
+                vals = (float(p.x), float(p.y), float(p.z))
+            out.append(SensorEvent(int(log_ns), name, stamp, str(msg.header.frame_id), vals))
+    except BridgeTwinError as err:
+        raise BagError(f'{os.fspath(path)}: {err}') from err
+    except (OSError, ValueError, KeyError, AttributeError) as err:
+        raise BagError(f'cannot read the sensor topics of {os.fspath(path)!r}: {err}') from err
+    out.sort(key=lambda e: e.t_ns)
+    return out

@@ -1,8 +1,8 @@
 """Streaming assimilation for the node: sensor messages in, ensemble posterior out (ROS-free).
 
 :class:`SensorAssimilator` is what the twin node runs when a ``sensors`` section is
-configured (the hooks in ``runtime/twin.py`` and the subscriptions in ``ros/node.py`` are
-not wired yet: docs/estimation.md). Messages are added as they arrive
+configured (through :mod:`floating_bridge_twin.runtime.sensor_fusion`, which checks the
+messages and runs it in the tick or in a child process: docs/estimation.md, "The node"). Messages are added as they arrive
 (:meth:`add_imu`, :meth:`add_gnss`; stamps in s on the twin's time base) and binned into
 sample slots by stamp, as :mod:`floating_bridge_twin.io.sensor_input` bins a bag's: slot i
 of a kind is the stamp nearest ``i / rate``. :meth:`advance` to the clock time t then
@@ -30,6 +30,7 @@ from floating_bridge_twin.analysis.detector import measure_deck
 from floating_bridge_twin.analysis.estimation.enkf import OBS_REASONS, OBS_USED
 from floating_bridge_twin.analysis.estimation.estimator import EstimatorSettings, TwinEstimator
 from floating_bridge_twin.core.errors import InputError
+from floating_bridge_twin.core.kinematics import chain_geometry
 
 __all__ = ['SensorAssimilator', 'AssimilationSnapshot']
 
@@ -37,7 +38,9 @@ __all__ = ['SensorAssimilator', 'AssimilationSnapshot']
 @dataclass(frozen=True)
 class AssimilationSnapshot:
     """The ensemble at time t (s): node displacements ``mean_m``, ``std_m`` (N+1,) m;
-    ``q_mean`` (n,) chain coordinates of the mean; ``mass_kg``, ``mass_std_kg``;
+    ``q_mean`` (n,) chain coordinates of the mean; ``stop_side`` (N-1,) int8 the stops
+    the hinges of most members are held at (+1 upper, -1 lower, 0 none: the detector's
+    ``hinges_at_stops`` for the mean); ``mass_kg``, ``mass_std_kg``;
     ``probability_exceed_warn`` (0..1); ``nis``, ``nis_dof`` of the last analysis and
     ``nis_ratio`` (sum NIS / sum dof so far); ``excluded`` row name -> reason at the last
     analysis; ``analyses`` so far."""
@@ -46,6 +49,7 @@ class AssimilationSnapshot:
     mean_m: np.ndarray
     std_m: np.ndarray
     q_mean: np.ndarray
+    stop_side: np.ndarray
     mass_kg: float
     mass_std_kg: float
     probability_exceed_warn: float
@@ -80,6 +84,7 @@ class SensorAssimilator:
         self._next_imu = 1
         self._count = 0
         self._last = None
+        self._p_exceed = None
         self.rejected = 0
 
     # ------------------------------------------------------------------ input
@@ -161,24 +166,32 @@ class SensorAssimilator:
         return n
 
     # ------------------------------------------------------------------ output
-    def snapshot(self, vehicle_x_m: float) -> AssimilationSnapshot:
-        """The posterior now (module doc); ``vehicle_x_m`` (m) places the warning window."""
+    def snapshot(self, vehicle_x_m: float, probability: bool = True) -> AssimilationSnapshot:
+        """The posterior now (module doc); ``vehicle_x_m`` (m) places the warning window.
+        ``probability`` False reuses the last ``probability_exceed_warn`` (the M detector
+        measures are most of a snapshot's cost: the node recomputes it after analyses)."""
         est = self.est
         post = est.posterior()
         u, _ = est.node_state()
         play = est._engine_play[:1] if self.model.has_stops else None   # member 0's, as before
         q_mean = est.coordinates_of(u.mean(axis=0)[None], play)[0]
-        above = 0
-        for i in range(est.M):
-            m = measure_deck(self.model, est.ens.q[i], est.ens.stop_side[i], vehicle_x_m,
-                             self.lookahead_m)
-            above += m.uplift_m >= self.warn_m
+        if probability or self._p_exceed is None:
+            above = 0
+            for i in range(est.M):
+                # positions only: chain_geometry is bit-equal to kinematics() on them
+                q = est.ens.q[i]
+                m = measure_deck(self.model, q, est.ens.stop_side[i], vehicle_x_m,
+                                 self.lookahead_m, chain_geometry(q, self.model.pontoon_length))
+                above += m.uplift_m >= self.warn_m
+            self._p_exceed = above / est.M
+        side = est.ens.stop_side.astype(float).mean(axis=0)
+        stop_side = np.where(side > 0.5, 1, np.where(side < -0.5, -1, 0)).astype(np.int8)
         an = self._last
         excluded = {} if an is None else {
             self.layout.rows[j].name: OBS_REASONS[int(s)] for j, s in enumerate(an.status)
             if s != OBS_USED}
         return AssimilationSnapshot(
-            post.t, post.mean_m, post.std_m, q_mean, float(post.params_mean[0]),
-            float(post.params_std[0]), above / est.M,
+            post.t, post.mean_m, post.std_m, q_mean, stop_side, float(post.params_mean[0]),
+            float(post.params_std[0]), self._p_exceed,
             math.nan if an is None else an.nis, 0 if an is None else an.dof,
             est.nis.ratio(), excluded, est.nis.count)

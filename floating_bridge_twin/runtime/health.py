@@ -36,7 +36,8 @@ def node_health(tw, now_ns: int) -> Status:
     """Health of the twin ``tw`` at clock time ``now_ns`` (ns): counters, input ages,
     rejections, numerical errors, advice and recording state; WARN on stale or rejected
     inputs or a stopped advice process, ERROR after a numerical error or a failed
-    recording (for NUMERICAL_ERROR_HOLD_S / REJECTION_HOLD_S after it)."""
+    recording (for NUMERICAL_ERROR_HOLD_S / REJECTION_HOLD_S after it); with pontoon
+    sensors, the sensor fusion's values and level (runtime/sensor_fusion.py)."""
     stale, kv = [], []
     for t in VEHICLE_INPUTS:
         last = tw.last_input_ns[t]
@@ -97,4 +98,10 @@ def node_health(tw, now_ns: int) -> Status:
     if rec_failed:
         level = ERROR
         msgs.append(f'recording failed: {rec_failed}; twin keeps running unrecorded')
+    fusion = getattr(tw, 'fusion', None)
+    if fusion is not None:          # pontoon sensors: NIS, excluded sensors, lag, refusals
+        f_level, f_msgs, f_kv = fusion.health(now_ns)
+        level = max(level, f_level)
+        msgs += f_msgs
+        kv += f_kv
     return Status('node health', level, '; '.join(msgs) or 'running', kv)

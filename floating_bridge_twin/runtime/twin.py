@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 from floating_bridge_twin.analysis.crossing import ClassRule, ImpactMonitor, Quantities
@@ -50,6 +50,7 @@ from floating_bridge_twin.runtime.health import Status, node_health
 from floating_bridge_twin.runtime.input_guard import InputGuard, Rejection
 from floating_bridge_twin.runtime.log import LimitedLog, python_log
 from floating_bridge_twin.runtime.recording_sink import RecordingSink
+from floating_bridge_twin.runtime.sensor_fusion import NO_VEHICLE_X_M, SensorFusion
 from floating_bridge_twin.runtime.tick_stats import TickStats
 # re-exported: the node, the tests and the docs name them as runtime.twin's
 from floating_bridge_twin.runtime.twin_outputs import (  # noqa: F401
@@ -90,8 +91,10 @@ TICK_TIMES_MAX = 100_000
 class TickResult:
     """One tick: ``kind`` 'ok', 'numerical' (a numerical error restarted the twin;
     ``numerical`` is the report to publish first) or 'failed' (another core error reset
-    the twin; nothing to publish); the bag inputs fed during the steps (for recording;
-    only while recording); ``outputs`` (None: nothing to publish)."""
+    the twin; nothing to publish); the bag inputs fed during the steps and the bag's
+    sensor messages fed (``sensor_inputs``; both for recording, only while recording);
+    ``outputs`` (None: nothing to publish); ``notices``: statuses to publish on
+    diagnostics once (the sensor fusion's refusal)."""
 
     kind: str
     now_ns: int
@@ -101,6 +104,8 @@ class TickResult:
     wall0_s: float = 0.0
     mono0_ns: int = 0
     dropped: int = 0
+    sensor_inputs: list = field(default_factory=list)
+    notices: list = field(default_factory=list)
 
 
 class Twin(CrossingMixin, OutputsMixin):
@@ -119,14 +124,25 @@ class Twin(CrossingMixin, OutputsMixin):
         (ns) for the overrun log (injectable for tests).
     :param frame_id: the bridge's frame (the node's ``frame_id`` parameter): vehicle
         positions must be in it (or in no frame).
+    :param sensors: the pontoon sensors' SensorLayout (the node's ``sensors`` section),
+        or None: the twin runs open loop, exactly as without this code
+        (:mod:`~floating_bridge_twin.runtime.sensor_fusion` otherwise).
+    :param sensor_settings: the ensemble's EstimatorSettings (members, seed, mass prior).
+    :param sensor_events: sensor messages of the input bag (``io/sensor_input.py``
+        SensorEvent), fed by clock time shifted as the vehicle inputs are;
+        ``sensor_t0_ns`` (ns): the bag's sensor time zero (its ``t0_ns`` metadata; None:
+        the first vehicle input), which becomes the assimilation's t = 0.
     """
 
     def __init__(self, model, params: dict, *, sim_time: bool = False,
                  input_events: Sequence[InputEvent] | None = None, input_start_ns: int = 0,
                  log: Callable[[str, str], None] = python_log,
                  wall_s: Callable[[], float] = time.perf_counter,
-                 mono_ns: Callable[[], int] = time.monotonic_ns, frame_id: str = FRAME_ID):
+                 mono_ns: Callable[[], int] = time.monotonic_ns, frame_id: str = FRAME_ID,
+                 sensors=None, sensor_settings=None, sensor_events=None,
+                 sensor_t0_ns: int | None = None):
         self.model = model
+        self.fusion = None              # SensorFusion, with sensors (after _reset_core)
         self.frame_id = frame_id
         self.p = dict(params)
         self.sim_time = bool(sim_time)
@@ -152,6 +168,12 @@ class Twin(CrossingMixin, OutputsMixin):
         self._bag_start_ns = int(input_start_ns)
         self._reset_core()
         self._warm_up()
+        if sensors is not None:
+            self.fusion = SensorFusion(model, sensors, sensor_settings, frame_id=frame_id,
+                                       warn_m=self.p['warn_accumulation_m'],
+                                       lookahead_m=self.p['lookahead_m'], log=self._log)
+        self._sensor_events = list(sensor_events or ())
+        self._sensor_t0_ns = sensor_t0_ns
         self.guard = InputGuard(model.bridge_length, self.p['stale_after_s'], frame_id=frame_id)
         self.recording = RecordingSink(self._log, self._on_record_error)
         self.stats = TickStats()
@@ -182,6 +204,8 @@ class Twin(CrossingMixin, OutputsMixin):
         N = 15) and, with ``advice_process`` (wall clock or sim time), start the advice's
         child process (staying time-sliced in the tick if processes cannot be started)."""
         self.detector.wave_speed_m_s(self.model)
+        if self.fusion is not None:     # the ensemble in a child process on the wall clock
+            self.fusion.start(process=not self.sim_time)
         if advice_process:
             try:
                 self.advisor.worker = AdviceWorker(self.model)
@@ -205,6 +229,9 @@ class Twin(CrossingMixin, OutputsMixin):
         self.advisor.reset()
         self.classes.reset()
         self.impacts = ImpactMonitor()
+        self._sensor_i = 0
+        if self.fusion is not None:
+            self.fusion.reset()
 
     def _warm_up(self) -> None:
         """One core step with a vehicle on a scratch copy of the state: a compiled engine
@@ -230,6 +257,8 @@ class Twin(CrossingMixin, OutputsMixin):
         a.reset()
         self.tracker.default_mass_kg = new['vehicle_mass']
         self.guard.stale_after_s = new['stale_after_s']
+        if self.fusion is not None:
+            self.fusion.warn_m, self.fusion.lookahead_m = d.warn_m, d.lookahead_m
         if rate_changed:
             self.rate_pending = True
 
@@ -281,6 +310,8 @@ class Twin(CrossingMixin, OutputsMixin):
         """Finish the recording and stop the advice's child process (idempotent)."""
         self.recording.finish()
         self.convoy_advisor.close()
+        if self.fusion is not None:
+            self.fusion.close()
         if self.advisor.worker is not None:
             self.advisor.worker.close()
 
@@ -380,6 +411,9 @@ class Twin(CrossingMixin, OutputsMixin):
             self.t0_ns = now_ns
             if self._from_bag:
                 self.bag_offset_ns = now_ns - self._bag_start_ns
+            if self.fusion is not None:
+                self.fusion.set_origin(now_ns if self._sensor_t0_ns is None or not self._from_bag
+                                       else self._sensor_t0_ns + self.bag_offset_ns)
         m, st = self.model, self.state
         dt = m.dt
         dt_ns = int(round(dt * 1e9))
@@ -435,8 +469,37 @@ class Twin(CrossingMixin, OutputsMixin):
         if done > 0:
             self.stats.add_steps(done, self._wall() - t_step0)
         # a tick that carries a backlog gives the advisor nothing: catching up first
+        if self.fusion is not None:
+            self._fuse(now_ns, res)
         res.outputs = self._outputs(now_ns, wall0 if done == n else None)
         return res
+
+    def on_sensor(self, topic: str, t_ns: int, stamp_ns: int, frame_id: str, values) -> bool:
+        """One pontoon-sensor message received at clock time ``t_ns`` (ns): checked and
+        queued by the SensorFusion (module doc there); False if refused or without
+        sensors."""
+        if self.fusion is None:
+            return False
+        return self.fusion.on_message(topic, t_ns, stamp_ns, frame_id, values)
+
+    def _fuse(self, now_ns: int, res: TickResult) -> None:
+        """The input bag's sensor messages up to the clock, then the ensemble's turn
+        (inline or handed to its process); a refusal's ERROR status goes out first."""
+        ev, off = self._sensor_events, self.bag_offset_ns
+        if off is not None:
+            while self._sensor_i < len(ev) and ev[self._sensor_i].t_ns + off <= now_ns:
+                e = ev[self._sensor_i]._replace(t_ns=ev[self._sensor_i].t_ns + off,
+                                                stamp_ns=ev[self._sensor_i].stamp_ns + off)
+                self._sensor_i += 1
+                self.fusion.on_message(e.topic, e.t_ns, e.stamp_ns, e.frame_id, e.values)
+                if self.recording.active:
+                    res.sensor_inputs.append(e)
+        e = self.tracker.estimate(now_ns)
+        x, v = (e.x_m, e.speed_m_s) if e.has_position else (NO_VEHICLE_X_M, 0.0)
+        self.fusion.tick(now_ns, x, v)
+        notice = self.fusion.take_notice()
+        if notice is not None:
+            res.notices.append(notice)
 
     def end_tick(self, res: TickResult, now_ns: int) -> None:
         """After the caller published ``res``: count the tick and account its timing (lag

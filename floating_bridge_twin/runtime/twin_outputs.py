@@ -57,7 +57,9 @@ class Outputs:
     it before the next tick), the chain geometry ``kin``, the vehicle (x m, nan without
     one), the assessment, the advised speed (m/s), and what is due: the warning (or
     None), the markers (bool), node health (or None), the convoy's advised speeds (m/s
-    per row of ``vehicles``, with the warning, once computed; else None)."""
+    per row of ``vehicles``, with the warning, once computed; else None); with sensors
+    and a posterior, ``q`` and ``kin`` are the posterior mean's and ``std_m`` (N+1,) m
+    the spread of the node displacements (else None)."""
 
     q: np.ndarray
     kin: object
@@ -69,6 +71,7 @@ class Outputs:
     markers: bool
     health: Status | None
     convoy_speeds_m_s: tuple | None = None
+    std_m: np.ndarray | None = None
 
 
 class OutputsMixin:
@@ -81,14 +84,22 @@ class OutputsMixin:
         m, st = self.model, self.state
         if not st.is_finite():          # never publish NaN (the core refuses such steps)
             return None
+        fusion = self.fusion
+        post = fusion.posterior(now_ns) if fusion is not None else None
+        view = st
+        if post is not None:
+            # the posterior mean in place of the open-loop chain for what is published
+            # and assessed (the advice still predicts from the core's full state)
+            view = st.copy()
+            view.q, view.stop_side = post.q_mean.copy(), post.stop_side.copy()
         # positions only (theta, node x/z), bit-equal to kinematics() without its 4x4
         # matrices (0.26 ms per tick at N = 1000)
-        kin = chain_geometry(st.q, m.pontoon_length)
+        kin = chain_geometry(view.q, m.pontoon_length)
         has = self.has_vehicle
         vx = st.vehicle_x if has else math.nan
         est = self.tracker.estimate(now_ns)
         speed = est.speed_m_s
-        a = self.detector.update(m, st.q, st.stop_side, vx, has, kin, t_s=st.t,
+        a = self.detector.update(m, view.q, view.stop_side, vx, has, kin, t_s=st.t,
                                  speed_m_s=speed)
         self.last_assessment = a
         if self.sim_time:
@@ -102,7 +113,7 @@ class OutputsMixin:
                 adv_wall = min(adv_wall, slack)        # <= 0: no advice step this tick
         adv_wall = self._build_static(st, has, adv_wall)
         table = self.static_table if self._table_fits(st) else None
-        qs = self._classify(a, st, has, table)
+        qs = self._classify(a, view, has, table)
         # time-sliced advice without the table yet: the excess is unknown to it (the
         # other quantities count); the worker builds its own table
         adv = self.advisor.advised_speed(m, st, speed, has, adv_wall, adv_steps, table)
@@ -119,13 +130,16 @@ class OutputsMixin:
             changed = level != self._last_level and self._last_level is not None
             ckeys, convoy = self._convoy_keys(now_ns)
             extra = {**self._class_keys(qs, table), **self.advisor.keys(st.t), **ckeys}
+            if fusion is not None:
+                extra.update(fusion.warning_keys(post))
             warning = WaveWarning(level, changed, extra, topics, stale_message(
                 stale, problem, self.last_input_ns, now_ns, self.p['stale_after_s'],
                 a.message) if topics else '')
             self._last_level = level
         markers = self._due('_last_markers_ns', now_ns, 1.0 / self.p['markers_hz'])
         health = self.health(now_ns) if self._due('_last_diag_ns', now_ns, 1.0) else None
-        return Outputs(st.q, kin, vx, has, a, adv, warning, markers, health, convoy)
+        return Outputs(view.q, kin, vx, has, a, adv, warning, markers, health, convoy,
+                       None if post is None else post.std_m)
 
     def _due(self, attr: str, now_ns: int, period_s: float) -> bool:
         last = getattr(self, attr)
