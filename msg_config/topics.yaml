@@ -58,7 +58,13 @@ outputs:
     type: std_msgs/msg/Float64MultiArray
     frame_id: ''
     rate: 'rate_hz'
-    meaning: 'm above the unloaded equilibrium, nodes 0..N, up positive; layout dim ''node'''
+    meaning: 'm above the unloaded equilibrium, nodes 0..N, up positive; layout dim ''node''; with pontoon sensors (the `sensors` section) the ensemble''s posterior mean, as are the poses, markers and wave warning'
+    qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 10}
+  bridge/node_displacement_std:
+    type: std_msgs/msg/Float64MultiArray
+    frame_id: ''
+    rate: 'rate_hz, with pontoon sensors'
+    meaning: 'm: the ensemble''s spread (standard deviation) of the node displacements, nodes 0..N, layout dim ''node'' as bridge/node_displacements; published only while a posterior is used (pontoon sensors assimilated)'
     qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 10}
   bridge/markers:
     type: visualization_msgs/msg/MarkerArray
@@ -70,7 +76,7 @@ outputs:
     type: diagnostic_msgs/msg/DiagnosticArray
     frame_id: 'bridge'
     rate: 'markers_hz and on every level change'
-    meaning: 'level OK/WARN/ERROR/STALE from the crossing class (normal OK, caution and risk WARN, halt ERROR), message (why), key/values with units in their names (`crossing_class`, `class_quantity`, `dynamic_excess_ahead_m`, `max_grade_percent`, `min_freeboard_m`, `min_keel_depth_m`, `hinge_impact_rad_s`, `doctrine_spacing_m`, `vehicles`, `accumulation_level`, `accumulation_m`, `accumulation_x_m`, `accumulation_ahead_m`, `deck_grade_percent`, `pontoons_emerged`, `pontoons_awash`, `hinges_at_stops`, `vehicle_x_m`, `max_grade_ahead_percent`, `wave_speed_ratio`, `advised_speed_m_s`, `predicted_accumulation_m`, `advice_feasible`, `advice_class`, `advice_reason`, `advice_age_s`; with a live convoy: `convoy_spacing_m` (its smallest front-to-front gap), `convoy_advice_available`, then `convoy_column_speed_m_s`, `convoy_min_spacing_m` (the smallest spacing that keeps the column normal at the column speed; nan: none tried does), `convoy_spacing_class` (the class at the column''s own spacing), `convoy_advice_reason`); transient-local: a late subscriber gets the current one'
+    meaning: 'level OK/WARN/ERROR/STALE from the crossing class (normal OK, caution and risk WARN, halt ERROR), message (why), key/values with units in their names (`crossing_class`, `class_quantity`, `dynamic_excess_ahead_m`, `max_grade_percent`, `min_freeboard_m`, `min_keel_depth_m`, `hinge_impact_rad_s`, `doctrine_spacing_m`, `vehicles`, `accumulation_level`, `accumulation_m`, `accumulation_x_m`, `accumulation_ahead_m`, `deck_grade_percent`, `pontoons_emerged`, `pontoons_awash`, `hinges_at_stops`, `vehicle_x_m`, `max_grade_ahead_percent`, `wave_speed_ratio`, `advised_speed_m_s`, `predicted_accumulation_m`, `advice_feasible`, `advice_class`, `advice_reason`, `advice_age_s`; with a live convoy: `convoy_spacing_m` (its smallest front-to-front gap), `convoy_advice_available`, then `convoy_column_speed_m_s`, `convoy_min_spacing_m` (the smallest spacing that keeps the column normal at the column speed; nan: none tried does), `convoy_spacing_class` (the class at the column''s own spacing), `convoy_advice_reason`); with pontoon sensors: `probability_exceed_warn` (the fraction of ensemble members whose uplift ahead reaches `warn_accumulation_m`), `mass_estimate_kg`, `mass_std_kg` (the vehicle mass estimated from the sensors; nan while no posterior is used), `posterior_used`; transient-local: a late subscriber gets the current one'
     qos: {reliability: reliable, durability: transient_local, history: keep_last, depth: 1}
   bridge/advised_speed:
     type: std_msgs/msg/Float64
@@ -88,7 +94,7 @@ outputs:
     type: diagnostic_msgs/msg/DiagnosticArray
     frame_id: 'bridge'
     rate: '1 Hz'
-    meaning: 'node health: `step_time_us`, `tick_time_max_us`, `tick_time_p50_us` / `tick_time_p99_us` (last 1000 ticks), `ticks`, `overruns` (ticks longer than the period, plus ticks that dropped steps), `dropped_steps`, `dropped_s`, `late_ticks` (ticks that ended more than a period behind the clock), `lag_ms` / `max_lag_ms`, input ages (s) and rejected counts, `numerical_errors`, recording state'
+    meaning: 'node health: `step_time_us`, `tick_time_max_us`, `tick_time_p50_us` / `tick_time_p99_us` (last 1000 ticks), `ticks`, `overruns` (ticks longer than the period, plus ticks that dropped steps), `dropped_steps`, `dropped_s`, `late_ticks` (ticks that ended more than a period behind the clock), `lag_ms` / `max_lag_ms`, input ages (s) and rejected counts, `numerical_errors`, recording state; with pontoon sensors: `sensor_fusion` (off, waiting, running inline / in a process), `nis`, `nis_dof`, `nis_per_dof` (normalised innovation squared of the last analysis, and over all), `sensors_excluded` (stale, dead, gated), `posterior_lag_s`, `imu_received`, `sensor_rejected_<reason>`, `last_sensor_rejection`; a model the filter refuses: one ERROR status `<node>: sensor fusion` naming why, then open loop'
     qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 10}
 services:
   '~/reset':

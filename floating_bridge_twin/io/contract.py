@@ -17,7 +17,7 @@ __all__ = ['FRAME_ID', 'INPUT_DEPTH', 'OUTPUT_DEPTH', 'Qos', 'Topic', 'TOPICS', 
            'OUTPUTS', 'VEHICLE_INPUTS', 'TOPIC_TYPES', 'TOPIC_SPEED', 'TOPIC_POSITION',
            'TOPIC_MASS', 'TOPIC_CLOCK', 'TOPIC_POSES', 'TOPIC_DISP', 'TOPIC_MARKERS',
            'TOPIC_WARNING', 'TOPIC_ADVISED', 'TOPIC_DIAG', 'TOPIC_VEHICLES', 'VEHICLES_FIELDS',
-           'TOPIC_CONVOY_ADVISED',
+           'TOPIC_CONVOY_ADVISED', 'TOPIC_DISP_STD',
            'Service', 'SERVICES', 'SERVICE_RESET', 'SERVICE_GET_STATE', 'SERVICE_CHANGE_STATE',
            'topics_yaml', 'readme_table', 'services_table']
 __all__ += ['TOPIC_IMU', 'TOPIC_GNSS', 'SENSOR_INPUTS', 'SENSOR_TYPES', 'SENSOR_QOS',
@@ -83,6 +83,7 @@ SENSOR_QOS_PARAMETER = 'sensors.qos'
 SENSOR_QOS = {'reliable': Qos(INPUT_DEPTH), 'sensor_data': Qos(5, reliability='best_effort')}
 TOPIC_POSES = 'bridge/pontoon_poses'
 TOPIC_DISP = 'bridge/node_displacements'
+TOPIC_DISP_STD = 'bridge/node_displacement_std'
 TOPIC_MARKERS = 'bridge/markers'
 TOPIC_WARNING = 'bridge/wave_warning'
 TOPIC_ADVISED = 'bridge/advised_speed'
@@ -125,7 +126,14 @@ OUTPUTS = (
     Topic(TOPIC_POSES, 'geometry_msgs/msg/PoseArray', 'out', _OUT, FRAME_ID, 'rate_hz',
           'one pose per pontoon (centroid, rotation about y by theta_k), m'),
     Topic(TOPIC_DISP, 'std_msgs/msg/Float64MultiArray', 'out', _OUT, '', 'rate_hz',
-          "m above the unloaded equilibrium, nodes 0..N, up positive; layout dim 'node'"),
+          "m above the unloaded equilibrium, nodes 0..N, up positive; layout dim 'node'; "
+          'with pontoon sensors (the `sensors` section) the ensemble\'s posterior mean, as '
+          'are the poses, markers and wave warning'),
+    Topic(TOPIC_DISP_STD, 'std_msgs/msg/Float64MultiArray', 'out', _OUT, '',
+          'rate_hz, with pontoon sensors',
+          "m: the ensemble's spread (standard deviation) of the node displacements, nodes "
+          "0..N, layout dim 'node' as bridge/node_displacements; published only while a "
+          'posterior is used (pontoon sensors assimilated)'),
     Topic(TOPIC_MARKERS, 'visualization_msgs/msg/MarkerArray', 'out', _OUT, FRAME_ID,
           'markers_hz', "ns 'pontoons' (a box per pontoon), 'water' (line at z = 0), "
           "'vehicle'; m"),
@@ -146,7 +154,11 @@ OUTPUTS = (
           'then `convoy_column_speed_m_s`, `convoy_min_spacing_m` (the smallest spacing '
           'that keeps the column normal at the column speed; nan: none tried does), '
           '`convoy_spacing_class` (the class at the column\'s own spacing), '
-          '`convoy_advice_reason`); transient-local: a late subscriber gets the current one'),
+          '`convoy_advice_reason`); with pontoon sensors: `probability_exceed_warn` (the '
+          'fraction of ensemble members whose uplift ahead reaches `warn_accumulation_m`), '
+          '`mass_estimate_kg`, `mass_std_kg` (the vehicle mass estimated from the sensors; '
+          'nan while no posterior is used), `posterior_used`; transient-local: a late '
+          'subscriber gets the current one'),
     Topic(TOPIC_ADVISED, 'std_msgs/msg/Float64', 'out', _OUT, '',
           'with bridge/wave_warning, once computed',
           'm/s: the highest speed, down to a floor of 1 m/s, predicted over 3 s to keep the '
@@ -164,7 +176,12 @@ OUTPUTS = (
           'period, plus ticks that dropped steps), `dropped_steps`, `dropped_s`, '
           '`late_ticks` (ticks that ended more than a period behind the clock), `lag_ms` / '
           '`max_lag_ms`, input ages (s) and rejected counts, `numerical_errors`, '
-          'recording state'),
+          'recording state; with pontoon sensors: `sensor_fusion` (off, waiting, running '
+          'inline / in a process), `nis`, `nis_dof`, `nis_per_dof` (normalised innovation '
+          'squared of the last analysis, and over all), `sensors_excluded` (stale, dead, '
+          'gated), `posterior_lag_s`, `imu_received`, `sensor_rejected_<reason>`, '
+          '`last_sensor_rejection`; a model the filter refuses: one ERROR status '
+          '`<node>: sensor fusion` naming why, then open loop'),
 )
 TOPICS = {t.name: t for t in INPUTS + OUTPUTS}
 

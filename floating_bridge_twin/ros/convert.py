@@ -28,6 +28,7 @@ from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PointStamped, Pose, PoseArray
 from rclpy.serialization import serialize_message
+from sensor_msgs.msg import Imu
 from std_msgs.msg import ColorRGBA, Float64, Float64MultiArray, Header, MultiArrayDimension
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -35,11 +36,12 @@ from floating_bridge_twin.analysis.detector import ERROR, LEVEL_NAMES, OK, WARN,
 from floating_bridge_twin.core.kinematics import kinematics, point_world
 from floating_bridge_twin.core.state import node_displacements
 from floating_bridge_twin.io.cdr import float64_multiarray_cdr, pose_array_cdr
-from floating_bridge_twin.io.contract import FRAME_ID, TOPIC_POSITION
+from floating_bridge_twin.io.contract import FRAME_ID, TOPIC_IMU, TOPIC_POSITION
 
 __all__ = ['stamp_from_ns', 'header', 'pontoon_poses', 'pontoon_poses_cdr',
            'displacements_msg', 'displacements_cdr', 'markers_msg', 'markers_cdr',
-           'wave_warning_msg', 'mark_stale', 'status_msg', 'input_msg']
+           'wave_warning_msg', 'mark_stale', 'status_msg', 'input_msg', 'displacement_std_cdr',
+           'sensor_values', 'sensor_msg']
 
 _LEVEL_BYTES = {OK: DiagnosticStatus.OK, WARN: DiagnosticStatus.WARN,
                 ERROR: DiagnosticStatus.ERROR, 3: DiagnosticStatus.STALE}
@@ -390,3 +392,39 @@ def input_msg(topic: str, value: float, stamp_ns: int, frame_id: str = FRAME_ID)
         msg.point.x = float(value)
         return msg
     return Float64(data=float(value))
+
+
+def displacement_std_cdr(std_m) -> bytes:
+    """``bridge/node_displacement_std``: the ensemble's spread (N+1,) m of the node
+    displacements, the same Float64MultiArray layout (dim 'node') as
+    :func:`displacements_cdr`, as CDR bytes."""
+    return float64_multiarray_cdr(np.asarray(std_m, dtype=float), 'node')
+
+
+def sensor_values(topic: str, msg) -> tuple:
+    """The numbers of a pontoon-sensor message, as the twin takes them: IMU (a_x, a_y,
+    a_z m/s^2, w_x, w_y, w_z rad/s), GNSS (x, y, z m)."""
+    if topic == TOPIC_IMU:
+        a, w = msg.linear_acceleration, msg.angular_velocity
+        return (float(a.x), float(a.y), float(a.z), float(w.x), float(w.y), float(w.z))
+    p = msg.point
+    return (float(p.x), float(p.y), float(p.z))
+
+
+def sensor_msg(topic: str, stamp_ns: int, frame_id: str, values):
+    """The message of one pontoon-sensor reading (an input bag's, for the recording):
+    sensor_msgs/Imu (no orientation: ``orientation_covariance[0] = -1``) or
+    PointStamped, from :func:`sensor_values`' numbers."""
+    if topic == TOPIC_IMU:
+        msg = Imu()
+        msg.header.stamp = stamp_from_ns(stamp_ns)
+        msg.header.frame_id = frame_id
+        msg.orientation_covariance[0] = -1.0
+        a, w = msg.linear_acceleration, msg.angular_velocity
+        a.x, a.y, a.z, w.x, w.y, w.z = (float(v) for v in values)
+        return msg
+    msg = PointStamped()
+    msg.header.stamp = stamp_from_ns(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.point.x, msg.point.y, msg.point.z = (float(v) for v in values)
+    return msg

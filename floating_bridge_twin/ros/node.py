@@ -33,6 +33,7 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.serialization import serialize_message
+from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64, Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
@@ -41,13 +42,15 @@ from floating_bridge_twin.core.config import config_dir
 from floating_bridge_twin.core.errors import BridgeTwinError, InputError
 from floating_bridge_twin.core.model import BridgeModel
 from floating_bridge_twin.io.bag_input import read_vehicle_bag
-from floating_bridge_twin.io.contract import (OUTPUTS, TOPIC_ADVISED, TOPIC_CONVOY_ADVISED,
-                                              TOPIC_DIAG, TOPIC_DISP, TOPIC_MARKERS,
+from floating_bridge_twin.io.contract import (OUTPUTS, SENSOR_INPUTS, SENSOR_QOS,
+                                              TOPIC_ADVISED, TOPIC_CONVOY_ADVISED, TOPIC_DIAG,
+                                              TOPIC_DISP, TOPIC_DISP_STD, TOPIC_MARKERS,
                                               TOPIC_POSES, TOPIC_POSITION, TOPIC_VEHICLES,
                                               TOPIC_WARNING, TOPICS, VEHICLE_INPUTS)
 from floating_bridge_twin.ros import convert as rc
 from floating_bridge_twin.ros.params import declare_all
-from floating_bridge_twin.ros.qos import topic_qos
+from floating_bridge_twin.ros.qos import qos_profile, topic_qos
+from floating_bridge_twin.ros.sensor_params import sensor_layout, sensor_setup
 from floating_bridge_twin.ros.services import add_services
 from floating_bridge_twin.runtime.params import CHECKED_TEXT, MUTABLE, NUMERIC, PARAMS, validate
 from floating_bridge_twin.runtime.twin import LEVEL_TEXT, TickResult, Twin
@@ -59,7 +62,7 @@ __all__ = ['TwinNode', 'main']
 _MSG = {'std_msgs/msg/Float64': Float64, 'geometry_msgs/msg/PointStamped': PointStamped,
         'geometry_msgs/msg/PoseArray': PoseArray, 'std_msgs/msg/Float64MultiArray':
         Float64MultiArray, 'visualization_msgs/msg/MarkerArray': MarkerArray,
-        'diagnostic_msgs/msg/DiagnosticArray': DiagnosticArray}
+        'diagnostic_msgs/msg/DiagnosticArray': DiagnosticArray, 'sensor_msgs/msg/Imu': Imu}
 
 
 class TwinNode(Node):
@@ -107,16 +110,22 @@ class TwinNode(Node):
         bag = self._value('input_bag')
         inputs = read_vehicle_bag(bag) if bag else None
         events = inputs.schedule() if inputs else None
+        layout = sensor_layout(self)          # None: no sensors section, open loop
+        sensors = sensor_setup(self, layout, bag)
         self.runtime = rt = Twin(
             m, {n: self._value(n) for n in MUTABLE}, sim_time=bool(self._value('use_sim_time')),
             input_events=events, input_start_ns=inputs.start_ns if inputs else 0, log=self._log,
-            frame_id=self.frame_id)
+            frame_id=self.frame_id, **sensors)
         # publishers only now: they appear once the twin is ready (warmed up)
         self.pubs = {t.name: self._publisher(_MSG[t.type], t.name, topic_qos(t.name))
                      for t in OUTPUTS}
         if inputs:
             self._in_names = {t: self.resolve_topic_name(t) for t in VEHICLE_INPUTS}
-            self.get_logger().info(f'reading vehicle inputs from {bag} ({len(events)} events)')
+            if layout is not None:
+                self._in_names.update({t: self.resolve_topic_name(t) for t in SENSOR_INPUTS})
+            self.get_logger().info(f'reading vehicle inputs from {bag} ({len(events)} events'
+                                   + (f", {len(sensors['sensor_events'])} sensor messages)"
+                                      if layout is not None else ')'))
         else:
             depth = self._value('input_depth')
             subs = {t: self.create_subscription(
@@ -127,6 +136,13 @@ class TwinNode(Node):
             self._subs = list(subs.values()) + [self.create_subscription(
                 _MSG[TOPICS[TOPIC_VEHICLES].type], TOPIC_VEHICLES, self._on_vehicles,
                 topic_qos(TOPIC_VEHICLES, depth))]
+            if layout is not None:      # pontoon sensors, QoS by sensors.qos
+                qos = qos_profile(SENSOR_QOS[layout.qos])
+                for t in SENSOR_INPUTS:
+                    sub = self.create_subscription(
+                        _MSG[TOPICS[t].type], t, lambda msg, t=t: self._on_sensor(t, msg), qos)
+                    self._subs.append(sub)
+                    self._in_names[t] = sub.topic_name
         record_path = self._value('record_path')
         if record_path:
             self._open_recording(record_path)
@@ -243,6 +259,11 @@ class TwinNode(Node):
         for e in res.inputs:                        # bag inputs fed in this tick
             self._record(self._in_names[e.topic],
                          rc.input_msg(e.topic, e.value, e.stamp_ns, fid), e.t_ns)
+        for e in res.sensor_inputs:                 # the bag's sensor messages fed
+            self._record(self._in_names[e.topic],
+                         rc.sensor_msg(e.topic, e.stamp_ns, e.frame_id, e.values), e.t_ns)
+        for st in res.notices:                      # e.g. the sensor fusion refused
+            self._send(TOPIC_DIAG, self.status_msg(st, now), now)
         live = self.live if self.live is not None and self.live.active else None
         if res.numerical is not None:               # the state that failed, first
             msg = self.status_msg(res.numerical, now)
@@ -256,6 +277,8 @@ class TwinNode(Node):
         # objects for 1000 pontoons cost more than a tick
         self._send(TOPIC_POSES, rc.pontoon_poses_cdr(m, o.q, now, o.kin, fid), now)
         self._send(TOPIC_DISP, rc.displacements_cdr(m, o.q), now)
+        if o.std_m is not None:                     # the posterior's spread (sensors)
+            self._send(TOPIC_DISP_STD, rc.displacement_std_cdr(o.std_m), now)
         w = o.warning
         warning = health = None
         if w is not None:
@@ -304,6 +327,15 @@ class TwinNode(Node):
         else:
             self.runtime.on_input(topic, now, float(msg.data), now)
 
+    def _on_sensor(self, topic: str, msg):
+        """A pontoon-sensor message: recorded first, then checked and queued by the twin
+        (a bad one is refused with a diagnostic, never raised)."""
+        now = self.get_clock().now().nanoseconds
+        self._record(self._in_names[topic], msg, now)
+        st = msg.header.stamp
+        self.runtime.on_sensor(topic, now, st.sec * 1_000_000_000 + st.nanosec,
+                               str(msg.header.frame_id), rc.sensor_values(topic, msg))
+
     def _on_vehicles(self, msg):
         """A ``vehicles`` message (a convoy, io/contract.py): given to the twin."""
         self.runtime.on_vehicles(self.get_clock().now().nanoseconds, list(msg.data))
@@ -314,7 +346,8 @@ class TwinNode(Node):
         model and the version as metadata."""
         model_meta = {f'{section}.{k}': str(v) for section, body in self.model.to_dict().items()
                       for k, v in body.items()}
-        topics = {self._in_names[t]: TOPICS[t].type for t in VEHICLE_INPUTS}
+        topics = {self._in_names[t]: TOPICS[t].type for t in VEHICLE_INPUTS + SENSOR_INPUTS
+                  if t in self._in_names}
         topics.update({p.topic_name: TOPICS[name].type for name, p in self.pubs.items()})
         self.runtime.recording.open(
             record_path, record_dir=self._value('record_dir'),

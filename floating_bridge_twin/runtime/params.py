@@ -77,6 +77,8 @@ PARAMS = (
           read_only=True),
     Param('input_bag', '', 'path', "'' = vehicle inputs from topics; a path = read them "
           'from this MCAP bag and feed them by node-clock time', read_only=True),
+    Param('ensemble_members', 32, 'members', 'ensemble Kalman filter members assimilating '
+          'the pontoon sensors (only with a sensors section)', 2, 1024, read_only=True),
     Param('vehicle_mass', None, 'kg', 'vehicle mass until a vehicle/mass message arrives',
           0.0, MAX_MASS_KG, lo_open=True),
     Param('warn_accumulation_m', 0.05, 'm', 'accumulation ahead of the vehicle that raises '

@@ -24,10 +24,12 @@ runs when the node has a ``sensors`` section (no rclpy). It
   for the wave warning; a posterior older than ``MAX_POSTERIOR_LAG_S`` is not used (the
   twin publishes its open-loop state, diagnostics WARN).
 
-A model the filter refuses (hydro.model bem, an engine without ensembles, sensors on
-pontoons the bridge does not have) gives one ERROR status on ``diagnostics`` naming why
-(:meth:`take_notice`), then the twin runs open loop as without sensors; so does a
-failure of the filter while running.
+Nothing runs before the first sensor message: a twin with the section but no sensor
+publisher runs exactly as without sensors. A model the filter refuses (hydro.model bem,
+an engine without ensembles, sensors on pontoons the bridge does not have) is found at
+start (a warning line) and, with the first sensor message, gives one ERROR status on
+``diagnostics`` naming why (:meth:`take_notice`); the twin runs open loop as without
+sensors. A failure of the filter while running does the same at once.
 
 Time base: t = 0 s of the assimilation is ``origin_ns`` of the clock (the twin's first
 tick; with an input bag, the bag's sensor time zero moved as the bag is); a first
@@ -110,12 +112,15 @@ class SensorFusion:
         self.requests = 0
         self.busy_s = math.nan            # the last request's time in the child (s)
         self._sa = None
+        self._reported = False
+        self._clear()
         try:
             layout.check_bridge(model.pontoons)
             self._sa = self._make()
         except BridgeTwinError as err:
-            self._fail(f'the ensemble Kalman filter refuses this model: {err}')
-        self._clear()
+            self.error = f'the ensemble Kalman filter refuses this model: {err}'
+            self._log('warning', f'pontoon sensors configured, but {self.error}: sensor '
+                                 'messages will be ignored (open loop)')
 
     def _make(self) -> SensorAssimilator:
         return SensorAssimilator(self.model, self.layout, self.settings,
@@ -137,13 +142,21 @@ class SensorFusion:
         self.error = why
         self._sa = None
         self.snapshot = None
+        self._report()
+        if self.worker is not None:
+            self.worker.close()
+            self.worker = None
+
+    def _report(self) -> None:
+        """The refusal or failure: one ERROR status and log line."""
+        if self._reported:
+            return
+        self._reported = True
+        why = self.error
         self._log('error', f'sensor fusion off: {why}; the twin runs open loop (as without '
                            'sensors)')
         self._notice = Status('sensor fusion', ERROR, f'sensor fusion off: {why}; the twin '
                               'runs open loop', [('sensor_fusion', 'off'), ('reason', why)])
-        if self.worker is not None:
-            self.worker.close()
-            self.worker = None
 
     @property
     def active(self) -> bool:
@@ -207,6 +220,7 @@ class SensorFusion:
             return False
         self.received[topic] += 1
         if not self.active:
+            self._report()                  # once: why the messages are not used
             return False
         lay = self.layout
         if topic == TOPIC_IMU:
@@ -369,8 +383,9 @@ class SensorFusion:
         level, msgs = OK, []
         if self.error:
             kv.append(('sensor_fusion_reason', self.error))
-            level = WARN
-            msgs.append(f'sensor fusion off: {self.error}')
+            if self._reported:              # sensors are there, and not used
+                level = WARN
+                msgs.append(f'sensor fusion off: {self.error}')
         excluded = {}
         if snap is not None:
             kv += [('nis', f'{snap.nis:.3f}'), ('nis_dof', str(snap.nis_dof)),
