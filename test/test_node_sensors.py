@@ -343,3 +343,75 @@ def test_refused_model_one_error_then_open_loop(small):
     assert len(notices) == 1 and notices[0].level == ERROR
     for a, b in zip(plain, refused):
         assert np.array_equal(a.outputs.q, b.outputs.q) and b.outputs.std_m is None
+
+
+def test_twin_publishes_the_posterior_and_without_messages_runs_as_before(small):
+    """With the section but no sensor message the twin's chain is tick for tick the one
+    without sensors (bit for bit: nothing runs). Fed the truth's readings, each tick
+    publishes the snapshot's mean coordinates (their node displacements are the
+    posterior mean, 1e-9 m) and its spread, the wave warning carries the mass estimate
+    and probability_exceed_warn, and the posterior lags the clock by the latency window
+    (20 ms) plus under one sample period; the mass moves from the 30 t prior."""
+    from floating_bridge_twin.core.state import node_displacements
+    from floating_bridge_twin.runtime.sensor_fusion import LATENCY_S
+    prior, layout, truth = small
+    plain = _run(_twin(prior), [], 40, prior)
+    idle = _run(_twin(prior, layout, _settings()), [], 40, prior)
+    for a, b in zip(plain, idle):
+        assert np.array_equal(a.outputs.q, b.outputs.q) and b.outputs.std_m is None
+    tw = _twin(prior, layout, _settings())
+    outs = _run(tw, _messages(prior, truth), 51, prior)     # a warning due at the last
+    snap = tw.fusion.snapshot
+    last = outs[-1].outputs
+    np.testing.assert_array_equal(last.q, snap.q_mean)
+    np.testing.assert_allclose(node_displacements(prior, last.q), snap.mean_m, atol=1e-9)
+    np.testing.assert_array_equal(last.std_m, snap.std_m)
+    assert np.all(snap.std_m > 0)
+    lag = tw.fusion.lag_s(outs[-1].now_ns)
+    assert LATENCY_S - 1e-9 <= lag < LATENCY_S + 0.01 + 1e-9
+    w = last.warning
+    assert w.extra['mass_estimate_kg'] == snap.mass_kg != 30000.0
+    assert 0.0 <= w.extra['probability_exceed_warn'] <= 1.0 and w.extra['posterior_used']
+
+
+def test_child_process_gives_the_inline_posterior(small):
+    """The AssimilationWorker (a spawned child running the same SensorAssimilator) fed
+    the same batches as the inline path gives the same posterior, bit for bit (mean,
+    spread, mass, probability, NIS): running the ensemble in its own process changes
+    when the posterior arrives, never what it is."""
+    from floating_bridge_twin.runtime.assimilation import SensorAssimilator
+    from floating_bridge_twin.runtime.assimilation_worker import (AssimilationWorker, Batch,
+                                                                  VehicleHistory, apply_batch)
+    prior, layout, truth = small
+    kw = dict(vehicle_x_m=-1.0e6, vehicle_speed_m_s=0.0, latency_s=0.02, warn_m=0.002,
+              lookahead_m=30.0)
+    sa, hist = SensorAssimilator(prior, layout, _settings(), **kw), VehicleHistory()
+    msgs = _messages(prior, truth)
+    batches, k = [], 0
+    for i in range(1, 31):                     # 0.3 s in 15 requests of 20 ms
+        now = T0_NS + i * 20_000_000
+        part = []
+        while k < len(msgs) and msgs[k][0] <= now:
+            _, topic, stamp, _frame, v = msgs[k]
+            t = (stamp - T0_NS) * 1e-9
+            part.append(('imu', t, int(_frame[8:]), v[0], v[2], v[4]) if topic.endswith('imu')
+                        else ('gnss', t, v[0], v[2]))
+            k += 1
+        t = i * 0.02
+        batches.append(Batch(part, [(t, -1.0 + 6.0 * t, 6.0)], t, 0.002, 30.0, -1.0 + 6.0 * t))
+    inline = [apply_batch(sa, hist, b)[0] for b in batches]
+    with AssimilationWorker(prior, layout, _settings(), **kw) as w:
+        child = []
+        for b in batches:
+            assert w.submit('batch', b)
+            out = w.poll(timeout_s=60.0)
+            assert out[0] == 'ok', out
+            child.append(out[1])
+    for a, b in zip(inline, child):
+        assert (a is None) == (b is None)
+        if a is not None:
+            assert a.t == b.t and a.mass_kg == b.mass_kg and a.nis_ratio == b.nis_ratio
+            assert a.probability_exceed_warn == b.probability_exceed_warn
+            np.testing.assert_array_equal(a.mean_m, b.mean_m)
+            np.testing.assert_array_equal(a.std_m, b.std_m)
+    assert inline[-1].analyses > 0
