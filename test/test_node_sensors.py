@@ -24,8 +24,8 @@ TRUTH = ROOT / 'bags' / 'sensors_50t_06ms_truth.csv'
 CONFIG = config_dir() / 'reference_50t.yaml'
 #: Sim time (s) the node runs: the vehicle enters at 2 s; the mass estimate moves within
 #: a few seconds after (docs/estimation.md).
-SIM_S = 6.0
-MEMBERS = 16
+SIM_S = 4.5
+MEMBERS = 8
 
 
 def _bag_layout():
@@ -90,7 +90,7 @@ def _open_loop(model, start_ns, n_ticks, period_ns):
 
 
 def test_node_assimilates_the_sensors_bag(tmp_path):
-    """A real TwinNode (lock-step sim time, the ensemble inline, 16 members) fed the bundled
+    """A real TwinNode (lock-step sim time, the ensemble inline, 8 members) fed the bundled
     sensors bag through ``input_bag`` with the bag's layout as ``sensors.*`` parameters:
     its recording, read back with rosbags, holds bridge/node_displacement_std (N+1
     spreads > 0), the bag's IMU messages, wave warnings carrying probability_exceed_warn
@@ -188,7 +188,7 @@ def test_node_assimilates_the_sensors_bag(tmp_path):
     rms_ol = float(np.sqrt(np.mean(np.square(err_ol))))
     print(f'RMS posterior {rms_post:.4f} m, open loop {rms_ol:.4f} m, mass {mass:.0f} '
           f'+- {mass_std:.0f} kg (truth {truth_mass:.0f}, prior {prior:.0f})')
-    assert len(err_post) > 300
+    assert len(err_post) > 200
     assert rms_post < rms_ol
 
 

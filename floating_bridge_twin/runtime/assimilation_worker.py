@@ -185,7 +185,10 @@ class AssimilationWorker:
             raise BridgeTwinError('AssimilationWorker.submit after close()')
         if self.busy:
             return False
-        self._conn.send((kind, body))
+        try:
+            self._conn.send((kind, body))
+        except (OSError, EOFError) as err:       # the child is gone: the caller fails over
+            raise BridgeTwinError(f'assimilation worker gone ({type(err).__name__})') from err
         self.busy = True
         self.submitted += 1
         self.submitted_at_s = time.monotonic()
