@@ -14,7 +14,9 @@ diagnostics).
 
 The child is started with ``spawn`` (the parent runs middleware threads), serves one
 request at a time over a pipe and exits when the pipe closes (a parent killed by SIGKILL
-leaves no worker behind); it ignores SIGINT. Requests: ``('batch', Batch)`` ->
+leaves no worker behind); it ignores SIGINT and is niced (``WORKER_NICE``): on a busy
+machine the tick keeps its rate and the posterior lags instead. When its ensemble is built and its kernels are loaded it sends ``('ready', None)``
+(:meth:`AssimilationWorker.wait_ready`). Requests: ``('batch', Batch)`` ->
 ``('ok', AssimilationSnapshot | None, rejected, busy_s)`` or ``('error', text)``;
 ``('reset', None)`` -> ``('ok', None, 0, 0.0)``. No rclpy here.
 """
@@ -24,6 +26,7 @@ from __future__ import annotations
 import bisect
 import math
 import multiprocessing as mp
+import os
 import signal
 import time
 from dataclasses import dataclass
@@ -34,6 +37,9 @@ __all__ = ['AssimilationWorker', 'Batch', 'VehicleHistory', 'apply_batch']
 
 #: seconds :meth:`AssimilationWorker.close` waits for the child before terminating it
 CLOSE_TIMEOUT_S = 2.0
+#: niceness the child adds to itself: on a busy machine the node's tick keeps its rate
+#: and the posterior lags instead (benchmarks/README.md, bench_node_sensors.py)
+WORKER_NICE = 10
 
 
 class VehicleHistory:
@@ -115,6 +121,10 @@ def _serve(conn, build: dict) -> None:
     from floating_bridge_twin.core.model import BridgeModel
     from floating_bridge_twin.runtime.assimilation import SensorAssimilator
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        os.nice(WORKER_NICE)
+    except OSError:
+        pass
     model = BridgeModel.from_dict(build['model'], source='assimilation worker')
     layout = SensorLayout.from_mapping(build['layout'], source='assimilation worker')
 
@@ -122,10 +132,19 @@ def _serve(conn, build: dict) -> None:
         return SensorAssimilator(model, layout, build['settings'], **build['kw'])
 
     try:
+        # a scratch ensemble stepped once: the compiled kernels load (or compile) now,
+        # before the node's first tick, not in the first request
+        warm = make()
+        warm.est.forecast_to(warm.est.dt)
+        warm.snapshot(0.0)
         sa = make()
     except BridgeTwinError as err:
         sa = None
         failure = f'{type(err).__name__}: {err}'
+    try:
+        conn.send(('ready', None))
+    except (EOFError, OSError):
+        return
     history = VehicleHistory()
     while True:
         try:
@@ -175,6 +194,18 @@ class AssimilationWorker:
         self.submitted = self.finished = 0
         self.submitted_at_s = -math.inf
         self._closed = False
+        self.ready = False
+
+    def wait_ready(self, timeout_s: float) -> bool:
+        """Wait up to ``timeout_s`` (s) for the child's ready message; whether it came
+        (if not, :meth:`poll` takes it later)."""
+        if not self.ready and not self._closed:
+            try:
+                if self._conn.poll(timeout_s):
+                    self.ready = self._conn.recv()[0] == 'ready'
+            except (EOFError, OSError):
+                return False
+        return self.ready
 
     @property
     def alive(self) -> bool:
@@ -201,6 +232,11 @@ class AssimilationWorker:
             if not self._conn.poll(timeout_s):
                 return None
             out = self._conn.recv()
+            if out[0] == 'ready':             # came after wait_ready gave up: the reply next
+                self.ready = True
+                if not self._conn.poll(timeout_s):
+                    return None
+                out = self._conn.recv()
         except (EOFError, OSError) as err:
             self.busy = False
             return ('error', f'assimilation worker gone ({type(err).__name__})')

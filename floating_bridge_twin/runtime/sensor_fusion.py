@@ -67,6 +67,9 @@ SENSOR_REASONS = ('unknown_frame', 'not_configured', 'non_finite', 'out_of_order
                   'before_start', 'future', 'stale', 'no_clock')
 #: Refused sensor messages are logged at most this often (s; each is counted).
 REJECTION_LOG_EVERY_S = 5.0
+#: How long (s) the node's start waits for the assimilation process to be ready (its
+#: interpreter, imports and compiled kernels: ~5 s on a loaded 2-core machine).
+WORKER_READY_TIMEOUT_S = 60.0
 #: Where the vehicle is when the twin has none (m): far off the bridge.
 NO_VEHICLE_X_M = -1.0e6
 
@@ -113,6 +116,7 @@ class SensorFusion:
         self.busy_s = math.nan            # the last request's time in the child (s)
         self._sa = None
         self._reported = False
+        self._process = False
         self._clear()
         try:
             layout.check_bridge(model.pontoons)
@@ -164,18 +168,28 @@ class SensorFusion:
         return self._sa is not None
 
     # ------------------------------------------------------------------ life cycle
-    def start(self, process: bool) -> None:
-        """Before the first tick: with ``process`` start the child process (inline if it
-        cannot be started)."""
-        if not (process and self.active):
-            return
+    def start(self, process: bool, eager: bool = False) -> None:
+        """Before the first tick: ``process`` runs the ensemble in a child process
+        (inline if it cannot be started), started now and waited for when ``eager`` (an
+        input bag with sensor messages), else with the first accepted message (a twin
+        without sensor publishers never starts it)."""
+        self._process = bool(process) and self.active
+        if self._process and eager:
+            self._spawn(wait=True)
+
+    def _spawn(self, wait: bool) -> None:
         try:
             self.worker = AssimilationWorker(
                 self.model, self.layout, self.settings, vehicle_x_m=NO_VEHICLE_X_M,
                 vehicle_speed_m_s=0.0, latency_s=LATENCY_S, warn_m=self.warn_m,
                 lookahead_m=self.lookahead_m)
             self.mode = 'process'
+            if wait and not self.worker.wait_ready(WORKER_READY_TIMEOUT_S):
+                self._log('warning', f'assimilation process not ready after '
+                                     f'{WORKER_READY_TIMEOUT_S:g} s; the twin starts, the '
+                                     'posterior comes later')
         except (OSError, RuntimeError) as err:
+            self._process = False
             self._log('warning', f'assimilation process not started ({err}); the ensemble '
                                  'runs in the tick')
 
@@ -185,12 +199,10 @@ class SensorFusion:
         if not self.active:
             return
         self._clear()
-        if self.worker is not None:
+        if self.worker is not None:         # a new one with the next accepted message
             self.worker.close()
             self.worker = None
-            self.start(True)
-        else:
-            self._sa = self._make()
+        self._sa = self._make()
 
     def close(self) -> None:
         if self.worker is not None:
@@ -275,6 +287,8 @@ class SensorFusion:
         self.accepted[topic] += 1
         if not self.started:
             self.started = True
+            if self._process and self.worker is None:
+                self._spawn(wait=False)     # its first reply comes after its start-up
             if t_s > LATE_START_S:          # sensors came late: the ensemble starts here
                 self.origin_ns = int(stamp_ns)
                 self._log('info', f'first sensor message {t_s:.3f} s after the twin '

@@ -205,7 +205,7 @@ class Twin(CrossingMixin, OutputsMixin):
         child process (staying time-sliced in the tick if processes cannot be started)."""
         self.detector.wave_speed_m_s(self.model)
         if self.fusion is not None:     # the ensemble in a child process on the wall clock
-            self.fusion.start(process=not self.sim_time)
+            self.fusion.start(process=not self.sim_time, eager=bool(self._sensor_events))
         if advice_process:
             try:
                 self.advisor.worker = AdviceWorker(self.model)
