@@ -70,6 +70,9 @@ REJECTION_LOG_EVERY_S = 5.0
 #: How long (s) the node's start waits for the assimilation process to be ready (its
 #: interpreter, imports and compiled kernels: ~5 s on a loaded 2-core machine).
 WORKER_READY_TIMEOUT_S = 60.0
+#: Most messages waiting for a busy child process; beyond, the oldest are dropped
+#: (``dropped_behind`` on diagnostics): 40 s of 5 IMUs at 100 Hz.
+MAX_PENDING_MESSAGES = 20_000
 #: Where the vehicle is when the twin has none (m): far off the bridge.
 NO_VEHICLE_X_M = -1.0e6
 
@@ -113,6 +116,7 @@ class SensorFusion:
         self.last_rejection: SensorRejection | None = None
         self.filter_rejected = 0          # refused by the assimilator itself (late slot)
         self.requests = 0
+        self.dropped_behind = 0           # messages dropped while the child was behind
         self.busy_s = math.nan            # the last request's time in the child (s)
         self._sa = None
         self._reported = False
@@ -295,6 +299,10 @@ class SensorFusion:
                                   'started: the ensemble starts at it, from the unloaded '
                                   'equilibrium')
         self._msgs.append(item)
+        if len(self._msgs) > MAX_PENDING_MESSAGES:    # the child is far behind
+            drop = len(self._msgs) - MAX_PENDING_MESSAGES
+            del self._msgs[:drop]
+            self.dropped_behind += drop
         return True
 
     # ------------------------------------------------------------------ ticks
@@ -391,6 +399,7 @@ class SensorFusion:
               ('gnss_received', str(self.received[TOPIC_GNSS])),
               ('sensor_messages_rejected', str(sum(self.rejected.values()))),
               ('sensor_messages_late_in_filter', str(self.filter_rejected)),
+              ('sensor_messages_dropped_behind', str(self.dropped_behind)),
               ('posterior_lag_s', f'{lag:.3f}'),
               ('assimilation_busy_s', f'{self.busy_s:.4f}')]
         kv += [(f'sensor_rejected_{r}', str(n)) for r, n in self.rejected.items() if n]
