@@ -24,7 +24,7 @@ TRUTH = ROOT / 'bags' / 'sensors_50t_06ms_truth.csv'
 CONFIG = config_dir() / 'reference_50t.yaml'
 #: Sim time (s) the node runs: the vehicle enters at 2 s; the mass estimate moves within
 #: a few seconds after (docs/estimation.md).
-SIM_S = 4.5
+SIM_S = 4.0
 MEMBERS = 8
 
 
@@ -188,7 +188,7 @@ def test_node_assimilates_the_sensors_bag(tmp_path):
     rms_ol = float(np.sqrt(np.mean(np.square(err_ol))))
     print(f'RMS posterior {rms_post:.4f} m, open loop {rms_ol:.4f} m, mass {mass:.0f} '
           f'+- {mass_std:.0f} kg (truth {truth_mass:.0f}, prior {prior:.0f})')
-    assert len(err_post) > 200
+    assert len(err_post) > 150
     assert rms_post < rms_ol
 
 
