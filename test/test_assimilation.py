@@ -94,3 +94,21 @@ def test_outputs_probability_mean_coordinates_and_rejections(case):
     assert not sa.add_imu(0.05, 2, 0.0, 9.81, 0.0)          # no IMU on pontoon 2
     assert not sa.add_imu(0.05, 0, 0.0, 9.81, 0.0)          # its slot is analysed
     assert sa.rejected == before + 2
+
+
+def test_gnss_readings_are_analysed(case):
+    """Every reading row that carries a GNSS height is analysed, also off the IMU analysis
+    slots (10 Hz GNSS never falls on every 5th 100 Hz IMU slot counted from 0.01 s): the
+    offline estimator has an analysis (dof > 0) at each such row and none at the rows
+    between its slots without one (the stream's equality is the test above)."""
+    prior, layout, truth = case
+    settings = EstimatorSettings(members=6, seed=4)
+    t, y = readings_table(layout, truth.imu, truth.gnss)
+    has_gnss = np.isfinite(y[:, layout.gnss_slice]).any(axis=1)
+    assert has_gnss.sum() >= 7                        # 1 s at 10 Hz, 10 % lost
+    ref = run_estimator(prior, layout, t, y, vehicle=_vehicle, settings=settings)
+    assert np.all(ref.dof[has_gnss] > 0)
+    off_slot = has_gnss & (np.arange(t.size) % settings.analysis_every != 0)
+    assert off_slot.sum() >= 5                        # most GNSS rows are off the IMU slots
+    forecast_only = ~has_gnss & (np.arange(t.size) % settings.analysis_every != 0)
+    assert np.all(ref.dof[forecast_only] == 0)       # the other rows stay forecast only

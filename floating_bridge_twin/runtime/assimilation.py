@@ -158,7 +158,7 @@ class SensorAssimilator:
             t = key * 1e-9
             x, v = vehicle(float(est.t))
             est.forecast_to(t, vehicle_x_m=x, vehicle_speed_m_s=v)
-            if self._count % est.settings.analysis_every == 0:
+            if est.analysis_due(self._count, ready[key]):
                 self._last = est.assimilate(ready[key])
                 n += 1
             self._count += 1

@@ -372,6 +372,16 @@ class TwinEstimator:
         return max(n, 0)
 
     # ------------------------------------------------------------------ analysis
+    def analysis_due(self, count: int, y) -> bool:
+        """Whether the reading row y (n_obs,) at sample count ``count`` (0-based, every
+        sample time counted) is analysed: every ``analysis_every``-th, and any row that
+        carries a GNSS height (GNSS comes at a few Hz, off the IMU analysis slots, and is
+        the only direct height measurement: forecasting past it would discard it)."""
+        if count % self.settings.analysis_every == 0:
+            return True
+        g = self.layout.gnss_slice
+        return g.stop > g.start and bool(np.isfinite(np.asarray(y, dtype=float)[g]).any())
+
     def predicted(self) -> np.ndarray:
         """The observation operator on every member now: (M, n_obs)."""
         return self.op(self.ens.q, self.ens.dq, self.ddq)

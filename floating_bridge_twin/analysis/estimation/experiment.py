@@ -77,7 +77,8 @@ def run_estimator(model, layout: SensorLayout, t_s, y, *,
                   settings: EstimatorSettings | None = None, keep_members: bool = False,
                   progress: Callable[[float], None] | None = None) -> EstimateResult:
     """Assimilate readings y (K, n_obs) at times t_s (K,) (s, increasing, from the run's
-    start) in order (an analysis at every ``settings.analysis_every``-th, a forecast only
+    start) in order (an analysis where ``TwinEstimator.analysis_due``: every
+    ``settings.analysis_every``-th row and every row with a GNSS height; a forecast only
     at the others); ``vehicle(t)`` gives the vehicle's (x m, speed m/s) at t (from the
     vehicle topics); returns the posterior after each analysis."""
     t_s = np.asarray(t_s, dtype=float)
@@ -99,7 +100,7 @@ def run_estimator(model, layout: SensorLayout, t_s, y, *,
     for k in range(K):
         xv, vv = vehicle(float(est.t))
         est.forecast_to(float(t_s[k]), vehicle_x_m=xv, vehicle_speed_m_s=vv)
-        if k % est.settings.analysis_every:
+        if not est.analysis_due(k, y[k]):
             an = None
             post = est.posterior()
             mean[k], std[k], pm[k], ps[k] = (post.mean_m, post.std_m, post.params_mean,
