@@ -256,7 +256,7 @@ def warm_up(*, bem: bool = False) -> None:
     the argument types the node and ``simulate`` pass (the step, the compiled crossing
     loop of :mod:`fast_crossing`, the O(N) helpers; ``test/test_fast_crossing.py``
     checks that a run adds no signature after it); ``bem=True`` also the
-    ``hydro.model: bem`` step (:mod:`fast_bem`; loading its cache takes a few seconds,
+    ``hydro.model: bem`` step and its ensemble (:mod:`fast_bem`, :mod:`fast_bem_ensemble`; loading its cache takes a few seconds,
     so a coefficient-model process does not pay it)."""
     from floating_bridge_twin.core.model import BridgeModel
     from floating_bridge_twin.core.state import equilibrium_state
@@ -279,3 +279,5 @@ def warm_up(*, bem: bool = False) -> None:
     ensemble.warm_up()
     if bem:
         fast_bem.warm_up()
+        from floating_bridge_twin.core.engines import ensemble_bem
+        ensemble_bem.warm_up()

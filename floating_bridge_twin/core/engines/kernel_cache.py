@@ -27,7 +27,7 @@ __all__ = ['drop_stale_cache', 'numba_cache_dir', 'sources_digest', 'cache_ready
 #: them all); ``hydro.model: bem`` adds :data:`BEM_MODULES` (``fast.warm_up(bem=True)``).
 COEFFICIENT_MODULES = ('fast_common', 'fast_crossing', 'fast_ensemble', 'fast_layout', 'fast_loads', 'fast_qp',
                        'fast_step_kernel', 'fast_sweep')
-BEM_MODULES = ('fast_bem', 'fast_dense')
+BEM_MODULES = ('fast_bem', 'fast_bem_ensemble', 'fast_dense')
 
 #: File (in the cache directory) holding the digest the cached kernels were built from.
 STAMP_NAME = 'fast_kernels.sources.sha256'
