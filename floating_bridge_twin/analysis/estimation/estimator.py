@@ -53,8 +53,8 @@ from scipy.optimize import lsq_linear
 from floating_bridge_twin.analysis.estimation.enkf import (OBS_DEAD, OBS_STALE, Analysis,
                                                            FilterSettings, NisMonitor, analyse)
 from floating_bridge_twin.analysis.estimation.sensors import ObservationOperator, SensorLayout
-from floating_bridge_twin.core.engines.ensemble import (member_params, raise_failed,
-                                                        step_ensemble)
+from floating_bridge_twin.analysis.estimation.forecast_water import choose_forecast
+from floating_bridge_twin.core.engines.ensemble import raise_failed
 from floating_bridge_twin.core.ensemble import EnsembleState
 from floating_bridge_twin.core.errors import InputError
 from floating_bridge_twin.core.state import equilibrium_node_height, equilibrium_state
@@ -161,15 +161,22 @@ class Posterior:
 class TwinEstimator:
     """The ensemble twin (mutable): :meth:`forecast_to` then :meth:`assimilate`, repeated.
 
-    model: the bridge (``solver.engine: fast``, coefficient hydrodynamics); layout: its
+    model: the bridge (``solver.engine: fast``); forecast_water, realtime: the members'
+    water (:func:`forecast_water.choose_forecast`; ``forecast_water`` the one-line
+    description, ``model`` the model the members step); layout: its
     sensors; vehicle_x_m, vehicle_speed_m_s: the vehicle at t = 0 (m, m/s; default the
     model's ``vehicle.start_x``, ``vehicle.speed``). Every member starts in the unloaded
     equilibrium at t = 0, as ``simulate`` and the truth runs do.
     """
 
     def __init__(self, model, layout: SensorLayout, settings: EstimatorSettings | None = None,
-                 *, vehicle_x_m: float | None = None, vehicle_speed_m_s: float | None = None):
-        self.model = model
+                 *, vehicle_x_m: float | None = None, vehicle_speed_m_s: float | None = None,
+                 forecast_water: str = 'auto', realtime: bool = True):
+        # the members' water (forecast_water.choose_forecast): the configured coefficient
+        # model, or under bem the bem ensemble (offline) or a fitted coefficient surrogate
+        self.forecast = choose_forecast(model, forecast_water, realtime=realtime)
+        self.forecast_water = self.forecast.line
+        self.model = model = self.forecast.model
         self.settings = s = settings or EstimatorSettings()
         self.op = ObservationOperator(layout, model)
         self.layout = layout
@@ -188,7 +195,9 @@ class TwinEstimator:
                         s.added_mass_prior_rel])
         self._prior_rel = rel * np.array([True, model.has_stops, True, True])
         self._walk = np.array([s.mass_walk, s.play_walk, s.damping_walk, s.added_mass_walk])
-        self._estimated = np.array([True, model.has_stops, True, True])
+        self._estimated = np.array([True, model.has_stops, True,
+                                    self.forecast.estimates_added_mass])
+        self._prior_rel *= self._estimated
         lnp = np.log(np.where(np.isfinite(prior), prior, 1.0))
         self.log_params = lnp[None, :] + self._rng.standard_normal((M, 4)) * rel * self._estimated
         u = self._rng.standard_normal((M, self.N + 1)) * s.state_spread_m
@@ -305,7 +314,7 @@ class TwinEstimator:
               'added_mass_scale': np.clip(p[:, 3], 1e-3, 1e3)}
         if self.model.has_stops:
             kw['hinge_play_m'] = self._engine_play = np.clip(p[:, 1], 1e-5, math.pi / 4)
-        self.par = member_params(self.model, self.M, **kw)
+        self.par = self.forecast.member_params(self.M, **kw)
         self._t_params = self.t
 
     # ------------------------------------------------------------------ forecast
@@ -324,7 +333,7 @@ class TwinEstimator:
         for _ in range(n):
             if self.settings.accel_window == 'step':
                 dq0 = self.ens.dq.copy()
-            raise_failed(step_ensemble(self.model, self.ens, self.dt, self.par), self.ens)
+            raise_failed(self.forecast.step(self.ens, self.dt, self.par), self.ens)
             self.t += self.dt
         if n > 0:
             span = self.dt if self.settings.accel_window == 'step' else n * self.dt

@@ -53,7 +53,8 @@ class EstimateResult:
     """The posterior after each analysis: t (K,) s; mean_m, std_m (K, N+1) node
     displacements (m); params_mean, params_std (K, 4) (estimator.PARAMETERS); nis (K,),
     dof (K,) int; excluded: sensor row -> analyses it was excluded from, by reason;
-    members_m (K, M, N+1) when kept; wall_time_s (s)."""
+    members_m (K, M, N+1) when kept; wall_time_s (s); forecast_water: the line naming the
+    members' water (TwinEstimator.forecast_water)."""
 
     t: np.ndarray
     mean_m: np.ndarray
@@ -65,16 +66,20 @@ class EstimateResult:
     excluded: dict
     members_m: np.ndarray | None
     wall_time_s: float
+    forecast_water: str = ''
 
 
 def run_estimator(model, layout: SensorLayout, t_s, y, *,
                   vehicle: Callable[[float], tuple[float, float]],
                   settings: EstimatorSettings | None = None, keep_members: bool = False,
-                  progress: Callable[[float], None] | None = None) -> EstimateResult:
+                  progress: Callable[[float], None] | None = None,
+                  forecast_water: str = 'auto', realtime: bool = True) -> EstimateResult:
     """Assimilate readings y (K, n_obs) at times t_s (K,) (s, increasing, from the run's
     start) in order (an analysis at every ``settings.analysis_every``-th, a forecast only
     at the others); ``vehicle(t)`` gives the vehicle's (x m, speed m/s) at t (from the
-    vehicle topics); returns the posterior after each analysis."""
+    vehicle topics); forecast_water, realtime: the members' water
+    (:func:`~floating_bridge_twin.analysis.estimation.forecast_water.choose_forecast`;
+    the result's ``forecast_water`` names it); returns the posterior after each analysis."""
     t_s = np.asarray(t_s, dtype=float)
     y = np.asarray(y, dtype=float)
     if t_s.ndim != 1 or y.shape != (t_s.size, layout.n_obs):
@@ -83,7 +88,8 @@ def run_estimator(model, layout: SensorLayout, t_s, y, *,
     if t_s.size and (np.any(np.diff(t_s) < 0) or t_s[0] < 0):
         raise InputError('t_s must be increasing sample times >= 0 s')
     x0, v0 = vehicle(0.0)
-    est = TwinEstimator(model, layout, settings, vehicle_x_m=x0, vehicle_speed_m_s=v0)
+    est = TwinEstimator(model, layout, settings, vehicle_x_m=x0, vehicle_speed_m_s=v0,
+                        forecast_water=forecast_water, realtime=realtime)
     K, n1 = t_s.size, model.pontoons + 1
     mean, std = np.empty((K, n1)), np.empty((K, n1))
     pm, ps = np.empty((K, 4)), np.empty((K, 4))
@@ -115,7 +121,7 @@ def run_estimator(model, layout: SensorLayout, t_s, y, *,
         if progress is not None and k % 100 == 0:
             progress(float(t_s[k]))
     return EstimateResult(t_s, mean, std, pm, ps, nis, dof, excluded, members,
-                          time.perf_counter() - wall0)
+                          time.perf_counter() - wall0, est.forecast_water)
 
 
 def on_time_base(t_src, values, t_dst) -> np.ndarray:
