@@ -45,7 +45,7 @@ from scipy.optimize import least_squares
 from floating_bridge_twin.core.engines.ensemble import member_params, step_ensemble
 from floating_bridge_twin.core.errors import InputError
 
-__all__ = ['FORECAST_WATERS', 'SurrogateFit', 'coefficient_surrogate', 'Forecast',
+__all__ = ['FORECAST_WATERS', 'DEFAULT_MODES', 'SurrogateFit', 'coefficient_surrogate', 'Forecast',
            'choose_forecast']
 
 #: The forecast waters :func:`choose_forecast` accepts.
@@ -135,21 +135,33 @@ class _AffineLinear:
 _SURROGATES: dict = {}
 
 
-def coefficient_surrogate(model, modes: int = 8) -> SurrogateFit:
+#: Longest modes the surrogate matches by default (of 16 at N = 15: with 4 the pitch
+#: coefficient is not identified, the fit sends it to 0 and the pitch damping ratio to 7).
+DEFAULT_MODES = 8
+
+
+def coefficient_surrogate(model, modes: int | None = None) -> SurrogateFit:
     """The coefficient model fitted to the bem ``model``'s ``modes`` longest free-hinge
-    modes (module doc; cached per model's configuration). InputError if model is not bem."""
+    modes (None: :data:`DEFAULT_MODES`, at most all of them; module doc; cached per
+    model's configuration). InputError if model is not bem."""
     if model.hydro_model != 'bem':
         raise InputError(f'coefficient_surrogate: hydro.model {model.hydro_model!r} is not bem')
-    if isinstance(modes, bool) or not isinstance(modes, int) or not 1 <= modes <= model.pontoons:
-        raise InputError(f'modes must be an integer in [1, {model.pontoons}] (the longest '
-                         f'modes matched), got {modes!r}')
+    if modes is not None and (isinstance(modes, bool) or not isinstance(modes, int)
+                              or modes < 1):
+        raise InputError(f'modes must be an integer >= 1 (the longest modes matched) or '
+                         f'None, got {modes!r}')
     import json
     key = (json.dumps(model.to_dict(), sort_keys=True, default=str), modes)
     hit = _SURROGATES.get(key)
     if hit is not None:
         return hit
     from floating_bridge_twin.analysis.linear_bem import frequency_dependent
-    fd = frequency_dependent(model)['modes'][:modes]
+    fd = frequency_dependent(model)['modes']
+    if modes is not None and modes > len(fd):
+        raise InputError(f'modes must be at most {len(fd)} (the free-hinge modes of '
+                         f'{model.pontoons} pontoons), got {modes}')
+    modes = min(DEFAULT_MODES, len(fd)) if modes is None else modes
+    fd = fd[:modes]
     T_b = np.array([m['period_s'] for m in fd])
     z_b = np.array([m['damping_ratio'] for m in fd])
     base = model.replace(hydro_model='coefficients')

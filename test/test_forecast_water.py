@@ -1,0 +1,111 @@
+"""The estimator's forecast water (analysis/estimation/forecast_water.py).
+
+Proves: the surrogate's affine mass and damping matrices equal a direct linearisation of
+the fitted coefficient model (so the fit's objective is the coefficient model's own modes),
+and the fit's reported periods and modal damping ratios are those of an independent modal
+analysis (analysis.linear.modes) of the fitted model, close to the bem model's
+frequency-dependent modes; ``auto`` picks the coefficient kernel for a coefficient
+configuration, the surrogate (real time) or the bem ensemble (offline) under bem, and
+refuses mismatched choices; the estimator with the bem forecast steps every member exactly
+as fast.step steps that member's bem model (its play and damping), keeps the added-mass
+scale at 1 through an analysis, and names its water in one line.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from floating_bridge_twin.analysis.estimation.estimator import EstimatorSettings, TwinEstimator
+from floating_bridge_twin.analysis.estimation.forecast_water import (_AffineLinear,
+                                                                     choose_forecast,
+                                                                     coefficient_surrogate)
+from floating_bridge_twin.analysis.estimation.sensors import SensorLayout
+from floating_bridge_twin.analysis.linear import linearise, modes
+from floating_bridge_twin.core import radiation as rd
+from floating_bridge_twin.core.engines import fast
+from floating_bridge_twin.core.engines.ensemble_bem import bem_member_models
+from floating_bridge_twin.core.errors import InputError
+from floating_bridge_twin.core.model import BridgeModel
+
+N = 5
+
+
+@pytest.fixture(scope='module')
+def bem(tmp_path_factory):
+    p = tmp_path_factory.mktemp('fw') / 'known5.npz'
+    np.savez(p, **rd.known_system_database(N))
+    return BridgeModel(pontoons=N, hydro_model='bem', hydro_database=str(p),
+                       vehicle_start_x=-3.0, vehicle_speed=6.0)
+
+
+def test_surrogate_fit_is_the_coefficient_models_own_modes(bem):
+    """At the fitted point the affine M and C equal linearise() of the fitted model to 1e-12
+    of their size; the fit's periods and modal damping ratios equal those of modes() on
+    that linearisation to 1e-9 (periods; ratios 1e-9 absolute, the modal ratio
+    v^T C v / (2 w v^T M v) with eigh's vectors); and the fitted periods are within 5 % of
+    the bem model's frequency-dependent ones (the fit's residual, measured 0.2-2.1 %)."""
+    fit = coefficient_surrogate(bem, 4)
+    m = fit.model
+    assert m.hydro_model == 'coefficients'
+    lin = linearise(m)
+    aff = _AffineLinear(bem.replace(hydro_model='coefficients'))
+    M, C = aff.matrices(fit.added_mass_coefficient, fit.added_pitch_inertia_coefficient,
+                        fit.heave_damping_ratio, fit.pitch_damping_ratio)
+    assert np.abs(M - lin.M).max() <= 1e-12 * np.abs(lin.M).max()
+    assert np.abs(C - lin.C).max() <= 1e-12 * np.abs(lin.C).max()
+    r = modes(lin)
+    assert np.allclose(r.periods_s[:4], fit.periods_fit_s, rtol=1e-9, atol=0)
+    from scipy.linalg import eigh
+    w2, V = eigh(lin.K, lin.M)
+    V = V[:, :4]
+    w = np.sqrt(w2[:4])
+    zeta = np.einsum('ij,ik,kj->j', V, lin.C, V) / (2 * w * np.einsum('ij,ik,kj->j', V, lin.M, V))
+    assert np.allclose(zeta, fit.damping_fit, rtol=0, atol=1e-9)
+    assert np.all(np.abs(fit.periods_fit_s / fit.periods_bem_s - 1) < 0.05)
+    assert fit.added_mass_coefficient > 0 and math.isfinite(fit.pitch_damping_ratio)
+
+
+def test_choice_and_refusals(bem):
+    """auto: coefficients for a coefficient model, surrogate in real time and bem offline
+    under bem; 'bem' or 'surrogate' on a coefficient model, 'coefficients' on a bem model
+    and unknown names are refused (InputError naming the choice)."""
+    coef = BridgeModel(pontoons=N)
+    assert choose_forecast(coef).water == 'coefficients'
+    assert choose_forecast(coef).model is coef
+    f_rt = choose_forecast(bem, 'auto', realtime=True)
+    assert f_rt.water == 'surrogate' and f_rt.model.hydro_model == 'coefficients'
+    assert f_rt.line.startswith('forecast water: coefficient surrogate of bem')
+    f_off = choose_forecast(bem, 'auto', realtime=False)
+    assert f_off.water == 'bem' and f_off.model is bem and not f_off.estimates_added_mass
+    with pytest.raises(InputError, match="forecast water 'bem' needs hydro.model: bem"):
+        choose_forecast(coef, 'bem')
+    with pytest.raises(InputError, match="'coefficients' needs hydro.model: coefficients"):
+        choose_forecast(bem, 'coefficients')
+    with pytest.raises(InputError, match="forecast water must be one of .* got 'panel'"):
+        choose_forecast(bem, 'panel')
+
+
+def test_estimator_with_bem_forecast_steps_the_bem_members(bem):
+    """TwinEstimator(forecast_water='bem'): after 40 steps every member's q, dq equal
+    fast.step's on that member's bem model (its engine play and damping scale) from the
+    same start, bit for bit; an analysis keeps the added-mass scale at exactly 1 on every
+    member; ``forecast_water`` names the bem water."""
+    fast.warm_up(bem=True)
+    layout = SensorLayout(imu_pontoons=(0, 2, 4))
+    est = TwinEstimator(bem, layout, EstimatorSettings(members=4, seed=1),
+                        forecast_water='bem', realtime=False)
+    assert est.forecast_water.startswith('forecast water: bem')
+    p = np.exp(est.log_params)
+    models = bem_member_models(bem, 4, hinge_play_m=est._engine_play,
+                               damping_scale=np.clip(p[:, 2], 1e-3, 1e3))
+    refs = [est.ens.member(i) for i in range(4)]
+    est.forecast_to(40 * bem.dt, vehicle_x_m=-3.0, vehicle_speed_m_s=6.0)
+    for i in range(4):
+        for _ in range(40):
+            fast.step(models[i], refs[i])
+        assert np.array_equal(est.ens.q[i], refs[i].q)
+        assert np.array_equal(est.ens.dq[i], refs[i].dq)
+    y = est.predicted().mean(axis=0)
+    est.assimilate(y)
+    assert np.all(est.log_params[:, 3] == 0.0)
