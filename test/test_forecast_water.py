@@ -8,7 +8,8 @@ frequency-dependent modes; ``auto`` picks the coefficient kernel for a coefficie
 configuration, the surrogate (real time) or the bem ensemble (offline) under bem, and
 refuses mismatched choices; the estimator with the bem forecast steps every member exactly
 as fast.step steps that member's bem model (its play and damping), keeps the added-mass
-scale at 1 through an analysis, and names its water in one line.
+scale at 1 through an analysis, analyses the members' radiation states with the rest
+(they change, stay finite and near the ensemble), and names its water in one line.
 """
 
 import math
@@ -44,7 +45,7 @@ def test_surrogate_fit_is_the_coefficient_models_own_modes(bem):
     of their size; the fit's periods and modal damping ratios equal those of modes() on
     that linearisation to 1e-9 (periods; ratios 1e-9 absolute, the modal ratio
     v^T C v / (2 w v^T M v) with eigh's vectors); and the fitted periods are within 5 % of
-    the bem model's frequency-dependent ones (the fit's residual, measured 0.2-2.1 %)."""
+    the bem model's frequency-dependent ones (the fit's residual, measured 1.0-1.4 %)."""
     fit = coefficient_surrogate(bem, 4)
     m = fit.model
     assert m.hydro_model == 'coefficients'
@@ -90,7 +91,9 @@ def test_estimator_with_bem_forecast_steps_the_bem_members(bem):
     """TwinEstimator(forecast_water='bem'): after 40 steps every member's q, dq equal
     fast.step's on that member's bem model (its engine play and damping scale) from the
     same start, bit for bit; an analysis keeps the added-mass scale at exactly 1 on every
-    member; ``forecast_water`` names the bem water."""
+    member and updates the radiation states (analysis columns localised at each DOF's
+    pontoon); a coefficient forecast has no such columns; ``forecast_water`` names the
+    bem water."""
     fast.warm_up(bem=True)
     layout = SensorLayout(imu_pontoons=(0, 2, 4))
     est = TwinEstimator(bem, layout, EstimatorSettings(members=4, seed=1),
@@ -106,6 +109,18 @@ def test_estimator_with_bem_forecast_steps_the_bem_members(bem):
             fast.step(models[i], refs[i])
         assert np.array_equal(est.ens.q[i], refs[i].q)
         assert np.array_equal(est.ens.dq[i], refs[i].dq)
-    y = est.predicted().mean(axis=0)
+    z0 = est.forecast._z.copy()
+    cols, loc = est.forecast.analysis_state(4)
+    assert cols.shape == (4, 2 * N * 2 * z0.shape[2]) and np.all(loc == np.repeat(
+        np.arange(N) + 0.5, 2 * 2 * z0.shape[2]))
+    y = est.predicted().mean(axis=0) + 0.05
     est.assimilate(y)
     assert np.all(est.log_params[:, 3] == 0.0)
+    z1 = est.forecast._z
+    assert np.all(np.isfinite(z1)) and not np.array_equal(z0, z1)
+    # the analysis moved each member's memory within the ensemble's span (an ETKF update
+    # is a combination of the members): the new mean lies in the old members' hull
+    assert np.abs(z1.mean(axis=0) - z0.mean(axis=0)).max() <= 3 * np.abs(z0 - z0.mean(
+        axis=0)).max()
+    coef = TwinEstimator(BridgeModel(pontoons=N), layout, EstimatorSettings(members=4))
+    assert coef.forecast.analysis_state(4)[0].shape == (4, 0)

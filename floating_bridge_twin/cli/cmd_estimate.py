@@ -57,8 +57,12 @@ def _layout(bag, params):
 
 
 def estimate(config, bag, csv, *, members: int = 32, truth=None, seed: int = 0,
-             mass_prior_from_bag: bool = False, params=None) -> dict:
-    """Run the estimate (module doc); returns the JSON summary."""
+             mass_prior_from_bag: bool = False, params=None,
+             forecast_water: str = 'auto') -> dict:
+    """Run the estimate (module doc); returns the JSON summary. forecast_water: the
+    members' water (``auto``: the configured coefficient model, under bem the bem
+    ensemble, offline; :func:`~floating_bridge_twin.analysis.estimation.forecast_water.choose_forecast`);
+    the summary's ``forecast_water`` line names it."""
     from floating_bridge_twin.analysis.estimation.estimator import EstimatorSettings
     from floating_bridge_twin.analysis.estimation.experiment import (on_time_base,
                                                                      run_estimator, score)
@@ -94,8 +98,9 @@ def estimate(config, bag, csv, *, members: int = 32, truth=None, seed: int = 0,
 
     settings = EstimatorSettings(members=int(members), seed=int(seed), mass_prior_kg=mass0)
     res = run_estimator(model, layout, readings.t_s, readings.y, vehicle=vehicle,
-                        settings=settings)
+                        settings=settings, forecast_water=forecast_water, realtime=False)
     summary = {'bag': str(bag), 'config': str(config), 'members': int(members),
+               'forecast_water': res.forecast_water,
                'seed': int(seed), 'mass_prior_kg': mass0, 'analyses': int(res.t.size),
                'counts': readings.counts, 'excluded': res.excluded,
                'wall_time_s': res.wall_time_s,
@@ -159,7 +164,7 @@ def _finite(obj):
 def _cmd(args) -> int:
     summary = estimate(args.config, args.bag, args.csv, members=args.members, truth=args.truth,
                        seed=args.seed, mass_prior_from_bag=args.mass_prior_from_bag,
-                       params=args.params)
+                       params=args.params, forecast_water=args.forecast_water)
     json.dump(_finite(summary), sys.stdout, indent=2)
     sys.stdout.write('\n')
     return 0
@@ -178,6 +183,11 @@ def _add(sub) -> None:
                    "bag's metadata, else the bundled msg_config/twin_params.yaml)")
     p.add_argument('--mass-prior-from-bag', action='store_true',
                    help="mass prior from the bag's vehicle/mass, not the config's vehicle.mass")
+    p.add_argument('--forecast-water', default='auto',
+                   choices=('auto', 'coefficients', 'bem', 'surrogate'),
+                   help='the members\' water (default auto: the configured model; under '
+                   'hydro.model: bem the bem ensemble, ~4.5 s per s of data at 32 members; '
+                   'surrogate: a coefficient model fitted to the bem modes, real time)')
     p.set_defaults(func=_cmd)
 
 

@@ -368,17 +368,21 @@ class TwinEstimator:
         rates = self._rates(self.ens.dq)
         sd = s.velocity_noise_m_s * math.sqrt(gap)
         rates = rates + self._rng.standard_normal(rates.shape) * np.r_[sd, np.full(self.N, sd / self.l)]
-        X = np.concatenate([u, rates, self.log_params], axis=1)
+        # the forecast's own state (under bem the members' radiation states; else none)
+        # is analysed with the rest, localised at its pontoons
+        extra, extra_loc = self.forecast.analysis_state(self.M)
+        X = np.concatenate([u, rates, self.log_params, extra], axis=1)
         n1 = self.N + 1
         x_v = float(self.ens.vehicles[0, 0, VX]) / self.l
         loc = np.concatenate([np.arange(n1), [0.0], np.arange(self.N) + 0.5, [x_v],
-                              [np.nan] * 3]).astype(float)
+                              [np.nan] * 3, extra_loc]).astype(float)
         Y = self.op(self.ens.q, self._dq_of(rates), self.ddq)
         Xa, an = analyse(X, Y, y, self.r, settings=s.filter, state_loc=loc,
                          obs_loc=self.obs_loc, exclude=exclude)
         fixed = ~self._estimated
-        Xa[:, 2 * n1:][:, fixed] = X[:, 2 * n1:][:, fixed]
-        self.log_params = self._floor_spread(Xa[:, 2 * n1:])
+        Xa[:, 2 * n1:2 * n1 + 4][:, fixed] = X[:, 2 * n1:2 * n1 + 4][:, fixed]
+        self.log_params = self._floor_spread(Xa[:, 2 * n1:2 * n1 + 4])
+        self.forecast.set_analysis_state(Xa[:, 2 * n1 + 4:])
         if self._estimated[1:].any() and self.t - self._t_params >= s.param_refresh_s:
             self._refresh_params()
         self._set_nodes(Xa[:, :n1], Xa[:, n1:2 * n1])

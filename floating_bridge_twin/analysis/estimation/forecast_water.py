@@ -226,6 +226,33 @@ class Forecast:
             return bem_member_params(self.model, M, **kw)
         return member_params(self.model, M, **kw)
 
+    def analysis_state(self, M: int) -> tuple[np.ndarray, np.ndarray]:
+        """The forecast's own state as analysis columns (M, k) and their locations (k,)
+        in pontoons: under ``bem`` the members' radiation states z (M, 2N, r) complex as
+        real and imaginary parts, each DOF's at its pontoon's centre (k + 1/2, as the
+        pontoon's sensors); k = 0 otherwise (or before the first step); M members. Analysing it with
+        the rest keeps each member's memory force consistent with its analysed motion
+        (docs/estimation.md, "Under bem water")."""
+        if self._z is None:
+            return np.zeros((M, 0)), np.zeros(0)
+        M, m, r = self._z.shape
+        cols = self._z.view(np.float64).reshape(M, m * 2 * r)
+        loc = np.repeat(np.arange(m) // 2 + 0.5, 2 * r)
+        return cols, loc
+
+    def set_analysis_state(self, cols) -> None:
+        """Write analysed columns (M, k) of :meth:`analysis_state` back (k = 0: nothing)."""
+        cols = np.asarray(cols, dtype=float)
+        if cols.shape[1] == 0:
+            return
+        if self._z is None:
+            raise InputError('set_analysis_state: no forecast state to write (no step yet)')
+        M, m, r = self._z.shape
+        if cols.shape != (M, m * 2 * r):
+            raise InputError(f'cols must have shape ({M}, {m * 2 * r}) (analysis_state), got '
+                             f'{cols.shape}')
+        self._z.view(np.float64).reshape(M, m * 2 * r)[:] = cols
+
     def step(self, ens, dt: float, par) -> np.ndarray:
         """One step dt (s) of every member of ``ens`` (and, under ``bem``, its radiation
         state, created at rest on the first step); returns the status (M,) int8."""
