@@ -17,8 +17,12 @@ members, 8 s of data, prior vehicle mass 50 t. Truths (all bem):
 - ``bem_model_error_dead`` / ``_dropout``: the model-error truth with pontoon 7's IMU
   silent / 10 % of the IMU messages lost.
 
-Each against both forecasts; "open loop" is the prior bem twin run without sensors (the
-twin the default scenario runs), and ``open_loop_surrogate`` the surrogate run open loop.
+``bem_model_error/bem_memory``: the bem forecast with the members' radiation states
+analysed with the rest (``Forecast.analyse_memory``; measured worse, so off). Each
+against three forecasts: ``bem``, ``surrogate`` (the A_inf-diagonal surrogate, the
+default) and ``surrogate_modes`` (the surrogate fitted to the 8 longest modes); "open loop"
+is the prior bem twin run without sensors (the twin the default scenario runs), and
+``open_loop_surrogate`` that forecast's surrogate run open loop.
 Writes docs/estimation_bem_study.json and prints the table of docs/estimation.md.
 
     nice -n 10 .venv/bin/python scripts/estimation_bem_study.py [--members 32] [--seconds 8]
@@ -36,6 +40,7 @@ import numpy as np
 from floating_bridge_twin.analysis.estimation.estimator import EstimatorSettings
 from floating_bridge_twin.analysis.estimation.experiment import (on_time_base, readings_table,
                                                                  run_estimator, score)
+from floating_bridge_twin.analysis.estimation import forecast_water as fw
 from floating_bridge_twin.analysis.estimation.forecast_water import coefficient_surrogate
 from floating_bridge_twin.analysis.estimation.sensors import SensorLayout
 from floating_bridge_twin.analysis.estimation.truth_run import run_truth
@@ -54,8 +59,8 @@ def cases(prior):
                         heave_damping_ratio=prior.heave_damping_ratio * 2,
                         pitch_damping_ratio=prior.pitch_damping_ratio * 2, vehicle_mass=TRUE_T)
     mass = prior.replace(vehicle_mass=TRUE_T)
-    out = []
-    for water in ('bem', 'surrogate'):
+    out = [('bem_model_error/bem_memory', err, 'bem_memory', {}, {})]
+    for water in ('bem', 'surrogate', 'surrogate_modes'):
         out += [(f'bem_model_error/{water}', err, water, {}, {}),
                 (f'bem_mass_only/{water}', mass, water, FIXED, {}),
                 (f'bem_model_error_dead/{water}', err, water, {}, {'dead': 7}),
@@ -73,11 +78,15 @@ def main() -> None:
         vehicle_speed=SPEED, vehicle_start_x=START_X, vehicle_mass=PRIOR_T)
     imus = (0, 4, 7, 10, 14)
     t0 = time.perf_counter()
-    fit = coefficient_surrogate(prior)
+    fit = coefficient_surrogate(prior, method='a_inf')
+    fit_m = coefficient_surrogate(prior, method='modes')
     fit_s = time.perf_counter() - t0
-    print('surrogate', json.dumps(fit.summary()), f'({fit_s:.2f} s)', flush=True)
+    print('surrogates', json.dumps([fit.summary(), fit_m.summary()]), f'({fit_s:.2f} s)',
+          flush=True)
     ol = simulate(prior, duration_s=args.seconds)
-    ol_s = simulate(fit.model, duration_s=args.seconds)
+    # each surrogate run open loop ('': the a_inf one, also the bem rows' reference)
+    ol_surrogate = {'': simulate(fit.model, duration_s=args.seconds).disp,
+                    '_modes': simulate(fit_m.model, duration_s=args.seconds).disp}
     results, truths = {}, {}
     for name, truth_model, water, fixed, opts in cases(prior):
         if args.only and args.only not in name:
@@ -93,13 +102,20 @@ def main() -> None:
             j = imus.index(opts['dead'])
             y[:, 3 * j:3 * j + 3] = np.nan
         t1 = time.perf_counter()
+        # surrogate_modes: the alternative surrogate (fitted to the modes), measured beside
+        # bem_memory: the bem forecast with the radiation states analysed (measured worse)
+        fw.DEFAULT_SURROGATE = 'modes' if water == 'surrogate_modes' else 'a_inf'
+        fw.Forecast.analyse_memory_default = water == 'bem_memory'
         res = run_estimator(prior, layout, t, y, vehicle=lambda s: (START_X + SPEED * s, SPEED),
                             settings=EstimatorSettings(members=args.members, seed=5,
                                                        mass_prior_kg=PRIOR_T, **fixed),
-                            forecast_water=water)
+                            forecast_water=water.replace('_modes', '').replace('_memory', ''))
+        fw.DEFAULT_SURROGATE = 'a_inf'
+        fw.Forecast.analyse_memory_default = False
+        ol_s = ol_surrogate[water.replace('surrogate', '') if 'surrogate' in water else '']
         sc = score(res, truth.result.t, truth.result.disp, layout, true_mass_kg=TRUE_T,
                    entry_time_s=-START_X / SPEED, open_loop_nodes=ol.disp)
-        sc_s = score(res, truth.result.t, truth.result.disp, layout, open_loop_nodes=ol_s.disp)
+        sc_s = score(res, truth.result.t, truth.result.disp, layout, open_loop_nodes=ol_s)
         sc['open_loop_surrogate_rms_unmeasured_m'] = sc_s['open_loop_rms_unmeasured_m']
         sc['forecast_water'] = res.forecast_water
         sc['excluded'] = res.excluded
@@ -115,7 +131,8 @@ def main() -> None:
     if not args.only:
         out = ROOT / 'docs' / 'estimation_bem_study.json'
         out.write_text(json.dumps({'members': args.members, 'seconds': args.seconds,
-                                   'surrogate': fit.summary(), 'surrogate_fit_s': fit_s,
+                                   'surrogate': fit.summary(), 'surrogate_modes': fit_m.summary(),
+                                   'surrogate_fit_s': fit_s,
                                    'cases': results}, indent=1, default=str) + '\n')
     _table(results)
 

@@ -9,7 +9,8 @@ configuration, the surrogate (real time) or the bem ensemble (offline) under bem
 refuses mismatched choices; the estimator with the bem forecast steps every member exactly
 as fast.step steps that member's bem model (its play and damping), keeps the added-mass
 scale at 1 through an analysis, analyses the members' radiation states with the rest
-(they change, stay finite and near the ensemble), and names its water in one line.
+when asked (off by default; they change, stay finite and near the ensemble), and names
+its water in one line.
 """
 
 import math
@@ -91,8 +92,8 @@ def test_estimator_with_bem_forecast_steps_the_bem_members(bem):
     """TwinEstimator(forecast_water='bem'): after 40 steps every member's q, dq equal
     fast.step's on that member's bem model (its engine play and damping scale) from the
     same start, bit for bit; an analysis keeps the added-mass scale at exactly 1 on every
-    member and updates the radiation states (analysis columns localised at each DOF's
-    pontoon); a coefficient forecast has no such columns; ``forecast_water`` names the
+    member and, with analyse_memory, updates the radiation states (analysis columns
+    localised at each DOF's pontoon); a coefficient forecast has no such columns; ``forecast_water`` names the
     bem water."""
     fast.warm_up(bem=True)
     layout = SensorLayout(imu_pontoons=(0, 2, 4))
@@ -110,6 +111,8 @@ def test_estimator_with_bem_forecast_steps_the_bem_members(bem):
         assert np.array_equal(est.ens.q[i], refs[i].q)
         assert np.array_equal(est.ens.dq[i], refs[i].dq)
     z0 = est.forecast._z.copy()
+    assert est.forecast.analysis_state(4)[0].shape == (4, 0)      # off by default
+    est.forecast.analyse_memory = True
     cols, loc = est.forecast.analysis_state(4)
     assert cols.shape == (4, 2 * N * 2 * z0.shape[2]) and np.all(loc == np.repeat(
         np.arange(N) + 0.5, 2 * 2 * z0.shape[2]))

@@ -368,8 +368,8 @@ class TwinEstimator:
         rates = self._rates(self.ens.dq)
         sd = s.velocity_noise_m_s * math.sqrt(gap)
         rates = rates + self._rng.standard_normal(rates.shape) * np.r_[sd, np.full(self.N, sd / self.l)]
-        # the forecast's own state (under bem the members' radiation states; else none)
-        # is analysed with the rest, localised at its pontoons
+        # the forecast's own state, analysed with the rest, localised at its pontoons
+        # (none by default: forecast_water.Forecast.analysis_state)
         extra, extra_loc = self.forecast.analysis_state(self.M)
         X = np.concatenate([u, rates, self.log_params, extra], axis=1)
         n1 = self.N + 1

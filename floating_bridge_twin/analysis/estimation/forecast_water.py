@@ -45,7 +45,7 @@ from scipy.optimize import least_squares
 from floating_bridge_twin.core.engines.ensemble import member_params, step_ensemble
 from floating_bridge_twin.core.errors import InputError
 
-__all__ = ['FORECAST_WATERS', 'DEFAULT_MODES', 'SurrogateFit', 'coefficient_surrogate', 'Forecast',
+__all__ = ['FORECAST_WATERS', 'DEFAULT_MODES', 'SURROGATE_METHODS', 'DEFAULT_SURROGATE', 'SurrogateFit', 'coefficient_surrogate', 'Forecast',
            'choose_forecast']
 
 #: The forecast waters :func:`choose_forecast` accepts.
@@ -76,10 +76,11 @@ class SurrogateFit:
     damping_fit: np.ndarray
     a_inf_heave_ratio: float
     a_inf_pitch_ratio: float
+    method: str = 'modes'
 
     def summary(self) -> dict:
         """The fit as JSON-ready numbers."""
-        return {'added_mass_coefficient': self.added_mass_coefficient,
+        return {'method': self.method, 'added_mass_coefficient': self.added_mass_coefficient,
                 'added_pitch_inertia_coefficient': self.added_pitch_inertia_coefficient,
                 'heave_damping_ratio': self.heave_damping_ratio,
                 'pitch_damping_ratio': self.pitch_damping_ratio, 'modes': self.modes,
@@ -140,18 +141,32 @@ _SURROGATES: dict = {}
 DEFAULT_MODES = 8
 
 
-def coefficient_surrogate(model, modes: int | None = None) -> SurrogateFit:
-    """The coefficient model fitted to the bem ``model``'s ``modes`` longest free-hinge
-    modes (None: :data:`DEFAULT_MODES`, at most all of them; module doc; cached per
-    model's configuration). InputError if model is not bem."""
+#: The surrogate methods: ``a_inf`` (the default, measured best in docs/estimation.md):
+#: the added-mass coefficients are the mean diagonal of A_inf over the pontoon's mass and
+#: pitch inertia, the damping ratios the configured ones; ``modes``: all four fitted to
+#: the longest modes' periods and modal damping ratios.
+SURROGATE_METHODS = ('a_inf', 'modes')
+#: The method :func:`choose_forecast`'s surrogate uses.
+DEFAULT_SURROGATE = 'a_inf'
+
+
+def coefficient_surrogate(model, modes: int | None = None, method: str = 'modes'
+                          ) -> SurrogateFit:
+    """The coefficient model fitted to the bem ``model`` (module doc; cached per model's
+    configuration): ``method='modes'``, its ``modes`` longest free-hinge modes (None:
+    :data:`DEFAULT_MODES`, at most all of them); ``'a_inf'``, A_inf's mean diagonal and
+    the configured damping ratios (the modes are then only reported, over ``modes``).
+    InputError if model is not bem."""
     if model.hydro_model != 'bem':
         raise InputError(f'coefficient_surrogate: hydro.model {model.hydro_model!r} is not bem')
+    if method not in SURROGATE_METHODS:
+        raise InputError(f"method must be one of {', '.join(SURROGATE_METHODS)}, got {method!r}")
     if modes is not None and (isinstance(modes, bool) or not isinstance(modes, int)
                               or modes < 1):
         raise InputError(f'modes must be an integer >= 1 (the longest modes matched) or '
                          f'None, got {modes!r}')
     import json
-    key = (json.dumps(model.to_dict(), sort_keys=True, default=str), modes)
+    key = (json.dumps(model.to_dict(), sort_keys=True, default=str), modes, method)
     hit = _SURROGATES.get(key)
     if hit is not None:
         return hit
@@ -177,12 +192,16 @@ def coefficient_surrogate(model, modes: int | None = None) -> SurrogateFit:
     # start: A_inf's diagonal and the configured ratios
     x0 = np.log([a_h, a_p, max(model.heave_damping_ratio, 1e-3),
                  max(model.pitch_damping_ratio, 1e-3)])
-    sol = least_squares(resid, x0, method='trf', x_scale=1.0, xtol=1e-12, ftol=1e-12)
-    cm, ci, zh, zp = (float(v) for v in np.exp(sol.x))
+    if method == 'modes':
+        sol = least_squares(resid, x0, method='trf', x_scale=1.0, xtol=1e-12, ftol=1e-12)
+        cm, ci, zh, zp = (float(v) for v in np.exp(sol.x))
+    else:
+        cm, ci = a_h, a_p
+        zh, zp = model.heave_damping_ratio, model.pitch_damping_ratio
     T_f, z_f = aff.modes(cm, ci, zh, zp, modes)
     fitted = base.replace(added_mass_coefficient=cm, added_pitch_inertia_coefficient=ci,
                           heave_damping_ratio=zh, pitch_damping_ratio=zp)
-    out = SurrogateFit(fitted, cm, ci, zh, zp, modes, T_b, T_f, z_b, z_f, a_h, a_p)
+    out = SurrogateFit(fitted, cm, ci, zh, zp, modes, T_b, T_f, z_b, z_f, a_h, a_p, method)
     if len(_SURROGATES) >= 8:
         _SURROGATES.clear()
     _SURROGATES[key] = out
@@ -196,7 +215,12 @@ class Forecast:
     (the configured one, or the surrogate's coefficient model); estimates_added_mass:
     whether an added-mass scale has a meaning (not under ``bem``); line: one line saying
     which forecast water is used (the ``estimate`` summary, the node's diagnostics);
-    surrogate: the :class:`SurrogateFit` (``surrogate`` only)."""
+    surrogate: the :class:`SurrogateFit` (``surrogate`` only); analyse_memory (mutable,
+    default False): under ``bem`` whether the members' radiation states are analysed
+    (:meth:`analysis_state`)."""
+
+    #: analyse_memory of new forecasts (False; a study switches it to measure the option)
+    analyse_memory_default = False
 
     def __init__(self, configured, water: str, surrogate: SurrogateFit | None = None):
         self.water = water
@@ -204,6 +228,7 @@ class Forecast:
         self.surrogate = surrogate
         self.model = surrogate.model if surrogate is not None else configured
         self.estimates_added_mass = water != 'bem'
+        self.analyse_memory = self.analyse_memory_default
         self._z = None
         if water == 'coefficients':
             self.line = 'forecast water: coefficients (the configured coefficient model)'
@@ -212,10 +237,12 @@ class Forecast:
                          'per member; added-mass scale not estimated)')
         else:
             s = surrogate
-            self.line = (f'forecast water: coefficient surrogate of bem (c_m {s.added_mass_coefficient:.3g}, '
-                         f'c_I {s.added_pitch_inertia_coefficient:.3g}, damping ratios '
-                         f'{s.heave_damping_ratio:.3g} / {s.pitch_damping_ratio:.3g}, fitted to '
-                         f'the {s.modes} longest bem modes)')
+            how = (f'fitted to the {s.modes} longest bem modes' if s.method == 'modes'
+                   else 'the mean diagonal of A_inf')
+            self.line = (f'forecast water: coefficient surrogate of bem (c_m '
+                         f'{s.added_mass_coefficient:.3g}, c_I '
+                         f'{s.added_pitch_inertia_coefficient:.3g}, damping ratios '
+                         f'{s.heave_damping_ratio:.3g} / {s.pitch_damping_ratio:.3g}: {how})')
 
     def member_params(self, M: int, **kw) -> np.ndarray:
         """Per-member parameters (M, N_PARAMS) of the forecast's model (as
@@ -230,10 +257,13 @@ class Forecast:
         """The forecast's own state as analysis columns (M, k) and their locations (k,)
         in pontoons: under ``bem`` the members' radiation states z (M, 2N, r) complex as
         real and imaginary parts, each DOF's at its pontoon's centre (k + 1/2, as the
-        pontoon's sensors); k = 0 otherwise (or before the first step); M members. Analysing it with
-        the rest keeps each member's memory force consistent with its analysed motion
-        (docs/estimation.md, "Under bem water")."""
-        if self._z is None:
+        pontoon's sensors) when :attr:`analyse_memory`; k = 0 otherwise (or before the
+        first step); M members. Off by default: analysing the memory with the rest, so
+        that each member's memory force follows its analysed motion, was measured worse
+        (RMS ratio to the open loop 1.10 against 0.51 without; docs/estimation.md, "Under
+        bem water"): 32 members' regression of 1680 memory floats on 15 readings moves
+        the memory force by more than it corrects."""
+        if self._z is None or not self.analyse_memory:
             return np.zeros((M, 0)), np.zeros(0)
         M, m, r = self._z.shape
         cols = self._z.view(np.float64).reshape(M, m * 2 * r)
@@ -281,4 +311,5 @@ def choose_forecast(model, water: str = 'auto', *, realtime: bool = True) -> For
     if water == 'coefficients' and bem:
         raise InputError("forecast water 'coefficients' needs hydro.model: coefficients; under "
                          "bem use 'bem' or 'surrogate'")
-    return Forecast(model, water, coefficient_surrogate(model) if water == 'surrogate' else None)
+    return Forecast(model, water, coefficient_surrogate(model, method=DEFAULT_SURROGATE)
+                    if water == 'surrogate' else None)
