@@ -28,6 +28,7 @@ from floating_bridge_twin.core import radiation as rd
 from floating_bridge_twin.core.engines import fast
 from floating_bridge_twin.core.engines.ensemble_bem import bem_member_models
 from floating_bridge_twin.core.errors import InputError
+from floating_bridge_twin.core.hydro_db import load_database
 from floating_bridge_twin.core.model import BridgeModel
 
 N = 5
@@ -69,8 +70,8 @@ def test_surrogate_fit_is_the_coefficient_models_own_modes(bem):
 
 
 def test_choice_and_refusals(bem):
-    """auto: coefficients for a coefficient model, surrogate in real time and bem offline
-    under bem; 'bem' or 'surrogate' on a coefficient model, 'coefficients' on a bem model
+    """auto: coefficients for a coefficient model, surrogate in real time (A_inf's mean
+    diagonal from the database file, the configured ratios) and bem offline under bem; 'bem' or 'surrogate' on a coefficient model, 'coefficients' on a bem model
     and unknown names are refused (InputError naming the choice)."""
     coef = BridgeModel(pontoons=N)
     assert choose_forecast(coef).water == 'coefficients'
@@ -78,6 +79,17 @@ def test_choice_and_refusals(bem):
     f_rt = choose_forecast(bem, 'auto', realtime=True)
     assert f_rt.water == 'surrogate' and f_rt.model.hydro_model == 'coefficients'
     assert f_rt.line.startswith('forecast water: coefficient surrogate of bem')
+    # the default surrogate: A_inf's mean diagonal over the pontoon's mass and inertia, read
+    # here from the database file itself, and the configured damping ratios
+    A = load_database(bem.hydro_database).added_mass_inf
+    s = f_rt.surrogate
+    assert s.method == 'a_inf'
+    assert s.added_mass_coefficient == pytest.approx(np.mean(np.diag(A)[0::2]) / bem.pontoon_mass,
+                                                     rel=1e-9)
+    assert s.added_pitch_inertia_coefficient == pytest.approx(
+        np.mean(np.diag(A)[1::2]) / bem.pitch_inertia, rel=1e-9)
+    assert (f_rt.model.heave_damping_ratio, f_rt.model.pitch_damping_ratio) == (
+        bem.heave_damping_ratio, bem.pitch_damping_ratio)
     f_off = choose_forecast(bem, 'auto', realtime=False)
     assert f_off.water == 'bem' and f_off.model is bem and not f_off.estimates_added_mass
     with pytest.raises(InputError, match="forecast water 'bem' needs hydro.model: bem"):

@@ -12,11 +12,14 @@ configuration by :func:`choose_forecast`:
   its own radiation state, the database's A_inf and realisation shared; about 10 times
   the coefficient member-step (benchmarks/README.md), so offline only. The added-mass
   scale is not estimated (it has no meaning for a database);
-- ``surrogate``: a coefficient model fitted to the bem water (:func:`coefficient_surrogate`):
-  per-pontoon added-mass and added-pitch-inertia coefficients and the two damping ratios
-  chosen so that the free-hinge modes of the coefficient model's linearisation
-  (:mod:`floating_bridge_twin.analysis.linear`) have the periods and modal damping ratios
-  of the bem model's modes with A(omega), B(omega) at each mode's own frequency
+- ``surrogate``: a coefficient model standing in for the bem water
+  (:func:`coefficient_surrogate`), per-pontoon added-mass and added-pitch-inertia
+  coefficients and two damping ratios, by one of two methods: ``a_inf`` (the default,
+  measured better): the mean diagonal of A_inf over the pontoon's mass and pitch inertia,
+  the configured damping ratios; ``modes``: all four chosen so that the free-hinge modes
+  of the coefficient model's linearisation (:mod:`floating_bridge_twin.analysis.linear`)
+  have the periods and modal damping ratios of the bem model's modes with A(omega),
+  B(omega) at each mode's own frequency
   (:func:`floating_bridge_twin.analysis.linear_bem.frequency_dependent`), over the
   ``modes`` longest modes (least squares in log period and damping ratio). The filter's
   parameter random walks (damping and added-mass scales) absorb the rest of the model
@@ -26,7 +29,7 @@ configuration by :func:`choose_forecast`:
 bem it takes ``surrogate`` when ``realtime`` (the node) and ``bem`` offline (the ``estimate``
 command), the choice measured in docs/estimation.md.
 
-The surrogate's fit is exact linear algebra on five linearisations: the linearised mass
+The ``modes`` fit is exact linear algebra on five linearisations: the linearised mass
 matrix is affine in the two added-mass coefficients and the damping matrix affine in the
 two damping constants (c_z, c_th; :attr:`BridgeModel.heave_damping`), so the fit's
 objective needs no further linearisation (test/test_forecast_water.py checks the affine
