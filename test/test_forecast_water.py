@@ -8,7 +8,7 @@ frequency-dependent modes; ``auto`` picks the coefficient kernel for a coefficie
 configuration, the surrogate (real time) or the bem ensemble (offline) under bem, and
 refuses mismatched choices; the estimator with the bem forecast steps every member exactly
 as fast.step steps that member's bem model (its play and damping), keeps the added-mass
-scale at 1 through an analysis, analyses the members' radiation states with the rest
+and damping scales at 1 through an analysis, analyses the members' radiation states with the rest
 when asked (off by default; they change, stay finite and near the ensemble), and names
 its water in one line.
 """
@@ -102,9 +102,9 @@ def test_choice_and_refusals(bem):
 
 def test_estimator_with_bem_forecast_steps_the_bem_members(bem):
     """TwinEstimator(forecast_water='bem'): after 40 steps every member's q, dq equal
-    fast.step's on that member's bem model (its engine play and damping scale) from the
-    same start, bit for bit; an analysis keeps the added-mass scale at exactly 1 on every
-    member and, with analyse_memory, updates the radiation states (analysis columns
+    fast.step's on that member's bem model (its engine play) from the same start, bit for
+    bit; an analysis keeps the added-mass and damping scales at exactly 1 on every member
+    and, with analyse_memory, updates the radiation states (analysis columns
     localised at each DOF's pontoon); a coefficient forecast has no such columns; ``forecast_water`` names the
     bem water."""
     fast.warm_up(bem=True)
@@ -130,7 +130,7 @@ def test_estimator_with_bem_forecast_steps_the_bem_members(bem):
         np.arange(N) + 0.5, 2 * 2 * z0.shape[2]))
     y = est.predicted().mean(axis=0) + 0.05
     est.assimilate(y)
-    assert np.all(est.log_params[:, 3] == 0.0)
+    assert np.all(est.log_params[:, 3] == 0.0) and np.all(est.log_params[:, 2] == 0.0)
     z1 = est.forecast._z
     assert np.all(np.isfinite(z1)) and not np.array_equal(z0, z1)
     # the analysis moved each member's memory within the ensemble's span (an ETKF update

@@ -195,7 +195,7 @@ class TwinEstimator:
                         s.added_mass_prior_rel])
         self._prior_rel = rel * np.array([True, model.has_stops, True, True])
         self._walk = np.array([s.mass_walk, s.play_walk, s.damping_walk, s.added_mass_walk])
-        self._estimated = np.array([True, model.has_stops, True,
+        self._estimated = np.array([True, model.has_stops, self.forecast.estimates_damping,
                                     self.forecast.estimates_added_mass])
         self._prior_rel *= self._estimated
         lnp = np.log(np.where(np.isfinite(prior), prior, 1.0))

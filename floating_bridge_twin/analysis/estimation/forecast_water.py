@@ -9,9 +9,10 @@ configuration by :func:`choose_forecast`:
   at N = 15);
 - ``bem``: the configured ``hydro.model: bem`` model itself, by the bem ensemble kernel
   (:func:`floating_bridge_twin.core.engines.ensemble_bem.step_bem_ensemble`): each member
-  its own radiation state, the database's A_inf and realisation shared; about 10 times
+  its own radiation state, the database's A_inf and realisation shared; about 8 times
   the coefficient member-step (benchmarks/README.md), so offline only. The added-mass
-  scale is not estimated (it has no meaning for a database);
+  scale is not estimated (it has no meaning for a database), nor the damping scale (the
+  viscous share beside the radiation damping: weakly observed, it drifts);
 - ``surrogate``: a coefficient model standing in for the bem water
   (:func:`coefficient_surrogate`), per-pontoon added-mass and added-pitch-inertia
   coefficients and two damping ratios, by one of two methods: ``a_inf`` (the default,
@@ -216,7 +217,11 @@ class Forecast:
 
     water: ``coefficients``, ``bem`` or ``surrogate``; model: the model the members step
     (the configured one, or the surrogate's coefficient model); estimates_added_mass:
-    whether an added-mass scale has a meaning (not under ``bem``); line: one line saying
+    whether an added-mass scale has a meaning (not under ``bem``); estimates_damping:
+    whether the damping scale is estimated (not under ``bem``: there the damping ratios
+    are only the viscous share beside the radiation damping, weakly observed; estimated,
+    the scale drifted to 0.35 on a 10 m/s bag and the far nodes rang to 0.6 m of error,
+    docs/estimation.md, "Under bem water"); line: one line saying
     which forecast water is used (the ``estimate`` summary, the node's diagnostics);
     surrogate: the :class:`SurrogateFit` (``surrogate`` only); analyse_memory (mutable,
     default False): under ``bem`` whether the members' radiation states are analysed
@@ -231,13 +236,14 @@ class Forecast:
         self.surrogate = surrogate
         self.model = surrogate.model if surrogate is not None else configured
         self.estimates_added_mass = water != 'bem'
+        self.estimates_damping = water != 'bem'
         self.analyse_memory = self.analyse_memory_default
         self._z = None
         if water == 'coefficients':
             self.line = 'forecast water: coefficients (the configured coefficient model)'
         elif water == 'bem':
             self.line = ('forecast water: bem (the configured database, one radiation state '
-                         'per member; added-mass scale not estimated)')
+                         'per member; added-mass and damping scales not estimated)')
         else:
             s = surrogate
             how = (f'fitted to the {s.modes} longest bem modes' if s.method == 'modes'
