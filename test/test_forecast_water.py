@@ -78,6 +78,8 @@ def test_choice_and_refusals(bem):
     assert choose_forecast(coef).model is coef
     f_rt = choose_forecast(bem, 'auto', realtime=True)
     assert f_rt.water == 'surrogate' and f_rt.model.hydro_model == 'coefficients'
+    assert f_rt.estimates_added_mass and not f_rt.estimates_damping
+    assert choose_forecast(coef).estimates_damping
     assert f_rt.line.startswith('forecast water: coefficient surrogate of bem')
     # the default surrogate: A_inf's mean diagonal over the pontoon's mass and inertia, read
     # here from the database file itself, and the configured damping ratios

@@ -23,8 +23,9 @@ configuration by :func:`choose_forecast`:
   B(omega) at each mode's own frequency
   (:func:`floating_bridge_twin.analysis.linear_bem.frequency_dependent`), over the
   ``modes`` longest modes (least squares in log period and damping ratio). The filter's
-  parameter random walks (damping and added-mass scales) absorb the rest of the model
-  error (the coupling through the water and the memory). Cheap: the coefficient kernel.
+  parameter random walks absorb the rest of the model
+  error (the coupling through the water and the memory): the added-mass scale (the
+  damping scale is held, as under ``bem``). Cheap: the coefficient kernel.
 
 ``water='auto'`` takes the configuration's own model when it is the coefficient model; under
 bem it takes ``surrogate`` when ``realtime`` (the node) and ``bem`` offline (the ``estimate``
@@ -218,10 +219,11 @@ class Forecast:
     water: ``coefficients``, ``bem`` or ``surrogate``; model: the model the members step
     (the configured one, or the surrogate's coefficient model); estimates_added_mass:
     whether an added-mass scale has a meaning (not under ``bem``); estimates_damping:
-    whether the damping scale is estimated (not under ``bem``: there the damping ratios
-    are only the viscous share beside the radiation damping, weakly observed; estimated,
-    the scale drifted to 0.35 on a 10 m/s bag and the far nodes rang to 0.6 m of error,
-    docs/estimation.md, "Under bem water"); line: one line saying
+    whether the damping scale is estimated (only for a coefficient configuration: under
+    ``bem`` the damping ratios are only the viscous share beside the radiation damping,
+    weakly observed; estimated, the scale drifted to 0.35 on a 10 m/s bag and the far
+    nodes rang to 0.6 m of error; the surrogate's drifted to 0.81 there, with 0.084 m of
+    error against 0.039 m held; docs/estimation.md, "Under bem water"); line: one line saying
     which forecast water is used (the ``estimate`` summary, the node's diagnostics);
     surrogate: the :class:`SurrogateFit` (``surrogate`` only); analyse_memory (mutable,
     default False): under ``bem`` whether the members' radiation states are analysed
@@ -236,7 +238,7 @@ class Forecast:
         self.surrogate = surrogate
         self.model = surrogate.model if surrogate is not None else configured
         self.estimates_added_mass = water != 'bem'
-        self.estimates_damping = water != 'bem'
+        self.estimates_damping = water == 'coefficients'
         self.analyse_memory = self.analyse_memory_default
         self._z = None
         if water == 'coefficients':
