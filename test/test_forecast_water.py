@@ -7,8 +7,8 @@ analysis (analysis.linear.modes) of the fitted model, close to the bem model's
 frequency-dependent modes; ``auto`` picks the coefficient kernel for a coefficient
 configuration, the surrogate (real time) or the bem ensemble (offline) under bem, and
 refuses mismatched choices; the estimator with the bem forecast steps every member exactly
-as fast.step steps that member's bem model (its play and damping), keeps the added-mass
-and damping scales at 1 through an analysis, analyses the members' radiation states with the rest
+as fast.step steps that member's bem model (its play), keeps the added-mass and damping
+scales at 1 through an analysis, analyses the members' radiation states with the rest
 when asked (off by default; they change, stay finite and near the ensemble), and names
 its water in one line.
 """
