@@ -186,7 +186,7 @@ def _add(sub) -> None:
     p.add_argument('--forecast-water', default='auto',
                    choices=('auto', 'coefficients', 'bem', 'surrogate'),
                    help='the members\' water (default auto: the configured model; under '
-                   'hydro.model: bem the bem ensemble, ~4.5 s per s of data at 32 members; '
+                   'hydro.model: bem the bem ensemble, 5-8 s per s of data at 32 members on a loaded 2-core VM; '
                    'surrogate: a coefficient model fitted to the bem modes, real time)')
     p.set_defaults(func=_cmd)
 
