@@ -71,7 +71,8 @@ def test_surrogate_fit_is_the_coefficient_models_own_modes(bem):
 
 def test_choice_and_refusals(bem):
     """auto: coefficients for a coefficient model, surrogate in real time (A_inf's mean
-    diagonal from the database file, the configured ratios) and bem offline under bem; 'bem' or 'surrogate' on a coefficient model, 'coefficients' on a bem model
+    diagonal from the database file, the configured ratios) and bem offline under bem;
+    'bem' or 'surrogate' on a coefficient model, 'coefficients' on a bem model
     and unknown names are refused (InputError naming the choice)."""
     coef = BridgeModel(pontoons=N)
     assert choose_forecast(coef).water == 'coefficients'
@@ -107,7 +108,8 @@ def test_estimator_with_bem_forecast_steps_the_bem_members(bem):
     fast.step's on that member's bem model (its engine play) from the same start, bit for
     bit; an analysis keeps the added-mass and damping scales at exactly 1 on every member
     and, with analyse_memory, updates the radiation states (analysis columns
-    localised at each DOF's pontoon); a coefficient forecast has no such columns; ``forecast_water`` names the
+    localised at each DOF's pontoon); a coefficient forecast has no such columns;
+    ``forecast_water`` names the
     bem water."""
     fast.warm_up(bem=True)
     layout = SensorLayout(imu_pontoons=(0, 2, 4))

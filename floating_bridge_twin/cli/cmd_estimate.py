@@ -61,7 +61,8 @@ def estimate(config, bag, csv, *, members: int = 32, truth=None, seed: int = 0,
              forecast_water: str = 'auto') -> dict:
     """Run the estimate (module doc); returns the JSON summary. forecast_water: the
     members' water (``auto``: the configured coefficient model, under bem the bem
-    ensemble, offline; :func:`~floating_bridge_twin.analysis.estimation.forecast_water.choose_forecast`);
+    ensemble, offline;
+    :func:`~floating_bridge_twin.analysis.estimation.forecast_water.choose_forecast`);
     the summary's ``forecast_water`` line names it."""
     from floating_bridge_twin.analysis.estimation.estimator import EstimatorSettings
     from floating_bridge_twin.analysis.estimation.experiment import (on_time_base,
@@ -186,8 +187,10 @@ def _add(sub) -> None:
     p.add_argument('--forecast-water', default='auto',
                    choices=('auto', 'coefficients', 'bem', 'surrogate'),
                    help='the members\' water (default auto: the configured model; under '
-                   'hydro.model: bem the bem ensemble, 5-8 s per s of data at 32 members on a loaded 2-core VM; '
-                   'surrogate: a coefficient model fitted to the bem modes, real time)')
+                   'hydro.model: bem the bem ensemble, 5-8 s per s of data at 32 members '
+                   'on a loaded 2-core VM; '
+                   'surrogate: a coefficient model with the mean diagonal of A_inf as its '
+                   'added mass, the node\'s choice, at the coefficient estimator\'s cost)')
     p.set_defaults(func=_cmd)
 
 

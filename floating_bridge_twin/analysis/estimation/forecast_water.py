@@ -50,7 +50,8 @@ from scipy.optimize import least_squares
 from floating_bridge_twin.core.engines.ensemble import member_params, step_ensemble
 from floating_bridge_twin.core.errors import InputError
 
-__all__ = ['FORECAST_WATERS', 'DEFAULT_MODES', 'SURROGATE_METHODS', 'DEFAULT_SURROGATE', 'SurrogateFit', 'coefficient_surrogate', 'Forecast',
+__all__ = ['FORECAST_WATERS', 'DEFAULT_MODES', 'SURROGATE_METHODS', 'DEFAULT_SURROGATE',
+           'SurrogateFit', 'coefficient_surrogate', 'Forecast',
            'choose_forecast']
 
 #: The forecast waters :func:`choose_forecast` accepts.
