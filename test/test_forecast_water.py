@@ -143,3 +143,34 @@ def test_estimator_with_bem_forecast_steps_the_bem_members(bem):
         axis=0)).max()
     coef = TwinEstimator(BridgeModel(pontoons=N), layout, EstimatorSettings(members=4))
     assert coef.forecast.analysis_state(4)[0].shape == (4, 0)
+
+
+def test_estimate_command_names_its_water(bem, tmp_path, capsys):
+    """make-sensor-bag on a 5-pontoon bem scenario, then estimate: the JSON summary's
+    ``forecast_water`` line names the bem ensemble by default (offline) and the
+    surrogate with ``--forecast-water surrogate``, each with a finite score against the
+    truth; ``--forecast-water coefficients`` on the bem scenario is one line, exit 2."""
+    import json
+
+    import yaml
+
+    from floating_bridge_twin.cli.main import main
+    cfg = tmp_path / 'bem5.yaml'
+    cfg.write_text(yaml.safe_dump(bem.to_dict()))
+    bag = tmp_path / 's.mcap'
+    assert main(['make-sensor-bag', str(cfg), '--out', str(bag), '--duration', '0.5',
+                 '--sensors', '0,4', '--gnss', '', '--truth', 'vehicle.mass=65000']) == 0
+    capsys.readouterr()
+    truth = tmp_path / 's_truth.csv'
+    for flag, line in (([], 'forecast water: bem ('),
+                       (['--forecast-water', 'surrogate'],
+                        'forecast water: coefficient surrogate of bem')):
+        assert main(['estimate', str(cfg), str(bag), '--csv', str(tmp_path / 'e.csv'),
+                     '--members', '4', '--truth', str(truth)] + flag) == 0
+        summary = json.loads(capsys.readouterr().out)
+        assert summary['forecast_water'].startswith(line), summary['forecast_water']
+        assert math.isfinite(summary['score']['rms_unmeasured_m'])
+    assert main(['estimate', str(cfg), str(bag), '--csv', str(tmp_path / 'x.csv'),
+                 '--forecast-water', 'coefficients']) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "'coefficients' needs hydro.model: coefficients" in err[0], err
