@@ -107,7 +107,8 @@ def test_failed_member_untouched_others_step(db):
 
 def test_refusals(db):
     """Added-mass and pontoon-mass scales other than 1, a coefficient model, a radiation
-    state of the wrong shape or type: one-line InputErrors naming the argument."""
+    state of the wrong shape or type, a parameter row with another pontoon mass (the
+    database's draft): one-line InputErrors naming the argument."""
     base = _base(db)
     with pytest.raises(InputError, match='added_mass_scale: not defined under hydro.model: bem'):
         bem_member_params(base, 2, added_mass_scale=[1.0, 1.2])
@@ -121,3 +122,7 @@ def test_refusals(db):
         step_bem_ensemble(base, ens, radiation_states(base, 3))
     with pytest.raises(InputError, match='z must be'):
         step_bem_ensemble(base, ens, radiation_states(base, 2).real.copy())
+    heavy = np.array(bem_member_params(base, 2))
+    heavy[1, fl.P_MASS] *= 1.2
+    with pytest.raises(InputError, match="par: every member must have the model's topology"):
+        step_bem_ensemble(base, ens, radiation_states(base, 2), par=heavy)

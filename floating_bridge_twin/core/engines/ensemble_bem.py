@@ -150,10 +150,17 @@ def step_bem_ensemble(model, ens: EnsembleState, z: np.ndarray, dt: float | None
         raise InputError(f'dt must be finite and in (0, 0.05] s, got {dt!r} s')
     if par is None:
         par = np.tile(fast.params(model), (M, 1))
-    elif par.shape != (M, fl.N_PARAMS):
+    elif np.shape(par) != (M, fl.N_PARAMS):
         raise InputError(f'par must have shape ({M}, {fl.N_PARAMS}) (bem_member_params), '
-                         f'got shape {par.shape}')
+                         f'got shape {np.shape(par)}')
     par = np.ascontiguousarray(par, dtype=np.float64)
+    p0 = fast.params(model)
+    shared = (fl.P_N, fl.P_L, fl.P_ZEQ, fl.P_MASS)
+    if np.any(par[:, shared] != p0[list(shared)]):
+        raise InputError(f'par: every member must have the model\'s topology and draft '
+                         f'({model.pontoons} pontoons of {model.pontoon_length:g} m, '
+                         f'{model.pontoon_mass:g} kg: the database\'s), as bem_member_params '
+                         f'builds them')
     status = np.empty(M, dtype=np.int8)
     bem_ensemble_kernel(par, zeta, ens.q, ens.dq, ens.stop_side, ens.stop_impulse, z,
                         ens.vehicles, ens.n_vehicles, ens.t, ens.steps, dt, A_inf, A_eff,
