@@ -54,8 +54,8 @@ from floating_bridge_twin.analysis.estimation.enkf import (OBS_DEAD, OBS_STALE, 
                                                            FilterSettings, NisMonitor,
                                                            ObsErrorEstimator, analyse)
 from floating_bridge_twin.analysis.estimation.sensors import ObservationOperator, SensorLayout
-from floating_bridge_twin.core.engines.ensemble import (member_params, raise_failed,
-                                                        step_ensemble)
+from floating_bridge_twin.analysis.estimation.forecast_water import choose_forecast
+from floating_bridge_twin.core.engines.ensemble import raise_failed
 from floating_bridge_twin.core.ensemble import EnsembleState
 from floating_bridge_twin.core.errors import InputError
 from floating_bridge_twin.core.state import equilibrium_node_height, equilibrium_state
@@ -182,15 +182,22 @@ class Posterior:
 class TwinEstimator:
     """The ensemble twin (mutable): :meth:`forecast_to` then :meth:`assimilate`, repeated.
 
-    model: the bridge (``solver.engine: fast``, coefficient hydrodynamics); layout: its
+    model: the bridge (``solver.engine: fast``); forecast_water, realtime: the members'
+    water (:func:`forecast_water.choose_forecast`; ``forecast_water`` the one-line
+    description, ``model`` the model the members step); layout: its
     sensors; vehicle_x_m, vehicle_speed_m_s: the vehicle at t = 0 (m, m/s; default the
     model's ``vehicle.start_x``, ``vehicle.speed``). Every member starts in the unloaded
     equilibrium at t = 0, as ``simulate`` and the truth runs do.
     """
 
     def __init__(self, model, layout: SensorLayout, settings: EstimatorSettings | None = None,
-                 *, vehicle_x_m: float | None = None, vehicle_speed_m_s: float | None = None):
-        self.model = model
+                 *, vehicle_x_m: float | None = None, vehicle_speed_m_s: float | None = None,
+                 forecast_water: str = 'auto', realtime: bool = True):
+        # the members' water (forecast_water.choose_forecast): the configured coefficient
+        # model, or under bem the bem ensemble (offline) or a fitted coefficient surrogate
+        self.forecast = choose_forecast(model, forecast_water, realtime=realtime)
+        self.forecast_water = self.forecast.line
+        self.model = model = self.forecast.model
         self.settings = s = settings or EstimatorSettings()
         self.op = ObservationOperator(layout, model)
         self.layout = layout
@@ -209,7 +216,9 @@ class TwinEstimator:
                         s.added_mass_prior_rel])
         self._prior_rel = rel * np.array([True, model.has_stops, True, True])
         self._walk = np.array([s.mass_walk, s.play_walk, s.damping_walk, s.added_mass_walk])
-        self._estimated = np.array([True, model.has_stops, True, True])
+        self._estimated = np.array([True, model.has_stops, self.forecast.estimates_damping,
+                                    self.forecast.estimates_added_mass])
+        self._prior_rel *= self._estimated
         lnp = np.log(np.where(np.isfinite(prior), prior, 1.0))
         self.log_params = lnp[None, :] + self._rng.standard_normal((M, 4)) * rel * self._estimated
         u = self._rng.standard_normal((M, self.N + 1)) * s.state_spread_m
@@ -345,7 +354,7 @@ class TwinEstimator:
               'added_mass_scale': np.clip(p[:, 3], 1e-3, 1e3)}
         if self.model.has_stops:
             kw['hinge_play_m'] = self._engine_play = np.clip(p[:, 1], 1e-5, math.pi / 4)
-        self.par = member_params(self.model, self.M, **kw)
+        self.par = self.forecast.member_params(self.M, **kw)
         self._t_params = self.t
 
     # ------------------------------------------------------------------ forecast
@@ -364,7 +373,7 @@ class TwinEstimator:
         for _ in range(n):
             if self.settings.accel_window == 'step':
                 dq0 = self.ens.dq.copy()
-            raise_failed(step_ensemble(self.model, self.ens, self.dt, self.par), self.ens)
+            raise_failed(self.forecast.step(self.ens, self.dt, self.par), self.ens)
             self.t += self.dt
         if n > 0:
             span = self.dt if self.settings.accel_window == 'step' else n * self.dt
@@ -409,11 +418,14 @@ class TwinEstimator:
         rates = self._rates(self.ens.dq)
         sd = s.velocity_noise_m_s * math.sqrt(gap)
         rates = rates + self._rng.standard_normal(rates.shape) * np.r_[sd, np.full(self.N, sd / self.l)]
-        X = np.concatenate([u, rates, self.log_params], axis=1)
+        # the forecast's own state, analysed with the rest, localised at its pontoons
+        # (none by default: forecast_water.Forecast.analysis_state)
+        extra, extra_loc = self.forecast.analysis_state(self.M)
+        X = np.concatenate([u, rates, self.log_params, extra], axis=1)
         n1 = self.N + 1
         x_v = float(self.ens.vehicles[0, 0, VX]) / self.l
         loc = np.concatenate([np.arange(n1), [0.0], np.arange(self.N) + 0.5, [x_v],
-                              [np.nan] * 3]).astype(float)
+                              [np.nan] * 3, extra_loc]).astype(float)
         if math.isnan(self._t_entry) and (x_v + 0.5 * self.model.vehicle_footprint / self.l
                                           >= 0.0):
             self._t_entry = self.t
@@ -427,8 +439,9 @@ class TwinEstimator:
             est = self.r_estimator.variances()[self.obs_class]
             self.r = np.where(np.isnan(est), self.r_nominal, est)
         fixed = ~self._estimated
-        Xa[:, 2 * n1:][:, fixed] = X[:, 2 * n1:][:, fixed]
-        self.log_params = self._floor_spread(Xa[:, 2 * n1:])
+        Xa[:, 2 * n1:2 * n1 + 4][:, fixed] = X[:, 2 * n1:2 * n1 + 4][:, fixed]
+        self.log_params = self._floor_spread(Xa[:, 2 * n1:2 * n1 + 4])
+        self.forecast.set_analysis_state(Xa[:, 2 * n1 + 4:])
         if self._estimated[1:].any() and self.t - self._t_params >= s.param_refresh_s:
             self._refresh_params()
         self._set_nodes(Xa[:, :n1], Xa[:, n1:2 * n1])

@@ -56,7 +56,8 @@ class EstimateResult:
     members_m (K, M, N+1) when kept; wall_time_s (s); obs_std_final: observation-error
     standard deviation per component (unit of the reading) the filter ended with (the
     prescribed one, or the adaptive estimate); obs_std_diagnosed: Desroziers' estimate of
-    it from the run's residuals (:meth:`TwinEstimator.r_diagnosed`)."""
+    it from the run's residuals (:meth:`TwinEstimator.r_diagnosed`); forecast_water: the
+    line naming the members' water (TwinEstimator.forecast_water)."""
 
     t: np.ndarray
     mean_m: np.ndarray
@@ -70,17 +71,21 @@ class EstimateResult:
     wall_time_s: float
     obs_std_final: dict | None = None
     obs_std_diagnosed: dict | None = None
+    forecast_water: str = ''
 
 
 def run_estimator(model, layout: SensorLayout, t_s, y, *,
                   vehicle: Callable[[float], tuple[float, float]],
                   settings: EstimatorSettings | None = None, keep_members: bool = False,
-                  progress: Callable[[float], None] | None = None) -> EstimateResult:
+                  progress: Callable[[float], None] | None = None,
+                  forecast_water: str = 'auto', realtime: bool = True) -> EstimateResult:
     """Assimilate readings y (K, n_obs) at times t_s (K,) (s, increasing, from the run's
     start) in order (an analysis where ``TwinEstimator.analysis_due``: every
     ``settings.analysis_every``-th row and every row with a GNSS height; a forecast only
     at the others); ``vehicle(t)`` gives the vehicle's (x m, speed m/s) at t (from the
-    vehicle topics); returns the posterior after each analysis."""
+    vehicle topics); forecast_water, realtime: the members' water
+    (:func:`~floating_bridge_twin.analysis.estimation.forecast_water.choose_forecast`;
+    the result's ``forecast_water`` names it); returns the posterior after each analysis."""
     t_s = np.asarray(t_s, dtype=float)
     y = np.asarray(y, dtype=float)
     if t_s.ndim != 1 or y.shape != (t_s.size, layout.n_obs):
@@ -89,7 +94,8 @@ def run_estimator(model, layout: SensorLayout, t_s, y, *,
     if t_s.size and (np.any(np.diff(t_s) < 0) or t_s[0] < 0):
         raise InputError('t_s must be increasing sample times >= 0 s')
     x0, v0 = vehicle(0.0)
-    est = TwinEstimator(model, layout, settings, vehicle_x_m=x0, vehicle_speed_m_s=v0)
+    est = TwinEstimator(model, layout, settings, vehicle_x_m=x0, vehicle_speed_m_s=v0,
+                        forecast_water=forecast_water, realtime=realtime)
     K, n1 = t_s.size, model.pontoons + 1
     mean, std = np.empty((K, n1)), np.empty((K, n1))
     pm, ps = np.empty((K, 4)), np.empty((K, 4))
@@ -125,7 +131,7 @@ def run_estimator(model, layout: SensorLayout, t_s, y, *,
         obs_std.setdefault(row.component, float(np.sqrt(r)))
         obs_diag.setdefault(row.component, float(np.sqrt(rd)))
     return EstimateResult(t_s, mean, std, pm, ps, nis, dof, excluded, members,
-                          time.perf_counter() - wall0, obs_std, obs_diag)
+                          time.perf_counter() - wall0, obs_std, obs_diag, est.forecast_water)
 
 
 def on_time_base(t_src, values, t_dst) -> np.ndarray:
