@@ -307,6 +307,7 @@ def test_fusion_refuses_bad_messages_with_the_reason_and_keeps_running(small):
     assert level == WARN and any('(stale)' in m for m in msgs)
     kv = dict(kv)
     assert kv['sensor_rejected_stale'] == '1' and kv['sensor_fusion'] == 'running (inline)'
+    assert kv['sensor_forecast_water'].startswith('forecast water: coefficients')
     assert kv['imu_received'] == str(sum(1 for c in cases if c[0] == TOPIC_IMU) + 5)
 
 

@@ -25,8 +25,10 @@ runs when the node has a ``sensors`` section (no rclpy). It
   twin publishes its open-loop state, diagnostics WARN).
 
 Nothing runs before the first sensor message: a twin with the section but no sensor
-publisher runs exactly as without sensors. A model the filter refuses (hydro.model bem,
-an engine without ensembles, sensors on pontoons the bridge does not have) is found at
+publisher runs exactly as without sensors. Under ``hydro.model: bem`` the members step
+the real-time coefficient surrogate of the bem water (analysis/estimation/forecast_water.py;
+``sensor_forecast_water`` on diagnostics names it). A model the filter refuses (an engine
+without ensembles, sensors on pontoons the bridge does not have) is found at
 start (a warning line) and, with the first sensor message, gives one ERROR status on
 ``diagnostics`` naming why (:meth:`take_notice`); the twin runs open loop as without
 sensors. A failure of the filter while running does the same at once.
@@ -402,6 +404,8 @@ class SensorFusion:
               ('sensor_messages_dropped_behind', str(self.dropped_behind)),
               ('posterior_lag_s', f'{lag:.3f}'),
               ('assimilation_busy_s', f'{self.busy_s:.4f}')]
+        if self._sa is not None:            # which water the members step (forecast_water.py)
+            kv.append(('sensor_forecast_water', self._sa.est.forecast_water))
         kv += [(f'sensor_rejected_{r}', str(n)) for r, n in self.rejected.items() if n]
         level, msgs = OK, []
         if self.error:
