@@ -22,7 +22,7 @@ time-sliced in the tick); otherwise the advice runs in the node's child process,
 CPU is not in the "CPU s per s" column (this process only); "advices" counts the advice
 computations finished in the run.
 A case ``bem:15`` runs the shipped reference bridge under ``hydro.model: bem``
-(msg_config/reference_50t_bem.yaml, fast engine).
+(msg_config/reference_50t.yaml, fast engine).
 Usage: python benchmarks/bench_node.py [--seconds S] [--cases fast:15,bem:15,fast:1000:inline,...]
        [--no-record] [--switch-interval S]
 """
@@ -122,7 +122,7 @@ def run(engine: str, N: int, seconds: float, tmp: Path, record: bool = True,
     if engine == 'bem':             # the shipped reference bridge under hydro.model: bem
         if N != 15:
             raise SystemExit('bem: only N = 15 (the shipped database)')
-        cfg = Path(__file__).resolve().parents[1] / 'msg_config' / 'reference_50t_bem.yaml'
+        cfg = Path(__file__).resolve().parents[1] / 'msg_config' / 'reference_50t.yaml'
     else:
         cfg = tmp / f'bridge_{engine}_{N}.yaml'
         model = BridgeModel(pontoons=N, engine=engine, vehicle_speed=10.0)

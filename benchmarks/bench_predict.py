@@ -32,7 +32,7 @@ from floating_bridge_twin.core.model import BridgeModel
 from floating_bridge_twin.analysis.prediction import advise, predict, run_to_end
 from floating_bridge_twin.analysis.simulate import simulate
 
-REF = 'msg_config/reference_50t.yaml'
+REF = 'msg_config/reference_50t_coefficients.yaml'
 
 
 def best(fn, repeat):

@@ -27,7 +27,7 @@ from floating_bridge_twin.analysis.backends import LocalBackend, make_backend
 from floating_bridge_twin.analysis.sweep import sweep
 from floating_bridge_twin.core.model import BridgeModel
 
-REF = 'msg_config/reference_50t.yaml'
+REF = 'msg_config/reference_50t_coefficients.yaml'
 SPEEDS = [float(v) for v in np.linspace(3.0, 15.0, 8)]
 MASSES = [float(m) for m in np.linspace(20000.0, 135000.0, 8)]
 

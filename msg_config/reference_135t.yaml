@@ -1,3 +1,9 @@
+# The reference scenario, with the BEM water model (issue 12, docs/physics.md section 10):
+# the default since docs/validation.md section 0 measured it closer to the source (node 6
+# over the five speeds: RMS 0.057 m against 0.093 m for the coefficient model). The
+# source's coefficient model is one key away: reference_135t_coefficients.yaml (the same
+# file without hydro.model and hydro.database). Under bem the two added-mass coefficients
+# are not used and the damping ratios are additional viscous damping.
 # Reference case of the source (JIANG et al.): 15 ribbon pontoons of 6.7 m (100.5 m),
 # hinge free play 0.01*pi rad, added mass 1.8 m, added pitch inertia 28 %,
 # damping coefficients 0.28 (heave) and 0.40 (pitch); the 135 t load at 1.87 m/s
@@ -21,8 +27,10 @@ water:
   density: 1025.0              # kg/m^3 (1000 for fresh water)
   buoyancy: nonlinear          # nonlinear (emergence/submergence) | linear
 hydro:
-  added_mass_coefficient: 1.8            # 1, dm = c m
-  added_pitch_inertia_coefficient: 0.28  # 1, dI = c I
+  model: bem                             # coefficients | bem (docs/physics.md section 10)
+  database: hydro/reference_deep.npz     # relative to this file's folder; deep water, 15 pontoons
+  added_mass_coefficient: 1.8            # 1, dm = c m (not used under bem)
+  added_pitch_inertia_coefficient: 0.28  # 1, dI = c I (not used under bem)
   heave_damping_ratio: 0.28              # 1, mu_y
   pitch_damping_ratio: 0.40              # 1, mu_theta
   damping_model: critical_fraction       # critical_fraction | per_unit_mass

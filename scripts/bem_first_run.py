@@ -75,7 +75,7 @@ def main(argv=None):
     ap.add_argument('--quick', action='store_true', help='dt = 4 ms (prediction step)')
     a = ap.parse_args(argv)
     dbp = str(Path(a.database).resolve())
-    coef = BridgeModel.from_yaml(ROOT / 'msg_config' / 'reference_50t.yaml')
+    coef = BridgeModel.from_yaml(ROOT / 'msg_config' / 'reference_50t_coefficients.yaml')
     if a.quick:
         coef = coef.replace(dt=4e-3)
     variants = {

@@ -66,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--hours', type=float, default=1.0, help='recording length, h')
     ap.add_argument('--rate', type=float, default=100.0, help='pose rate, Hz')
     a = ap.parse_args(argv)
-    model = BridgeModel.from_yaml(ROOT / 'msg_config' / 'reference_50t.yaml')
+    model = BridgeModel.from_yaml(ROOT / 'msg_config' / 'reference_50t_coefficients.yaml')
     z_eq = equilibrium_node_height(model)
     meta_model = {f'{s}.{k}': str(v) for s, body in model.to_dict().items()
                   for k, v in body.items()}

@@ -46,7 +46,7 @@ from floating_bridge_twin.analysis.linear_bem import frequency_dependent  # noqa
 
 sys.path.insert(0, str(ROOT / 'scripts'))
 
-REF50 = ROOT / 'msg_config' / 'reference_50t.yaml'
+REF50 = ROOT / 'msg_config' / 'reference_50t_coefficients.yaml'
 #: the shipped deep-water BEM database (docs/hydro_database.md); the bem runs are the
 #: reference scenario with ``hydro: {model: bem, database: hydro/reference_deep.npz}``
 BEM_DB = ROOT / 'msg_config' / 'hydro' / 'reference_deep.npz'

@@ -2,10 +2,12 @@
 
 Two kinds of output are recorded in ``test/data/golden.json``:
 
-- the ``simulate`` summary of every bundled scenario (``msg_config/reference_*.yaml``),
-  with the wall-clock fields (``wall_time_s``, ``real_time_factor``) removed;
+- the ``simulate`` summary of the bundled reference scenarios under the coefficient
+  water model (``msg_config/reference_*_coefficients.yaml``, recorded under the names
+  ``reference_*.yaml``), with the wall-clock fields (``wall_time_s``,
+  ``real_time_factor``) removed;
 - the bag-fed twin: the ROS node run in lock-step sim time on the bundled default bag
-  (``make demo``'s run, on ``TWIN_BAG``), its ``bridge/node_displacements`` read back from the MCAP
+  (``make demo``'s run, on ``TWIN_BAG``, with ``TWIN_CONFIG``), its ``bridge/node_displacements`` read back from the MCAP
   recording with rosbags: count, shape, SHA-256 of the float64 bytes, min and max (m).
 
 Regenerate only when a change of the physics is intended, and say so in the commit:
@@ -25,7 +27,13 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 GOLDEN = Path(__file__).resolve().parent / 'data' / 'golden.json'
-SCENARIOS = ('reference_50t.yaml', 'reference_135t.yaml')
+#: recorded name -> the scenario file run: the coefficient-model reference scenarios (the
+#: bundled reference_*.yaml default to hydro.model: bem since docs/validation.md section 0;
+#: these golden figures stay those of the coefficient model, one key away)
+SCENARIOS = {'reference_50t.yaml': 'reference_50t_coefficients.yaml',
+             'reference_135t.yaml': 'reference_135t_coefficients.yaml'}
+#: the scenario of the bag-fed twin (the node's default is the bem reference_50t.yaml)
+TWIN_CONFIG = 'reference_50t_coefficients.yaml'
 #: The bag the twin is fed: the fast heavy crossing (hinges at their stops, WARN), 12 s of sim time.
 TWIN_BAG = 'crossing_50t_15ms.mcap'
 WALL_KEYS = ('wall_time_s', 'real_time_factor')
@@ -37,10 +45,10 @@ def simulate_summaries() -> dict:
     import contextlib
     import io
     out = {}
-    for name in SCENARIOS:
+    for name, file in SCENARIOS.items():
         buf = io.StringIO()
         with contextlib.redirect_stdout(buf):
-            rc = cli_main(['simulate', str(ROOT / 'msg_config' / name)])
+            rc = cli_main(['simulate', str(ROOT / 'msg_config' / file)])
         assert rc == 0, f'simulate {name} exited {rc}'
         summary = json.loads(buf.getvalue())
         for key in WALL_KEYS:
@@ -56,7 +64,7 @@ def twin_displacements(bag: Path | None = None) -> dict:
     from floating_bridge_twin.ros import lockstep
     bag = Path(bag) if bag is not None else ROOT / 'bags' / TWIN_BAG
     with tempfile.TemporaryDirectory() as tmp:
-        health = lockstep.run_lockstep(bag, Path(tmp))
+        health = lockstep.run_lockstep(bag, Path(tmp), config=ROOT / 'msg_config' / TWIN_CONFIG)
         rows = []
         with AnyReader([Path(health['recording'])]) as reader:
             conns = [c for c in reader.connections if c.topic.endswith('bridge/node_displacements')]

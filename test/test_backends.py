@@ -26,7 +26,7 @@ SPEEDS, MASSES = [8.0, 12.0], [20000.0, 50000.0]
 
 
 def _tiny():
-    return BridgeModel.from_yaml('msg_config/reference_50t.yaml').replace(pontoons=3, dt=0.01)
+    return BridgeModel.from_yaml('msg_config/reference_50t_coefficients.yaml').replace(pontoons=3, dt=0.01)
 
 
 def _physics(rows):
@@ -152,7 +152,7 @@ def test_bad_backend_arguments_name_the_argument(tmp_path, capsys):
     assert parse_address('tls://sched.example:8786') == 'tls://sched.example:8786'
     with pytest.raises(InputError, match='workers'):
         sweep(_tiny(), [8.0], [1000.0], node=2, workers=2, backend=LocalBackend(1))
-    assert main(['sweep', 'msg_config/reference_50t.yaml', '--speeds', '8', '--masses', '1',
+    assert main(['sweep', 'msg_config/reference_50t_coefficients.yaml', '--speeds', '8', '--masses', '1',
                  '--address', 'nohost', '--out', str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and 'address' in err and 'Traceback' not in err

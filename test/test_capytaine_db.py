@@ -21,7 +21,7 @@ from floating_bridge_twin.core.errors import ConfigError
 from floating_bridge_twin.core.model import BridgeModel
 
 ROOT = Path(__file__).resolve().parent.parent
-REF_YAML = ROOT / 'msg_config' / 'reference_50t.yaml'
+REF_YAML = ROOT / 'msg_config' / 'reference_50t_coefficients.yaml'
 SHIPPED = ROOT / 'msg_config' / 'hydro' / 'reference_deep.npz'
 DRAFT = 5440.0 / (1025.0 * 8.1 * 6.7)
 #: Coarse (1.675 m) vs shipped (0.7 m) at 0.5 and 1.0 rad/s, relative; measured: A 3.9 %
@@ -239,7 +239,7 @@ def test_shipped_database_is_valid_and_regenerates_at_coarse_resolution():
     measured error of the shipped matrices (relative Frobenius norm over all 30 x 30,
     and the middle pontoon's heave added mass, neighbour coupling and heave damping).
 
-    It also passes the strict check, matches reference_50t.yaml's config hash, and holds
+    It also passes the strict check, matches reference_50t_coefficients.yaml's config hash, and holds
     the issue's premise: the heave added mass of a 0.098 m-draft pontoon is many times
     its 5440 kg, with a neighbour coupling of a fifth of it or more.
     """

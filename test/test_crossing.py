@@ -2,7 +2,7 @@
 and the column spacing that keep a crossing normal.
 
 Bridges (coarse step 4 ms, 8 bays, so a test runs in seconds): ``reference``, the
-reference pontoons (msg_config/reference_50t.yaml) on 8 bays (wave speed 18.6 m/s);
+reference pontoons (msg_config/reference_50t_coefficients.yaml) on 8 bays (wave speed 18.6 m/s);
 ``slow``, the same with added heave mass 10 m and added pitch inertia 20 I (wave
 speed 4.15 m/s, analysis/linear.py), a bridge built to have a slow wave.
 """
@@ -25,7 +25,7 @@ MASS = 50000.0
 
 
 def _bridge(**kw):
-    m = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml')
+    m = BridgeModel.from_yaml(config_dir() / 'reference_50t_coefficients.yaml')
     return m.replace(**{'pontoons': 8, 'dt': 0.004, **kw})
 
 

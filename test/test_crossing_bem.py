@@ -1,8 +1,9 @@
 """Crossing classes on the reference bridge under the BEM water (issue 13's demonstration
 under issue 12's water model; docs/validation.md section 0c).
 
-The whole 15-bay reference bridge with the shipped deep-water database (a database does
-not shrink to fewer bays), 50 t, the 4 ms step of the predictions. Measured (1 ms and
+The whole 15-bay reference bridge as the default scenario has it (msg_config/
+reference_50t.yaml: hydro.model bem with the shipped deep-water database; a database
+does not shrink to fewer bays), 50 t, the 4 ms step of the predictions. Measured (1 ms and
 4 ms agree to 0.1 mm at 3 m/s): the largest dynamic excess ahead is 5.8, 6.4, 6.0, 7.3,
 8.0, 11.6 and 18.5 cm at 2, 3, 4, 5, 6, 9 and 15 m/s, against 2.7-3.4 cm at 3 m/s under
 the coefficient model from which the default 4 cm caution threshold was set: under bem
@@ -27,7 +28,7 @@ BEM_LIMITS = ClassLimits(excess_ahead_m=(0.07, 0.10, 0.15))
 
 @pytest.fixture(scope='module')
 def bem():
-    m = BridgeModel.from_yaml(config_dir() / 'reference_50t_bem.yaml').replace(dt=0.004)
+    m = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml').replace(dt=0.004)
     assert m.hydro_model == 'bem'
     # a quarter-pontoon grid (the default eighth moves the 3 m/s peak by 0.08 cm)
     return m, StaticTable.for_model(m, [MASS], per_pontoon=4)

@@ -40,7 +40,7 @@ from floating_bridge_twin.io.recover import recover  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 BAGS = ROOT / 'bags'
-REFERENCE = ROOT / 'msg_config' / 'reference_50t.yaml'
+REFERENCE = ROOT / 'msg_config' / 'reference_50t_coefficients.yaml'
 _CHECKS = [HealthCheck.too_slow, HealthCheck.data_too_large]
 FUZZ = settings(max_examples=150, deadline=3000, derandomize=True, database=None,
                 suppress_health_check=_CHECKS)

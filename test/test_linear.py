@@ -71,7 +71,7 @@ def test_reference_bridge_wave_speed_and_locked_bridge():
     """Reference bridge: the eigen-solution's least phase speed is within 3 % of the formula's
     zone-edge phase speed omega(pi/l) l / pi; locked hinges leave the rigid bridge's
     heave and pitch, whose heave period is 2 pi sqrt(sum(m+dm) / (N k_z + end springs))."""
-    m = BridgeModel.from_yaml('msg_config/reference_50t.yaml')
+    m = BridgeModel.from_yaml('msg_config/reference_50t_coefficients.yaml')
     out = linear.analyse(m)
     assert out['wave_speed_m_s'] == pytest.approx(out['wave_speed_dispersion_m_s'], rel=0.03)
     lk = out['locked_hinges']
@@ -87,14 +87,14 @@ def test_reference_bridge_wave_speed_and_locked_bridge():
 
 
 def test_modes_cli_json(capsys):
-    assert main(['modes', 'msg_config/reference_50t.yaml', '--json']) == 0
+    assert main(['modes', 'msg_config/reference_50t_coefficients.yaml', '--json']) == 0
     d = json.loads(capsys.readouterr().out)
     assert set(d) >= {'free_hinges', 'locked_hinges', 'wave_speed_m_s'}
     p = d['free_hinges']['periods_s']
     assert p == sorted(p, reverse=True) and len(p) == 16
     assert len(d['free_hinges']['mode_shapes']) == 16 and len(d['free_hinges']['mode_shapes'][0]) == 16
     assert 'damped_periods_s' in d['free_hinges']
-    assert main(['modes', 'msg_config/reference_50t.yaml', '--speed', '15']) == 0
+    assert main(['modes', 'msg_config/reference_50t_coefficients.yaml', '--speed', '15']) == 0
     text = capsys.readouterr().out
     assert 'wave speed' in text
     ratio = 15.0 / d['wave_speed_m_s']

@@ -20,13 +20,13 @@ def _write(tmp_path, data, name='c.yaml'):
 
 def test_reference_scenarios_load():
     """The shipped scenarios load and carry the source's reference values."""
-    m = BridgeModel.from_yaml(CONFIG / 'reference_50t.yaml')
+    m = BridgeModel.from_yaml(CONFIG / 'reference_50t_coefficients.yaml')
     assert m.pontoons == 15 and m.pontoon_length == 6.7
     assert m.hinge_play == pytest.approx(0.01 * math.pi)
     assert m.added_mass_coefficient == 1.8 and m.added_pitch_inertia_coefficient == 0.28
     assert (m.heave_damping_ratio, m.pitch_damping_ratio) == (0.28, 0.40)
     assert m.vehicle_mass == 50000.0
-    m135 = BridgeModel.from_yaml(CONFIG / 'reference_135t.yaml')
+    m135 = BridgeModel.from_yaml(CONFIG / 'reference_135t_coefficients.yaml')
     assert m135.vehicle_mass == 135000.0 and m135.vehicle_speed == 1.87
     assert m135.left_end == EndSupport('spring', 1.0e7, 2.0e5)
 

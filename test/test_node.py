@@ -520,7 +520,7 @@ def test_conversions_match_kinematics():
     from floating_bridge_twin.core.kinematics import kinematics
     from floating_bridge_twin.core.model import BridgeModel
     from floating_bridge_twin.core.state import equilibrium_state
-    m = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml')
+    m = BridgeModel.from_yaml(config_dir() / 'reference_50t_coefficients.yaml')
     st = equilibrium_state(m)
     rng = np.random.default_rng(3)
     q = st.q + rng.normal(0, 0.02, st.q.shape)

@@ -24,7 +24,7 @@ BAGS = {'crossing_50t_15ms': 15.0, 'crossing_50t_10ms': 10.0}
 
 def bag_through_simulate(bag: Path, csv: Path) -> dict:
     """simulate() driven by the bag's inputs (the VehicleTracker estimate before each step)."""
-    model = BridgeModel.from_yaml(ROOT / 'msg_config' / 'reference_50t.yaml')
+    model = BridgeModel.from_yaml(ROOT / 'msg_config' / 'reference_50t_coefficients.yaml')
     inputs = read_vehicle_bag(bag)
     events = inputs.schedule()
     tracker = VehicleTracker(default_mass_kg=model.vehicle_mass)

@@ -22,7 +22,7 @@ from floating_bridge_twin.analysis.simulate import simulate
 from floating_bridge_twin.core.state import equilibrium_state
 
 TOL_M = 0.002
-REF = 'msg_config/reference_50t.yaml'
+REF = 'msg_config/reference_50t_coefficients.yaml'
 
 
 def _what_happens(model, state, speed, horizon_s, lookahead_m=30.0):

@@ -397,7 +397,7 @@ def test_replay_of_a_simulate_csv(tmp_path):
     import csv
     from floating_bridge_twin.core.model import BridgeModel
     from floating_bridge_twin.analysis.simulate import simulate, write_csv
-    model = BridgeModel.from_yaml(ROOT / 'msg_config' / 'reference_50t.yaml')
+    model = BridgeModel.from_yaml(ROOT / 'msg_config' / 'reference_50t_coefficients.yaml')
     res = simulate(model, speed_m_s=15.0, duration_s=4.0)
     path = tmp_path / 'run.csv'
     write_csv(res, path)

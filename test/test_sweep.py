@@ -14,7 +14,7 @@ from floating_bridge_twin.analysis.sweep import crossing_duration, sweep
 
 
 def _small():
-    return BridgeModel.from_yaml('msg_config/reference_50t.yaml').replace(pontoons=5, dt=0.002)
+    return BridgeModel.from_yaml('msg_config/reference_50t_coefficients.yaml').replace(pontoons=5, dt=0.002)
 
 
 def test_parallel_sweep_equals_separate_simulate_runs():

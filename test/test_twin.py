@@ -54,7 +54,7 @@ def _params(**kw):
 
 
 def _twin(sim_time=True, wall=None, logs=None, **kw):
-    model = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml')
+    model = BridgeModel.from_yaml(config_dir() / 'reference_50t_coefficients.yaml')
     log = (lambda level, text: logs.append((level, text))) if logs is not None else \
         (lambda level, text: None)
     return Twin(model, _params(**kw.pop('params', {})), sim_time=sim_time, log=log,

@@ -34,11 +34,13 @@ TICK_TIMEOUT_S = 5.0
 
 
 def run_lockstep(bag: Path, out: Path, *, duration_s: float | None = None,
-                  tail_s: float = 3.0, domain_id: int | None = None) -> dict:
+                  tail_s: float = 3.0, domain_id: int | None = None,
+                  config: str | Path | None = None) -> dict:
     """Run the twin on ``bag`` in lock-step sim time, recording to ``out/twin.mcap``.
 
     Simulates from the bag's first message to its last plus ``tail_s`` (or
-    ``duration_s`` of sim time if given). Returns the node's health figures.
+    ``duration_s`` of sim time if given); ``config``: the scenario YAML (None: the
+    node's default, the bundled reference_50t.yaml). Returns the node's health figures.
     """
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     inputs = read_vehicle_bag(bag)
@@ -55,7 +57,8 @@ def run_lockstep(bag: Path, out: Path, *, duration_s: float | None = None,
     twin = driver = None
     stalls = 0
     try:
-        twin = TwinNode(context=ctx, parameter_overrides=[
+        overrides = [] if config is None else [Parameter('config', value=str(config))]
+        twin = TwinNode(context=ctx, parameter_overrides=overrides + [
             Parameter('use_sim_time', value=True),
             # the advice time-sliced in the ticks (fixed steps per tick): reproducible
             Parameter('advice_process', value=False),

@@ -1,11 +1,9 @@
-# The same scenario as reference_135t.yaml with the BEM water model (issue 12,
-# docs/physics.md section 10, docs/validation.md): the one change is the hydro keys
-# model and database. Under bem the two added-mass coefficients are not used and the
-# damping ratios are additional viscous damping on the structural inertia.
+# The reference scenario with the source's coefficient water model (docs/physics.md
+# section 4): reference_50t.yaml without hydro.model: bem and hydro.database (the
+# default is bem since docs/validation.md section 0; this file is the one-key switch back).
 # Reference case of the source (JIANG et al.): 15 ribbon pontoons of 6.7 m (100.5 m),
 # hinge free play 0.01*pi rad, added mass 1.8 m, added pitch inertia 28 %,
-# damping coefficients 0.28 (heave) and 0.40 (pitch); the 135 t load at 1.87 m/s
-# (the case the source compares with Zhao at node 3).
+# damping coefficients 0.28 (heave) and 0.40 (pitch), a 50 t load.
 # Values the source does not give are documented in README.md ("Model defaults").
 bridge:
   pontoons: 15                 # count
@@ -25,18 +23,16 @@ water:
   density: 1025.0              # kg/m^3 (1000 for fresh water)
   buoyancy: nonlinear          # nonlinear (emergence/submergence) | linear
 hydro:
-  model: bem                             # coefficients | bem (docs/physics.md section 10)
-  database: hydro/reference_deep.npz     # relative to this file's folder; deep water, 15 pontoons
-  added_mass_coefficient: 1.8            # 1, dm = c m (not used under bem)
-  added_pitch_inertia_coefficient: 0.28  # 1, dI = c I (not used under bem)
+  added_mass_coefficient: 1.8            # 1, dm = c m
+  added_pitch_inertia_coefficient: 0.28  # 1, dI = c I
   heave_damping_ratio: 0.28              # 1, mu_y
   pitch_damping_ratio: 0.40              # 1, mu_theta
   damping_model: critical_fraction       # critical_fraction | per_unit_mass
 vehicle:
-  mass: 135000.0               # kg
+  mass: 50000.0                # kg
   model: moving_mass           # moving_mass | moving_force
   footprint: 0.0               # m, load length (0 = point load)
-  speed: 1.87                  # m/s
+  speed: 10.0                  # m/s
   start_x: 0.0                 # m, deck abscissa at t = 0
 solver:
   dt: 0.001                    # s, fixed step
