@@ -6,13 +6,15 @@ The same pieces as ``runtime/twin.py`` with ``advice_process`` true: a
 (threshold 5 cm, ``ADVICE_FLOOR_M_S``, ``ADVICE_HORIZON_S``, ``ADVICE_DT_S``, the crossing
 classes, ``ADVICE_PROCESS_INTERVAL_S``, ``ADVICE_PROCESS_DUTY``) over a real
 :class:`~floating_bridge_twin.runtime.advice_worker.AdviceWorker` child process; this
-process plays the node: a 100 Hz tick of 10 core steps of the reference bridge with a
+process plays the node: a 100 Hz tick of 10 core steps of the reference bridge (the
+coefficient file ``reference_50t_coefficients.yaml``: the compiled ensemble search the
+numbers in benchmarks/README.md measure takes the coefficient water only) with a
 50 t vehicle at 10 m/s, calling ``advised_speed`` every tick. The child first builds the
 static table of the vehicle's mass (timed separately: once per mass); then the
 advices finished over ``--seconds`` of wall time while the vehicle is on the bridge give
 the refresh rate, with each advice's duration in the child (request to answer).
 
-Usage: python benchmarks/bench_advice_rate.py [--seconds S]
+Usage: python benchmarks/bench_advice_rate.py [--seconds S] [--config YAML]
 """
 
 import argparse
@@ -34,11 +36,14 @@ from floating_bridge_twin.runtime.advisor import SpeedAdvisor
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument('--seconds', type=float, default=8.0)
+    ap.add_argument('--config', default='msg_config/reference_50t_coefficients.yaml',
+                    help='scenario YAML (default: the coefficient file; the default '
+                         'msg_config/reference_50t.yaml is bem water, one prediction at a time)')
     a = ap.parse_args()
-    print(f'machine: {platform.machine()} python {platform.python_version()} numpy '
+    print(f'config {a.config}; machine: {platform.machine()} python {platform.python_version()} numpy '
           f'{np.__version__}; load average {os.getloadavg()[0]:.2f}')
     fast.warm_up()
-    m = BridgeModel.from_yaml('msg_config/reference_50t.yaml').replace(vehicle_speed=10.0)
+    m = BridgeModel.from_yaml(a.config).replace(vehicle_speed=10.0)
     with AdviceWorker(m) as w:
         adv = SpeedAdvisor(threshold_m=0.05, floor_m_s=rt.ADVICE_FLOOR_M_S,
                            horizon_s=rt.ADVICE_HORIZON_S, lookahead_m=30.0,

@@ -1,6 +1,7 @@
 """Cost of the ensemble twin per second of data against real time (issue 14, item 7).
 
-N = 15 pontoons (msg_config/reference_50t.yaml, solver.dt = 1 ms), 32 members, 5 IMUs at
+N = 15 pontoons (msg_config/reference_50t_coefficients.yaml: the ensemble kernel takes the
+coefficient water only; solver.dt = 1 ms), 32 members, 5 IMUs at
 100 Hz (pontoons 0, 4, 7, 10, 14): a truth crossing's readings are assimilated by the
 TwinEstimator and the wall time is split into the forecast (step_ensemble, 10 steps of
 1 ms per analysis), the analysis (LETKF and the coordinate maps) and the rest. Prints the
@@ -33,7 +34,7 @@ def main() -> None:
     ap.add_argument('--every', type=int, default=EstimatorSettings().analysis_every,
                     help='analyse every so many readings (default: the estimator\'s)')
     args = ap.parse_args()
-    model = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml').replace(
+    model = BridgeModel.from_yaml(config_dir() / 'reference_50t_coefficients.yaml').replace(
         vehicle_speed=6.0, vehicle_start_x=-6.0)
     layout = SensorLayout(imu_pontoons=(0, 4, 7, 10, 14), rate_hz=100.0)
     warm_up()

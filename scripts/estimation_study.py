@@ -1,7 +1,8 @@
 """Twin experiments of the ensemble twin (docs/estimation.md): regenerates every figure and
 number of that document, seeded.
 
-The reference bridge (msg_config/reference_50t.yaml: 15 pontoons, solver.dt = 1 ms) with
+The reference bridge under the coefficient water (msg_config/reference_50t_coefficients.yaml,
+the ensemble kernel's model: 15 pontoons, solver.dt = 1 ms) with
 the vehicle at 6 m/s entering at t = 1 s (start_x = -6 m); IMUs on pontoons 0, 4, 7, 10,
 14 at 100 Hz (noise 0.02 m/s^2, 0.002 rad/s, stamp jitter 0.5 ms); 32 members; 8 s of
 data. The prior twin is the scenario with a 50 t vehicle; the truths:
@@ -81,7 +82,7 @@ def main() -> None:
     ap.add_argument('--seconds', type=float, default=8.0)
     ap.add_argument('--only', help='run one case (name)')
     args = ap.parse_args()
-    prior = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml').replace(
+    prior = BridgeModel.from_yaml(config_dir() / 'reference_50t_coefficients.yaml').replace(
         vehicle_speed=SPEED, vehicle_start_x=START_X, vehicle_mass=PRIOR_T)
     imus = (0, 4, 7, 10, 14)
     ol = simulate(prior, duration_s=args.seconds)

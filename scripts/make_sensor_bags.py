@@ -2,7 +2,8 @@
 """Write the bundled pontoon-sensor bag ``bags/sensors_50t_06ms.mcap``, its truth CSV and
 ``bags/sensors.md``.
 
-A twin experiment's measurements: the reference bridge (msg_config/reference_50t.yaml)
+A twin experiment's measurements: the reference bridge under the coefficient water
+(msg_config/reference_50t_coefficients.yaml: the estimator's ensemble kernel takes that model)
 with a truth that differs from it where the twin cannot know (hinge play x 1.5, a 65 t
 vehicle where the scenario says 50 t), the vehicle at 6 m/s entering the bridge 2 s
 after the start (vehicle.start_x = -12 m); 5 IMUs on pontoons 0, 4, 7, 10, 14 at
@@ -28,7 +29,7 @@ if str(REPO) not in sys.path:
 from floating_bridge_twin.cli.cmd_sensor_bag import make_sensor_bag  # noqa: E402
 from floating_bridge_twin.core.model import BridgeModel  # noqa: E402
 
-CONFIG = REPO / 'msg_config' / 'reference_50t.yaml'
+CONFIG = REPO / 'msg_config' / 'reference_50t_coefficients.yaml'
 NAME = 'sensors_50t_06ms'
 SPEED_M_S, START_X_M, MASS_KG, PLAY_FACTOR = 6.0, -12.0, 65_000.0, 1.5
 SENSORS = '0,4,7,10,14'
@@ -78,7 +79,7 @@ def main(argv=None) -> int:
         '(deterministic); do not edit by hand. A twin experiment: the measurements a truth',
         'that differs from the scenario would give, for the estimator to recover it.',
         '',
-        f'`{bag.name}`: scenario `msg_config/reference_50t.yaml`, truth `{s["truth"]}`',
+        f'`{bag.name}`: scenario `msg_config/{CONFIG.name}`, truth `{s["truth"]}`',
         f'(hinge play x {PLAY_FACTOR:g}, vehicle mass {MASS_KG / 1000:g} t against the scenario\'s 50 t,',
         f'{SPEED_M_S:g} m/s entering the bridge 2 s after the start), {s["duration_s"]:.2f} s. IMUs on pontoons',
         f'{", ".join(str(k) for k in lay["imu_pontoons"])} at {lay["rate_hz"]:g} Hz on `/bridge/pontoon_imu`',

@@ -1,6 +1,7 @@
 """The node's streaming assimilation (runtime/assimilation.py) against the offline
 estimator on the same readings, and its outputs (probability of exceeding the warning
-level, the mean's coordinates, late and unknown messages)."""
+level, the mean's coordinates, late and unknown messages). The ensemble kernel takes the
+coefficient water only: the prior is ``reference_50t_coefficients.yaml`` (the default is bem)."""
 
 from __future__ import annotations
 
@@ -22,7 +23,7 @@ from floating_bridge_twin.runtime.assimilation import SensorAssimilator
 def case():
     """5 pontoons, IMUs on 0 and 4, GNSS on 2, a 40 t truth against a 30 t prior, 1 s;
     stamps jittered by 0.5 ms, 10 % of the messages lost."""
-    prior = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml').replace(
+    prior = BridgeModel.from_yaml(config_dir() / 'reference_50t_coefficients.yaml').replace(
         pontoons=5, vehicle_speed=6.0, vehicle_start_x=-1.0, vehicle_mass=30000.0)
     layout = SensorLayout(imu_pontoons=(0, 4), gnss_pontoons=(2,), timestamp_jitter_s=0.0005,
                           dropout_probability=0.1)

@@ -1,5 +1,7 @@
 """The ensemble twin (analysis/estimation/estimator.py, experiment.py) and the ``estimate``
-command on small seeded twin experiments: a 5-pontoon bridge, short runs, few members."""
+command on small seeded twin experiments: a 5-pontoon bridge, short runs, few members.
+The members step on the ensemble kernel, which takes the coefficient water only, so the
+prior is ``reference_50t_coefficients.yaml`` (the default ``reference_50t.yaml`` is bem)."""
 
 from __future__ import annotations
 
@@ -27,7 +29,7 @@ def small():
     """A 5-pontoon bridge (reference sections), IMUs on pontoons 0 and 4, a GNSS (deck
     height, 10 Hz) on pontoon 2; the vehicle at
     6 m/s enters at 0.5 s; a perfect model (truth = prior), 1.5 s."""
-    prior = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml').replace(
+    prior = BridgeModel.from_yaml(config_dir() / 'reference_50t_coefficients.yaml').replace(
         pontoons=5, vehicle_speed=6.0, vehicle_start_x=-3.0, vehicle_mass=30000.0)
     layout = SensorLayout(imu_pontoons=(0, 4), gnss_pontoons=(2,))
     truth = run_truth(prior, layout, seed=7, duration_s=1.5)
@@ -98,7 +100,7 @@ def test_estimate_command_on_a_sensor_bag(tmp_path, capsys):
     """make-sensor-bag then estimate: the CSV has t on the truth CSV's time base and the
     columns t, node_0..node_15, std_0..std_15, mass_kg, mass_std_kg; the JSON summary has
     the score against the truth; a corrupt bag is one line on stderr and exit 2."""
-    cfg = str(config_dir() / 'reference_50t.yaml')
+    cfg = str(config_dir() / 'reference_50t_coefficients.yaml')
     bag = tmp_path / 's.mcap'
     assert main(['make-sensor-bag', cfg, '--out', str(bag), '--duration', '1.0',
                  '--truth', 'vehicle.mass=65000,vehicle.start_x=-3.0', '--truth-rate-hz',

@@ -4,7 +4,10 @@
 1000 steps; ``compiled=False`` keeps the Python loop (``engines.step``, then
 ``node_displacements``, ``AccumulationTracker.update`` and the history per step), which
 is the check: the two must agree bit for bit, history, summary and final state, on
-cases with a convoy and hinges at their stops. The warm-up test proves that after
+cases with a convoy and hinges at their stops. The compiled loop is the coefficient
+water's (``hydro.model: bem`` takes the Python loop), so every case starts from the
+reference scenarios' coefficient files (``reference_*_coefficients.yaml``; the defaults
+are bem). The warm-up test proves that after
 ``fast.warm_up()`` the node's and simulate's calls compile no new kernel signature (so no
 tick or crossing pays a compile).
 """
@@ -56,13 +59,13 @@ def _assert_same(a, b):
 CASES = {
     # 4 x 50 t at 30.5 m spacing, entering at t = 0, on the 135 t bridge's play: a
     # convoy with hinges at their stops, over two chunk boundaries (2400 steps)
-    'convoy_stops': ('reference_135t.yaml', {}, dict(vehicles=CONVOY, speed_m_s=8.0,
+    'convoy_stops': ('reference_135t_coefficients.yaml', {}, dict(vehicles=CONVOY, speed_m_s=8.0,
                                                      duration_s=2.4)),
     # the lone heavy vehicle on the bridge, no history kept (the sweep's way)
-    'single_no_history': ('reference_135t.yaml', {}, dict(start_x_m=20.0, duration_s=1.2,
+    'single_no_history': ('reference_135t_coefficients.yaml', {}, dict(start_x_m=20.0, duration_s=1.2,
                                                           keep_history=False)),
     # footprint moving force, convoy rows of their own speeds and footprints
-    'footprint_convoy': ('reference_50t.yaml', dict(vehicle_footprint=6.0,
+    'footprint_convoy': ('reference_50t_coefficients.yaml', dict(vehicle_footprint=6.0,
                                                     vehicle_model='moving_force'),
                          dict(vehicles=[{'mass': 40000.0, 'start_x': 15.0},
                                         {'mass': 20000.0, 'start_x': 2.0, 'speed': 6.0,
@@ -93,7 +96,7 @@ def test_compiled_loop_equals_python_loop_bit_for_bit(case):
 def test_progress_is_reported_per_chunk_as_in_the_python_loop():
     """Both loops tell progress the same simulated seconds at the same points (every
     PROGRESS_EVERY_STEPS steps, and the rest at the end), summing to the duration."""
-    m = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml')
+    m = BridgeModel.from_yaml(config_dir() / 'reference_50t_coefficients.yaml')
     calls = {False: [], True: []}
     for compiled in calls:
         simulate(m, duration_s=2.5, keep_history=False, compiled=compiled,
@@ -108,7 +111,7 @@ def test_failing_step_raises_as_the_python_loop():
     """A crossing that fails (1000 t parked on a bridge without hinge stops at the
     largest step, 50 ms: the chain folds within 0.5 s) raises the same NumericalError
     (message and simulated time of the failing step) from both loops."""
-    m = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml').replace(dt=0.05,
+    m = BridgeModel.from_yaml(config_dir() / 'reference_50t_coefficients.yaml').replace(dt=0.05,
                                                                            hinge_play=None)
     msgs = []
     for compiled in (False, True):
@@ -122,7 +125,7 @@ def test_failing_step_raises_as_the_python_loop():
 def test_compiled_true_where_it_does_not_apply_is_a_clear_error():
     """compiled=True with the reference engine (or a schedule) is refused with a message
     naming the argument and what it needs; the reference engine runs the Python loop."""
-    m = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml').replace(engine='reference')
+    m = BridgeModel.from_yaml(config_dir() / 'reference_50t_coefficients.yaml').replace(engine='reference')
     assert not compiled_loop(m)
     with pytest.raises(InputError, match='compiled=True needs solver.engine fast'):
         simulate(m, duration_s=0.01, compiled=True)
@@ -158,7 +161,7 @@ from floating_bridge_twin.core.model import BridgeModel
 from floating_bridge_twin.runtime.twin import Twin
 from floating_bridge_twin.runtime.params import MUTABLE, PARAMS
 from floating_bridge_twin.io.contract import TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED
-m = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml')
+m = BridgeModel.from_yaml(config_dir() / 'reference_50t_coefficients.yaml')
 res = simulate(m, duration_s=0.3)
 simulate(m, duration_s=0.3, compiled=False, keep_history=False,
          vehicles=[{'mass': 5e4, 'start_x': 1.0}, {'mass': 5e4, 'start_x': -5.0}])

@@ -9,7 +9,8 @@ with them (itself bit-equal to ``fast.step``, test_ensemble).
 
 Tolerances: the kernel's sin/cos (libm through numba) and numpy's may differ in the last
 bit, so measured uplifts agree to 1e-12 m (not bit for bit); classes, reasons and steps
-exactly. The advice: the ensemble search and the bisection both return a simulated good
+exactly. The ensemble kernel takes the coefficient water only, so the bridge is
+``reference_50t_coefficients.yaml`` (the default ``reference_50t.yaml`` is bem). The advice: the ensemble search and the bisection both return a simulated good
 speed with a simulated bad one at most tol above it, so under a monotone outcome (good
 below a critical speed, bad above) they agree within tol; on these cases they do.
 """
@@ -26,7 +27,7 @@ from floating_bridge_twin.core.engines import fast
 from floating_bridge_twin.core.model import BridgeModel
 from floating_bridge_twin.core.state import equilibrium_state
 
-REF = 'msg_config/reference_50t.yaml'
+REF = 'msg_config/reference_50t_coefficients.yaml'
 
 
 @pytest.fixture(scope='module')

@@ -7,7 +7,9 @@ independent path from the observation operator's closed form), and its errors ag
 their configured statistics. The bag written by ``make-sensor-bag`` is decoded by
 mcap_ros2 and rosbags (two readers independent of the writer's rosbags serialiser
 and of each other) and read by the project's io/bag_input.py; its readings are checked
-against the truth CSV it writes. Small seeded cases: 4-5 pontoons, 1.5-3 s.
+against the truth CSV it writes. Small seeded cases: 4-5 pontoons, 1.5-3 s, on the
+coefficient water (``reference_50t_coefficients.yaml``: the bag feeds the ensemble
+estimator, whose kernel takes the coefficient model only; the default is bem).
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from floating_bridge_twin.core.model import BridgeModel
 from floating_bridge_twin.core.state import equilibrium_node_height
 
 ROOT = Path(__file__).resolve().parents[1]
-CONFIG = ROOT / 'msg_config' / 'reference_50t.yaml'
+CONFIG = ROOT / 'msg_config' / 'reference_50t_coefficients.yaml'
 
 
 def _heights_theta(model, disp):
