@@ -40,8 +40,9 @@ def main() -> None:
                     help='scenario YAML (default: the coefficient file; the default '
                          'msg_config/reference_50t.yaml is bem water, one prediction at a time)')
     a = ap.parse_args()
-    print(f'config {a.config}; machine: {platform.machine()} python {platform.python_version()} numpy '
-          f'{np.__version__}; load average {os.getloadavg()[0]:.2f}')
+    print(f'config {a.config}; machine: {platform.machine()} python '
+          f'{platform.python_version()} numpy {np.__version__}; load average '
+          f'{os.getloadavg()[0]:.2f}')
     fast.warm_up()
     m = BridgeModel.from_yaml(a.config).replace(vehicle_speed=10.0)
     with AdviceWorker(m) as w:

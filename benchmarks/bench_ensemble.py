@@ -29,7 +29,7 @@ from floating_bridge_twin.core.engines.fast_step_kernel import step_kernel
 from floating_bridge_twin.core.model import BridgeModel
 from floating_bridge_twin.core.vehicle import vehicle_table
 
-REF = 'msg_config/reference_50t_coefficients.yaml'  # the ensemble kernel takes coefficient water only
+REF = 'msg_config/reference_50t_coefficients.yaml'   # the ensemble kernel: coefficient water
 
 
 def best(fn, repeat):

@@ -62,8 +62,8 @@ CASES = {
     'convoy_stops': ('reference_135t_coefficients.yaml', {}, dict(vehicles=CONVOY, speed_m_s=8.0,
                                                      duration_s=2.4)),
     # the lone heavy vehicle on the bridge, no history kept (the sweep's way)
-    'single_no_history': ('reference_135t_coefficients.yaml', {}, dict(start_x_m=20.0, duration_s=1.2,
-                                                          keep_history=False)),
+    'single_no_history': ('reference_135t_coefficients.yaml', {},
+                          dict(start_x_m=20.0, duration_s=1.2, keep_history=False)),
     # footprint moving force, convoy rows of their own speeds and footprints
     'footprint_convoy': ('reference_50t_coefficients.yaml', dict(vehicle_footprint=6.0,
                                                     vehicle_model='moving_force'),
@@ -125,7 +125,8 @@ def test_failing_step_raises_as_the_python_loop():
 def test_compiled_true_where_it_does_not_apply_is_a_clear_error():
     """compiled=True with the reference engine (or a schedule) is refused with a message
     naming the argument and what it needs; the reference engine runs the Python loop."""
-    m = BridgeModel.from_yaml(config_dir() / 'reference_50t_coefficients.yaml').replace(engine='reference')
+    m = BridgeModel.from_yaml(config_dir() / 'reference_50t_coefficients.yaml').replace(
+        engine='reference')
     assert not compiled_loop(m)
     with pytest.raises(InputError, match='compiled=True needs solver.engine fast'):
         simulate(m, duration_s=0.01, compiled=True)

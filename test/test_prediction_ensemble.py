@@ -9,10 +9,11 @@ with them (itself bit-equal to ``fast.step``, test_ensemble).
 
 Tolerances: the kernel's sin/cos (libm through numba) and numpy's may differ in the last
 bit, so measured uplifts agree to 1e-12 m (not bit for bit); classes, reasons and steps
-exactly. The ensemble kernel takes the coefficient water only, so the bridge is
-``reference_50t_coefficients.yaml`` (the default ``reference_50t.yaml`` is bem). The advice: the ensemble search and the bisection both return a simulated good
+exactly. The advice: the ensemble search and the bisection both return a simulated good
 speed with a simulated bad one at most tol above it, so under a monotone outcome (good
-below a critical speed, bad above) they agree within tol; on these cases they do.
+below a critical speed, bad above) they agree within tol; on these cases they do. The
+ensemble kernel takes the coefficient water only, so the bridge is
+``reference_50t_coefficients.yaml`` (the default ``reference_50t.yaml`` is bem).
 """
 
 import numpy as np
