@@ -59,14 +59,14 @@ def _assert_same(a, b):
 CASES = {
     # 4 x 50 t at 30.5 m spacing, entering at t = 0, on the 135 t bridge's play: a
     # convoy with hinges at their stops, over two chunk boundaries (2400 steps)
-    'convoy_stops': ('reference_135t_coefficients.yaml', {}, dict(vehicles=CONVOY, speed_m_s=8.0,
-                                                     duration_s=2.4)),
+    'convoy_stops': ('reference_135t_coefficients.yaml', {},
+                     dict(vehicles=CONVOY, speed_m_s=8.0, duration_s=2.4)),
     # the lone heavy vehicle on the bridge, no history kept (the sweep's way)
     'single_no_history': ('reference_135t_coefficients.yaml', {},
                           dict(start_x_m=20.0, duration_s=1.2, keep_history=False)),
     # footprint moving force, convoy rows of their own speeds and footprints
-    'footprint_convoy': ('reference_50t_coefficients.yaml', dict(vehicle_footprint=6.0,
-                                                    vehicle_model='moving_force'),
+    'footprint_convoy': ('reference_50t_coefficients.yaml',
+                         dict(vehicle_footprint=6.0, vehicle_model='moving_force'),
                          dict(vehicles=[{'mass': 40000.0, 'start_x': 15.0},
                                         {'mass': 20000.0, 'start_x': 2.0, 'speed': 6.0,
                                          'footprint': 3.0}], duration_s=1.5)),
