@@ -186,8 +186,10 @@ def test_demo_runs_the_twin_on_a_bag_and_summarizes_its_recording(tmp_path):
     """The demo (ros.lockstep.run_lockstep) on the 15 m/s, 50 t bag for 6 s of sim time: one tick per 10 ms
     of /clock (601 ticks, 6000 steps, nothing dropped), the recording read back holds one
     pose and one displacement per tick and exactly the bag's input messages up to the end
-    of the run; the fast heavy crossing raises WARN; the summary files say so; a second
-    run replaces twin.mcap on purpose instead of refusing."""
+    of the run; the fast heavy crossing raises WARN; the summary files say so; the twin
+    runs the node's default scenario, which is bem water (``make demo``'s model). A second
+    run, on the coefficient file through ``--config``, replaces twin.mcap on purpose
+    instead of refusing and says it ran the coefficient water."""
     import json
     from rosbags.highlevel import AnyReader
     from floating_bridge_twin.cli import demo
@@ -198,6 +200,7 @@ def test_demo_runs_the_twin_on_a_bag_and_summarizes_its_recording(tmp_path):
     node, rec = s['node'], s['recording']
     assert node['ticks'] == 601 and node['steps'] == 6000, node
     assert node['dropped_steps'] == 0 and node['clock_stalls'] == 0
+    assert node['hydro_model'] == 'bem', node
     assert rec['counts']['/bridge/pontoon_poses'] == 601
     assert rec['counts']['/bridge/node_displacements'] == 601
     end_ns = node['bag_start_ns'] + 6_000_000_000
@@ -213,9 +216,13 @@ def test_demo_runs_the_twin_on_a_bag_and_summarizes_its_recording(tmp_path):
     assert rec['displacements_finite']
     md = (out / 'summary.md').read_text()
     assert '| `/bridge/pontoon_poses` | 601 |' in md and '| WARN |' in md
+    assert 'twin of 15 pontoons (bem water)' in md
     first = (out / 'twin.mcap').stat().st_size
-    assert demo.main(['--bag', str(bag), '--out', str(out), '--duration', '1']) == 0
+    coef = ROOT / 'msg_config' / 'reference_50t_coefficients.yaml'
+    assert demo.main(['--bag', str(bag), '--out', str(out), '--duration', '1',
+                      '--config', str(coef)]) == 0
     s2 = json.loads((out / 'summary.json').read_text())
+    assert s2['node']['hydro_model'] == 'coefficients'
     assert s2['recording']['counts']['/bridge/pontoon_poses'] == 101
     assert (out / 'twin.mcap').stat().st_size < first
 

@@ -109,7 +109,8 @@ def _summary_md(health: dict, rec: dict) -> str:
     ahead = b.get('x_m', math.nan) - b.get('vehicle_x_m', math.nan)
     lines = [
         '# Twin demo', '',
-        f"Bag `{health['bag']}`, twin of {health['pontoons']} pontoons, dt "
+        f"Bag `{health['bag']}`, twin of {health['pontoons']} pontoons "
+        f"({health.get('hydro_model', '?')} water), dt "
         f"{health['dt_s'] * 1e3:g} ms, {health['rate_hz']:g} Hz, under use_sim_time with "
         f"/clock driven one tick at a time. Recording: `{health['recording']}` "
         '(replaced on purpose each run).', '',
@@ -158,7 +159,8 @@ def _twin_main(args) -> int:
     bag = Path(args.bag) if args.bag else _default_bag()
     out = Path(args.out or 'out/demo')
     print(f'twin demo: {bag} -> {out / "twin.mcap"}', flush=True)
-    health = run_lockstep(bag, out, duration_s=args.duration, domain_id=args.domain_id)
+    health = run_lockstep(bag, out, duration_s=args.duration, domain_id=args.domain_id,
+                          config=args.config)
     rec = summarize_recording(out / 'twin.mcap', health['bag_start_ns'])
     (out / 'summary.json').write_text(json.dumps({'node': health, 'recording': rec}, indent=2))
     text = _summary_md(health, rec)
@@ -243,6 +245,9 @@ def main(argv=None) -> int:
     ap.add_argument('--duration', type=float,
                     help='sim time to run, s (default: the bag plus 3 s)')
     ap.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID to use (default random 1..101)')
+    ap.add_argument('--config', help='scenario YAML of the twin (default: the node\'s, the bundled '
+                                     'reference_50t.yaml, bem water; msg_config/'
+                                     'reference_50t_coefficients.yaml is the coefficient model)')
     args = ap.parse_args(argv)
     if args.reference:
         return _reference_main(args)
