@@ -34,6 +34,7 @@ ENV = dict(os.environ, PYTHONPATH=str(ROOT), ROS_DOMAIN_ID=DOMAIN,
 README_TWIN = ('.venv/bin/floating-bridge-twin twin --ros-args --params-file '
                'msg_config/twin_params.yaml')
 README_PLAY = '.venv/bin/play bags/crossing_50t_10ms.mcap --rate 1.0 --loop'
+BAG_SPEED_M_S = 10.0    # the vehicle's speed in that bag
 L_M = 100.5
 
 
@@ -51,9 +52,11 @@ def _kv(status) -> dict:
 
 def test_readme_pair_never_ok_with_the_vehicle_placed_absurdly(tmp_path):
     """The README's two commands run together (wall-clock twin with the shipped params,
-    `play` of the 10 m/s bag with its defaults): the twin places the vehicle where the bag
-    says (every non-STALE warning's vehicle_x_m within 3 m of the bag's latest fix
-    heard here), gives non-STALE warnings while the vehicle is on the deck, and never an
+    `play` of the 10 m/s bag with its defaults; the twin runs the default scenario, bem
+    water): the twin places the vehicle where the bag says (every non-STALE warning's
+    vehicle_x_m within 3 m of the bag's latest fix heard here, plus the distance the
+    vehicle covers in the largest lag behind its clock that the twin reports on
+    diagnostics, at most MAX_LAG_S = 0.5 s: 5 m), gives non-STALE warnings while the vehicle is on the deck, and never an
     OK with an absurd vehicle x. Before that, the same bag played with its recorded 2025
     stamps (`play --time bag`, what `play` did before; at 4x to save time) gets no OK at
     all: the fixes are rejected as stale_stamp (counted on diagnostics), the warning is
@@ -129,10 +132,17 @@ def test_readme_pair_never_ok_with_the_vehicle_placed_absurdly(tmp_path):
     assert twin.returncode == 0, out
     fresh = [(lv, kv, fix) for lv, kv, _, fix in got['w'] if lv != 3]
     on_deck = [(lv, kv, fix) for lv, kv, fix in fresh if fix is not None and 0 < fix < L_M]
-    assert len(on_deck) >= 10, (len(got['w']), [w[2] for w in got['w'][-3:]])
+    health = got['diag'][-1]
+    assert len(on_deck) >= 10, (len(got['w']), [w[2] for w in got['w'][-3:]], health,
+                                out[-3000:])
+    # the twin steps up to MAX_LAG_S behind its clock when it cannot keep up (the bem
+    # step under load): its vehicle is where the bag put it at the twin's own time, so
+    # the bound is 3 m plus the bag's speed times the largest lag the twin reported
+    tol_m = 3.0 + BAG_SPEED_M_S * float(health['max_lag_ms']) * 1e-3
     for lv, kv, fix in fresh:       # fix None: the twin heard the bag before this listener
         x = float(kv['vehicle_x_m'])
-        assert -200.0 <= x <= L_M + 200.0 and (fix is None or abs(x - fix) < 3.0), (lv, kv, fix)
+        assert -200.0 <= x <= L_M + 200.0 and (fix is None or abs(x - fix) < tol_m), \
+            (lv, kv, fix, tol_m, health)
     assert int(got['diag'][-1].get('vehicle/position_rejected', -1)) >= 10   # the first part
 
 
