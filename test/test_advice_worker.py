@@ -148,7 +148,8 @@ def _children(pid):
 @pytest.mark.serial
 def test_sigkilled_twin_leaves_no_advice_process(tmp_path):
     """The twin executable (wall clock, inputs from a bag, advice_process true) has its
-    advice child; SIGKILL the twin and the child, whose pipe has closed, exits by itself
+    advice child (the coefficient file: the test is about the child's exit, not the
+    water); SIGKILL the twin and the child, whose pipe has closed, exits by itself
     within a few seconds (no orphan keeps a core busy). The child is usually computing
     at the kill, so this covers its exit on the failed send; the exit on a closed pipe
     while idle is test_close_is_idempotent_and_the_child_exits_with_its_pipe."""
@@ -161,7 +162,8 @@ def test_sigkilled_twin_leaves_no_advice_process(tmp_path):
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     proc = subprocess.Popen(
         [sys.executable, '-m', 'floating_bridge_twin.cli', 'twin', '--ros-args',
-         '-p', f"input_bag:={root / 'bags' / 'crossing_50t_15ms.mcap'}"],
+         '-p', f"input_bag:={root / 'bags' / 'crossing_50t_15ms.mcap'}",
+         '-p', f"config:={root / 'msg_config' / 'reference_50t_coefficients.yaml'}"],
         env=env, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         t_end = time.monotonic() + 30.0

@@ -133,7 +133,9 @@ def _level(status) -> int:
 def test_installed_twin_fed_by_installed_play(workspace, tmp_path):
     """``ros2 run floating_bridge_twin twin --ros-args --params-file <share>/twin_params.yaml``
     (resolved through the ament index) and ``ros2 run floating_bridge_twin play`` of the
-    15 m/s, 50 t bag (rate 0.5, /clock) run as separate processes on a random domain,
+    15 m/s, 50 t bag (rate 0.5, /clock) run as separate processes on a random domain
+    (the twin on the installed ``reference_50t_coefficients.yaml``: the rate checked below
+    is the node's, and the default bem step is three times dearer on a loaded machine),
     localhost discovery. This process receives N finite pontoon poses in frame 'bridge'
     and a wave warning that rises to WARN (the fast heavy case); SIGINT stops both with
     exit status 0 and no traceback; the recording read back with rosbags has poses at
@@ -169,7 +171,8 @@ def test_installed_twin_fed_by_installed_play(workspace, tmp_path):
         ex.add_node(node)
         twin = subprocess.Popen(
             [str(twin_exe), '--ros-args', '--params-file', str(share / 'msg_config' /
-             'twin_params.yaml'), '-p', 'use_sim_time:=true', '-p', f'record_path:={rec}'],
+             'twin_params.yaml'), '-p', 'use_sim_time:=true', '-p', f'record_path:={rec}',
+             '-p', f"config:={share / 'msg_config' / 'reference_50t_coefficients.yaml'}"],
             env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         procs.append(twin)
         t_end = time.monotonic() + 60.0         # the node warms its core up first

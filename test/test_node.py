@@ -4,6 +4,11 @@ Each test makes a private ``rclpy.Context`` with the twin and a test node
 (``proc_helpers.TwinContext``) on a SingleThreadedExecutor, spins
 for a bounded wall time and tears everything down in ``finally``. Discovery is
 kept on this machine on a random domain id (set before the first init).
+
+The twin runs the node's default scenario (bem water) unless a test asserts wall-clock
+rates or stall handling and needs only a bridge: those (``COEF``) run the coefficient
+file, whose step is a third of the bem step, so that their time limits measure the node's
+timing and not the water model's cost on a loaded machine.
 """
 
 import math
@@ -25,8 +30,13 @@ from geometry_msgs.msg import PointStamped, PoseArray  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
+from floating_bridge_twin.core.config import config_dir  # noqa: E402
 from floating_bridge_twin.ros.node import TwinNode  # noqa: E402
 from floating_bridge_twin.ros.qos import topic_qos  # noqa: E402
+
+#: the reference bridge under the coefficient water (the default scenario is bem)
+COEF_YAML = config_dir() / 'reference_50t_coefficients.yaml'
+COEF = Parameter('config', value=str(COEF_YAML))
 
 INPUT_QOS = topic_qos('vehicle/speed')
 WARNING_QOS = topic_qos('bridge/wave_warning')
@@ -85,7 +95,7 @@ def test_poses_at_configured_rate():
     """Fed by a test publisher (speed + position), the node publishes PoseArrays of N
     finite pontoon poses in frame 'bridge' at rate_hz (100 Hz: median stamp interval
     within 10 %, and at least half the poses of ~3 s)."""
-    rig = Rig()
+    rig = Rig([COEF])
     try:
         got = []
         rig.test.create_subscription(PoseArray, 'bridge/pontoon_poses',
@@ -125,7 +135,7 @@ def test_advice_from_the_child_process_under_the_wall_clock():
     reaches bridge/wave_warning (advice_available true, with an advised speed) within
     a few seconds of a 50 t vehicle at 12 m/s entering; destroying the node stops the
     child. With advice_process false the advice stays in the tick (no child)."""
-    rig = Rig()
+    rig = Rig([COEF])
     try:
         warnings, diags = [], []
         rig.test.create_subscription(DiagnosticArray, 'bridge/wave_warning',
@@ -350,7 +360,7 @@ def test_stall_is_caught_up_not_dropped_and_bag_run_stays_exact():
     import numpy as np
     from pathlib import Path
     bag = Path(__file__).resolve().parent.parent / 'bags' / 'crossing_50t_15ms.mcap'
-    rig = Rig([Parameter('input_bag', value=str(bag))])
+    rig = Rig([COEF, Parameter('input_bag', value=str(bag))])
     try:
         tw = rig.twin
         period_ms = 1e3 / tw.get_parameter('rate_hz').value
@@ -388,7 +398,7 @@ def test_stall_longer_than_max_lag_drops_and_counts_an_overrun():
     overrun_ticks_ns), and the twin is live again afterwards (lag below one period)."""
     from floating_bridge_twin.runtime import tick_stats
     from floating_bridge_twin.runtime import twin as twin_mod
-    rig = Rig()
+    rig = Rig([COEF])
     try:
         tw = rig.twin
         period_ms = 1e3 / tw.get_parameter('rate_hz').value
@@ -457,7 +467,7 @@ def test_separate_processes_play_then_sigterm(tmp_path):
     twin = subprocess.Popen(
         [sys.executable, '-m', 'floating_bridge_twin.cli', 'twin', '--ros-args',
          '--params-file', str(root / 'msg_config' / 'twin_params.yaml'),
-         '-p', 'use_sim_time:=true', '-p', f'record_path:={rec}'],
+         '-p', 'use_sim_time:=true', '-p', f'record_path:={rec}', '-p', f'config:={COEF_YAML}'],
         env=env, cwd=tmp_path, stdout=log, stderr=subprocess.STDOUT)
     play = None
     try:

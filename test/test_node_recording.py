@@ -1,7 +1,9 @@
 """The twin's recording survives a SIGKILL: everything up to about the last second comes back.
 
 The node runs in a separate process (``floating-bridge-twin twin``, wall clock, inputs
-straight from ``bags/realistic_crossing_50t.mcap``, ``record_path`` set) on a random
+straight from ``bags/realistic_crossing_50t.mcap``, ``record_path`` set, the reference
+bridge of ``reference_50t_coefficients.yaml``: what is checked is the recording and its
+rates, not the water, and the default bem step is three times dearer) on a random
 ``ROS_DOMAIN_ID`` with localhost discovery, and is SIGKILLed a few seconds in. The
 recorder closes a chunk every 0.5 s of log time, so the truncated file must give back
 data up to about one second before the kill. What comes back is checked against
@@ -52,7 +54,8 @@ def killed_run(tmp_path_factory):
     proc = subprocess.Popen(
         [sys.executable, '-m', 'floating_bridge_twin.cli', 'twin', '--ros-args',
          '--params-file', str(ROOT / 'msg_config' / 'twin_params.yaml'),
-         '-p', f'input_bag:={BAG}', '-p', f'record_path:={rec}'],
+         '-p', f'input_bag:={BAG}', '-p', f'record_path:={rec}',
+         '-p', f"config:={ROOT / 'msg_config' / 'reference_50t_coefficients.yaml'}"],
         env=env, cwd=tmp, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         t_end = time.monotonic() + 30.0

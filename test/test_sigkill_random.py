@@ -2,7 +2,9 @@
 
 Each run starts the twin in a separate process (``floating-bridge-twin twin``, wall
 clock, inputs read straight from ``bags/realistic_crossing_50t.mcap`` with
-``input_bag`` so no discovery is needed, ``record_path`` set) on a random
+``input_bag`` so no discovery is needed, ``record_path`` set; the reference bridge of
+``reference_50t_coefficients.yaml``: the test is about the recording, and its rates hold
+on a loaded machine with the coefficient step, a third of the default bem one) on a random
 ``ROS_DOMAIN_ID`` with localhost discovery, and SIGKILLs it at a random instant
 between 0.05 s and 2 s after its recording file appears (two runs at a time, so the
 whole test stays well under a minute).  The recorder closes a chunk every 0.5 s, so
@@ -52,7 +54,8 @@ def _kill_once(tmp: Path, delay_s: float) -> dict:
     proc = subprocess.Popen(
         [sys.executable, '-m', 'floating_bridge_twin.cli', 'twin', '--ros-args',
          '--params-file', str(ROOT / 'msg_config' / 'twin_params.yaml'),
-         '-p', f'input_bag:={BAG}', '-p', f'record_path:={rec}'],
+         '-p', f'input_bag:={BAG}', '-p', f'record_path:={rec}',
+         '-p', f"config:={ROOT / 'msg_config' / 'reference_50t_coefficients.yaml'}"],
         env=_env(), cwd=tmp, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         end = time.monotonic() + 60.0
