@@ -5,10 +5,13 @@ Each test makes a private ``rclpy.Context`` with the twin and a test node
 for a bounded wall time and tears everything down in ``finally``. Discovery is
 kept on this machine on a random domain id (set before the first init).
 
-The twin runs the node's default scenario (bem water) unless a test asserts wall-clock
-rates or stall handling and needs only a bridge: those (``COEF``) run the coefficient
-file, whose step is a third of the bem step, so that their time limits measure the node's
-timing and not the water model's cost on a loaded machine.
+The twin runs the reference bridge under the coefficient water (``COEF``:
+``reference_50t_coefficients.yaml``): these tests are about the node (rates, stalls,
+recording, parameters, inputs) and need only a bridge, the coefficient step is a third of
+the default bem step, and a bem model builds its memory realisation in every process
+(seconds under load), so their time limits measure the node, not the water model. The
+node's default scenario (bem) is run by test_node_cli.py's README pair and the demo test
+(test_node_recording.py), which checks that it is bem.
 """
 
 import math
@@ -47,7 +50,10 @@ class Rig(TwinContext):
     subscribers), spun by :meth:`spin_for`."""
 
     def __init__(self, parameter_overrides=()):
-        super().__init__(TwinNode, parameter_overrides, peer_name='twin_test')
+        overrides = list(parameter_overrides)
+        if not any(p.name == 'config' for p in overrides):
+            overrides.insert(0, COEF)
+        super().__init__(TwinNode, overrides, peer_name='twin_test')
         self.test = self.peer
 
     def spin_for(self, seconds, every=None, period=0.1):
@@ -95,7 +101,7 @@ def test_poses_at_configured_rate():
     """Fed by a test publisher (speed + position), the node publishes PoseArrays of N
     finite pontoon poses in frame 'bridge' at rate_hz (100 Hz: median stamp interval
     within 10 %, and at least half the poses of ~3 s)."""
-    rig = Rig([COEF])
+    rig = Rig()
     try:
         got = []
         rig.test.create_subscription(PoseArray, 'bridge/pontoon_poses',
@@ -135,7 +141,7 @@ def test_advice_from_the_child_process_under_the_wall_clock():
     reaches bridge/wave_warning (advice_available true, with an advised speed) within
     a few seconds of a 50 t vehicle at 12 m/s entering; destroying the node stops the
     child. With advice_process false the advice stays in the tick (no child)."""
-    rig = Rig([COEF])
+    rig = Rig()
     try:
         warnings, diags = [], []
         rig.test.create_subscription(DiagnosticArray, 'bridge/wave_warning',
@@ -360,7 +366,7 @@ def test_stall_is_caught_up_not_dropped_and_bag_run_stays_exact():
     import numpy as np
     from pathlib import Path
     bag = Path(__file__).resolve().parent.parent / 'bags' / 'crossing_50t_15ms.mcap'
-    rig = Rig([COEF, Parameter('input_bag', value=str(bag))])
+    rig = Rig([Parameter('input_bag', value=str(bag))])
     try:
         tw = rig.twin
         period_ms = 1e3 / tw.get_parameter('rate_hz').value
@@ -398,7 +404,7 @@ def test_stall_longer_than_max_lag_drops_and_counts_an_overrun():
     overrun_ticks_ns), and the twin is live again afterwards (lag below one period)."""
     from floating_bridge_twin.runtime import tick_stats
     from floating_bridge_twin.runtime import twin as twin_mod
-    rig = Rig([COEF])
+    rig = Rig()
     try:
         tw = rig.twin
         period_ms = 1e3 / tw.get_parameter('rate_hz').value

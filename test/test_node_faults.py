@@ -3,7 +3,9 @@
 The node runs in this process (private context, random domain, localhost discovery)
 under ``use_sim_time``; the test publishes ``/clock`` one tick (10 ms) at a time and
 waits for the twin's tick, and publishes the vehicle inputs through real topics, so
-each test is deterministic in sim time whatever the machine's load.
+each test is deterministic in sim time whatever the machine's load. The twin runs the
+reference bridge under the coefficient water (``reference_50t_coefficients.yaml``): the
+faults are the node's, and the default bem model costs seconds per start.
 """
 
 import math
@@ -24,8 +26,12 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
+from floating_bridge_twin.core.config import config_dir  # noqa: E402
 from floating_bridge_twin.ros.node import TwinNode  # noqa: E402
 from floating_bridge_twin.ros.qos import topic_qos  # noqa: E402
+
+#: the reference bridge under the coefficient water (the default scenario is bem)
+COEF_YAML = config_dir() / 'reference_50t_coefficients.yaml'
 
 INPUT_QOS = topic_qos('vehicle/speed')
 WARNING_QOS = topic_qos('bridge/wave_warning')
@@ -48,7 +54,10 @@ class LockStep:
         self.twin = self.drv = None
         try:
             # lock-step: the advice time-sliced in the ticks, as ros/lockstep.py runs it
+            # the reference bridge under the coefficient water (the faults are the node's,
+            # not the water's; the default bem model costs seconds per start)
             self.twin = TwinNode(context=self.ctx, parameter_overrides=[
+                Parameter('config', value=str(COEF_YAML)),
                 Parameter('use_sim_time', value=True),
                 Parameter('advice_process', value=False), *params])
             self.drv = rclpy.create_node('fault_driver', context=self.ctx)

@@ -52,6 +52,10 @@ class Spinning(TwinContext):
     """A twin node and a peer node on a private context, spun by a background thread."""
 
     def __init__(self, cls, overrides):
+        # the reference bridge under the coefficient water unless a test names a config
+        # (the lifecycle is the node's; the default bem model costs seconds per start)
+        overrides = {'config': str(ROOT / 'msg_config' / 'reference_50t_coefficients.yaml'),
+                     **overrides}
         super().__init__(cls, overrides, peer_name='lifecycle_test_peer')
         self.ex = self.executor
         self.got, self._clients = {}, {}

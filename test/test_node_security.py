@@ -12,7 +12,9 @@
   give one-line errors, exit status 2, no traceback, and nothing is evaluated.
 
 In-process nodes run on a private context, a random domain and localhost discovery,
-on the wall clock; every wait is on a condition with a generous bounded timeout.
+on the wall clock; every wait is on a condition with a generous bounded timeout. The twin
+runs the reference bridge under the coefficient water (``reference_50t_coefficients.yaml``):
+the checks are the node's, and the default bem model costs seconds per start.
 """
 
 import json
@@ -39,6 +41,8 @@ from floating_bridge_twin.ros.node import TwinNode  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 BAG = ROOT / 'bags' / 'realistic_crossing_50t.mcap'
+#: the reference bridge under the coefficient water (the default scenario is bem)
+COEF_YAML = ROOT / 'msg_config' / 'reference_50t_coefficients.yaml'
 
 
 def _lvl(status) -> int:
@@ -54,7 +58,10 @@ class Harness:
         rclpy.init(context=self.ctx, domain_id=ros_domain())
         self.twin = self.lst = None
         try:
+            # the reference bridge under the coefficient water (the checks are the node's,
+            # not the water's; the default bem model costs seconds per start)
             self.twin = TwinNode(context=self.ctx, parameter_overrides=[
+                Parameter('config', value=str(COEF_YAML)),
                 Parameter('input_bag', value=str(BAG)), *params])
             self.lst = rclpy.create_node('security_listener', context=self.ctx)
             self.ex = SingleThreadedExecutor(context=self.ctx)
@@ -252,7 +259,8 @@ from floating_bridge_twin.ros.node import TwinNode
 ctx = rclpy.Context()
 rclpy.init(context=ctx)           # ROS_DOMAIN_ID from the environment
 twin = TwinNode(context=ctx, parameter_overrides=[
-    Parameter('input_bag', value=sys.argv[3]), Parameter('record_path', value=sys.argv[1])])
+    Parameter('input_bag', value=sys.argv[3]), Parameter('record_path', value=sys.argv[1]),
+    Parameter('config', value=sys.argv[4])])
 lst = rclpy.create_node('listener', context=ctx)
 ex = SingleThreadedExecutor(context=ctx)
 ex.add_node(twin); ex.add_node(lst)
@@ -295,7 +303,7 @@ def test_full_disk_stops_recording_with_error_while_twin_keeps_publishing(tmp_pa
                ROS_DOMAIN_ID=str(ros_domain()),
                FASTDDS_BUILTIN_TRANSPORTS='UDPv4', ROS_LOG_DIR=str(tmp_path / 'log'))
     res = subprocess.run([sys.executable, '-c', _DISK_FULL_CHILD, str(rec), str(limit),
-                          str(BAG)], env=env, cwd=tmp_path, capture_output=True, text=True,
+                          str(BAG), str(COEF_YAML)], env=env, cwd=tmp_path, capture_output=True, text=True,
                          timeout=150)
     assert res.returncode == 0, res.stderr[-3000:]
     out = json.loads(res.stdout.strip().splitlines()[-1])
@@ -348,7 +356,8 @@ def test_custom_message_type_bag_is_a_clear_error_everywhere(tmp_path):
     given to replay and to recover: exit 2, one line naming the undecodable type."""
     bag = tmp_path / 'custom.mcap'
     _write_custom_type_bag(bag, '/vehicle/speed')
-    res = _cli(['twin', '--ros-args', '-p', f'input_bag:={bag}'], tmp_path)
+    res = _cli(['twin', '--ros-args', '-p', f'config:={COEF_YAML}', '-p', f'input_bag:={bag}'],
+               tmp_path)
     _one_line_error(res, 'acme_msgs/msg/Secret', 'std_msgs/msg/Float64')
     out_topic = tmp_path / 'custom_out.mcap'
     _write_custom_type_bag(out_topic, '/bridge/pontoon_poses')
