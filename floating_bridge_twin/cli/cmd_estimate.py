@@ -168,9 +168,7 @@ def _cmd(args) -> int:
 def _add(sub) -> None:
     p = sub.add_parser('estimate', help='run the ensemble Kalman twin on a sensor bag; '
                        'CSV of node displacements with their spread and the vehicle mass')
-    p.add_argument('config', help='scenario YAML (the prior twin), coefficient water: e.g. '
-                   'msg_config/reference_50t_coefficients.yaml (the ensemble kernel '
-                   'refuses hydro.model bem, the default reference_50t.yaml)')
+    p.add_argument('config', help='scenario YAML (the prior twin)')
     p.add_argument('bag', help='MCAP bag with bridge/pontoon_imu (and vehicle topics)')
     p.add_argument('--csv', required=True, metavar='OUT.csv', help='estimate to write')
     p.add_argument('--members', type=int, default=32, help='ensemble members (default 32)')
