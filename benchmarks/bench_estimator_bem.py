@@ -1,7 +1,7 @@
 """Cost of the ensemble twin under bem water per second of data, by forecast water (issue 14
 item 7 under issue 12's water; docs/estimation.md, "Under bem water").
 
-N = 15 pontoons (msg_config/reference_50t_bem.yaml, deep-water database, solver.dt = 1 ms),
+N = 15 pontoons (msg_config/reference_50t.yaml, the default, deep-water database, solver.dt = 1 ms),
 5 IMUs at 100 Hz (pontoons 0, 4, 7, 10, 14), a bem truth crossing's readings (vehicle on
 from 1 s) assimilated every 5th reading by the TwinEstimator with each forecast water:
 ``bem`` (the bem ensemble kernel, one radiation state per member) and ``surrogate`` (the
@@ -95,9 +95,9 @@ def main() -> None:
     ap.add_argument('--every', type=int, default=EstimatorSettings().analysis_every)
     args = ap.parse_args()
     fast.warm_up(bem=True)
-    model = BridgeModel.from_yaml(config_dir() / 'reference_50t_bem.yaml').replace(
+    model = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml').replace(
         vehicle_speed=6.0, vehicle_start_x=-6.0)
-    coef = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml')
+    coef = BridgeModel.from_yaml(config_dir() / 'reference_50t_coefficients.yaml')
     load0 = os.getloadavg()[0]
     out = {'members': args.members, 'pontoons': model.pontoons, 'dt_s': model.dt,
            'member_step_us': {'coefficients': member_step_us(coef, args.members),

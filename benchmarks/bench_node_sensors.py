@@ -1,7 +1,8 @@
 """The twin node live with pontoon sensors (issue 14, item 7): does it keep its rate?
 
 Runs ``TwinNode`` in this process (real rclpy, private context, random domain, wall
-clock, 100 Hz, N = 15, ``msg_config/reference_50t.yaml``) fed the bundled
+clock, 100 Hz, N = 15, ``msg_config/reference_50t_coefficients.yaml`` by default;
+``--config`` for the bem default, whose members step its coefficient surrogate) fed the bundled
 ``bags/sensors_50t_06ms.mcap`` through ``input_bag`` (vehicle topics and 5 IMUs at 100
 Hz on pontoons 0, 4, 7, 10, 14), twice in the same run: without sensors (no ``sensors.*``
 parameters: the open-loop twin) and with them (the bag's layout as ``sensors.*``, 32
@@ -93,7 +94,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--seconds', type=float, default=20.0, help='wall seconds per case')
     ap.add_argument('--members', type=int, default=32)
-    ap.add_argument('--config', default=str(config_dir() / 'reference_50t.yaml'))
+    ap.add_argument('--config', default=str(config_dir() / 'reference_50t_coefficients.yaml'))
     args = ap.parse_args()
     meta = read_metadata(BAG)['floating_bridge_twin.sensor_bag']
     lay = SensorLayout.from_mapping(json.loads(meta['sensors']))

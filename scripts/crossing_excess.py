@@ -50,12 +50,11 @@ def profile(m, table, v, every=10):
 
 
 def bridges():
-    # the reference pontoons under each water, whichever the reference file has
-    ref = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml')
-    bem = ref.replace(dt=0.004, hydro_model='bem',
-                      hydro_database=str(config_dir() / 'hydro' / 'reference_deep.npz'))
+    # the reference pontoons under each water: the default (bem, its own class limits) and
+    # its coefficient copy (the default limits)
+    bem = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml').replace(dt=0.004)
     yield 'bem reference, 15 bays', bem, (1, 2, 3, 4, 5, 6, 9)
-    coef = ref.replace(hydro_model='coefficients', hydro_database=None)
+    coef = BridgeModel.from_yaml(config_dir() / 'reference_50t_coefficients.yaml')
     for n, speeds in ((8, (1, 2, 3, 4, 5, 6)), (15, (3,))):
         slow = coef.replace(pontoons=n, dt=0.004, added_mass_coefficient=10.0,
                             added_pitch_inertia_coefficient=20.0)

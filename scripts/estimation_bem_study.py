@@ -2,7 +2,7 @@
 water"): the TRUTH is the bem model; the filter's forecast is either the bem ensemble
 (``bem``) or the coefficient surrogate fitted to the bem modes (``surrogate``).
 
-The reference bridge under bem (msg_config/reference_50t_bem.yaml: 15 pontoons, deep-water
+The reference bridge under bem (msg_config/reference_50t.yaml, the default: 15 pontoons, deep-water
 database, solver.dt = 1 ms), the vehicle at 6 m/s entering at t = 1 s (start_x = -6 m);
 IMUs on pontoons 0, 4, 7, 10, 14 at 100 Hz (0.02 m/s^2, 0.002 rad/s, 0.5 ms jitter), 32
 members, 8 s of data, prior vehicle mass 50 t. Truths (all bem):
@@ -74,7 +74,7 @@ def main() -> None:
     ap.add_argument('--seconds', type=float, default=8.0)
     ap.add_argument('--only', help='run the cases whose name contains this')
     args = ap.parse_args()
-    prior = BridgeModel.from_yaml(config_dir() / 'reference_50t_bem.yaml').replace(
+    prior = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml').replace(
         vehicle_speed=SPEED, vehicle_start_x=START_X, vehicle_mass=PRIOR_T)
     imus = (0, 4, 7, 10, 14)
     t0 = time.perf_counter()

@@ -50,7 +50,7 @@ from floating_bridge_twin.core.model import BridgeModel
 ROOT = Path(__file__).resolve().parents[1]
 #: The prior twin's scenario: a coefficient-water config (the ensemble kernel refuses bem
 #: water). The one place the study names it.
-PRIOR_CONFIG = 'reference_50t.yaml'
+PRIOR_CONFIG = 'reference_50t_coefficients.yaml'
 FIXED = dict(play_prior_rel=0.0, play_walk=0.0, damping_prior_rel=0.0, damping_walk=0.0,
              added_mass_prior_rel=0.0, added_mass_walk=0.0)
 SPEED, START_X, PRIOR_T, TRUE_T = 6.0, -6.0, 50000.0, 65000.0

@@ -2,7 +2,7 @@
 under issue 12's water model; docs/validation.md section 0c).
 
 The whole 15-bay reference bridge with the shipped deep-water database
-(msg_config/reference_50t_bem.yaml, the future default; a database does not shrink to
+(msg_config/reference_50t.yaml, the default; a database does not shrink to
 fewer bays), 50 t, the 4 ms step of the predictions (1 ms and 4 ms agree to 0.1 mm at
 3 m/s). The scenario carries its own class thresholds (``crossing: {excess_ahead_m:
 [0.07, 0.10, 0.15]}``): measured on this test's quarter-pontoon static table, the
@@ -30,7 +30,7 @@ MASS = 50000.0
 
 @pytest.fixture(scope='module')
 def bem():
-    m = BridgeModel.from_yaml(config_dir() / 'reference_50t_bem.yaml').replace(dt=0.004)
+    m = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml').replace(dt=0.004)
     assert m.hydro_model == 'bem'
     # a quarter-pontoon grid (the default eighth moves the 3 m/s peak by 0.08 cm)
     return m, StaticTable.for_model(m, [MASS], per_pontoon=4)

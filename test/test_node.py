@@ -4,6 +4,14 @@ Each test makes a private ``rclpy.Context`` with the twin and a test node
 (``proc_helpers.TwinContext``) on a SingleThreadedExecutor, spins
 for a bounded wall time and tears everything down in ``finally``. Discovery is
 kept on this machine on a random domain id (set before the first init).
+
+The twin runs the reference bridge under the coefficient water (``COEF``:
+``reference_50t_coefficients.yaml``): these tests are about the node (rates, stalls,
+recording, parameters, inputs) and need only a bridge, the coefficient step is a third of
+the default bem step, and a bem model builds its memory realisation in every process
+(seconds under load), so their time limits measure the node, not the water model. The
+node's default scenario (bem) is run by test_node_cli.py's README pair and the demo test
+(test_node_recording.py), which checks that it is bem.
 """
 
 import math
@@ -25,8 +33,13 @@ from geometry_msgs.msg import PointStamped, PoseArray  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
+from floating_bridge_twin.core.config import config_dir  # noqa: E402
 from floating_bridge_twin.ros.node import TwinNode  # noqa: E402
 from floating_bridge_twin.ros.qos import topic_qos  # noqa: E402
+
+#: the reference bridge under the coefficient water (the default scenario is bem)
+COEF_YAML = config_dir() / 'reference_50t_coefficients.yaml'
+COEF = Parameter('config', value=str(COEF_YAML))
 
 INPUT_QOS = topic_qos('vehicle/speed')
 WARNING_QOS = topic_qos('bridge/wave_warning')
@@ -37,7 +50,10 @@ class Rig(TwinContext):
     subscribers), spun by :meth:`spin_for`."""
 
     def __init__(self, parameter_overrides=()):
-        super().__init__(TwinNode, parameter_overrides, peer_name='twin_test')
+        overrides = list(parameter_overrides)
+        if not any(p.name == 'config' for p in overrides):
+            overrides.insert(0, COEF)
+        super().__init__(TwinNode, overrides, peer_name='twin_test')
         self.test = self.peer
 
     def spin_for(self, seconds, every=None, period=0.1):
@@ -457,7 +473,7 @@ def test_separate_processes_play_then_sigterm(tmp_path):
     twin = subprocess.Popen(
         [sys.executable, '-m', 'floating_bridge_twin.cli', 'twin', '--ros-args',
          '--params-file', str(root / 'msg_config' / 'twin_params.yaml'),
-         '-p', 'use_sim_time:=true', '-p', f'record_path:={rec}'],
+         '-p', 'use_sim_time:=true', '-p', f'record_path:={rec}', '-p', f'config:={COEF_YAML}'],
         env=env, cwd=tmp_path, stdout=log, stderr=subprocess.STDOUT)
     play = None
     try:
@@ -520,7 +536,7 @@ def test_conversions_match_kinematics():
     from floating_bridge_twin.core.kinematics import kinematics
     from floating_bridge_twin.core.model import BridgeModel
     from floating_bridge_twin.core.state import equilibrium_state
-    m = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml')
+    m = BridgeModel.from_yaml(config_dir() / 'reference_50t_coefficients.yaml')
     st = equilibrium_state(m)
     rng = np.random.default_rng(3)
     q = st.q + rng.normal(0, 0.02, st.q.shape)

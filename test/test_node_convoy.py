@@ -60,10 +60,10 @@ def test_node_publishes_per_vehicle_advice_and_convoy_keys_in_its_recording(tmp_
     the minimum spacing, the class at the column's spacing and the reason as the advisor
     computed them, and 3 vehicles."""
     from mcap_ros2.reader import read_ros2_messages
-    # the reference pontoons under the coefficient water and default thresholds, whichever
-    # water the reference file has (a bem database does not shrink to 3 bays)
-    cfg = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml').replace(
-        pontoons=3, hydro_model='coefficients', hydro_database=None, crossing_limits=None)
+    # the reference pontoons under the coefficient water and default thresholds (a bem
+    # database does not shrink to 3 bays)
+    cfg = BridgeModel.from_yaml(config_dir() / 'reference_50t_coefficients.yaml').replace(
+        pontoons=3)
     path = tmp_path / 'scenario.yaml'
     path.write_text(yaml.safe_dump(cfg.to_dict()))
     rec = tmp_path / 'convoy.mcap'

@@ -1,7 +1,9 @@
 """The twin's recording survives a SIGKILL: everything up to about the last second comes back.
 
 The node runs in a separate process (``floating-bridge-twin twin``, wall clock, inputs
-straight from ``bags/realistic_crossing_50t.mcap``, ``record_path`` set) on a random
+straight from ``bags/realistic_crossing_50t.mcap``, ``record_path`` set, the reference
+bridge of ``reference_50t_coefficients.yaml``: what is checked is the recording and its
+rates, not the water, and the default bem step is three times dearer) on a random
 ``ROS_DOMAIN_ID`` with localhost discovery, and is SIGKILLed a few seconds in. The
 recorder closes a chunk every 0.5 s of log time, so the truncated file must give back
 data up to about one second before the kill. What comes back is checked against
@@ -52,7 +54,8 @@ def killed_run(tmp_path_factory):
     proc = subprocess.Popen(
         [sys.executable, '-m', 'floating_bridge_twin.cli', 'twin', '--ros-args',
          '--params-file', str(ROOT / 'msg_config' / 'twin_params.yaml'),
-         '-p', f'input_bag:={BAG}', '-p', f'record_path:={rec}'],
+         '-p', f'input_bag:={BAG}', '-p', f'record_path:={rec}',
+         '-p', f"config:={ROOT / 'msg_config' / 'reference_50t_coefficients.yaml'}"],
         env=env, cwd=tmp, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         t_end = time.monotonic() + 30.0
@@ -186,8 +189,10 @@ def test_demo_runs_the_twin_on_a_bag_and_summarizes_its_recording(tmp_path):
     """The demo (ros.lockstep.run_lockstep) on the 15 m/s, 50 t bag for 6 s of sim time: one tick per 10 ms
     of /clock (601 ticks, 6000 steps, nothing dropped), the recording read back holds one
     pose and one displacement per tick and exactly the bag's input messages up to the end
-    of the run; the fast heavy crossing raises WARN; the summary files say so; a second
-    run replaces twin.mcap on purpose instead of refusing."""
+    of the run; the fast heavy crossing raises WARN; the summary files say so; the twin
+    runs the node's default scenario, which is bem water (``make demo``'s model). A second
+    run, on the coefficient file through ``--config``, replaces twin.mcap on purpose
+    instead of refusing and says it ran the coefficient water."""
     import json
     from rosbags.highlevel import AnyReader
     from floating_bridge_twin.cli import demo
@@ -198,6 +203,7 @@ def test_demo_runs_the_twin_on_a_bag_and_summarizes_its_recording(tmp_path):
     node, rec = s['node'], s['recording']
     assert node['ticks'] == 601 and node['steps'] == 6000, node
     assert node['dropped_steps'] == 0 and node['clock_stalls'] == 0
+    assert node['hydro_model'] == 'bem', node
     assert rec['counts']['/bridge/pontoon_poses'] == 601
     assert rec['counts']['/bridge/node_displacements'] == 601
     end_ns = node['bag_start_ns'] + 6_000_000_000
@@ -213,9 +219,13 @@ def test_demo_runs_the_twin_on_a_bag_and_summarizes_its_recording(tmp_path):
     assert rec['displacements_finite']
     md = (out / 'summary.md').read_text()
     assert '| `/bridge/pontoon_poses` | 601 |' in md and '| WARN |' in md
+    assert 'twin of 15 pontoons (bem water)' in md
     first = (out / 'twin.mcap').stat().st_size
-    assert demo.main(['--bag', str(bag), '--out', str(out), '--duration', '1']) == 0
+    coef = ROOT / 'msg_config' / 'reference_50t_coefficients.yaml'
+    assert demo.main(['--bag', str(bag), '--out', str(out), '--duration', '1',
+                      '--config', str(coef)]) == 0
     s2 = json.loads((out / 'summary.json').read_text())
+    assert s2['node']['hydro_model'] == 'coefficients'
     assert s2['recording']['counts']['/bridge/pontoon_poses'] == 101
     assert (out / 'twin.mcap').stat().st_size < first
 

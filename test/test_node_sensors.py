@@ -19,9 +19,9 @@ from floating_bridge_twin.core.config import config_dir
 ROOT = Path(__file__).resolve().parent.parent
 BAG = ROOT / 'bags' / 'sensors_50t_06ms.mcap'
 TRUTH = ROOT / 'bags' / 'sensors_50t_06ms_truth.csv'
-#: The coefficient-model scenario the ensemble runs on (ONE constant: after h12sw switches
-#: the default water to bem, this becomes reference_50t_coefficients.yaml).
-CONFIG = config_dir() / 'reference_50t.yaml'
+#: The coefficient-model scenario the bundled sensors bag was made from (the default
+#: reference_50t.yaml is bem water, whose members would step the coefficient surrogate).
+CONFIG = config_dir() / 'reference_50t_coefficients.yaml'
 #: Sim time (s) the node runs: the vehicle enters at 2 s; the mass estimate moves within
 #: a few seconds after (docs/estimation.md).
 SIM_S = 4.0

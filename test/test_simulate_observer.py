@@ -18,7 +18,7 @@ from floating_bridge_twin.core.model import BridgeModel
 from floating_bridge_twin.core.state import equilibrium_state
 
 #: A coefficient-water scenario (the compiled loop applies to it).
-CONFIG = config_dir() / 'reference_50t.yaml'
+CONFIG = config_dir() / 'reference_50t_coefficients.yaml'
 
 
 @pytest.fixture(scope='module')
