@@ -24,8 +24,10 @@ demo: $(STAMP)
 	$(PY) -m floating_bridge_twin.cli.demo --out out/demo
 
 ## Run the full test suite: two xdist workers, then the wall-clock-timed tests alone.
+## One BLAS thread per worker: two workers with OpenBLAS's default two threads each on
+## two cores made the bem realisation's fit 13.7 s instead of 1.8 s (docs/validation.md).
 test: $(STAMP)
-	$(PY) -m pytest -q -p no:cacheprovider -n 2 -m 'not serial' test
+	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -p no:cacheprovider -n 2 -m 'not serial' test
 	$(PY) -m pytest -q -p no:cacheprovider -m serial test
 
 bench: $(STAMP)
