@@ -125,7 +125,8 @@ def test_sigkilled_recording_counts_match_the_bag_and_the_rates(killed_run):
     """The recovered inputs are the source bag's messages, in order, each shifted by one
     common offset (the node feeds the bag by node-clock time) with the same values; the
     poses are exactly one per tick (the node's own 'ticks' on its last recovered
-    diagnostics message + 1), displacements as many (+-1, the cut), at rate_hz (100 Hz:
+    diagnostics message + 1), displacements as many (+-1, the cut), advised speeds as
+    many as the warnings carrying one (-1, the cut), at rate_hz (100 Hz:
     median interval within 10 %, at least half the ticks of the span), markers at
     markers_hz (10 Hz: median interval within 15 %) and diagnostics at 1 Hz over the
     recovered span."""
@@ -178,11 +179,13 @@ def test_sigkilled_recording_counts_match_the_bag_and_the_rates(killed_run):
     assert 0.5 * 10.0 * span_s <= n_mk <= 1.15 * 10.0 * span_s + 1, (n_mk, span_s)
     assert abs(len(got['/diagnostics']) - span_s) <= 1.5, (len(got['/diagnostics']), span_s)
     assert len(got['/bridge/wave_warning']) >= n_mk - 1
-    # an advised speed goes out with a wave warning once an advice has been computed
-    # (never before): as many as the warnings that carry one
+    # an advised speed goes out right after each wave warning that carries one, once an
+    # advice has been computed (never before): as many as those warnings, or one fewer
+    # when the kill (or the recovered file's last chunk) cut between the two messages
     with_advice = [m for _, m in got['/bridge/wave_warning']
                    if any(kv.key == 'advised_speed_m_s' for kv in m.status[0].values)]
-    assert len(got['/bridge/advised_speed']) == len(with_advice)
+    assert len(with_advice) - len(got['/bridge/advised_speed']) in (0, 1), \
+        (len(with_advice), len(got['/bridge/advised_speed']))
 
 
 def test_demo_runs_the_twin_on_a_bag_and_summarizes_its_recording(tmp_path):
