@@ -19,20 +19,16 @@ Ctrl-C in the terminal reaches the node, which closes the pipe). No rclpy here.
 from __future__ import annotations
 
 import dataclasses
-import math
-import multiprocessing as mp
 import os
 import signal
-import time
 
 from floating_bridge_twin.core.errors import BridgeTwinError
 from floating_bridge_twin.core.model import BridgeModel
 from floating_bridge_twin.core.state import State
+from floating_bridge_twin.runtime.child_worker import ChildWorker
 
 __all__ = ['AdviceWorker']
 
-#: seconds :meth:`AdviceWorker.close` waits for the child before terminating it
-CLOSE_TIMEOUT_S = 2.0
 #: niceness the child adds to itself: on a busy machine the node's tick, the recorder
 #: and the middleware get the CPU first, and the advice waits
 WORKER_NICE = 10
@@ -107,7 +103,7 @@ def _serve(conn, model_dict: dict) -> None:
                 pass                          # the next advice goes on without it
 
 
-class AdviceWorker:
+class AdviceWorker(ChildWorker):
     """One child process computing :func:`predict.advise` for ``model``.
 
     ``submit(state, **kw)`` starts a request when none is in flight (returns False
@@ -116,22 +112,10 @@ class AdviceWorker:
     ``close()`` is idempotent (also on exit of a ``with`` block).
     """
 
-    def __init__(self, model: BridgeModel):
-        ctx = mp.get_context('spawn')
-        self._conn, child = ctx.Pipe(duplex=True)
-        self._proc = ctx.Process(target=_serve, args=(child, model.to_dict()),
-                                 name='twin-advice', daemon=True)
-        self._proc.start()
-        child.close()
-        self.busy = False
-        self.submitted = 0
-        self.finished = 0
-        self.submitted_at_s = -math.inf        # time.monotonic of the last request
-        self._closed = False
+    label = 'advice worker'
 
-    @property
-    def alive(self) -> bool:
-        return not self._closed and self._proc.is_alive()
+    def __init__(self, model: BridgeModel):
+        super().__init__(_serve, (model.to_dict(),), 'twin-advice')
 
     def submit(self, state: State, **kw) -> bool:
         """Send a copy of ``state`` (and advise()'s keyword arguments) to the child."""
@@ -140,42 +124,5 @@ class AdviceWorker:
         if self.busy:
             return False
         self._conn.send((state.copy(), kw))
-        self.busy = True
-        self.submitted += 1
-        self.submitted_at_s = time.monotonic()
+        self._sent()
         return True
-
-    def poll(self, timeout_s: float = 0.0):
-        """The result of the request in flight if it has come (else None)."""
-        if not self.busy or self._closed:
-            return None
-        try:
-            if not self._conn.poll(timeout_s):
-                return None
-            out = self._conn.recv()
-        except (EOFError, OSError) as err:
-            self.busy = False
-            return ('error', f'advice worker gone ({type(err).__name__})')
-        self.busy = False
-        self.finished += 1
-        return out
-
-    def close(self) -> None:
-        if self._closed:
-            return
-        self._closed = True
-        try:
-            self._conn.send(None)
-        except (EOFError, OSError, BrokenPipeError):
-            pass
-        self._conn.close()
-        self._proc.join(CLOSE_TIMEOUT_S)
-        if self._proc.is_alive():
-            self._proc.terminate()
-            self._proc.join(CLOSE_TIMEOUT_S)
-
-    def __enter__(self) -> 'AdviceWorker':
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()

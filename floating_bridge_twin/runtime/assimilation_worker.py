@@ -24,19 +24,16 @@ machine the tick keeps its rate and the posterior lags instead. When its ensembl
 from __future__ import annotations
 
 import bisect
-import math
-import multiprocessing as mp
 import os
 import signal
 import time
 from dataclasses import dataclass
 
 from floating_bridge_twin.core.errors import BridgeTwinError
+from floating_bridge_twin.runtime.child_worker import ChildWorker
 
 __all__ = ['AssimilationWorker', 'Batch', 'VehicleHistory', 'apply_batch']
 
-#: seconds :meth:`AssimilationWorker.close` waits for the child before terminating it
-CLOSE_TIMEOUT_S = 2.0
 #: niceness the child adds to itself: on a busy machine the node's tick keeps its rate
 #: and the posterior lags instead (benchmarks/README.md, bench_node_sensors.py)
 WORKER_NICE = 10
@@ -174,26 +171,19 @@ def _serve(conn, build: dict) -> None:
             return
 
 
-class AssimilationWorker:
+class AssimilationWorker(ChildWorker):
     """One child process running a SensorAssimilator for (model, layout, settings, kw).
 
     ``submit(kind, body)`` starts a request when none is in flight (False otherwise);
     ``poll()`` returns the finished reply once, else None; ``close()`` is idempotent.
     """
 
+    label = 'assimilation worker'
+
     def __init__(self, model, layout, settings, **kw):
-        ctx = mp.get_context('spawn')
-        self._conn, child = ctx.Pipe(duplex=True)
         build = {'model': model.to_dict(), 'layout': layout.to_mapping(),
                  'settings': settings, 'kw': kw}
-        self._proc = ctx.Process(target=_serve, args=(child, build), name='twin-assimilation',
-                                 daemon=True)
-        self._proc.start()
-        child.close()
-        self.busy = False
-        self.submitted = self.finished = 0
-        self.submitted_at_s = -math.inf
-        self._closed = False
+        super().__init__(_serve, (build,), 'twin-assimilation')
         self.ready = False
 
     def wait_ready(self, timeout_s: float) -> bool:
@@ -207,10 +197,6 @@ class AssimilationWorker:
                 return False
         return self.ready
 
-    @property
-    def alive(self) -> bool:
-        return not self._closed and self._proc.is_alive()
-
     def submit(self, kind: str, body) -> bool:
         if self._closed:
             raise BridgeTwinError('AssimilationWorker.submit after close()')
@@ -219,47 +205,15 @@ class AssimilationWorker:
         try:
             self._conn.send((kind, body))
         except (OSError, EOFError) as err:       # the child is gone: the caller fails over
-            raise BridgeTwinError(f'assimilation worker gone ({type(err).__name__})') from err
-        self.busy = True
-        self.submitted += 1
-        self.submitted_at_s = time.monotonic()
+            raise BridgeTwinError(f'{self.label} gone ({type(err).__name__})') from err
+        self._sent()
         return True
 
-    def poll(self, timeout_s: float = 0.0):
-        if not self.busy or self._closed:
-            return None
-        try:
+    def _receive(self, timeout_s: float):
+        out = self._conn.recv()
+        if out[0] == 'ready':                 # came after wait_ready gave up: the reply next
+            self.ready = True
             if not self._conn.poll(timeout_s):
                 return None
             out = self._conn.recv()
-            if out[0] == 'ready':             # came after wait_ready gave up: the reply next
-                self.ready = True
-                if not self._conn.poll(timeout_s):
-                    return None
-                out = self._conn.recv()
-        except (EOFError, OSError) as err:
-            self.busy = False
-            return ('error', f'assimilation worker gone ({type(err).__name__})')
-        self.busy = False
-        self.finished += 1
         return out
-
-    def close(self) -> None:
-        if self._closed:
-            return
-        self._closed = True
-        try:
-            self._conn.send(None)
-        except (EOFError, OSError, BrokenPipeError):
-            pass
-        self._conn.close()
-        self._proc.join(CLOSE_TIMEOUT_S)
-        if self._proc.is_alive():
-            self._proc.terminate()
-            self._proc.join(CLOSE_TIMEOUT_S)
-
-    def __enter__(self) -> 'AssimilationWorker':
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
