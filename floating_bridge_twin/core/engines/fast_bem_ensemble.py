@@ -23,7 +23,7 @@ import numpy as np
 from numba import njit
 
 from floating_bridge_twin.core.engines.fast_bem import bem_kernel
-from floating_bridge_twin.core.engines.fast_common import advance_vehicles
+from floating_bridge_twin.core.engines.fast_common import commit_member
 from floating_bridge_twin.core.engines.fast_layout import OK
 
 __all__ = ['bem_ensemble_kernel']
@@ -56,14 +56,7 @@ def bem_ensemble_kernel(par, zeta, q, dq, side, imp, z, veh, nveh, t, steps, dt,
         if st != OK:
             failed += 1
             continue
-        for i in range(n):
-            q[m, i] = q_out[i]
-            dq[m, i] = dq_out[i]
-        for j in range(h):
-            side[m, j] = side_out[j]
-            imp[m, j] = imp_out[j]
         z[m] = z_out
-        advance_vehicles(veh[m], k, dt)
-        t[m] = t[m] + dt
-        steps[m] += 1
+        commit_member(m, k, dt, q, dq, side, imp, veh, t, steps, q_out, dq_out, side_out,
+                      imp_out)
     return failed

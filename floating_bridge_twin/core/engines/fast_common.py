@@ -79,3 +79,20 @@ def advance_vehicles(veh, k, dt):
         a = veh[r, 2]
         veh[r, 0] = x + v * dt + 0.5 * a * dt * dt
         veh[r, 1] = v + a * dt
+
+
+@njit(cache=True)
+def commit_member(m, k, dt, q, dq, side, imp, veh, t, steps, q_out, dq_out, side_out,
+                  imp_out):
+    """Member m of an ensemble takes its stepped state: q, dq (M, n) rows from q_out,
+    dq_out (n,); side (M, h) int8, imp (M, h) from side_out, imp_out (h,); its first k
+    vehicles advanced (:func:`advance_vehicles`); t (M,) s by dt; steps (M,) by one."""
+    for i in range(q.shape[1]):
+        q[m, i] = q_out[i]
+        dq[m, i] = dq_out[i]
+    for j in range(side.shape[1]):
+        side[m, j] = side_out[j]
+        imp[m, j] = imp_out[j]
+    advance_vehicles(veh[m], k, dt)
+    t[m] = t[m] + dt
+    steps[m] += 1

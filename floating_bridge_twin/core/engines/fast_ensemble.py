@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
-from floating_bridge_twin.core.engines.fast_common import advance_vehicles
+from floating_bridge_twin.core.engines.fast_common import commit_member
 from floating_bridge_twin.core.engines.fast_layout import OK, P_L, workspace
 from floating_bridge_twin.core.engines.fast_step_kernel import step_in_workspace
 
@@ -46,15 +46,8 @@ def ensemble_kernel(par, q, dq, side, imp, veh, nveh, t, steps, dt, status, stat
         if st != OK:
             failed += 1
             continue
-        for i in range(n):
-            q[m, i] = q_out[i]
-            dq[m, i] = dq_out[i]
-        for j in range(h):
-            side[m, j] = side_out[j]
-            imp[m, j] = imp_out[j]
-        advance_vehicles(veh[m], k, dt)
-        t[m] = t[m] + dt
-        steps[m] += 1
+        commit_member(m, k, dt, q, dq, side, imp, veh, t, steps, q_out, dq_out, side_out,
+                      imp_out)
     return failed
 
 
@@ -216,14 +209,8 @@ def predict_kernel(par, q, dq, side, imp, veh, nveh, t, steps, dt, nsteps, i0, n
             for j in range(h):
                 if side[m, j] == 0 and side_out[j] != 0:
                     peak[m] = max(peak[m], abs(dq[m, j + 2]))
-                side[m, j] = side_out[j]
-                imp[m, j] = imp_out[j]
-            for j in range(n):
-                q[m, j] = q_out[j]
-                dq[m, j] = dq_out[j]
-            advance_vehicles(veh[m], k, dt)
-            t[m] = t[m] + dt
-            steps[m] += 1
+            commit_member(m, k, dt, q, dq, side, imp, veh, t, steps, q_out, dq_out,
+                          side_out, imp_out)
             # node heights and pitches (as prediction.py: cumulative sums)
             a_th = 0.0
             zsum = 0.0
