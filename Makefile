@@ -14,7 +14,7 @@ $(STAMP): requirements.txt requirements-dev.txt setup.py
 	$(PY) -m pip install --quiet -r requirements-dev.txt
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	# compile the fast kernels into numba's cache once, at install, not at the twin's first start
-	$(PY) -c 'from floating_bridge_twin.core.engines.fast import warm_up; warm_up(bem=True)'
+	$(PY) -c 'from floating_bridge_twin.core.engines.warm import warm_up; warm_up(bem=True)'
 	touch $(STAMP)
 
 venv: $(STAMP)

@@ -25,7 +25,7 @@ import time
 import numpy as np
 
 from floating_bridge_twin.analysis.crossing import ClassLimits
-from floating_bridge_twin.core.engines import fast, step
+from floating_bridge_twin.core.engines import step, warm
 from floating_bridge_twin.core.model import BridgeModel
 from floating_bridge_twin.core.state import equilibrium_state
 from floating_bridge_twin.runtime import twin as rt
@@ -43,7 +43,7 @@ def main() -> None:
     print(f'config {a.config}; machine: {platform.machine()} python '
           f'{platform.python_version()} numpy {np.__version__}; load average '
           f'{os.getloadavg()[0]:.2f}')
-    fast.warm_up()
+    warm.warm_up()
     m = BridgeModel.from_yaml(a.config).replace(vehicle_speed=10.0)
     with AdviceWorker(m) as w:
         adv = SpeedAdvisor(threshold_m=0.05, floor_m_s=rt.ADVICE_FLOOR_M_S,

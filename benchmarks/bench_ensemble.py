@@ -22,7 +22,7 @@ import time
 import numpy as np
 
 from floating_bridge_twin.analysis.simulate import simulate
-from floating_bridge_twin.core.engines import fast
+from floating_bridge_twin.core.engines import fast, warm
 from floating_bridge_twin.core.engines.ensemble import (EnsembleState, member_params,
                                                         step_ensemble)
 from floating_bridge_twin.core.engines.fast_step_kernel import step_kernel
@@ -53,7 +53,7 @@ def main() -> None:
     print(f'machine: {platform.machine()} {platform.processor() or ""} '
           f'python {platform.python_version()} numpy {np.__version__}; load average '
           f'{os.getloadavg()[0]:.2f}')
-    fast.warm_up()
+    warm.warm_up()
     m = BridgeModel.from_yaml(REF)
     st = simulate(m, speed_m_s=15.0, duration_s=1.0, keep_history=False).final_state
     S = a.steps

@@ -27,7 +27,7 @@ from floating_bridge_twin.analysis.estimation.experiment import readings_table
 from floating_bridge_twin.analysis.estimation.sensors import SensorLayout
 from floating_bridge_twin.analysis.estimation.truth_run import run_truth
 from floating_bridge_twin.core.config import config_dir
-from floating_bridge_twin.core.engines import fast
+from floating_bridge_twin.core.engines import warm
 from floating_bridge_twin.core.engines.ensemble import member_params, step_ensemble
 from floating_bridge_twin.core.engines.ensemble_bem import (bem_member_params, radiation_states,
                                                             step_bem_ensemble)
@@ -94,7 +94,7 @@ def main() -> None:
     ap.add_argument('--seconds', type=float, default=3.0, help='data seconds (vehicle on at 1 s)')
     ap.add_argument('--every', type=int, default=EstimatorSettings().analysis_every)
     args = ap.parse_args()
-    fast.warm_up(bem=True)
+    warm.warm_up(bem=True)
     model = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml').replace(
         vehicle_speed=6.0, vehicle_start_x=-6.0)
     coef = BridgeModel.from_yaml(config_dir() / 'reference_50t_coefficients.yaml')

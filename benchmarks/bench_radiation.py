@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from floating_bridge_twin.core import radiation as rd
-from floating_bridge_twin.core.engines import fast
+from floating_bridge_twin.core.engines import fast, warm
 from floating_bridge_twin.core.engines import fast_bem
 from floating_bridge_twin.core.hydro_db import load_database
 from floating_bridge_twin.core.model import BridgeModel
@@ -149,7 +149,7 @@ def main(argv=None):
     else:
         dbp = Path(tmp) / 'known15.npz'
         np.savez(dbp, **rd.known_system_database(15))
-    fast.warm_up()
+    warm.warm_up()
     db = load_database(dbp)
     dt = 1e-3
     print(f'database {dbp.name}: {db.n_pontoons} pontoons; machine {platform.machine()}, '

@@ -37,7 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from mujoco_model import MujocoBridge  # noqa: E402
 
 from floating_bridge_twin.analysis.simulate import simulate  # noqa: E402
-from floating_bridge_twin.core.engines import fast, step  # noqa: E402
+from floating_bridge_twin.core.engines import fast, step, warm  # noqa: E402
 from floating_bridge_twin.core.engines.fast_step_kernel import step_kernel  # noqa: E402
 from floating_bridge_twin.core.model import BridgeModel  # noqa: E402
 from floating_bridge_twin.core.state import equilibrium_state  # noqa: E402
@@ -60,7 +60,7 @@ def main() -> None:
     print(f'machine: {platform.machine()} python {platform.python_version()} numpy '
           f'{np.__version__} mujoco {mujoco.__version__}; load average at start '
           f'{os.getloadavg()[0]:.2f}')
-    fast.warm_up()
+    warm.warm_up()
     rows = []
     for N, (sim_s, k_step, k_mj) in SIZES.items():
         m = bridge(N)

@@ -32,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_scaling import scenario  # noqa: E402
 
-from floating_bridge_twin.core.engines import fast  # noqa: E402
+from floating_bridge_twin.core.engines import fast, warm  # noqa: E402
 from floating_bridge_twin.core.engines import fast_layout as fl  # noqa: E402
 from floating_bridge_twin.core.engines.fast_loads import loads  # noqa: E402
 from floating_bridge_twin.core.engines.fast_qp import _hybrid, project  # noqa: E402
@@ -172,7 +172,7 @@ def main() -> None:
     ap.add_argument('--sizes', default='100,300')
     ap.add_argument('--max-iter', type=int, default=400)
     args = ap.parse_args()
-    fast.warm_up()
+    warm.warm_up()
     print('| N | hinges | held at the solution | today: PDAS + primal sweeps | projected Newton '
           'iterations | found the set | working set, min..max over the last 50 |')
     print('|---|---|---|---|---|---|---|')

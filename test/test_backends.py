@@ -38,8 +38,8 @@ def _physics(rows):
 def shared_cache(tmp_path_factory):
     """A numba cache directory holding today's fast kernels: the package's own cache
     (compiled or loaded here first) copied to where numba looks under NUMBA_CACHE_DIR."""
-    from floating_bridge_twin.core.engines import fast
-    fast.warm_up()
+    from floating_bridge_twin.core.engines import warm
+    warm.warm_up()
     root = tmp_path_factory.mktemp('numba_cache')
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv('NUMBA_CACHE_DIR', str(root))

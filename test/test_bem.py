@@ -13,7 +13,7 @@ import pytest
 import yaml
 
 from floating_bridge_twin.core import radiation as rd
-from floating_bridge_twin.core.engines import fast, reference
+from floating_bridge_twin.core.engines import fast, reference, warm
 from floating_bridge_twin.core.errors import ConfigError, NumericalError
 from floating_bridge_twin.core.hydro_db import load_database
 from floating_bridge_twin.core.model import BridgeModel
@@ -22,7 +22,7 @@ from floating_bridge_twin.core.state import equilibrium_state
 
 @pytest.fixture(scope='module', autouse=True)
 def _compiled():
-    fast.warm_up(bem=True)
+    warm.warm_up(bem=True)
 
 
 @pytest.fixture(scope='module')

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from floating_bridge_twin.core import radiation as rd
-from floating_bridge_twin.core.engines import fast
+from floating_bridge_twin.core.engines import fast, warm
 from floating_bridge_twin.core.engines import fast_layout as fl
 from floating_bridge_twin.core.engines.ensemble import (EnsembleState, member_models,
                                                         member_params, raise_failed,
@@ -67,7 +67,7 @@ def _states(models, rng):
 
 @pytest.fixture(scope='module', autouse=True)
 def _compiled():
-    fast.warm_up()
+    warm.warm_up()
 
 
 def test_ensemble_equals_separate_fast_steps_bit_for_bit_over_200_steps_with_stop_contacts():

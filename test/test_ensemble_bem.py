@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from floating_bridge_twin.core import radiation as rd
-from floating_bridge_twin.core.engines import fast
+from floating_bridge_twin.core.engines import fast, warm
 from floating_bridge_twin.core.engines import fast_layout as fl
 from floating_bridge_twin.core.engines.ensemble_bem import (bem_member_params, radiation_states,
                                                             step_bem_ensemble)
@@ -29,7 +29,7 @@ DAMP = [1.0, 0.7, 1.3, 2.0]
 
 @pytest.fixture(scope='module')
 def db(tmp_path_factory):
-    fast.warm_up(bem=True)
+    warm.warm_up(bem=True)
     p = tmp_path_factory.mktemp('bemens') / 'known5.npz'
     np.savez(p, **rd.known_system_database(N))
     return str(p)

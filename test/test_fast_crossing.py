@@ -8,7 +8,7 @@ cases with a convoy and hinges at their stops. The compiled loop is the coeffici
 water's (``hydro.model: bem`` takes the Python loop), so every case starts from the
 reference scenarios' coefficient files (``reference_*_coefficients.yaml``; the defaults
 are bem). The warm-up test proves that after
-``fast.warm_up()`` the node's and simulate's calls compile no new kernel signature (so no
+``warm.warm_up()`` the node's and simulate's calls compile no new kernel signature (so no
 tick or crossing pays a compile).
 """
 
@@ -23,7 +23,7 @@ import yaml
 
 from floating_bridge_twin.analysis.simulate import PROGRESS_EVERY_STEPS, compiled_loop, simulate
 from floating_bridge_twin.core.config import config_dir
-from floating_bridge_twin.core.engines import fast
+from floating_bridge_twin.core.engines import fast, warm
 from floating_bridge_twin.core.errors import InputError, NumericalError
 from floating_bridge_twin.core.model import BridgeModel
 
@@ -33,7 +33,7 @@ CONVOY = yaml.safe_load((config_dir() / 'convoy_4x50t.yaml').read_text())['vehic
 
 @pytest.fixture(scope='module', autouse=True)
 def _compiled():
-    fast.warm_up()
+    warm.warm_up()
 
 
 def _assert_same(a, b):
@@ -141,7 +141,7 @@ _SIGNATURE_RUN = r'''
 import importlib, json, sys
 import numpy as np
 from numba.core.registry import CPUDispatcher
-from floating_bridge_twin.core.engines import fast, step
+from floating_bridge_twin.core.engines import fast, step, warm
 MODS = ('fast_crossing', 'fast_layout', 'fast_loads', 'fast_qp', 'fast_step_kernel', 'fast_sweep')
 
 def signatures():
@@ -153,7 +153,7 @@ def signatures():
                 out[name + '.' + key] = [str(s) for s in val.signatures]
     return out
 
-fast.warm_up()
+warm.warm_up()
 before = signatures()
 from floating_bridge_twin.analysis.prediction import predict
 from floating_bridge_twin.analysis.simulate import simulate
@@ -187,7 +187,7 @@ json.dump({k: [s for s in v if s not in before.get(k, [])] for k, v in after.ite
 
 
 def test_warm_up_covers_every_signature_the_node_and_simulate_use():
-    """In a fresh process, after fast.warm_up(), the reference config's crossing (the
+    """In a fresh process, after warm.warm_up(), the reference config's crossing (the
     compiled loop, and the Python loop with a convoy), a prediction and 30 ticks of the
     runtime twin with a vehicle on the bridge add no signature to any fast kernel:
     warm_up compiles (or loads) everything those runs call, so none of them compiles."""

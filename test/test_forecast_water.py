@@ -25,7 +25,7 @@ from floating_bridge_twin.analysis.estimation.forecast_water import (_AffineLine
 from floating_bridge_twin.analysis.estimation.sensors import SensorLayout
 from floating_bridge_twin.analysis.linear import linearise, modes
 from floating_bridge_twin.core import radiation as rd
-from floating_bridge_twin.core.engines import fast
+from floating_bridge_twin.core.engines import fast, warm
 from floating_bridge_twin.core.engines.ensemble_bem import bem_member_models
 from floating_bridge_twin.core.errors import InputError
 from floating_bridge_twin.core.hydro_db import load_database
@@ -111,7 +111,7 @@ def test_estimator_with_bem_forecast_steps_the_bem_members(bem):
     localised at each DOF's pontoon); a coefficient forecast has no such columns;
     ``forecast_water`` names the
     bem water."""
-    fast.warm_up(bem=True)
+    warm.warm_up(bem=True)
     layout = SensorLayout(imu_pontoons=(0, 2, 4))
     est = TwinEstimator(bem, layout, EstimatorSettings(members=4, seed=1),
                         forecast_water='bem', realtime=False)

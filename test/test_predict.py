@@ -160,7 +160,7 @@ def test_node_advisor_and_warning_keys():
     until an advice exists and with no vehicle, then the advice (never above the current
     speed);
     the warning message carries the prediction keys and the speed / wave-speed ratio."""
-    from floating_bridge_twin.core.engines.fast import warm_up
+    from floating_bridge_twin.core.engines.warm import warm_up
     from floating_bridge_twin.ros import convert as rc
     from floating_bridge_twin.runtime.wave_detector import WaveDetector
     warm_up()    # a first step that compiles the kernels would set the job's mean step time

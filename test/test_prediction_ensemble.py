@@ -24,7 +24,7 @@ from floating_bridge_twin.analysis.crossing import NORMAL, ClassLimits
 from floating_bridge_twin.analysis.prediction import run_to_end
 from floating_bridge_twin.analysis.prediction_ensemble import predict_members
 from floating_bridge_twin.analysis.simulate import simulate
-from floating_bridge_twin.core.engines import fast
+from floating_bridge_twin.core.engines import fast, warm
 from floating_bridge_twin.core.model import BridgeModel
 from floating_bridge_twin.core.state import equilibrium_state
 
@@ -35,7 +35,7 @@ REF = 'msg_config/reference_50t_coefficients.yaml'
 def bridge():
     """N = 6 reference bridge, its static table for the 50 t vehicle, and two states:
     entering, and 1 s into a 9 m/s crossing (a wave ahead, stops engaged)."""
-    fast.warm_up()
+    warm.warm_up()
     m = BridgeModel.from_yaml(REF).replace(pontoons=6)
     tbl = P.table_for(m, m.vehicle_mass)
     st_in = equilibrium_state(m, vehicle_x=-2.0, vehicle_speed=9.0)

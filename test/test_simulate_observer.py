@@ -12,7 +12,7 @@ import pytest
 
 from floating_bridge_twin.analysis.simulate import simulate
 from floating_bridge_twin.core.config import config_dir
-from floating_bridge_twin.core.engines import fast, step
+from floating_bridge_twin.core.engines import step, warm
 from floating_bridge_twin.core.errors import InputError
 from floating_bridge_twin.core.model import BridgeModel
 from floating_bridge_twin.core.state import equilibrium_state
@@ -23,7 +23,7 @@ CONFIG = config_dir() / 'reference_50t_coefficients.yaml'
 
 @pytest.fixture(scope='module')
 def model():
-    fast.warm_up()
+    warm.warm_up()
     return BridgeModel.from_yaml(CONFIG).replace(pontoons=5, vehicle_start_x=-3.0,
                                                  vehicle_speed=6.0, vehicle_mass=65000.0)
 

@@ -31,14 +31,14 @@ def _load(engine: str):
     mod = import_module(f'{__name__}.{ENGINES[engine]}')
     if engine == 'fast' and cache_ready(modules=COEFFICIENT_MODULES) is False:
         # every kernel compiles now, in one go, under a one-line notice (stderr); the
-        # check leaves out the bem kernels, which warm_up() does not compile (with them
+        # check leaves out the bem kernels, which warm.warm_up() does not compile (with them
         # in, a process that never ran bem water printed the notice and ran the whole
         # warm-up at every start)
         t0 = time.perf_counter()
         sys.stderr.write(COMPILE_NOTICE)
         sys.stderr.flush()
         try:
-            mod.warm_up()
+            import_module(f'{__name__}.warm').warm_up()
         finally:
             sys.stderr.write(f' done in {time.perf_counter() - t0:.1f} s\n')
             sys.stderr.flush()

@@ -22,7 +22,7 @@ dense Cholesky + ``hinges.project_velocity``), computed without ever forming Mq:
 The kernels are compiled by numba with ``cache=True``: the first call in a fresh
 environment compiles them (tens of seconds) and writes the cache next to the
 modules (``__pycache__``, or numba's user cache if that is read-only); later
-processes load it on their first call (under a second). :func:`warm_up` does this
+processes load it on their first call (under a second). :func:`warm.warm_up` does this
 explicitly (tests and benchmarks call it; the node's start-up warm-up step does the
 same) so that no real-time tick pays it. numba checks a cached kernel against its own
 module's file only, so :mod:`kernel_cache` drops the whole cache when any ``fast_*``
@@ -39,75 +39,19 @@ import numpy as np
 from floating_bridge_twin.core.engines import commit
 from floating_bridge_twin.core.engines import fast_bem
 from floating_bridge_twin.core.engines import fast_layout as fl
-from floating_bridge_twin.core.engines.fast_crossing import CompiledCrossing
+from floating_bridge_twin.core.engines.kernel_params import (_MESSAGES, QP_SWEEPS, params,
+                                                             status_message)
 from floating_bridge_twin.core.engines.fast_loads import loads
 from floating_bridge_twin.core.engines.fast_qp import project
 from floating_bridge_twin.core.engines.fast_step_kernel import step_kernel
 from floating_bridge_twin.core.engines.fast_sweep import inverse_diagonal, sweep
 from floating_bridge_twin.core.dynamics import VehicleLoad, check_q
 from floating_bridge_twin.core.errors import InputError, NumericalError
-from floating_bridge_twin.core.homogeneous import GRAVITY
 from floating_bridge_twin.core.vehicle import vehicle_table
 
 __all__ = ['params', 'step', 'rhs', 'solve_mass', 'accelerations', 'project_velocity',
-           'inverse_mass_diagonal', 'warm_up', 'status_message']
+           'inverse_mass_diagonal', 'status_message', 'QP_SWEEPS']
 
-_CACHE: dict[int, tuple] = {}
-
-#: Hinge-QP sweeps taken so far in this process: [PDAS rounds, primal-fallback rounds]
-#: (each one O(N) hybrid-dynamics sweep); read by the benchmarks.
-QP_SWEEPS = np.zeros(2, dtype=np.int64)
-_CACHE_MAX = 64
-
-
-def params(model) -> np.ndarray:
-    """The model's constants as the kernels' parameter vector (cached per model object)."""
-    hit = _CACHE.get(id(model))
-    if hit is not None and hit[0] is model:
-        return hit[1]
-    par = np.zeros(fl.N_PARAMS)
-    par[fl.P_L] = model.pontoon_length
-    par[fl.P_HINGE_H] = model.hinge_height
-    cx, _, cz = model.centroid_in_pontoon
-    par[fl.P_CX] = cx
-    par[fl.P_CZ] = cz
-    par[fl.P_DECK_E] = model.deck_z_in_pontoon
-    par[fl.P_MASS] = model.pontoon_mass
-    par[fl.P_IC] = model.pitch_inertia
-    par[fl.P_DM] = model.added_mass
-    par[fl.P_DI] = model.added_pitch_inertia
-    par[fl.P_RGB] = model.water_density * GRAVITY * model.pontoon_width
-    par[fl.P_DEPTH] = model.pontoon_depth
-    par[fl.P_NONLIN] = 1.0 if model.buoyancy == 'nonlinear' else 0.0
-    par[fl.P_CZD] = model.heave_damping
-    par[fl.P_CTH] = model.pitch_damping
-    (kl, cl), (kr, cr) = model.end_constants()
-    par[fl.P_KL], par[fl.P_CL], par[fl.P_KR], par[fl.P_CR] = kl, cl, kr, cr
-    par[fl.P_HAS_L] = 1.0 if (kl or cl) else 0.0
-    par[fl.P_HAS_R] = 1.0 if (kr or cr) else 0.0
-    par[fl.P_ZEQ] = model.hinge_height - model.draft
-    par[fl.P_MOVING_MASS] = 1.0 if model.vehicle_model == 'moving_mass' else 0.0
-    par[fl.P_FOOT] = model.vehicle_footprint
-    par[fl.P_ALPHA0] = model.hinge_play if model.has_stops else -1.0
-    par[fl.P_N] = model.pontoons
-    par[fl.P_G] = GRAVITY
-    par.setflags(write=False)
-    if len(_CACHE) >= _CACHE_MAX:
-        _CACHE.clear()
-    _CACHE[id(model)] = (model, par)
-    return par
-
-
-_MESSAGES = {
-    fl.NOT_PD: 'mass matrix not positive definite or not finite',
-    fl.QP_FAIL: 'hinge stop projection did not converge',
-    fl.NOT_FINITE: 'non-finite state after the step',
-}
-
-
-def status_message(status: int) -> str:
-    """What a kernel's status code (``fast_layout.NOT_PD`` ...) means, for an error."""
-    return _MESSAGES.get(status, 'step failed')
 
 
 def step(model, state, dt: float | None = None):
@@ -249,35 +193,3 @@ def _inverse_diagonal(model, q, vehicle):
     out = np.empty(n)
     inverse_diagonal(S, U, D, out)
     return Ilink, S, out
-
-
-def warm_up(*, bem: bool = False) -> None:
-    """Compile (or load from numba's cache) every kernel once, on a tiny bridge, with
-    the argument types the node and ``simulate`` pass (the step, the compiled crossing
-    loop of :mod:`fast_crossing`, the O(N) helpers; ``test/test_fast_crossing.py``
-    checks that a run adds no signature after it); ``bem=True`` also the
-    ``hydro.model: bem`` step and its ensemble (:mod:`fast_bem`, :mod:`fast_bem_ensemble`; loading its cache takes a few seconds,
-    so a coefficient-model process does not pay it)."""
-    from floating_bridge_twin.core.model import BridgeModel
-    from floating_bridge_twin.core.state import equilibrium_state
-    m = BridgeModel(pontoons=3, vehicle_footprint=0.0, hinge_play=1e-3)
-    s = equilibrium_state(m, vehicle_x=-0.001, vehicle_speed=10.0)
-    for _ in range(3):
-        step(m, s)
-    n = m.n_coordinates
-    run = CompiledCrossing(m, s.copy(), node_x=np.arange(n) * m.pontoon_length,
-                           half_footprint_m=0.0, accumulation=np.zeros(n),
-                           accumulation_time=np.full(n, np.nan), minimum=np.full(n, np.inf),
-                           maximum=np.full(n, -np.inf), t_hist=np.empty(3),
-                           x_hist=np.empty(3), d_hist=np.empty((3, n)), keep_history=True)
-    run.advance(1, 3)
-    rhs(m, s.q, s.dq)
-    solve_mass(m, s.q, np.ones(m.n_coordinates))
-    project_velocity(m, s.q, s.dq + 1.0, pdas_rounds=0)
-    inverse_mass_diagonal(m, s.q)
-    from floating_bridge_twin.core.engines import ensemble   # imports this module
-    ensemble.warm_up()
-    if bem:
-        fast_bem.warm_up()
-        from floating_bridge_twin.core.engines import ensemble_bem
-        ensemble_bem.warm_up()

@@ -298,7 +298,7 @@ def bem_step(model, par, state, q, dq, warm, dt):
 def warm_up() -> None:
     """Compile (or load from numba's cache) the kernels of this module on a tiny model
     (a hand-made two-pole realisation on three pontoons: no database, no fit)."""
-    from floating_bridge_twin.core.engines.fast import params
+    from floating_bridge_twin.core.engines.kernel_params import params
     from floating_bridge_twin.core.model import BridgeModel
     from floating_bridge_twin.core.radiation import Radiation
     from floating_bridge_twin.core.state import equilibrium_state

@@ -23,8 +23,8 @@ from pathlib import Path
 __all__ = ['drop_stale_cache', 'numba_cache_dir', 'sources_digest', 'cache_ready',
            'STAMP_NAME', 'COEFFICIENT_MODULES', 'BEM_MODULES']
 
-#: The kernel modules the coefficient-water fast engine runs (``fast.warm_up()`` compiles
-#: them all); ``hydro.model: bem`` adds :data:`BEM_MODULES` (``fast.warm_up(bem=True)``).
+#: The kernel modules the coefficient-water fast engine runs (``warm.warm_up()`` compiles
+#: them all); ``hydro.model: bem`` adds :data:`BEM_MODULES` (``warm.warm_up(bem=True)``).
 COEFFICIENT_MODULES = ('fast_common', 'fast_crossing', 'fast_ensemble', 'fast_layout', 'fast_loads', 'fast_qp',
                        'fast_step_kernel', 'fast_sweep')
 BEM_MODULES = ('fast_bem', 'fast_bem_ensemble', 'fast_dense')
