@@ -35,6 +35,7 @@ import math
 import numpy as np
 from scipy.linalg import eigh
 
+from floating_bridge_twin.analysis.linear_model import half_waves, linearise
 from floating_bridge_twin.core.errors import InputError
 
 __all__ = ['water_at', 'frequency_dependent']
@@ -134,7 +135,6 @@ def frequency_dependent(model, lin=None, *, source: str | None = None, tol: floa
     """
     from scipy.optimize import brentq
 
-    from floating_bridge_twin.analysis.linear import half_waves, linearise
     from floating_bridge_twin.core.dynamics import mass_matrix
     if database is not None:
         from floating_bridge_twin.core.hydro_db import check_matches
