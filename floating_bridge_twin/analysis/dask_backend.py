@@ -6,8 +6,8 @@ to that running scheduler (``dask scheduler``, with workers from ``dask worker``
 worker plugin, registered before the first tasks and run again on every worker that
 joins later, checks that the worker runs the same package sources, numpy and numba as
 this process (else the results could differ) and, when asked, warms the fast engine up
-(:func:`backends.warm_up_worker`). Imports ``distributed``; :mod:`backends` imports this
-module only when the ``dask`` back-end is asked for.
+(:func:`backend_base.warm_up_worker`). Imports ``distributed``; :mod:`backends` imports this
+module only when the ``dask`` back-end is asked for (an optional heavy dependency).
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ import os
 from distributed import Client, LocalCluster, as_completed
 from distributed.diagnostics.plugin import WorkerPlugin
 
-from floating_bridge_twin.analysis.backends import (Backend, progress_bar, runtime_identity,
-                                                    warm_up_worker, worker_info)
+from floating_bridge_twin.analysis.backend_base import (Backend, progress_bar, runtime_identity,
+                                                        warm_up_worker, worker_info)
 from floating_bridge_twin.core.errors import BackendError
 
 __all__ = ['DaskBackend', 'WorkerSetup']
