@@ -442,7 +442,7 @@ def test_foxglove_and_rerun_live_views(tmp_path):
 def test_managed_flag_is_taken_before_ros_args_only():
     """``twin --managed`` selects the managed node and is removed from the arguments rclpy
     sees; after ``--ros-args`` it is left to rclpy (a ROS argument, not ours)."""
-    from floating_bridge_twin.ros.node import _pop_flag
+    from floating_bridge_twin.ros.run_node import _pop_flag
     argv = ['twin', '--managed', '--ros-args', '-p', 'rate_hz:=50.0']
     assert _pop_flag(argv, '--managed') and argv == ['twin', '--ros-args', '-p', 'rate_hz:=50.0']
     argv = ['twin', '--ros-args', '--managed']

@@ -90,7 +90,7 @@ def twin_main(argv: list[str] | None = None) -> int:
         return 0
 
     def run(a):
-        from floating_bridge_twin.ros.node import main
+        from floating_bridge_twin.ros.run_node import main
         return main(a)
     return _guarded(run, argv)
 

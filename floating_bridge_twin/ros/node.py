@@ -15,7 +15,8 @@ subscriptions, recording, live views), :meth:`~TwinNode.activate_twin` (the time
 :meth:`~TwinNode.deactivate_twin` and :meth:`~TwinNode.cleanup_twin`: the plain node
 (the default) runs the first two in its constructor; the managed node
 (:mod:`floating_bridge_twin.ros.lifecycle`, ``twin --managed``) runs each on its
-lifecycle transition. Services (``~/reset``): :mod:`floating_bridge_twin.ros.services`.
+lifecycle transition; :mod:`floating_bridge_twin.ros.run_node` runs either in the ``twin``
+process. Services (``~/reset``): :mod:`floating_bridge_twin.ros.services`.
 Statuses are named ``<node name>: <task>`` with ``hardware_id`` = ``frame_id``.
 """
 
@@ -25,12 +26,9 @@ import gc
 import math
 import sys
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseArray
 from rcl_interfaces.msg import SetParametersResult
-from rclpy._rclpy_pybind11 import RCLError
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Imu
@@ -39,7 +37,7 @@ from visualization_msgs.msg import MarkerArray
 
 from floating_bridge_twin import __version__
 from floating_bridge_twin.core.config import config_dir
-from floating_bridge_twin.core.errors import BridgeTwinError, InputError
+from floating_bridge_twin.core.errors import InputError
 from floating_bridge_twin.core.model import BridgeModel
 from floating_bridge_twin.io.bag_input import read_vehicle_bag
 from floating_bridge_twin.io.contract import (OUTPUTS, SENSOR_INPUTS, SENSOR_QOS,
@@ -390,57 +388,3 @@ class TwinNode(Node):
         if rt is not None:
             rt.close()
         return super().destroy_node()
-
-
-def main(argv=None) -> int:
-    """Entry point: ``twin [--ros-args ...]`` (argv[0] is the program name)."""
-    argv = list(sys.argv if argv is None else argv)
-    managed = _pop_flag(argv, '--managed')     # before --ros-args: the lifecycle node
-    # rclpy.init installs SIGINT and SIGTERM handlers (SignalHandlerOptions.ALL): either
-    # shuts the context down, spin raises ExternalShutdownException and the recorder is
-    # finished in destroy_node.
-    node = None
-    try:
-        with rclpy.init(args=argv):
-            try:
-                if managed:
-                    from floating_bridge_twin.ros.lifecycle import ManagedTwinNode
-                    node = ManagedTwinNode()
-                else:
-                    node = TwinNode()
-            except BridgeTwinError as err:
-                print(f'twin: error: {err}', file=sys.stderr)
-                return 2
-            try:
-                rclpy.spin(node)
-            except RCLError:
-                # A signal shut the context down while a callback was publishing: a
-                # clean stop, not a failure (a live context means a real error).
-                if node.context.ok():
-                    raise
-            finally:
-                node.destroy_node()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        if node is not None:
-            node.finish_recording()
-    except RCLError as err:
-        if node is not None:
-            raise
-        # rcl refused to start (e.g. ROS_SECURITY_STRATEGY=Enforce without the enclave's
-        # keys, a bad --ros-args): one line, no traceback.
-        print(f'twin: error: ROS 2 could not start: {err}', file=sys.stderr)
-        return 2
-    return 0
-
-
-def _pop_flag(argv: list, flag: str) -> bool:
-    """Remove ``flag`` from ``argv`` if it comes before ``--ros-args``; whether it did."""
-    end = argv.index('--ros-args') if '--ros-args' in argv else len(argv)
-    if flag in argv[1:end]:
-        argv.remove(flag)
-        return True
-    return False
-
-
-if __name__ == '__main__':  # pragma: no cover
-    sys.exit(main())
