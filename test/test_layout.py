@@ -168,6 +168,110 @@ def test_the_scanner_sees_local_relative_and_package_imports():
     assert 'rclpy.node' in names
 
 
+def _module_name(path: Path) -> str:
+    """Dotted name of a module of the package (a package: its ``__init__``'s)."""
+    parts = ('floating_bridge_twin',) + path.relative_to(PKG).with_suffix('').parts
+    return '.'.join(parts[:-1] if parts[-1] == '__init__' else parts)
+
+
+def _module_edges(source: str, name: str, is_package: bool, modules) -> set[tuple[str, int]]:
+    """(imported module, line) of every import of another module of ``modules`` in
+    ``source`` (the module ``name``), at any depth: ``from a.b import c`` counts as an
+    import of ``a.b.c`` where that is a module, else of ``a.b``; relative imports are
+    resolved. A function-level import counts: it is still a dependency, only later."""
+    package = name if is_package else name.rpartition('.')[0]
+    out = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            out.update((a.name, node.lineno) for a in node.names if a.name in modules)
+        elif isinstance(node, ast.ImportFrom):
+            mod = node.module or ''
+            if node.level:
+                parts = package.split('.')
+                mod = '.'.join(parts[:len(parts) - node.level + 1] + ([mod] if mod else []))
+            for a in node.names:
+                sub = f'{mod}.{a.name}'
+                if sub in modules:
+                    out.add((sub, node.lineno))
+                elif mod in modules:
+                    out.add((mod, node.lineno))
+    return {(m, line) for m, line in out if m != name}
+
+
+def _import_cycles(graph: dict) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan) of ``graph``
+    (module -> {(imported module, line)}): each is a set of modules that import each
+    other in a circle."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w, _ in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def _package_graph() -> dict:
+    paths = {_module_name(p): p for p in _modules()}
+    return {n: _module_edges(p.read_text(), n, p.name == '__init__.py', paths)
+            for n, p in paths.items()}
+
+
+def test_no_import_cycle_between_modules():
+    """No two modules of the package import each other, directly or round a longer
+    circle, counting every import statement (function-level too: a lazy import that only
+    hides a circle is still one). Each circle found is listed with the import lines
+    that close it."""
+    graph = _package_graph()
+    assert len(graph) > 100 and any(graph.values())          # the scan sees the package
+    cycles = _import_cycles(graph)
+    assert not cycles, '\n'.join(
+        ' <-> '.join(c) + ': ' + ', '.join(f'{v}:{line} imports {w}' for v in c
+                                           for w, line in sorted(graph[v]) if w in c)
+        for c in cycles)
+
+
+def test_the_cycle_scanner_finds_direct_long_and_lazy_cycles():
+    """The cycle scan finds a two-module circle closed by a function-level import, a
+    three-module circle of ``from pkg import module`` and relative imports, and none in
+    a chain that only goes one way."""
+    mods = {'floating_bridge_twin.x', 'floating_bridge_twin.x.a', 'floating_bridge_twin.x.b',
+            'floating_bridge_twin.x.c', 'floating_bridge_twin.x.d'}
+    src = {'a': 'from floating_bridge_twin.x import b\n',
+           'b': 'def f():\n    from floating_bridge_twin.x.a import g\n',
+           'c': 'from . import d\n',
+           'd': 'import floating_bridge_twin.x.a\n'}
+    graph = {f'floating_bridge_twin.x.{k}': _module_edges(v, f'floating_bridge_twin.x.{k}',
+                                                          False, mods)
+             for k, v in src.items()}
+    graph['floating_bridge_twin.x'] = set()
+    assert _import_cycles(graph) == [['floating_bridge_twin.x.a', 'floating_bridge_twin.x.b']]
+    graph['floating_bridge_twin.x.a'].add(('floating_bridge_twin.x.c', 1))
+    assert _import_cycles(graph) == [[f'floating_bridge_twin.x.{k}' for k in 'abcd']]
+    graph['floating_bridge_twin.x.b'] = set()
+    graph['floating_bridge_twin.x.d'] = set()
+    assert _import_cycles(graph) == []
+
+
 def test_importing_the_reference_engine_does_not_import_numba():
     """A fresh interpreter that imports core.engines.reference and takes one reference step
     through the ``core.engines.step`` dispatch has not imported numba (nor the fast
