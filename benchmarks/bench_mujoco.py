@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from mujoco_model import MujocoBridge  # noqa: E402
 
-from floating_bridge_twin.core.engines import fast as fast_step  # noqa: E402
+from floating_bridge_twin.core.engines import fast as fast_step, warm  # noqa: E402
 from floating_bridge_twin.core.engines import step  # noqa: E402
 from floating_bridge_twin.core.model import BridgeModel  # noqa: E402
 from floating_bridge_twin.core.state import equilibrium_state, node_displacements  # noqa: E402
@@ -76,7 +76,7 @@ def main() -> None:
     f = 0.1 if args.quick else 1.0
     print(f'machine: {platform.machine()} python {platform.python_version()} numpy '
           f'{np.__version__} mujoco {mujoco.__version__}')
-    fast_step.warm_up()
+    warm.warm_up()
     print(f'same-model check (no added mass, moving force, 2 s): max node height '
           f'difference twin - MuJoCo = {check_same_model():.2e} m')
     print('| N | twin us/step | mj dense us/step | mj dense + loads us/step | mj sparse us/step '

@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from floating_bridge_twin.core.engines import fast as fast_step
+from floating_bridge_twin.core.engines import fast as fast_step, warm
 from floating_bridge_twin.core.engines import step
 from floating_bridge_twin.core.model import BridgeModel
 from floating_bridge_twin.core.state import equilibrium_state
@@ -89,7 +89,7 @@ def main() -> None:
     print(f'machine: {platform.machine()} {platform.processor() or ""} python '
           f'{platform.python_version()} numpy {np.__version__}')
     t0 = time.perf_counter()
-    fast_step.warm_up()
+    warm.warm_up()
     print(f'numba warm-up (compile or cache load): {time.perf_counter() - t0:.2f} s')
     for name in ('50t', 'stops', 'all'):
         print(f'\nscenario {name}')

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from floating_bridge_twin.core.engines import fast_qp, fast_sweep
-from floating_bridge_twin.core.engines import fast as fs
+from floating_bridge_twin.core.engines import fast as fs, warm
 from floating_bridge_twin.core import engines as integrator
 from floating_bridge_twin.core.dynamics import VehicleLoad, assemble
 from floating_bridge_twin.core.errors import ConfigError, InputError, NumericalError
@@ -36,7 +36,7 @@ EPS = np.finfo(float).eps
 
 @pytest.fixture(scope='module', autouse=True)
 def _compiled():
-    fs.warm_up()
+    warm.warm_up()
 
 
 VARIANTS = [
