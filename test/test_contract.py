@@ -91,6 +91,117 @@ def test_no_other_module_spells_the_contract():
     assert not offenders, offenders
 
 
+#: Where the node's published key/values are built: (module under the package, function
+#: name) -> what they go into (a diagnostics task of contract.DIAGNOSTICS_KEYS, or
+#: 'warning' for contract.WARNING_KEYS).
+KEY_BUILDERS = {
+    ('runtime/health.py', 'node_health'): 'node health',
+    ('runtime/recording_sink.py', 'health_values'): 'node health',
+    ('runtime/sensor_fusion.py', 'health'): 'node health',
+    ('runtime/twin.py', 'reset'): 'reset',
+    ('runtime/twin.py', '_on_numerical_error'): 'numerical health',
+    ('runtime/sensor_fusion.py', '_report'): 'sensor fusion',
+    ('ros/convert.py', 'wave_warning_msg'): 'warning',
+    ('ros/convert.py', 'mark_stale'): 'warning',
+    ('runtime/crossing_monitor.py', '_class_keys'): 'warning',
+    ('runtime/advisor.py', 'keys'): 'warning',
+    ('runtime/convoy_advice.py', 'keys'): 'warning',
+    ('runtime/sensor_fusion.py', 'warning_keys'): 'warning',
+}
+
+
+def _pattern(node) -> str | None:
+    """A key as text: a string literal as it is, an f-string with ``<>`` for each field."""
+    if isinstance(node, ast.Constant) and isinstance(node.value, str):
+        return node.value
+    if isinstance(node, ast.JoinedStr):
+        return ''.join(v.value if isinstance(v, ast.Constant) else '<>' for v in node.values)
+    return None
+
+
+def _keys_built(fn) -> set:
+    """The keys a function builds: the first item of each (key, value) pair, the keys of
+    its dict literals, ``_kv(key, ...)`` and ``KeyValue(key=...)``; tuples compared
+    against (``x in ('a', 'b')``) are not pairs."""
+    skip = {id(n) for c in ast.walk(fn) if isinstance(c, ast.Compare)
+            for sub in c.comparators for n in ast.walk(sub)}
+    out = set()
+    for n in ast.walk(fn):
+        if id(n) in skip:
+            continue
+        if isinstance(n, ast.Tuple) and len(n.elts) == 2:
+            out.add(_pattern(n.elts[0]))
+        elif isinstance(n, ast.Dict):
+            out.update(_pattern(k) for k in n.keys if k is not None)
+        elif isinstance(n, ast.Call):
+            name = getattr(n.func, 'id', getattr(n.func, 'attr', ''))
+            if name == '_kv' and n.args:
+                out.add(_pattern(n.args[0]))
+            out.update(_pattern(k.value) for k in n.keywords
+                       if name == 'KeyValue' and k.arg == 'key')
+    return out - {None}
+
+
+def _function(rel: str, name: str):
+    tree = ast.parse((ROOT / 'floating_bridge_twin' / rel).read_text())
+    fns = [n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef) and n.name == name]
+    assert len(fns) == 1, f'{rel}: {len(fns)} functions named {name}'
+    return fns[0]
+
+
+def _norm(keys) -> set:
+    return {re.sub(r'<[^>]*>', '<>', k) for k in keys}
+
+
+def test_published_keys_are_the_contract_keys():
+    """The keys the node's publishing code builds (statically: every (key, value) pair,
+    dict key and KeyValue of the builders in KEY_BUILDERS) are exactly, per diagnostics
+    task and for the wave warning, contract.DIAGNOSTICS_KEYS / WARNING_KEYS: a key added
+    to the code but not the contract fails here (``sensor_forecast_water`` did), and so
+    does a contract key no code builds any more."""
+    built = {}
+    for (rel, name), target in KEY_BUILDERS.items():
+        built.setdefault(target, set()).update(_keys_built(_function(rel, name)))
+    want = {**{k: _norm(v) for k, v in contract.DIAGNOSTICS_KEYS.items()},
+            'warning': _norm(contract.WARNING_KEYS)}
+    for target in want:
+        assert built[target] == want[target], (
+            f'{target}: built, not in the contract: {sorted(built[target] - want[target])}; '
+            f'in the contract, not built: {sorted(want[target] - built[target])}')
+    assert len(want['node health']) > 40 and len(want['warning']) > 40
+
+
+def test_every_status_task_is_in_the_contract():
+    """Every Status the twin builds (``Status('<task>', ...)`` anywhere in runtime/) has
+    its task in contract.DIAGNOSTICS_KEYS and a builder in KEY_BUILDERS, so a new status
+    cannot publish keys the contract test does not see."""
+    tasks = set()
+    for f in (ROOT / 'floating_bridge_twin' / 'runtime').rglob('*.py'):
+        for n in ast.walk(ast.parse(f.read_text())):
+            if isinstance(n, ast.Call) and getattr(n.func, 'id', '') == 'Status' and n.args:
+                tasks.add(_pattern(n.args[0]))
+    assert tasks == set(contract.DIAGNOSTICS_KEYS) == \
+        {t for t in KEY_BUILDERS.values() if t != 'warning'}, tasks
+
+
+def test_topic_meanings_name_every_key_and_marker_namespace():
+    """The diagnostics and wave-warning meanings (so topics.yaml and the README table)
+    name every contract key in backticks, and the markers' meaning every namespace the
+    conversion (ros/convert.py) gives a marker."""
+    for topic, keys in ((contract.TOPIC_DIAG,
+                         {k for v in contract.DIAGNOSTICS_KEYS.values() for k in v}),
+                        (contract.TOPIC_WARNING, set(contract.WARNING_KEYS))):
+        text = contract.TOPICS[topic].meaning
+        missing = sorted(k for k in keys if f'`{k}`' not in text)
+        assert not missing, f'{topic} meaning lacks {missing}'
+    tree = ast.parse((ROOT / 'floating_bridge_twin' / 'ros' / 'convert.py').read_text())
+    ns = {k.value.value for n in ast.walk(tree) if isinstance(n, ast.Call)
+          and getattr(n.func, 'id', '') == 'Marker' for k in n.keywords if k.arg == 'ns'}
+    assert ns == set(contract.MARKER_NAMESPACES), ns
+    text = contract.TOPICS[contract.TOPIC_MARKERS].meaning
+    assert all(f"'{n}'" in text for n in contract.MARKER_NAMESPACES), text
+
+
 rclpy = pytest.importorskip('rclpy')
 
 

@@ -17,7 +17,8 @@ __all__ = ['FRAME_ID', 'INPUT_DEPTH', 'OUTPUT_DEPTH', 'Qos', 'Topic', 'TOPICS', 
            'OUTPUTS', 'VEHICLE_INPUTS', 'TOPIC_TYPES', 'TOPIC_SPEED', 'TOPIC_POSITION',
            'TOPIC_MASS', 'TOPIC_CLOCK', 'TOPIC_POSES', 'TOPIC_DISP', 'TOPIC_MARKERS',
            'TOPIC_WARNING', 'TOPIC_ADVISED', 'TOPIC_DIAG', 'TOPIC_VEHICLES', 'VEHICLES_FIELDS',
-           'TOPIC_CONVOY_ADVISED', 'TOPIC_DISP_STD',
+           'TOPIC_CONVOY_ADVISED', 'TOPIC_DISP_STD', 'DIAGNOSTICS_KEYS', 'WARNING_KEYS',
+           'MARKER_NAMESPACES',
            'Service', 'SERVICES', 'SERVICE_RESET', 'SERVICE_GET_STATE', 'SERVICE_CHANGE_STATE',
            'topics_yaml', 'readme_table', 'services_table']
 __all__ += ['TOPIC_IMU', 'TOPIC_GNSS', 'SENSOR_INPUTS', 'SENSOR_TYPES', 'SENSOR_QOS',
@@ -141,24 +142,28 @@ OUTPUTS = (
           Qos(1, durability='transient_local'), FRAME_ID,
           'markers_hz and on every level change',
           'level OK/WARN/ERROR/STALE from the crossing class (normal OK, caution and risk '
-          'WARN, halt ERROR), message (why), key/values with units in their names '
-          '(`crossing_class`, `class_quantity`, `dynamic_excess_ahead_m`, '
-          '`max_grade_percent`, `min_freeboard_m`, `min_keel_depth_m`, `hinge_impact_rad_s`, '
-          '`doctrine_spacing_m`, `vehicles`, `accumulation_level`, '
-          '`accumulation_m`, `accumulation_x_m`, `accumulation_ahead_m`, '
-          '`deck_grade_percent`, `pontoons_emerged`, `pontoons_awash`, `hinges_at_stops`, '
-          '`vehicle_x_m`, `max_grade_ahead_percent`, `wave_speed_ratio`, '
-          '`advised_speed_m_s`, `predicted_accumulation_m`, `advice_feasible`, '
-          '`advice_class`, `advice_reason`, `advice_age_s`; with a live convoy: '
+          'WARN, halt ERROR), message (why), key/values with units in their names: the '
+          'detector\'s `level`, `accumulation_m`, `accumulation_x_m`, `accumulation_node`, '
+          '`accumulation_ahead_m`, `deck_grade_percent`, '
+          '`pontoons_emerged`, `pontoons_awash`, `hinges_at_stops`, `vehicle_x_m`, '
+          '`lookahead_m`, `max_grade_ahead_percent`, `wave_speed_ratio`; the crossing class '
+          '`crossing_class`, `class_quantity`, `accumulation_level`, `dynamic_excess_ahead_m`, '
+          '`max_grade_percent`, '
+          '`min_freeboard_m`, `min_keel_depth_m`, `hinge_impact_rad_s`, `static_table_ready`, '
+          '`doctrine_spacing_m`, `vehicles`; the speed advice `advice_available`, '
+          '`advised_speed_m_s`, `predicted_accumulation_m`, `predicted_at_advised_m`, '
+          '`prediction_horizon_s`, `advice_floor_m_s`, `advice_feasible`, `advice_class`, '
+          '`advice_reason`, `advice_age_s`; with a live convoy: '
           '`convoy_spacing_m` (its smallest front-to-front gap), `convoy_advice_available`, '
           'then `convoy_column_speed_m_s`, `convoy_min_spacing_m` (the smallest spacing '
           'that keeps the column normal at the column speed; nan: none tried does), '
           '`convoy_spacing_class` (the class at the column\'s own spacing), '
-          '`convoy_advice_reason`); with pontoon sensors: `probability_exceed_warn` (the '
+          '`convoy_advice_reason`; with pontoon sensors: `probability_exceed_warn` (the '
           'fraction of ensemble members whose uplift ahead reaches `warn_accumulation_m`), '
           '`mass_estimate_kg`, `mass_std_kg` (the vehicle mass estimated from the sensors; '
-          'nan while no posterior is used), `posterior_used`; transient-local: a late '
-          'subscriber gets the current one'),
+          'nan while no posterior is used), `posterior_used`; when STALE, `stale_inputs` '
+          '(the topics) and `assessed_level` (the level the detector assessed); '
+          'transient-local: a late subscriber gets the current one'),
     Topic(TOPIC_ADVISED, 'std_msgs/msg/Float64', 'out', _OUT, '',
           'with bridge/wave_warning, once computed',
           'm/s: the highest speed, down to a floor of 1 m/s, predicted over 3 s to keep the '
@@ -171,19 +176,83 @@ OUTPUTS = (
           'composition in a child '
           'process); the column drives at the smallest'),
     Topic(TOPIC_DIAG, 'diagnostic_msgs/msg/DiagnosticArray', 'out', _OUT, FRAME_ID, '1 Hz',
-          'node health: `step_time_us`, `tick_time_max_us`, `tick_time_p50_us` / '
-          '`tick_time_p99_us` (last 1000 ticks), `ticks`, `overruns` (ticks longer than the '
-          'period, plus ticks that dropped steps), `dropped_steps`, `dropped_s`, '
-          '`late_ticks` (ticks that ended more than a period behind the clock), `lag_ms` / '
-          '`max_lag_ms`, input ages (s) and rejected counts, `numerical_errors`, '
-          'recording state; with pontoon sensors: `sensor_fusion` (off, waiting, running '
-          'inline / in a process), `nis`, `nis_dof`, `nis_per_dof` (normalised innovation '
-          'squared of the last analysis, and over all), `sensors_excluded` (stale, dead, '
-          'gated), `posterior_lag_s`, `imu_received`, `sensor_rejected_<reason>`, '
-          '`last_sensor_rejection`; a model the filter refuses: one ERROR status '
-          '`<node>: sensor fusion` naming why, then open loop'),
+          '`<node>: node health`: `step_time_us`, `tick_time_max_us`, `tick_time_p50_us` / '
+          '`tick_time_p99_us` (last 1000 ticks), `ticks`, `steps`, `sim_time_s`, `overruns` '
+          '(ticks longer than the period, plus ticks that dropped steps), `dropped_steps`, '
+          '`dropped_s`, `late_ticks` (ticks that ended more than a period behind the clock), '
+          '`lag_ms` / `max_lag_ms`, `clock_jumps_back`, `resets`; per vehicle input '
+          '`<topic>_age_s` (s since its last message) and `<topic>_rejected`, by reason '
+          '`<topic>_rejected_<reason>`, `last_rejection`; `numerical_errors`, '
+          '`last_numerical_error`; `advice_process` (off, running, stopped), '
+          '`advice_completed`, `advice_errors`, `last_advice_error`; recording state '
+          '`recording` (path), `recording_files`, `recording_queue`, `recording_dropped`, '
+          '`recording_failed`; with pontoon sensors: `sensor_fusion` (off, waiting, running '
+          'inline / in a process), `sensor_members`, `sensor_forecast_water` (the water the '
+          'members step), `imu_received`, `gnss_received`, `sensor_messages_rejected`, '
+          '`sensor_rejected_<reason>`, `last_sensor_rejection`, '
+          '`sensor_messages_late_in_filter`, `sensor_messages_dropped_behind`, '
+          '`posterior_lag_s`, `assimilation_busy_s`, `sensor_fusion_reason` (why it is off), '
+          '`nis`, `nis_dof`, `nis_per_dof` (normalised innovation squared of the last '
+          'analysis, and over all), `analyses`, `mass_estimate_kg`, `mass_std_kg`, '
+          '`sensors_excluded` (stale, dead, gated). After the reset service, '
+          '`<node>: reset`: `resets`, `t_s`, `steps`, `vehicle_x_m`, `clock_ns`; after a '
+          'numerical error, `<node>: numerical health` (ERROR, the state that failed; the '
+          'twin restarts): `t_s`, `steps`, `vehicle_x_m`, `vehicle_speed_m_s`, '
+          '`vehicle_mass_kg`, `q`, `dq`; a model the filter refuses: one ERROR '
+          '`<node>: sensor fusion` with `sensor_fusion` (off) and `reason`, then open loop'),
 )
 TOPICS = {t.name: t for t in INPUTS + OUTPUTS}
+
+#: The key/values of each status the node publishes on ``diagnostics``, by its task (the
+#: status is named ``<node name>: <task>``); ``<topic>`` stands for a vehicle input
+#: (``vehicle/speed`` ...), ``<reason>`` for a rejection reason; units in the keys.
+#: ``test/test_contract.py`` holds these equal to the keys the publishing code builds
+#: and to the keys the topic's meaning names.
+DIAGNOSTICS_KEYS = {
+    'node health': (
+        '<topic>_age_s', '<topic>_rejected', 'step_time_us', 'tick_time_max_us',
+        'tick_time_p50_us', 'tick_time_p99_us', 'ticks', 'overruns', 'dropped_steps',
+        'late_ticks', 'lag_ms', 'max_lag_ms', 'steps', 'sim_time_s', 'dropped_s',
+        'numerical_errors', 'clock_jumps_back', 'resets', '<topic>_rejected_<reason>',
+        'last_rejection', 'last_numerical_error', 'recording', 'recording_files',
+        'recording_queue', 'recording_dropped', 'advice_process', 'advice_completed',
+        'advice_errors', 'last_advice_error', 'recording_failed',
+        # with pontoon sensors (runtime/sensor_fusion.py)
+        'sensor_fusion', 'sensor_members', 'imu_received', 'gnss_received',
+        'sensor_messages_rejected', 'sensor_messages_late_in_filter',
+        'sensor_messages_dropped_behind', 'posterior_lag_s', 'assimilation_busy_s',
+        'sensor_forecast_water', 'sensor_rejected_<reason>', 'sensor_fusion_reason', 'nis',
+        'nis_dof', 'nis_per_dof', 'analyses', 'mass_estimate_kg', 'mass_std_kg',
+        'sensors_excluded', 'last_sensor_rejection'),
+    'reset': ('resets', 't_s', 'steps', 'vehicle_x_m', 'clock_ns'),
+    'numerical health': ('t_s', 'steps', 'vehicle_x_m', 'vehicle_speed_m_s', 'vehicle_mass_kg',
+                         'q', 'dq'),
+    'sensor fusion': ('sensor_fusion', 'reason'),
+}
+#: The key/values of the wave warning (``bridge/wave_warning``): the detector's, the
+#: crossing class's, the speed advice's, a live convoy's, the sensors' posterior's, and
+#: when STALE ``stale_inputs`` / ``assessed_level``; units in the keys.
+WARNING_KEYS = (
+    'level', 'accumulation_m', 'accumulation_x_m', 'accumulation_node', 'accumulation_ahead_m',
+    'deck_grade_percent', 'hinges_at_stops', 'pontoons_emerged', 'pontoons_awash',
+    'vehicle_x_m', 'lookahead_m', 'max_grade_ahead_percent', 'wave_speed_ratio',
+    'advised_speed_m_s', 'stale_inputs', 'assessed_level',
+    # the crossing class (runtime/crossing_monitor.py)
+    'crossing_class', 'class_quantity', 'accumulation_level', 'dynamic_excess_ahead_m',
+    'max_grade_percent', 'min_freeboard_m', 'min_keel_depth_m', 'hinge_impact_rad_s',
+    'static_table_ready', 'doctrine_spacing_m', 'vehicles',
+    # the speed advice (runtime/advisor.py)
+    'advice_available', 'advice_feasible', 'advice_age_s', 'predicted_accumulation_m',
+    'predicted_at_advised_m', 'prediction_horizon_s', 'advice_floor_m_s', 'advice_class',
+    'advice_reason',
+    # a live convoy (runtime/convoy_advice.py)
+    'convoy_spacing_m', 'convoy_advice_available', 'convoy_column_speed_m_s',
+    'convoy_min_spacing_m', 'convoy_spacing_class', 'convoy_advice_reason',
+    # pontoon sensors (runtime/sensor_fusion.py)
+    'probability_exceed_warn', 'mass_estimate_kg', 'mass_std_kg', 'posterior_used')
+#: ``ns`` of the markers on ``bridge/markers``.
+MARKER_NAMESPACES = ('pontoons', 'water', 'vehicle')
+
 
 
 @dataclass(frozen=True)
