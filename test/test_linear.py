@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from floating_bridge_twin.analysis import linear
+from floating_bridge_twin.analysis import linear, linear_model
 from floating_bridge_twin.cli.main import main
 from floating_bridge_twin.core.model import BridgeModel
 
@@ -36,7 +36,7 @@ def test_linear_matrices_symmetric_and_heave_stiffness():
     for i in range(n):
         e = np.zeros(n)
         e[i] = 1e-6
-        K[:, i] = -(linear._rhs(m, q0 + e, np.zeros(n)) - linear._rhs(m, q0 - e, np.zeros(n))) / 2e-6
+        K[:, i] = -(linear_model._rhs(m, q0 + e, np.zeros(n)) - linear_model._rhs(m, q0 - e, np.zeros(n))) / 2e-6
     assert np.max(np.abs(K - K.T)) < 1e-5 * np.max(np.abs(K))
     assert K[0, 0] == pytest.approx(5 * m.heave_stiffness, rel=1e-7)
 
