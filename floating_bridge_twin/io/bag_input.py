@@ -34,6 +34,7 @@ from floating_bridge_twin.core.errors import BagError, InputError
 from floating_bridge_twin.io.contract import FRAME_ID as POSITION_FRAME_ID
 from floating_bridge_twin.io.contract import TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED, TOPIC_TYPES
 from floating_bridge_twin.io.mcap_read import Decoders, McapScan
+from floating_bridge_twin.io.vehicle_profiles import check_finite
 
 __all__ = [
     'InputEvent', 'PositionSeries', 'ScalarSeries', 'VehicleEstimate',
@@ -366,16 +367,6 @@ class TrackResult(NamedTuple):
     has_position: np.ndarray
 
 
-def _check_finite(name: str, value: float, unit: str) -> float:
-    try:
-        out = float(value)
-    except (TypeError, ValueError) as err:
-        raise InputError(f'{name} must be a number ({unit}), got {value!r}') from err
-    if not math.isfinite(out):
-        raise InputError(f'{name} must be finite ({unit}), got {value!r}')
-    return out
-
-
 def _check_ns(name: str, value: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise InputError(f'{name} must be an integer time in ns, got {value!r}')
@@ -405,11 +396,11 @@ class VehicleTracker:
     """
 
     def __init__(self, *, default_mass_kg: float, initial_speed_m_s: float = 0.0) -> None:
-        m = _check_finite('default_mass_kg', default_mass_kg, 'kg')
+        m = check_finite('default_mass_kg', default_mass_kg, 'kg')
         if m <= 0.0:
             raise InputError(f'default_mass_kg must be > 0 kg, got {default_mass_kg!r}')
         self.default_mass_kg = m
-        self._v = _check_finite('initial_speed_m_s', initial_speed_m_s, 'm/s')
+        self._v = check_finite('initial_speed_m_s', initial_speed_m_s, 'm/s')
         self._m = m
         self._x_a: float | None = None
         self._t_a: int | None = None
@@ -421,7 +412,7 @@ class VehicleTracker:
     def update_speed(self, t_ns: int, speed_m_s: float) -> None:
         """New speed (m/s) received at ``t_ns``."""
         t = _check_ns('t_ns', t_ns)
-        v = _check_finite('speed_m_s', speed_m_s, 'm/s')
+        v = check_finite('speed_m_s', speed_m_s, 'm/s')
         if self._x_a is not None and self._t_a is not None and t > self._t_a:
             self._x_a += self._v * (t - self._t_a) * 1e-9
             self._t_a = t
@@ -431,7 +422,7 @@ class VehicleTracker:
     def update_position(self, stamp_ns: int, x_m: float) -> None:
         """Position fix ``x_m`` (m along the deck) measured at ``stamp_ns``."""
         s = _check_ns('stamp_ns', stamp_ns)
-        x = _check_finite('x_m', x_m, 'm')
+        x = check_finite('x_m', x_m, 'm')
         self.n_events += 1
         if self._last_fix_ns is not None and s < self._last_fix_ns:
             self.n_stale_fixes += 1
@@ -441,7 +432,7 @@ class VehicleTracker:
     def update_mass(self, t_ns: int, mass_kg: float) -> None:
         """New vehicle mass (kg, > 0) received at ``t_ns``."""
         _check_ns('t_ns', t_ns)
-        m = _check_finite('mass_kg', mass_kg, 'kg')
+        m = check_finite('mass_kg', mass_kg, 'kg')
         if m <= 0.0:
             raise InputError(f'mass_kg must be > 0 kg, got {mass_kg!r}')
         self._m = m

@@ -31,7 +31,7 @@ from floating_bridge_twin.core.errors import InputError
 from floating_bridge_twin.io.contract import TOPIC_MASS, TOPIC_POSITION, TOPIC_SPEED
 
 __all__ = ['DEFAULT_BRIDGE_LENGTH_M', 'VehicleProfile', 'constant_speed', 'realistic_crossing',
-           'SensorSeries', 'SensorMessage', 'SensorMessages', 'sample_sensors']
+           'SensorSeries', 'SensorMessage', 'SensorMessages', 'sample_sensors', 'check_finite']
 
 #: Default bridge: 15 ribbon pontoons x 6.7 m.
 DEFAULT_BRIDGE_LENGTH_M = 15 * 6.7
@@ -52,11 +52,13 @@ def _finite_positive(name: str, value: float, unit: str, *, allow_zero: bool = F
     return out
 
 
-def _finite(name: str, value: float, unit: str) -> float:
+def check_finite(name: str, value: float, unit: str) -> float:
+    """``value`` as a finite float; else InputError naming ``name``, the value and ``unit``
+    (the check of every number the vehicle inputs take, here and in :mod:`bag_input`)."""
     try:
         out = float(value)
     except (TypeError, ValueError) as err:
-        raise InputError(f'{name} must be a number in {unit}, got {value!r}') from err
+        raise InputError(f'{name} must be a number ({unit}), got {value!r}') from err
     if not math.isfinite(out):
         raise InputError(f'{name} must be finite ({unit}), got {value!r}')
     return out
@@ -150,7 +152,7 @@ class VehicleProfile:
         v = _frozen_array('v_m_s', v_m_s, 'm/s')
         if v.shape != t.shape:
             raise InputError(f'v_m_s {v.shape} must have the shape of t_s {t.shape}')
-        x = _integrate_speed(t, v, _finite('x0_m', x0_m, 'm'))
+        x = _integrate_speed(t, v, check_finite('x0_m', x0_m, 'm'))
         return cls(t, x, v, mass_kg, name, description, params or {})
 
     @property
@@ -184,7 +186,7 @@ class VehicleProfile:
 
     def time_at_position(self, x_m: float) -> float:
         """First time the vehicle reaches ``x_m`` (m); InputError if never."""
-        xq = _finite('x_m', x_m, 'm')
+        xq = check_finite('x_m', x_m, 'm')
         if xq < self.x_m[0] or xq > self.x_m[-1]:
             raise InputError(
                 f'x_m={xq!r} m is outside the profile range '
@@ -258,8 +260,8 @@ def constant_speed(speed_m_s: float, mass_kg: float, *, start_x_m: float, end_x_
     """
     v = _finite_positive('speed_m_s', speed_m_s, 'm/s')
     m = _finite_positive('mass_kg', mass_kg, 'kg')
-    x0 = _finite('start_x_m', start_x_m, 'm')
-    x1 = _finite('end_x_m', end_x_m, 'm')
+    x0 = check_finite('start_x_m', start_x_m, 'm')
+    x1 = check_finite('end_x_m', end_x_m, 'm')
     dt = _finite_positive('dt_s', dt_s, 's')
     if x1 <= x0:
         raise InputError(f'end_x_m={x1!r} m must be greater than start_x_m={x0!r} m')
@@ -302,12 +304,12 @@ def realistic_crossing(mass_kg: float = 50_000.0, *,
     """
     m = _finite_positive('mass_kg', mass_kg, 'kg')
     length = _finite_positive('bridge_length_m', bridge_length_m, 'm')
-    x0 = _finite('start_x_m', start_x_m, 'm')
+    x0 = check_finite('start_x_m', start_x_m, 'm')
     va = _finite_positive('approach_speed_m_s', approach_speed_m_s, 'm/s')
     vc = _finite_positive('cruise_speed_m_s', cruise_speed_m_s, 'm/s')
     acc = _finite_positive('accel_m_s2', accel_m_s2, 'm/s^2')
     dec = _finite_positive('decel_m_s2', decel_m_s2, 'm/s^2')
-    xs = _finite('stop_x_m', stop_x_m, 'm')
+    xs = check_finite('stop_x_m', stop_x_m, 'm')
     t_stop = _finite_positive('stop_duration_s', stop_duration_s, 's', allow_zero=True)
     ve = vc if exit_speed_m_s is None else _finite_positive(
         'exit_speed_m_s', exit_speed_m_s, 'm/s')
