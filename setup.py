@@ -27,6 +27,7 @@ INSTALL_REQUIRES = [
     'rosbags>=0.10,<1',
     'rerun-sdk>=0.41,<1',
     'tqdm>=4.66,<5',
+    'threadpoolctl>=3.1,<4',           # one BLAS thread for the bem realisation's fit (core/radiation)
     'dask>=2024.8',                    # analysis/dask_backend (sweeps on a cluster)
     'distributed>=2024.8',
     'ros-rclpy[fastrtps]~=9.1.2',

@@ -60,7 +60,7 @@ NO_ROSDEP_KEY = {'mcap', 'zstandard', 'rerun-sdk', 'foxglove-sdk', 'capytaine', 
 ROSDEP_KEY = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'numba': 'python3-numba',
               'pyyaml': 'python3-yaml', 'matplotlib': 'python3-matplotlib',
               'mcap-ros2-support': 'mcap-ros2-support', 'rosbags': 'python3-rosbags-pip',
-              'tqdm': 'python3-tqdm'}
+              'tqdm': 'python3-tqdm', 'threadpoolctl': 'python3-threadpoolctl'}
 
 
 def _pip_env() -> dict:

@@ -23,6 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from floating_bridge_twin.core.errors import ConfigError
 
@@ -346,7 +347,18 @@ def build_radiation(db, n_pontoons: int, coupling_range: int | None = None) -> R
     Kernels from B(omega), one common-pole fit of every distinct kernel, blocks within
     ``coupling_range`` (default: every distance the database has, N0 - 1); a longer bridge
     gets the database's rows by :func:`_extend` (translation invariance along the chain).
+
+    The fit runs with one BLAS thread (threadpoolctl): its matrices are small (the Gram
+    matrix of the Hankel rows, ~1000 x 1000), so threads gain little alone, and with two
+    processes starting at once on two cores OpenBLAS's busy-waiting threads made it 7x
+    slower than one thread (benchmarks/README.md, bench_bem_startup.py). Same arithmetic
+    either way up to BLAS's summation order (test_radiation checks the realisation).
     """
+    with threadpool_limits(limits=1, user_api='blas'):
+        return _build_radiation(db, n_pontoons, coupling_range)
+
+
+def _build_radiation(db, n_pontoons: int, coupling_range: int | None) -> Radiation:
     N0 = db.n_pontoons
     R = N0 - 1 if coupling_range is None else int(coupling_range)
     if not 0 <= R <= N0 - 1:
