@@ -150,3 +150,27 @@ def test_free_decay_of_one_pontoon_matches_its_frequency_domain_response(tmp_pat
     cross = t[1:][np.diff(np.sign(xs)) != 0]
     period = 2.0 * np.mean(np.diff(cross))
     assert abs(period - 2 * np.pi / abs(dom.imag)) <= 5e-3 * period
+
+
+def test_the_fit_runs_with_one_blas_thread_and_restores_the_pool(db3, monkeypatch):
+    """build_radiation runs the ERA fit and the passivity check with one BLAS thread
+    (two processes starting at once on two cores were 7x slower with OpenBLAS's default
+    threads, benchmarks/README.md) and leaves the process's thread count as it was."""
+    threadpoolctl = pytest.importorskip('threadpoolctl')
+
+    def blas_threads():
+        return {p['num_threads'] for p in threadpoolctl.threadpool_info()
+                if p['user_api'] == 'blas'}
+
+    seen = []
+    fit = rd.fit_state_space
+
+    def spy(*args, **kw):
+        seen.append(blas_threads())
+        return fit(*args, **kw)
+    monkeypatch.setattr(rd, 'fit_state_space', spy)
+    with threadpoolctl.threadpool_limits(limits=2, user_api='blas'):
+        before = blas_threads()
+        rd.build_radiation(db3[1], 3)
+        assert blas_threads() == before
+    assert seen == [{1}]
