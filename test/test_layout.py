@@ -13,6 +13,7 @@ matplotlib inside their plotting functions only to keep ``import`` light.
 from __future__ import annotations
 
 import ast
+import functools
 import subprocess
 import sys
 from pathlib import Path
@@ -50,12 +51,25 @@ def _layer(path: Path) -> str | None:
     return rel[0] if len(rel) > 1 else None
 
 
-def _imports_in(source: str, package: str) -> list[tuple[int, str]]:
-    """(line, absolute dotted name) of every import in ``source``, however deep, with
-    relative imports resolved against ``package`` (the dotted package it stands in);
-    ``from floating_bridge_twin import viz`` also yields ``floating_bridge_twin.viz``."""
+@functools.lru_cache(maxsize=None)
+def _tree(path: Path) -> ast.Module:
+    """The parsed module (parsed once per test session: every scan here reads them all)."""
+    return ast.parse(path.read_text())
+
+
+def _import_nodes(tree: ast.Module) -> list:
+    """Every import statement of a module, at any depth."""
+    return [n for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom))]
+
+
+def _imports_in(source, package: str) -> list[tuple[int, str]]:
+    """(line, absolute dotted name) of every import in ``source`` (text or a parsed
+    module), however deep, with relative imports resolved against ``package`` (the dotted
+    package it stands in); ``from floating_bridge_twin import viz`` also yields
+    ``floating_bridge_twin.viz``."""
     out = []
-    for node in ast.walk(ast.parse(source)):
+    tree = ast.parse(source) if isinstance(source, str) else source
+    for node in _import_nodes(tree):
         if isinstance(node, ast.Import):
             out.extend((node.lineno, a.name) for a in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -71,10 +85,11 @@ def _imports_in(source: str, package: str) -> list[tuple[int, str]]:
     return out
 
 
+@functools.lru_cache(maxsize=None)
 def _imports(path: Path) -> list[tuple[int, str]]:
-    """:func:`_imports_in` of a module of the package."""
+    """:func:`_imports_in` of a module of the package (once per session)."""
     package = '.'.join(('floating_bridge_twin',) + path.relative_to(PKG).parts[:-1])
-    return _imports_in(path.read_text(), package)
+    return _imports_in(_tree(path), package)
 
 
 def _top(name: str) -> str:
@@ -174,14 +189,16 @@ def _module_name(path: Path) -> str:
     return '.'.join(parts[:-1] if parts[-1] == '__init__' else parts)
 
 
-def _module_edges(source: str, name: str, is_package: bool, modules) -> set[tuple[str, int]]:
+def _module_edges(source, name: str, is_package: bool, modules) -> set[tuple[str, int]]:
     """(imported module, line) of every import of another module of ``modules`` in
-    ``source`` (the module ``name``), at any depth: ``from a.b import c`` counts as an
-    import of ``a.b.c`` where that is a module, else of ``a.b``; relative imports are
-    resolved. A function-level import counts: it is still a dependency, only later."""
+    ``source`` (text or a parsed module; the module ``name``), at any depth: ``from a.b
+    import c`` counts as an import of ``a.b.c`` where that is a module, else of ``a.b``;
+    relative imports are resolved. A function-level import counts: it is still a
+    dependency, only later."""
     package = name if is_package else name.rpartition('.')[0]
     out = set()
-    for node in ast.walk(ast.parse(source)):
+    tree = ast.parse(source) if isinstance(source, str) else source
+    for node in _import_nodes(tree):
         if isinstance(node, ast.Import):
             out.update((a.name, node.lineno) for a in node.names if a.name in modules)
         elif isinstance(node, ast.ImportFrom):
@@ -232,7 +249,7 @@ def _import_cycles(graph: dict) -> list[list[str]]:
 
 def _package_graph() -> dict:
     paths = {_module_name(p): p for p in _modules()}
-    return {n: _module_edges(p.read_text(), n, p.name == '__init__.py', paths)
+    return {n: _module_edges(_tree(p), n, p.name == '__init__.py', paths)
             for n, p in paths.items()}
 
 
