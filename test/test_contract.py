@@ -184,10 +184,11 @@ def test_every_status_task_is_in_the_contract():
         {t for t in KEY_BUILDERS.values() if t != 'warning'}, tasks
 
 
-def test_topic_meanings_name_every_key_and_marker_namespace():
+def test_topic_meanings_name_every_key_marker_namespace_and_layout_dim():
     """The diagnostics and wave-warning meanings (so topics.yaml and the README table)
-    name every contract key in backticks, and the markers' meaning every namespace the
-    conversion (ros/convert.py) gives a marker."""
+    name every contract key in backticks, the markers' meaning every namespace the
+    conversion (ros/convert.py) gives a marker, and each Float64MultiArray output's
+    meaning the layout dimension label the conversion gives it."""
     for topic, keys in ((contract.TOPIC_DIAG,
                          {k for v in contract.DIAGNOSTICS_KEYS.values() for k in v}),
                         (contract.TOPIC_WARNING, set(contract.WARNING_KEYS))):
@@ -200,6 +201,18 @@ def test_topic_meanings_name_every_key_and_marker_namespace():
     assert ns == set(contract.MARKER_NAMESPACES), ns
     text = contract.TOPICS[contract.TOPIC_MARKERS].meaning
     assert all(f"'{n}'" in text for n in contract.MARKER_NAMESPACES), text
+
+    # the layout dimension labels of the Float64MultiArray outputs
+    labels = {n.args[1].value for n in ast.walk(tree) if isinstance(n, ast.Call)
+              and getattr(n.func, 'id', '') == 'float64_multiarray_cdr' and len(n.args) > 1}
+    labels |= {k.value.value for n in ast.walk(tree) if isinstance(n, ast.Call)
+               and getattr(n.func, 'id', '') == 'MultiArrayDimension' for k in n.keywords
+               if k.arg == 'label'}
+    assert labels == set(contract.LAYOUT_DIMS.values()), labels
+    arrays = {t.name for t in contract.OUTPUTS if t.type.endswith('/Float64MultiArray')}
+    assert set(contract.LAYOUT_DIMS) == arrays
+    for topic, label in contract.LAYOUT_DIMS.items():
+        assert f"dim '{label}'" in contract.TOPICS[topic].meaning, topic
 
 
 rclpy = pytest.importorskip('rclpy')

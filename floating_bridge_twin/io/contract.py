@@ -18,7 +18,7 @@ __all__ = ['FRAME_ID', 'INPUT_DEPTH', 'OUTPUT_DEPTH', 'Qos', 'Topic', 'TOPICS', 
            'TOPIC_MASS', 'TOPIC_CLOCK', 'TOPIC_POSES', 'TOPIC_DISP', 'TOPIC_MARKERS',
            'TOPIC_WARNING', 'TOPIC_ADVISED', 'TOPIC_DIAG', 'TOPIC_VEHICLES', 'VEHICLES_FIELDS',
            'TOPIC_CONVOY_ADVISED', 'TOPIC_DISP_STD', 'DIAGNOSTICS_KEYS', 'WARNING_KEYS',
-           'MARKER_NAMESPACES',
+           'MARKER_NAMESPACES', 'LAYOUT_DIMS',
            'Service', 'SERVICES', 'SERVICE_RESET', 'SERVICE_GET_STATE', 'SERVICE_CHANGE_STATE',
            'topics_yaml', 'readme_table', 'services_table']
 __all__ += ['TOPIC_IMU', 'TOPIC_GNSS', 'SENSOR_INPUTS', 'SENSOR_TYPES', 'SENSOR_QOS',
@@ -252,6 +252,8 @@ WARNING_KEYS = (
     'probability_exceed_warn', 'mass_estimate_kg', 'mass_std_kg', 'posterior_used')
 #: ``ns`` of the markers on ``bridge/markers``.
 MARKER_NAMESPACES = ('pontoons', 'water', 'vehicle')
+#: The layout dimension label of each Float64MultiArray output.
+LAYOUT_DIMS = {TOPIC_DISP: 'node', TOPIC_DISP_STD: 'node', TOPIC_CONVOY_ADVISED: 'vehicle'}
 
 
 
