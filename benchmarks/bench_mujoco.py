@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from mujoco_model import MujocoBridge  # noqa: E402
 
-from floating_bridge_twin.core.engines import fast as fast_step, warm  # noqa: E402
+from floating_bridge_twin.core.engines import warm  # noqa: E402
 from floating_bridge_twin.core.engines import step  # noqa: E402
 from floating_bridge_twin.core.model import BridgeModel  # noqa: E402
 from floating_bridge_twin.core.state import equilibrium_state, node_displacements  # noqa: E402
