@@ -12,6 +12,7 @@ from importlib import import_module
 
 from floating_bridge_twin.core.engines.kernel_cache import (COEFFICIENT_MODULES, cache_ready,
                                                           drop_stale_cache)
+from floating_bridge_twin.core.engines.state_commit import commit
 
 __all__ = ['step', 'commit', 'ENGINES', 'ensure_loaded']
 
@@ -38,7 +39,8 @@ def _load(engine: str):
         sys.stderr.write(COMPILE_NOTICE)
         sys.stderr.flush()
         try:
-            import_module(f'{__name__}.warm').warm_up()
+            from floating_bridge_twin.core.engines.warm import warm_up   # numba: at first use
+            warm_up()
         finally:
             sys.stderr.write(f' done in {time.perf_counter() - t0:.1f} s\n')
             sys.stderr.flush()
@@ -61,28 +63,3 @@ def step(model, state, dt: float | None = None):
     if fn is None:
         fn = _load(model.engine)
     return fn(model, state, dt)
-
-
-def commit(state, q, dq, stop_side, stop_impulse, dt: float, *, radiation=None):
-    """Store one step's result in ``state`` (q, dq (n,), stop sides (N-1,) int8, stop
-    impulses (N-1,) N m s) and advance the vehicle (and a convoy's other vehicles,
-    ``state.extra_vehicles``) kinematically over dt (s):
-    ``x += v dt + a dt^2 / 2``, ``v += a dt``, then t and the step count. Both engines
-    end their step with it, so they update a state the same way; ``radiation`` (2N, r)
-    complex, if given, is the radiation state after the step (``hydro.model: bem``);
-    returns the state."""
-    state.q = q
-    state.dq = dq
-    state.stop_side = stop_side
-    state.stop_impulse = stop_impulse
-    if radiation is not None:
-        state.radiation = radiation
-    state.vehicle_x = state.vehicle_x + state.vehicle_speed * dt + 0.5 * state.vehicle_accel * dt * dt
-    state.vehicle_speed = state.vehicle_speed + state.vehicle_accel * dt
-    ev = state.extra_vehicles
-    if ev.shape[0]:
-        ev[:, 0] = ev[:, 0] + ev[:, 1] * dt + 0.5 * ev[:, 2] * dt * dt
-        ev[:, 1] = ev[:, 1] + ev[:, 2] * dt
-    state.t = state.t + dt
-    state.steps += 1
-    return state

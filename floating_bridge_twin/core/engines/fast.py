@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from floating_bridge_twin.core.engines import commit
+from floating_bridge_twin.core.engines.state_commit import commit
 from floating_bridge_twin.core.engines import fast_bem
 from floating_bridge_twin.core.engines import fast_layout as fl
 from floating_bridge_twin.core.engines.kernel_params import (_MESSAGES, QP_SWEEPS, params,

@@ -28,7 +28,7 @@ from scipy.linalg import LinAlgError, cho_factor, cho_solve
 
 from floating_bridge_twin.core.cummins import bem_terms
 from floating_bridge_twin.core.dynamics import VehicleLoad, assemble, jacobian_row
-from floating_bridge_twin.core.engines import commit
+from floating_bridge_twin.core.engines.state_commit import commit
 from floating_bridge_twin.core.errors import NumericalError
 from floating_bridge_twin.core.hinges import project_velocity
 from floating_bridge_twin.core.kinematics import kinematics
