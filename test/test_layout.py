@@ -13,6 +13,7 @@ matplotlib inside their plotting functions only to keep ``import`` light.
 from __future__ import annotations
 
 import ast
+import functools
 import subprocess
 import sys
 from pathlib import Path
@@ -50,12 +51,25 @@ def _layer(path: Path) -> str | None:
     return rel[0] if len(rel) > 1 else None
 
 
-def _imports_in(source: str, package: str) -> list[tuple[int, str]]:
-    """(line, absolute dotted name) of every import in ``source``, however deep, with
-    relative imports resolved against ``package`` (the dotted package it stands in);
-    ``from floating_bridge_twin import viz`` also yields ``floating_bridge_twin.viz``."""
+@functools.lru_cache(maxsize=None)
+def _tree(path: Path) -> ast.Module:
+    """The parsed module (parsed once per test session: every scan here reads them all)."""
+    return ast.parse(path.read_text())
+
+
+def _import_nodes(tree: ast.Module) -> list:
+    """Every import statement of a module, at any depth."""
+    return [n for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom))]
+
+
+def _imports_in(source, package: str) -> list[tuple[int, str]]:
+    """(line, absolute dotted name) of every import in ``source`` (text or a parsed
+    module), however deep, with relative imports resolved against ``package`` (the dotted
+    package it stands in); ``from floating_bridge_twin import viz`` also yields
+    ``floating_bridge_twin.viz``."""
     out = []
-    for node in ast.walk(ast.parse(source)):
+    tree = ast.parse(source) if isinstance(source, str) else source
+    for node in _import_nodes(tree):
         if isinstance(node, ast.Import):
             out.extend((node.lineno, a.name) for a in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -71,10 +85,11 @@ def _imports_in(source: str, package: str) -> list[tuple[int, str]]:
     return out
 
 
+@functools.lru_cache(maxsize=None)
 def _imports(path: Path) -> list[tuple[int, str]]:
-    """:func:`_imports_in` of a module of the package."""
+    """:func:`_imports_in` of a module of the package (once per session)."""
     package = '.'.join(('floating_bridge_twin',) + path.relative_to(PKG).parts[:-1])
-    return _imports_in(path.read_text(), package)
+    return _imports_in(_tree(path), package)
 
 
 def _top(name: str) -> str:
@@ -166,6 +181,112 @@ def test_the_scanner_sees_local_relative_and_package_imports():
     assert 'floating_bridge_twin.core' in names                 # from . import hydro
     assert names.count('floating_bridge_twin.viz') == 2         # relative and from-import
     assert 'rclpy.node' in names
+
+
+def _module_name(path: Path) -> str:
+    """Dotted name of a module of the package (a package: its ``__init__``'s)."""
+    parts = ('floating_bridge_twin',) + path.relative_to(PKG).with_suffix('').parts
+    return '.'.join(parts[:-1] if parts[-1] == '__init__' else parts)
+
+
+def _module_edges(source, name: str, is_package: bool, modules) -> set[tuple[str, int]]:
+    """(imported module, line) of every import of another module of ``modules`` in
+    ``source`` (text or a parsed module; the module ``name``), at any depth: ``from a.b
+    import c`` counts as an import of ``a.b.c`` where that is a module, else of ``a.b``;
+    relative imports are resolved. A function-level import counts: it is still a
+    dependency, only later."""
+    package = name if is_package else name.rpartition('.')[0]
+    out = set()
+    tree = ast.parse(source) if isinstance(source, str) else source
+    for node in _import_nodes(tree):
+        if isinstance(node, ast.Import):
+            out.update((a.name, node.lineno) for a in node.names if a.name in modules)
+        elif isinstance(node, ast.ImportFrom):
+            mod = node.module or ''
+            if node.level:
+                parts = package.split('.')
+                mod = '.'.join(parts[:len(parts) - node.level + 1] + ([mod] if mod else []))
+            for a in node.names:
+                sub = f'{mod}.{a.name}'
+                if sub in modules:
+                    out.add((sub, node.lineno))
+                elif mod in modules:
+                    out.add((mod, node.lineno))
+    return {(m, line) for m, line in out if m != name}
+
+
+def _import_cycles(graph: dict) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan) of ``graph``
+    (module -> {(imported module, line)}): each is a set of modules that import each
+    other in a circle."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w, _ in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def _package_graph() -> dict:
+    paths = {_module_name(p): p for p in _modules()}
+    return {n: _module_edges(_tree(p), n, p.name == '__init__.py', paths)
+            for n, p in paths.items()}
+
+
+def test_no_import_cycle_between_modules():
+    """No two modules of the package import each other, directly or round a longer
+    circle, counting every import statement (function-level too: a lazy import that only
+    hides a circle is still one). Each circle found is listed with the import lines
+    that close it."""
+    graph = _package_graph()
+    assert len(graph) > 100 and any(graph.values())          # the scan sees the package
+    cycles = _import_cycles(graph)
+    assert not cycles, '\n'.join(
+        ' <-> '.join(c) + ': ' + ', '.join(f'{v}:{line} imports {w}' for v in c
+                                           for w, line in sorted(graph[v]) if w in c)
+        for c in cycles)
+
+
+def test_the_cycle_scanner_finds_direct_long_and_lazy_cycles():
+    """The cycle scan finds a two-module circle closed by a function-level import, a
+    three-module circle of ``from pkg import module`` and relative imports, and none in
+    a chain that only goes one way."""
+    mods = {'floating_bridge_twin.x', 'floating_bridge_twin.x.a', 'floating_bridge_twin.x.b',
+            'floating_bridge_twin.x.c', 'floating_bridge_twin.x.d'}
+    src = {'a': 'from floating_bridge_twin.x import b\n',
+           'b': 'def f():\n    from floating_bridge_twin.x.a import g\n',
+           'c': 'from . import d\n',
+           'd': 'import floating_bridge_twin.x.a\n'}
+    graph = {f'floating_bridge_twin.x.{k}': _module_edges(v, f'floating_bridge_twin.x.{k}',
+                                                          False, mods)
+             for k, v in src.items()}
+    graph['floating_bridge_twin.x'] = set()
+    assert _import_cycles(graph) == [['floating_bridge_twin.x.a', 'floating_bridge_twin.x.b']]
+    graph['floating_bridge_twin.x.a'].add(('floating_bridge_twin.x.c', 1))
+    assert _import_cycles(graph) == [[f'floating_bridge_twin.x.{k}' for k in 'abcd']]
+    graph['floating_bridge_twin.x.b'] = set()
+    graph['floating_bridge_twin.x.d'] = set()
+    assert _import_cycles(graph) == []
 
 
 def test_importing_the_reference_engine_does_not_import_numba():
