@@ -1,14 +1,23 @@
 """Cost of the ensemble twin per second of data against real time (issue 14, item 7).
 
-N = 15 pontoons (msg_config/reference_50t_coefficients.yaml: the ensemble kernel takes the
-coefficient water only; solver.dt = 1 ms), 32 members, 5 IMUs at
-100 Hz (pontoons 0, 4, 7, 10, 14): a truth crossing's readings are assimilated by the
-TwinEstimator and the wall time is split into the forecast (step_ensemble, 10 steps of
-1 ms per analysis), the analysis (LETKF and the coordinate maps) and the rest. Prints the
-wall time per second of data (< 1: faster than real time) in one run; results with the
-machine in benchmarks/README.md.
+N = 15 pontoons, 32 members, 5 IMUs at 100 Hz (pontoons 0, 4, 7, 10, 14), solver.dt = 1 ms:
+a truth crossing's readings (the vehicle on from 1 s; the truth is the configured model
+with a 65 t vehicle) are assimilated by the TwinEstimator, analyses at every 5th reading
+(20 Hz), as the node's child process (`runtime/assimilation_worker.py`) does. ``--config``
+picks the scenario: `msg_config/reference_50t_coefficients.yaml` (the default; the
+members step the configured coefficient model) or `msg_config/reference_50t.yaml` (the bem
+default; the members step its coefficient surrogate, `forecast_water.py`, as in the node).
 
-    nice -n 10 .venv/bin/python benchmarks/bench_estimator.py [--members 32] [--seconds 4]
+Prints, in one run, the wall and the CPU time (``time.process_time``, this process) per
+second of data (< 1: faster than real time; real time = 1 / that), split into the forecast
+(step_ensemble), the analysis (everything in ``assimilate``) and, inside the analysis, the
+LETKF (``enkf.analyse``), the members' engine-parameter refresh and the projection of
+members past their hinge stops (with how many members were projected). CPU seconds are
+the measure on a shared machine: the wall time there depends on the others' load.
+Results with the machine in benchmarks/README.md.
+
+    nice -n 10 .venv/bin/python benchmarks/bench_estimator.py [--config YAML] [--members 32]
+        [--seconds 4] [--every 5]
 """
 
 from __future__ import annotations
@@ -17,7 +26,9 @@ import argparse
 import json
 import os
 import time
+from pathlib import Path
 
+from floating_bridge_twin.analysis.estimation import estimator as estimator_module
 from floating_bridge_twin.analysis.estimation.estimator import EstimatorSettings, TwinEstimator
 from floating_bridge_twin.analysis.estimation.experiment import readings_table
 from floating_bridge_twin.analysis.estimation.sensors import SensorLayout
@@ -27,15 +38,35 @@ from floating_bridge_twin.core.engines.ensemble import warm_up
 from floating_bridge_twin.core.model import BridgeModel
 
 
+class Stage:
+    """Wall and CPU seconds (and calls) spent inside a wrapped callable."""
+
+    def __init__(self):
+        self.wall = self.cpu = 0.0
+        self.calls = 0
+
+    def wrap(self, fn):
+        def timed(*a, **kw):
+            w0, c0 = time.perf_counter(), time.process_time()
+            try:
+                return fn(*a, **kw)
+            finally:
+                self.wall += time.perf_counter() - w0
+                self.cpu += time.process_time() - c0
+                self.calls += 1
+        return timed
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--config', type=Path,
+                    default=config_dir() / 'reference_50t_coefficients.yaml')
     ap.add_argument('--members', type=int, default=32)
     ap.add_argument('--seconds', type=float, default=4.0, help='data seconds (vehicle on at 1 s)')
     ap.add_argument('--every', type=int, default=EstimatorSettings().analysis_every,
                     help='analyse every so many readings (default: the estimator\'s)')
     args = ap.parse_args()
-    model = BridgeModel.from_yaml(config_dir() / 'reference_50t_coefficients.yaml').replace(
-        vehicle_speed=6.0, vehicle_start_x=-6.0)
+    model = BridgeModel.from_yaml(args.config).replace(vehicle_speed=6.0, vehicle_start_x=-6.0)
     layout = SensorLayout(imu_pontoons=(0, 4, 7, 10, 14), rate_hz=100.0)
     warm_up()
     truth = run_truth(model.replace(vehicle_mass=65000.0), layout, seed=1,
@@ -48,28 +79,42 @@ def main() -> None:
     est = TwinEstimator(model, layout, EstimatorSettings(members=args.members,
                                                          mass_prior_kg=50000.0,
                                                          analysis_every=args.every))
-    timers = {'forecast_s': 0.0, 'analysis_s': 0.0}
-    t_all = time.perf_counter()
-    for k in range(t.size):
-        t0 = time.perf_counter()
-        est.forecast_to(float(t[k]), vehicle_x_m=-6.0 + 6.0 * est.t, vehicle_speed_m_s=6.0)
-        t1 = time.perf_counter()
-        if k % args.every == 0:
-            est.assimilate(y[k])
-        est.posterior()
-        timers['forecast_s'] += t1 - t0
-        timers['analysis_s'] += time.perf_counter() - t1
-    wall = time.perf_counter() - t_all
+    stages = {k: Stage() for k in ('forecast', 'analysis', 'letkf', 'param_refresh',
+                                   'projection', 'posterior')}
+    est._refresh_params = stages['param_refresh'].wrap(est._refresh_params)
+    est._project_heights = stages['projection'].wrap(est._project_heights)
+    letkf = estimator_module.analyse
+    estimator_module.analyse = stages['letkf'].wrap(letkf)
+    forecast = stages['forecast'].wrap(est.forecast_to)
+    assimilate = stages['analysis'].wrap(est.assimilate)
+    posterior = stages['posterior'].wrap(est.posterior)
+    try:
+        w_all, c_all = time.perf_counter(), time.process_time()
+        for k in range(t.size):
+            forecast(float(t[k]), vehicle_x_m=-6.0 + 6.0 * est.t, vehicle_speed_m_s=6.0)
+            if k % args.every == 0:
+                assimilate(y[k])
+            posterior()
+        wall, cpu = time.perf_counter() - w_all, time.process_time() - c_all
+    finally:
+        estimator_module.analyse = letkf
     data_s = float(t[-1])
-    n_an = (t.size + args.every - 1) // args.every
-    out = {'members': args.members, 'analysis_every': args.every, 'analyses_done': n_an, 'pontoons': model.pontoons, 'imus': 5, 'rate_hz': 100.0,
-           'dt_s': model.dt, 'data_s': data_s, 'analyses': int(t.size), 'wall_s': wall,
-           'wall_per_data_s': wall / data_s,
-           'forecast_per_data_s': timers['forecast_s'] / data_s,
-           'analysis_per_data_s': timers['analysis_s'] / data_s,
-           'analysis_ms_each': 1e3 * timers['analysis_s'] / n_an,
-           'forecast_us_per_member_step': 1e6 * timers['forecast_s'] / (
+    n_an = stages['analysis'].calls
+    out = {'config': args.config.name, 'forecast_water': est.forecast_water.split(' (')[0],
+           'members': args.members, 'analysis_every': args.every, 'analyses': n_an,
+           'pontoons': model.pontoons, 'imus': 5, 'rate_hz': 100.0, 'dt_s': model.dt,
+           'data_s': data_s, 'wall_s': wall, 'cpu_s': cpu,
+           'wall_per_data_s': wall / data_s, 'cpu_per_data_s': cpu / data_s,
+           'realtime_factor_cpu': data_s / cpu,
+           'cpu_per_data_s_by_stage': {k: v.cpu / data_s for k, v in stages.items()},
+           'analysis_cpu_ms_each': 1e3 * stages['analysis'].cpu / max(n_an, 1),
+           'letkf_cpu_ms_each': 1e3 * stages['letkf'].cpu / max(n_an, 1),
+           'param_refresh_cpu_ms_each': 1e3 * stages['param_refresh'].cpu
+           / max(stages['param_refresh'].calls, 1),
+           'members_projected_per_analysis': stages['projection'].calls / max(n_an, 1),
+           'forecast_cpu_us_per_member_step': 1e6 * stages['forecast'].cpu / (
                args.members * round(data_s / model.dt)),
+           'mass_end_kg': float(est.posterior().params_mean[0]),
            'load_average_1min': os.getloadavg()[0], 'cpus': os.cpu_count()}
     print(json.dumps(out, indent=1))
 

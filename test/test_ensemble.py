@@ -181,3 +181,27 @@ def test_bad_input_is_refused_with_a_one_line_input_error(tmp_path):
         with pytest.raises(InputError, match=match) as info:
             fn()
         assert '\n' not in str(info.value)
+
+
+@pytest.mark.parametrize('variant', [
+    {}, {'damping_model': 'per_unit_mass'}, {'left_end': 'pinned'},
+    {'pontoon_pitch_inertia': 3.0e5, 'right_end': 'pinned'}, {'hinge_play': None}])
+def test_member_params_vectorised_equals_per_member_models_bit_for_bit(variant):
+    """member_params builds all members' rows in one numpy pass; every row equals
+    fast.params of that member's own model (member_models: model.replace with the scaled
+    configuration values, every derived constant recomputed by BridgeModel) bit for bit,
+    for 32 random members under each keyword alone and all four together, with both
+    damping models, pinned ends (whose damping follows the heave mass), an explicit pitch
+    inertia and a model without stops (some members' play nan: no stops)."""
+    model = BridgeModel(**BASE).replace(**variant)
+    rng = np.random.default_rng(11)
+    M = 32
+    play = np.where(rng.random(M) < 0.2, np.nan, rng.uniform(0.0, 0.05, M))
+    every = dict(pontoon_mass_scale=rng.uniform(0.5, 2.0, M),
+                 damping_scale=rng.uniform(0.0, 3.0, M),
+                 added_mass_scale=rng.uniform(0.0, 2.0, M), hinge_play_m=play)
+    for kw in [{}] + [{k: v} for k, v in every.items()] + [every]:
+        par = member_params(model, M, **kw)
+        ref = np.array([fast.params(m) for m in member_models(model, M, **kw)])
+        assert np.array_equal(par, ref), (variant, sorted(kw), np.argwhere(par != ref)[:4])
+        assert not par.flags.writeable

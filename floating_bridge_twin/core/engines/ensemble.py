@@ -124,13 +124,75 @@ def member_params(model, M: int, *, pontoon_mass_scale=None, hinge_play_m=None,
     - ``added_mass_scale`` (factor in [0, 1e3]): both added-mass coefficients (heave mass,
       pitch inertia); with the ratios held the damping follows them.
     """
-    models = member_models(model, M, pontoon_mass_scale=pontoon_mass_scale,
-                           hinge_play_m=hinge_play_m, damping_scale=damping_scale,
-                           added_mass_scale=added_mass_scale)
-    par = np.empty((len(models), fl.N_PARAMS))
-    for i, m in enumerate(models):
-        par[i] = fast.params(m)
+    if isinstance(M, bool) or not isinstance(M, (int, np.integer)) or M < 1:
+        raise InputError(f'M (members) must be an integer >= 1, got {M!r}')
+    _check_model(model, 'member_params')
+    M = int(M)
+    ms = _per_member(pontoon_mass_scale, 'pontoon_mass_scale', M, '(factor)', lo=1e-3, hi=1e3)
+    ds = _per_member(damping_scale, 'damping_scale', M, '(factor)', lo=0.0, hi=1e3)
+    am = _per_member(added_mass_scale, 'added_mass_scale', M, '(factor)', lo=0.0, hi=1e3)
+    hp = _per_member(hinge_play_m, 'hinge_play_m', M, 'rad', lo=0.0, hi=math.pi / 4,
+                     nan_ok=True)
+    par = _vector_params(model, M, ms, ds, am, hp)
     par.setflags(write=False)
+    return par
+
+
+def _vector_params(model, M: int, ms, ds, am, hp) -> np.ndarray:
+    """The rows of :func:`member_params` for all M members at once (float (M,) arrays or
+    None, checked): the fields the four scales change, computed from the model's inputs
+    with the operations of :class:`BridgeModel`'s derived properties in their order, so
+    each row equals ``fast.params`` of that member's model (:func:`member_models`) bit for
+    bit (IEEE +, *, / and sqrt are correctly rounded in numpy as in ``math``;
+    test_ensemble checks it); the other fields are the model's. One numpy pass instead of
+    a ``model.replace`` and ``fast.params`` per member (7 ms for 32 members, at every
+    analysis of the estimator; benchmarks/README.md, ``bench_estimator.py``)."""
+    from floating_bridge_twin.core.model import PINNED_STIFFNESS_N_M
+    par = np.tile(fast.params(model), (M, 1))
+    if ms is None and ds is None and am is None and hp is None:
+        return par
+    if hp is not None:
+        par[:, fl.P_ALPHA0] = np.where(np.isnan(hp), -1.0, hp)
+    if ms is None and ds is None and am is None:
+        return par
+    # the masses (BridgeModel.pitch_inertia, draft): a scaled pontoon mass m' = m s
+    if ms is None:
+        m = np.full(M, float(model.pontoon_mass))
+        inertia = np.full(M, float(model.pitch_inertia))
+    else:
+        m = model.pontoon_mass * ms
+        if model.pontoon_pitch_inertia is not None:
+            inertia = model.pontoon_pitch_inertia * ms
+        else:
+            l, D = model.pontoon_length, model.pontoon_depth
+            inertia = m * (l * l + D * D) / 12.0
+        par[:, fl.P_MASS] = m
+        par[:, fl.P_IC] = inertia
+        par[:, fl.P_ZEQ] = model.hinge_height - m / (model.water_density * model.pontoon_width
+                                                     * model.pontoon_length)
+    # BridgeModel.added_mass, added_pitch_inertia: coefficient (times its scale) times m, I
+    c_m, c_i = model.added_mass_coefficient, model.added_pitch_inertia_coefficient
+    if am is not None:
+        c_m, c_i = c_m * am, c_i * am
+    dm, di = c_m * m, c_i * inertia
+    par[:, fl.P_DM] = dm
+    par[:, fl.P_DI] = di
+    # BridgeModel.heave_damping, pitch_damping: the ratios (times the damping scale) on
+    # the total masses; pinned_damping on the total heave mass
+    z_h, z_p = model.heave_damping_ratio, model.pitch_damping_ratio
+    if ds is not None:
+        z_h, z_p = z_h * ds, z_p * ds
+    mz, it = m + dm, inertia + di
+    if model.damping_model == 'per_unit_mass':
+        par[:, fl.P_CZD] = z_h * mz
+        par[:, fl.P_CTH] = z_p * it
+    else:
+        par[:, fl.P_CZD] = 2.0 * z_h * np.sqrt(model.heave_stiffness * mz)
+        par[:, fl.P_CTH] = 2.0 * z_p * np.sqrt(model.pitch_stiffness * it)
+    pinned = 2.0 * 0.2 * np.sqrt(PINNED_STIFFNESS_N_M * mz)
+    for end, col in ((model.left_end, fl.P_CL), (model.right_end, fl.P_CR)):
+        if end.kind == 'pinned':
+            par[:, col] = pinned
     return par
 
 
