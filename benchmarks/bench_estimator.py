@@ -43,7 +43,7 @@ class Stage:
 
     def __init__(self):
         self.wall = self.cpu = 0.0
-        self.calls = 0
+        self.calls = self.rows = 0
 
     def wrap(self, fn):
         def timed(*a, **kw):
@@ -54,6 +54,7 @@ class Stage:
                 self.wall += time.perf_counter() - w0
                 self.cpu += time.process_time() - c0
                 self.calls += 1
+                self.rows += len(a[0]) if a and hasattr(a[0], 'shape') else 0
         return timed
 
 
@@ -82,7 +83,7 @@ def main() -> None:
     stages = {k: Stage() for k in ('forecast', 'analysis', 'letkf', 'param_refresh',
                                    'projection', 'posterior')}
     est._refresh_params = stages['param_refresh'].wrap(est._refresh_params)
-    est._project_heights = stages['projection'].wrap(est._project_heights)
+    est._project_rows = stages['projection'].wrap(est._project_rows)
     letkf = estimator_module.analyse
     estimator_module.analyse = stages['letkf'].wrap(letkf)
     forecast = stages['forecast'].wrap(est.forecast_to)
@@ -111,7 +112,7 @@ def main() -> None:
            'letkf_cpu_ms_each': 1e3 * stages['letkf'].cpu / max(n_an, 1),
            'param_refresh_cpu_ms_each': 1e3 * stages['param_refresh'].cpu
            / max(stages['param_refresh'].calls, 1),
-           'members_projected_per_analysis': stages['projection'].calls / max(n_an, 1),
+           'members_projected_per_analysis': stages['projection'].rows / max(n_an, 1),
            'forecast_cpu_us_per_member_step': 1e6 * stages['forecast'].cpu / (
                args.members * round(data_s / model.dt)),
            'mass_end_kg': float(est.posterior().params_mean[0]),

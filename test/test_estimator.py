@@ -162,6 +162,55 @@ def test_hinges_past_the_play_are_projected_not_clipped(small):
     assert moved_proj < 0.2 * moved_clip, (moved_proj, moved_clip)
 
 
+def test_batched_projection_equals_scipy_bvls(small):
+    """The projection's active-set solve (projection.bounded_lstsq_batch, all members past
+    their stops at once) finds the minimiser scipy's lsq_linear(method='bvls') finds, to
+    round-off: on 40 members of the 5-pontoon estimator with 1-4 hinges up to 3x past the
+    play (|dx| <= 1e-12 rad), and on 200 random box-constrained problems with a right-hand
+    side, unbounded, one-sided and two-sided variables (|dx| <= 1e-9 of the scale); bad
+    shapes and lo > hi are refused with an InputError naming the argument."""
+    from scipy.optimize import lsq_linear
+
+    from floating_bridge_twin.analysis.estimation.projection import (bounded_lstsq,
+                                                                     bounded_lstsq_batch)
+    prior, layout, _ = small
+    est = TwinEstimator(prior, layout, EstimatorSettings(members=2, **FIXED))
+    rng = np.random.default_rng(5)
+    play = prior.hinge_play * rng.uniform(0.5, 2.0, 40)
+    q = np.tile(est.ens.q[0], (40, 1))
+    q[:, 2:] += rng.uniform(-3.0, 3.0, (40, q.shape[1] - 2)) * play[:, None]
+    got = est._project_rows(q.copy(), play)
+    n = q.shape[1]
+    for i in range(40):
+        th = np.cumsum(q[i, 1:])
+        J = np.zeros((est.N + 1, n))
+        J[:, 0] = 1.0
+        J[1:, 1:] = -est.l * np.cumsum(np.cos(th)[:, None] * np.tril(np.ones((est.N, est.N))),
+                                       axis=0)
+        lo = np.r_[-np.inf, -np.inf, -play[i] - q[i, 2:]]
+        hi = np.r_[np.inf, np.inf, play[i] - q[i, 2:]]
+        ref = q[i] + lsq_linear(J, np.zeros(est.N + 1), bounds=(lo, hi), method='bvls',
+                                tol=1e-14).x
+        np.testing.assert_allclose(got[i], ref, rtol=0, atol=1e-12, err_msg=str(i))
+        assert np.all(np.abs(got[i, 2:]) <= play[i] * (1 + 1e-12))
+    for k in range(200):
+        m = int(rng.integers(3, 12))
+        nv = int(rng.integers(1, m + 1))
+        A, b = rng.standard_normal((m, nv)), rng.standard_normal(m) * 3
+        lo, hi = -rng.uniform(0, 1, nv), rng.uniform(0, 1, nv)
+        lo[rng.random(nv) < 0.2] = -np.inf
+        hi[rng.random(nv) < 0.2] = np.inf
+        x = bounded_lstsq(A, b, lo, hi)
+        ref = lsq_linear(A, b, bounds=(lo, hi), method='bvls', tol=1e-14).x
+        np.testing.assert_allclose(x, ref, rtol=0, atol=1e-9 * max(1.0, np.abs(ref).max()),
+                                   err_msg=str(k))
+    with pytest.raises(InputError, match=r'lo\[0, 1\]'):
+        bounded_lstsq_batch(np.eye(2)[None], np.zeros((1, 2)), np.array([[0.0, 1.0]]),
+                            np.array([[1.0, 0.0]]))
+    with pytest.raises(InputError, match='m >= n'):
+        bounded_lstsq(np.ones((1, 2)), np.zeros(1), np.zeros(2), np.ones(2))
+
+
 def test_estimated_play_keeps_members_within_the_engine_stops(small):
     """With the hinge play estimated, after every analysis each member's relative hinge
     angles are within the play its engine steps with (the parameters reach the engine at

@@ -24,7 +24,8 @@ th1 move the whole chain, so localising them would cut correlations the physics 
 map is exact both ways (``z_{k+1} = z_k - l sin th_k``, ``w_{k+1} = w_k - l cos th_k om_k``);
 after the analysis a member whose relative hinge angles exceed its play (a hinge cannot be
 past its stop) is moved to the nearest state, in the node heights, that respects them
-(:meth:`TwinEstimator._project_heights`, bounded least squares): clipping the angles alone
+(:meth:`TwinEstimator._project_heights`, bounded least squares,
+:mod:`~floating_bridge_twin.analysis.estimation.projection`): clipping the angles alone
 rotates the whole chain beyond the hinge, and that made 0.1-1 m of spread per analysis
 under model error (docs/estimation.md). The vehicle mass is localised at the vehicle, so before it
 drives on (and far from it) the sensors do not change it through sampling noise. The
@@ -48,11 +49,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import lsq_linear
 
 from floating_bridge_twin.analysis.estimation.enkf import (OBS_DEAD, OBS_STALE, Analysis,
                                                            FilterSettings, NisMonitor,
                                                            ObsErrorEstimator, analyse)
+from floating_bridge_twin.analysis.estimation.projection import bounded_lstsq_batch
 from floating_bridge_twin.analysis.estimation.sensors import ObservationOperator, SensorLayout
 from floating_bridge_twin.analysis.estimation.forecast_water import choose_forecast
 from floating_bridge_twin.core.engines.ensemble import raise_failed
@@ -305,8 +306,8 @@ class TwinEstimator:
             # the engine only at the next refresh): a hinge past its engine stop is hit by
             # a spurious impulse at the next step
             out = np.flatnonzero(np.any(np.abs(q[:, 2:]) > play[:, None], axis=1))
-            for i in out:
-                q[i] = self._project_heights(q[i], play[i])
+            if out.size:
+                q[out] = self._project_rows(q[out], play[out])
             q[:, 2:] = np.clip(q[:, 2:], -play[:, None], play[:, None])
         return q
 
@@ -318,19 +319,27 @@ class TwinEstimator:
         ``l * excess`` (a rigid rotation of the rest of the chain): 0.1-1 m of spread
         made by one analysis in the model-error experiments of docs/estimation.md. The
         projection instead spreads the correction over the unbounded z1, th1 and the free
-        hinges, moving the analysed heights as little as the stops allow."""
-        l = self.l
-        th = np.cumsum(q[1:])                                   # (N,) pontoon pitch
-        # J[j, m] = dz_j / dq_m: z_j = z1 - l sum_{k<j} sin th_k, th_k = th1 + sum a_{2..k+1}
+        hinges, moving the analysed heights as little as the stops allow. One row of
+        :meth:`_project_rows`."""
+        return self._project_rows(np.asarray(q, dtype=float)[None], np.array([play]))[0]
+
+    def _project_rows(self, q, play):
+        """:meth:`_project_heights` of R members at once: q (R, n), play (R,) rad; the R
+        bounded least squares in one :func:`projection.bounded_lstsq_batch` (the active-set
+        solve of scipy's BVLS problem, to round-off; 1 ms per member in ``lsq_linear``)."""
+        l, N = self.l, self.N
+        R, n = q.shape
+        th = np.cumsum(q[:, 1:], axis=1)                        # (R, N) pontoon pitch
+        # J[j, m] = dz_j / dq_m: z_j = z1 - l sum_{k<j} sin th_k, th_k = th1 + sum a_{2..k+1};
         c = np.cos(th)
-        dth = np.tril(np.ones((self.N, self.N)))                 # dth_k / dq_{m+1}
-        J = np.zeros((self.N + 1, q.size))
-        J[:, 0] = 1.0
-        J[1:, 1:] = -l * np.cumsum(c[:, None] * dth, axis=0)
-        lo = np.r_[-np.inf, -np.inf, np.full(q.size - 2, -play) - q[2:]]
-        hi = np.r_[np.inf, np.inf, np.full(q.size - 2, play) - q[2:]]
-        sol = lsq_linear(J, np.zeros(self.N + 1), bounds=(lo, hi), method='bvls')
-        return q + sol.x
+        dth = np.tril(np.ones((N, N)))                           # dth_k / dq_{m+1}
+        J = np.zeros((R, N + 1, n))
+        J[:, :, 0] = 1.0
+        J[:, 1:, 1:] = -l * np.cumsum(c[:, :, None] * dth[None], axis=1)
+        inf = np.full((R, 2), np.inf)
+        lo = np.concatenate([-inf, -play[:, None] - q[:, 2:]], axis=1)
+        hi = np.concatenate([inf, play[:, None] - q[:, 2:]], axis=1)
+        return q + bounded_lstsq_batch(J, np.zeros((R, N + 1)), lo, hi)
 
     def _floor_spread(self, lp):
         """Members' log-parameters (M, 4) with each spread held at least
