@@ -262,3 +262,35 @@ def test_bad_shapes_are_input_errors():
         analyse(X, np.zeros((3, 2)), np.zeros(2), np.ones(2))
     with pytest.raises(InputError, match='r '):
         analyse(X + np.arange(4)[:, None], np.zeros((4, 2)), np.zeros(2), np.array([1.0, 0.0]))
+
+
+def test_localised_transform_equals_the_per_location_textbook_formulas():
+    """With localisation (c = 2 pontoons: each location sees some sensors with weight 0,
+    some with GC weights in between), inflation 1.2 and no RTPS, every variable's analysis
+    members equal Hunt et al.'s (2007) formulas evaluated directly at its location, to
+    1e-10: A_l = (M-1)/rho I + Yp diag(w_l/r) Yp^T (M x M), wbar = A_l^-1 Yp diag(w_l/r)
+    (y - yb), W_l = [(M-1) A_l^-1]^(1/2) by an M x M eigen-decomposition, Xa = xb +
+    Xp^T (wbar + W_l); so the batched p x p (Woodbury) form of analyse is that transform,
+    including where a location's weighted Yp has rank below p."""
+    rng = np.random.default_rng(8)
+    m, p = 12, 6
+    s_loc = np.array([0.0, 1.5, 3.0, 4.5, 7.0, 9.5, np.nan])
+    o_loc = np.array([0.5, 1.0, 3.5, 5.0, 8.0, 9.0])
+    X = rng.normal(size=(m, s_loc.size))
+    Y = X[:, :p] @ rng.normal(size=(p, p)) + 0.1 * rng.normal(size=(m, p))
+    y = rng.normal(size=p)
+    r = rng.uniform(0.2, 1.0, p)
+    rho, c = 1.2, 2.0
+    Xa, _ = analyse(X, Y, y, r, settings=FilterSettings(inflation=rho, localisation_pontoons=c),
+                    state_loc=s_loc, obs_loc=o_loc)
+    xb, yb = X.mean(axis=0), Y.mean(axis=0)
+    Xp, Yp = X - xb, Y - yb
+    for j, loc in enumerate(s_loc):
+        w = np.ones(p) if np.isnan(loc) else gaspari_cohn(np.abs(o_loc - loc), c)
+        A = (m - 1) / rho * np.eye(m) + Yp @ np.diag(w / r) @ Yp.T
+        lam, V = np.linalg.eigh(A)
+        Ainv = V @ np.diag(1.0 / lam) @ V.T
+        W = V @ np.diag(np.sqrt((m - 1) / lam)) @ V.T
+        wbar = Ainv @ Yp @ ((w / r) * (y - yb))
+        ref = xb[j] + Xp[:, j] @ (wbar[:, None] + W)
+        np.testing.assert_allclose(Xa[:, j], ref, rtol=0, atol=1e-10, err_msg=str(j))

@@ -8,8 +8,8 @@ assimilation for spatiotemporal chaos: a local ensemble transform Kalman filter"
 stochastic (perturbed-observation) EnKF: with the few members a real-time twin can afford
 (32), perturbed observations add sampling noise of the size of the analysis error itself;
 the ETKF's analysis ensemble has exactly the Kalman posterior mean and covariance of its
-prior sample, and its cost is one thin SVD of the weighted (p, M) observation perturbations per analysis
-location, O(p^2 M) (never an M x M eigen-problem). All locations are solved in one batched
+prior sample, and its cost is one p x p eigen-problem of the weighted observation perturbations per
+analysis location, O(p^3 + p^2 M) (never an M x M one). All locations are solved in one batched
 call.
 
 The analysis, for an ensemble ``X`` (M, n) with mean ``xb`` and perturbations ``Xp``,
@@ -309,26 +309,35 @@ def analyse(X, Y, y, r, *, settings: FilterSettings = FilterSettings(), state_lo
         weights = np.where(glob, 1.0, w) * used[None, :]
     rinv = weights / r[None, :]                                   # (L, p)
     # A_l = a I + G_l^T G_l with G_l = diag(sqrt(rinv_l)) Yp^T (p, M) of rank <= p: from the
-    # thin SVD G_l = U s Vh, A_l has eigenvalues a + s^2 on Vh's rows and a elsewhere, so
-    # A_l^-1 and [(M - 1) A_l^-1]^(1/2) cost O(p^2 M), not an M x M eigen-problem
+    # eigen-decomposition G_l G_l^T = U diag(s2) U^T (p, p; the squared singular values of
+    # G_l and its left vectors), A_l has eigenvalues a + s2 on the vectors G_l^T U / s and a
+    # elsewhere, so (Woodbury) A_l^-1 = (I - G_l^T (a I + G_l G_l^T)^-1 G_l) / a and
+    # [(M - 1) A_l^-1]^(1/2) = sqrt(M - 1) (I / sqrt(a) + G_l^T U diag(f) U^T G_l) with
+    # f = (1 / sqrt(a + s2) - 1 / sqrt(a)) / s2, written without the division by s2
+    # (finite where a sensor has no weight, s2 = 0): O(p^3 + p^2 M) per location, p x p
+    # problems instead of a thin SVD of the (p, M) G_l (2.2x the cost at p = 15, M = 32)
     a = (m - 1) / rho
-    G = np.sqrt(rinv)[:, :, None] * Yp.T[None, :, :]              # (L, p, M)
-    _, sv, Vh = np.linalg.svd(G, full_matrices=False)             # (L, k), (L, k, M)
-    if not np.all(np.isfinite(sv)):
-        raise NumericalError('the ETKF transform is not finite (SVD of the weighted Yp)')
-    s2 = sv * sv
-    eye = np.eye(m)[None]
-    VhT = Vh.transpose(0, 2, 1)
-    b = (rinv * np.where(used, innov, 0.0)[None, :]) @ Yp.T        # (L, M)
-    vb = (Vh @ b[:, :, None])[:, :, 0]                            # (L, k)
-    wbar = (b - (VhT @ ((s2 / (a + s2)) * vb)[:, :, None])[:, :, 0]) / a
-    W = math.sqrt((m - 1) / a) * (eye + (VhT * (np.sqrt(a / (a + s2)) - 1.0)[:, None, :]) @ Vh)
-    W = W + wbar[:, :, None]
-    Xa = np.empty_like(X)
-    for g in range(uniq.size):
-        cols = group == g
-        if cols.any():
-            Xa[:, cols] = xb[cols][None, :] + W[g].T @ Xp[:, cols]
+    sq = np.sqrt(rinv)                                            # (L, p)
+    C = Yp.T @ Yp                                                 # (p, p)
+    try:
+        s2, U = np.linalg.eigh(sq[:, :, None] * C[None] * sq[:, None, :])
+    except np.linalg.LinAlgError as err:
+        raise NumericalError('the ETKF transform is not finite (eigh of the weighted '
+                             'Yp^T Yp)') from err
+    if not np.all(np.isfinite(s2)):
+        raise NumericalError('the ETKF transform is not finite (eigh of the weighted Yp^T Yp)')
+    s2 = np.maximum(s2, 0.0)
+    b = (rinv * np.where(used, innov, 0.0)[None, :]) @ Yp.T        # (L, M) = Yp diag(rinv_l) d
+    GtU = Yp[None, :, :] @ (sq[:, :, None] * U)                   # (L, M, p) = G_l^T U
+    ub = np.einsum('lmk,lm->lk', GtU, b)                          # (L, p) = U^T G_l b
+    wbar = (b - np.einsum('lmk,lk->lm', GtU, ub / (a + s2))) / a
+    ra, rs = math.sqrt(a), np.sqrt(a + s2)
+    f = -1.0 / (ra * rs * (ra + rs))                              # (L, p)
+    W = math.sqrt(m - 1) * ((GtU * f[:, None, :]) @ GtU.transpose(0, 2, 1))
+    W += math.sqrt((m - 1) / a) * np.eye(m)[None]
+    W += wbar[:, :, None]
+    # every state variable with its location's transform: Xa[:, c] = xb[c] + W_g(c)^T Xp[:, c]
+    Xa = xb[None, :] + np.einsum('cmk,mc->kc', W[group], Xp)
     if settings.rtps > 0:
         Xa = _rtps(Xp, Xa, settings.rtps)
     ya = yb + np.einsum('mj,jm->j', Yp, wbar[o_group])
