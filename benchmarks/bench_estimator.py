@@ -14,10 +14,11 @@ second of data (< 1: faster than real time; real time = 1 / that), split into th
 LETKF (``enkf.analyse``), the members' engine-parameter refresh and the projection of
 members past their hinge stops (with how many members were projected). CPU seconds are
 the measure on a shared machine: the wall time there depends on the others' load.
-Results with the machine in benchmarks/README.md.
+Results with the machine in benchmarks/README.md. ``--child`` also runs the node's child path
+(:func:`child_path`) on the same readings.
 
     nice -n 10 .venv/bin/python benchmarks/bench_estimator.py [--config YAML] [--members 32]
-        [--seconds 4] [--every 5]
+        [--seconds 4] [--every 5] [--child]
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ import json
 import os
 import time
 from pathlib import Path
+
+import numpy as np
 
 from floating_bridge_twin.analysis.estimation import estimator as estimator_module
 from floating_bridge_twin.analysis.estimation.estimator import EstimatorSettings, TwinEstimator
@@ -54,8 +57,37 @@ class Stage:
                 self.wall += time.perf_counter() - w0
                 self.cpu += time.process_time() - c0
                 self.calls += 1
-                self.rows += len(a[0]) if a and hasattr(a[0], 'shape') else 0
+                self.rows += (a[0].shape[0] if np.ndim(a[0]) == 2 else 1) if a else 0
         return timed
+
+
+def child_path(model, layout, t, y, members: int) -> dict:
+    """CPU seconds per second of data of the node's child process's own path
+    (``assimilation_worker.apply_batch`` on a ``SensorAssimilator``, the snapshots
+    included), fed as the node feeds it at 100 Hz: every 10 ms the IMU messages stamped in
+    that interval, the vehicle's sample and the clock time to advance to."""
+    from floating_bridge_twin.runtime.assimilation import SensorAssimilator
+    from floating_bridge_twin.runtime.assimilation_worker import (Batch, VehicleHistory,
+                                                                  apply_batch)
+    settings = EstimatorSettings(members=members, mass_prior_kg=50000.0)
+    sa = SensorAssimilator(model, layout, settings, vehicle_x_m=-6.0, vehicle_speed_m_s=6.0)
+    history = VehicleHistory()
+    pontoons = layout.imu_pontoons
+    c0 = time.process_time()
+    k, snaps = 0, 0
+    for i in range(1, int(round(float(t[-1]) / 0.01)) + 1):
+        now = 0.01 * i
+        msgs = []
+        while k < t.size and t[k] <= now + 1e-9:
+            msgs += [('imu', float(t[k]), p, float(y[k, 3 * j]), float(y[k, 3 * j + 1]),
+                      float(y[k, 3 * j + 2])) for j, p in enumerate(pontoons)]
+            k += 1
+        snap, _ = apply_batch(sa, history, Batch(msgs, [(now, -6.0 + 6.0 * now, 6.0)], now,
+                                                 0.05, 30.0, -6.0 + 6.0 * now))
+        snaps += snap is not None
+    cpu = time.process_time() - c0
+    return {'child_cpu_per_data_s': cpu / float(t[-1]), 'child_snapshots': snaps,
+            'child_analyses': sa.est.nis.count}
 
 
 def main() -> None:
@@ -64,6 +96,8 @@ def main() -> None:
                     default=config_dir() / 'reference_50t_coefficients.yaml')
     ap.add_argument('--members', type=int, default=32)
     ap.add_argument('--seconds', type=float, default=4.0, help='data seconds (vehicle on at 1 s)')
+    ap.add_argument('--child', action='store_true',
+                    help="also time the node's child path (apply_batch, snapshots included)")
     ap.add_argument('--every', type=int, default=EstimatorSettings().analysis_every,
                     help='analyse every so many readings (default: the estimator\'s)')
     args = ap.parse_args()
@@ -83,7 +117,9 @@ def main() -> None:
     stages = {k: Stage() for k in ('forecast', 'analysis', 'letkf', 'param_refresh',
                                    'projection', 'posterior')}
     est._refresh_params = stages['param_refresh'].wrap(est._refresh_params)
-    est._project_rows = stages['projection'].wrap(est._project_rows)
+    # the projection: all members at once (_project_rows), before one by one
+    name = '_project_rows' if hasattr(est, '_project_rows') else '_project_heights'
+    setattr(est, name, stages['projection'].wrap(getattr(est, name)))
     letkf = estimator_module.analyse
     estimator_module.analyse = stages['letkf'].wrap(letkf)
     forecast = stages['forecast'].wrap(est.forecast_to)
@@ -117,6 +153,8 @@ def main() -> None:
                args.members * round(data_s / model.dt)),
            'mass_end_kg': float(est.posterior().params_mean[0]),
            'load_average_1min': os.getloadavg()[0], 'cpus': os.cpu_count()}
+    if args.child:
+        out.update(child_path(model, layout, t, y, args.members))
     print(json.dumps(out, indent=1))
 
 

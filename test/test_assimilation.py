@@ -113,3 +113,31 @@ def test_gnss_readings_are_analysed(case):
     assert off_slot.sum() >= 5                        # most GNSS rows are off the IMU slots
     forecast_only = ~has_gnss & (np.arange(t.size) % settings.analysis_every != 0)
     assert np.all(ref.dof[forecast_only] == 0)       # the other rows stay forecast only
+
+
+def test_members_uplift_equals_measure_deck_of_each_member_bit_for_bit():
+    """The snapshot's exceedance probability takes every member's uplift from
+    detector.members_uplift_ahead in one pass; it equals measure_deck(...).uplift_m of each
+    member (on chain_geometry, as the snapshot took it before) exactly, for 64 members
+    with random pitches up to +-0.05 rad and heights, and windows before, across, at the
+    end of and beyond the bridge, and with the vehicle's place unknown (nan)."""
+    from floating_bridge_twin.analysis.detector import members_uplift_ahead
+    from floating_bridge_twin.core.kinematics import chain_geometry
+    from floating_bridge_twin.core.state import equilibrium_state
+    model = BridgeModel.from_yaml(config_dir() / 'reference_50t_coefficients.yaml')
+    rng = np.random.default_rng(4)
+    q = np.tile(equilibrium_state(model).q, (64, 1))
+    q[:, 0] += rng.normal(0.0, 0.05, 64)
+    q[:, 1:] += rng.uniform(-0.05, 0.05, (64, q.shape[1] - 1))
+    length = model.pontoons * model.pontoon_length
+    positive = 0
+    for x in (-40.0, -10.0, 0.0, 13.3, 0.5 * length, length - 5.0, length, length + 10.0,
+              float('nan')):
+        for ahead in (5.0, 30.0):
+            got = members_uplift_ahead(model, q, x, ahead)
+            ref = np.array([measure_deck(model, qi, np.zeros(q.shape[1] - 2, np.int8), x, ahead,
+                                         chain_geometry(qi, model.pontoon_length)).uplift_m
+                            for qi in q])
+            assert np.array_equal(got, ref), (x, ahead, np.abs(got - ref).max())
+            positive += int(np.count_nonzero(ref > 0))
+    assert positive > 100          # the comparison is not only of zeros

@@ -42,7 +42,7 @@ from floating_bridge_twin.core.state import equilibrium_node_height
 
 __all__ = ['OK', 'WARN', 'ERROR', 'LEVEL_NAMES', 'DetectorConfig', 'DeckMeasure',
            'Assessment', 'WaveDetector', 'measure_deck', 'assess_pontoons', 'deck_uplift_ahead',
-           'level_rule']
+           'members_uplift_ahead', 'level_rule']
 
 OK, WARN, ERROR = 0, 1, 2
 LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
@@ -169,6 +169,46 @@ def deck_uplift_ahead(model, theta: np.ndarray, node_z: np.ndarray, lo_m: float,
         if z > best:
             best, best_x, best_k = z, x, k
     return best - z_eq, float(best_x), int(best_k)
+
+
+def members_uplift_ahead(model, q: np.ndarray, vehicle_x_m: float,
+                         lookahead_m: float) -> np.ndarray:
+    """The deck uplift ahead (m, >= 0) of each of M coordinate rows q (M, n): what
+    :func:`measure_deck` reports as ``uplift_m`` for each row (with positions from
+    :func:`~floating_bridge_twin.core.kinematics.chain_geometry`), to the bit, for an
+    ensemble's exceedance probability: the pitches, node heights and interior deck ends of
+    all rows in one numpy pass (the same operations along each row), the window's two
+    ends per row with ``math`` as :func:`deck_uplift_ahead` takes them; none of the other
+    measures. A tenth of M ``measure_deck`` calls at M = 32."""
+    q = np.asarray(q, dtype=float)
+    M, N, l = q.shape[0], model.pontoons, model.pontoon_length
+    if math.isfinite(vehicle_x_m):
+        lo, hi = vehicle_x_m + 0.5 * model.vehicle_footprint, vehicle_x_m + lookahead_m
+    else:
+        lo, hi = -1.0, N * l
+    lo, hi = max(lo, 0.0), min(hi, N * l)
+    if not hi > lo:
+        return np.zeros(M)
+    theta = np.cumsum(q[:, 1:], axis=1)
+    node_z = np.empty((M, N + 1))
+    node_z[:, 0] = q[:, 0]
+    np.cumsum(-l * np.sin(theta), axis=1, out=node_z[:, 1:])
+    node_z[:, 1:] += q[:, :1]
+    k0 = min(int(lo // l), N - 1)
+    k1 = min(int(hi // l), N - 1)
+    e = model.deck_z_in_pontoon
+    z_eq = equilibrium_node_height(model) + e
+    best = np.full(M, -math.inf)
+    if k1 > k0:
+        c = e * np.cos(theta[:, k0:k1 + 1])
+        best = (node_z[:, k0 + 1:k1 + 1] + np.maximum(c[:, :-1], c[:, 1:])).max(axis=1)
+    for x, k in ((hi, k1), (lo, k0)):
+        for i in range(M):
+            th = float(theta[i, k])
+            z = float(node_z[i, k]) - math.sin(th) * (x - k * l) + e * math.cos(th)
+            if z > best[i]:
+                best[i] = z
+    return np.maximum(best - z_eq, 0.0)
 
 
 def measure_deck(model, q: np.ndarray, stop_side: np.ndarray, vehicle_x_m: float,

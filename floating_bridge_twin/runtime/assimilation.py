@@ -26,11 +26,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from floating_bridge_twin.analysis.detector import measure_deck
+from floating_bridge_twin.analysis.detector import members_uplift_ahead
 from floating_bridge_twin.analysis.estimation.enkf import OBS_REASONS, OBS_USED
 from floating_bridge_twin.analysis.estimation.estimator import EstimatorSettings, TwinEstimator
 from floating_bridge_twin.core.errors import InputError
-from floating_bridge_twin.core.kinematics import chain_geometry
 
 __all__ = ['SensorAssimilator', 'AssimilationSnapshot']
 
@@ -172,18 +171,13 @@ class SensorAssimilator:
         measures are most of a snapshot's cost: the node recomputes it after analyses)."""
         est = self.est
         post = est.posterior()
-        u, _ = est.node_state()
+        u = post.members_m                        # est.node_state()'s heights, as computed
         play = est._engine_play[:1] if self.model.has_stops else None   # member 0's, as before
         q_mean = est.coordinates_of(u.mean(axis=0)[None], play)[0]
         if probability or self._p_exceed is None:
-            above = 0
-            for i in range(est.M):
-                # positions only: chain_geometry is bit-equal to kinematics() on them
-                q = est.ens.q[i]
-                m = measure_deck(self.model, q, est.ens.stop_side[i], vehicle_x_m,
-                                 self.lookahead_m, chain_geometry(q, self.model.pontoon_length))
-                above += m.uplift_m >= self.warn_m
-            self._p_exceed = above / est.M
+            # every member's measure_deck uplift, in one pass (bit for bit; test_assimilation)
+            up = members_uplift_ahead(self.model, est.ens.q, vehicle_x_m, self.lookahead_m)
+            self._p_exceed = int(np.count_nonzero(up >= self.warn_m)) / est.M
         side = est.ens.stop_side.astype(float).mean(axis=0)
         stop_side = np.where(side > 0.5, 1, np.where(side < -0.5, -1, 0)).astype(np.int8)
         an = self._last
