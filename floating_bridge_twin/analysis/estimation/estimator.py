@@ -382,7 +382,9 @@ class TwinEstimator:
         for _ in range(n):
             if self.settings.accel_window == 'step':
                 dq0 = self.ens.dq.copy()
-            raise_failed(self.forecast.step(self.ens, self.dt, self.par), self.ens)
+            status = self.forecast.step(self.ens, self.dt, self.par)
+            if status.any():         # (raise_failed's own checks cost ~5 % of a step)
+                raise_failed(status, self.ens)
             self.t += self.dt
         if n > 0:
             span = self.dt if self.settings.accel_window == 'step' else n * self.dt

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from numba import njit
 
-from floating_bridge_twin.core.engines.fast_common import advance_positions, no_stops
+from floating_bridge_twin.core.engines.fast_common import advance_positions, no_stops, stop_bounds
 from floating_bridge_twin.core.engines.fast_layout import (
-    NOT_PD, OK, P_ALPHA0, W_ANX, W_ANZ, W_D, W_DG, W_IMP,
+    NOT_PD, OK, P_ALPHA0, W_ANX, W_ANZ, W_D, W_DG, W_HI, W_IMP, W_LO,
     W_LAM, W_NX, W_NZ, W_OM, W_P, W_TAU, W_TH, W_U, W_VF, W_VNX, W_VNZ, W_X, W_ZERO,
     workspace)
 from floating_bridge_twin.core.engines.fast_loads import loads
@@ -67,13 +67,22 @@ def step_in_workspace(par, q, dq, warm, veh, dt, q_out, dq_out, side_out, imp_ou
         vf[i] = dq[i] + x[i]
     alpha0 = par[P_ALPHA0]
     if alpha0 >= 0.0 and N > 1:
-        dg = wf[W_DG]
-        inverse_diagonal(S, U, D, dg)
-        invD = dg[2:]
-        st = project(Ilink, S, vf, q[2:], alpha0, dt, warm, invD, side_out, imp_out, dq_out,
-                     1e-12, 12, stats, wf, w6, w3, wb, wi)
-        if st != OK:
-            return st
+        # diag(Mq^-1) (the QP's multiplier weights, ~20 % of a free step) only when a stop
+        # can act: the test project() begins with, on the same bounds (no warm-started
+        # stop held and y = 0 feasible: v_next = vf, bit for bit as project returns it)
+        h = n - 2
+        _, inside = stop_bounds(vf, q[2:], alpha0, dt, warm, 1e-12, wf[W_LO, :h],
+                                wf[W_HI, :h])
+        if inside:
+            no_stops(vf, dq_out, side_out, imp_out)
+        else:
+            dg = wf[W_DG]
+            inverse_diagonal(S, U, D, dg)
+            invD = dg[2:]
+            st = project(Ilink, S, vf, q[2:], alpha0, dt, warm, invD, side_out, imp_out,
+                         dq_out, 1e-12, 12, stats, wf, w6, w3, wb, wi)
+            if st != OK:
+                return st
     else:
         no_stops(vf, dq_out, side_out, imp_out)
     return advance_positions(q, dq_out, dt, q_out)
