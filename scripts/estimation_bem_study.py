@@ -60,7 +60,7 @@ def cases(prior):
                         pitch_damping_ratio=prior.pitch_damping_ratio * 2, vehicle_mass=TRUE_T)
     mass = prior.replace(vehicle_mass=TRUE_T)
     out = [('bem_model_error/bem_memory', err, 'bem_memory', {}, {})]
-    for water in ('bem', 'surrogate', 'surrogate_modes'):
+    for water in ('bem', 'surrogate', 'surrogate_modes', 'surrogate_band'):
         out += [(f'bem_model_error/{water}', err, water, {}, {}),
                 (f'bem_mass_only/{water}', mass, water, FIXED, {}),
                 (f'bem_model_error_dead/{water}', err, water, {}, {'dead': 7}),
@@ -80,13 +80,15 @@ def main() -> None:
     t0 = time.perf_counter()
     fit = coefficient_surrogate(prior, method='a_inf')
     fit_m = coefficient_surrogate(prior, method='modes')
+    fit_b = coefficient_surrogate(prior, method='band')
     fit_s = time.perf_counter() - t0
-    print('surrogates', json.dumps([fit.summary(), fit_m.summary()]), f'({fit_s:.2f} s)',
-          flush=True)
+    print('surrogates', json.dumps([fit.summary(), fit_m.summary(), fit_b.summary()]),
+          f'({fit_s:.2f} s)', flush=True)
     ol = simulate(prior, duration_s=args.seconds)
     # each surrogate run open loop ('': the a_inf one, also the bem rows' reference)
     ol_surrogate = {'': simulate(fit.model, duration_s=args.seconds).disp,
-                    '_modes': simulate(fit_m.model, duration_s=args.seconds).disp}
+                    '_modes': simulate(fit_m.model, duration_s=args.seconds).disp,
+                    '_band': simulate(fit_b.model, duration_s=args.seconds).disp}
     results, truths = {}, {}
     for name, truth_model, water, fixed, opts in cases(prior):
         if args.only and args.only not in name:
@@ -104,12 +106,13 @@ def main() -> None:
         t1 = time.perf_counter()
         # surrogate_modes: the alternative surrogate (fitted to the modes), measured beside
         # bem_memory: the bem forecast with the radiation states analysed (measured worse)
-        fw.DEFAULT_SURROGATE = 'modes' if water == 'surrogate_modes' else 'a_inf'
+        fw.DEFAULT_SURROGATE = {'surrogate_modes': 'modes',
+                                'surrogate_band': 'band'}.get(water, 'a_inf')
         fw.Forecast.analyse_memory_default = water == 'bem_memory'
         res = run_estimator(prior, layout, t, y, vehicle=lambda s: (START_X + SPEED * s, SPEED),
                             settings=EstimatorSettings(members=args.members, seed=5,
                                                        mass_prior_kg=PRIOR_T, **fixed),
-                            forecast_water=water.replace('_modes', '').replace('_memory', ''))
+                            forecast_water=water.split('_')[0])
         fw.DEFAULT_SURROGATE = 'a_inf'
         fw.Forecast.analyse_memory_default = False
         ol_s = ol_surrogate[water.replace('surrogate', '') if 'surrogate' in water else '']
@@ -132,6 +135,7 @@ def main() -> None:
         out = ROOT / 'docs' / 'estimation_bem_study.json'
         out.write_text(json.dumps({'members': args.members, 'seconds': args.seconds,
                                    'surrogate': fit.summary(), 'surrogate_modes': fit_m.summary(),
+                                   'surrogate_band': fit_b.summary(),
                                    'surrogate_fit_s': fit_s,
                                    'cases': results}, indent=1, default=str) + '\n')
     _table(results)

@@ -51,7 +51,7 @@ from floating_bridge_twin.core.engines.ensemble import member_params, step_ensem
 from floating_bridge_twin.core.errors import InputError
 
 __all__ = ['FORECAST_WATERS', 'DEFAULT_MODES', 'SURROGATE_METHODS', 'DEFAULT_SURROGATE',
-           'SurrogateFit', 'coefficient_surrogate', 'Forecast',
+           'SurrogateFit', 'coefficient_surrogate', 'band_water', 'Forecast',
            'choose_forecast']
 
 #: The forecast waters :func:`choose_forecast` accepts.
@@ -147,11 +147,13 @@ _SURROGATES: dict = {}
 DEFAULT_MODES = 8
 
 
-#: The surrogate methods: ``a_inf`` (the default, measured best in docs/estimation.md):
-#: the added-mass coefficients are the mean diagonal of A_inf over the pontoon's mass and
-#: pitch inertia, the damping ratios the configured ones; ``modes``: all four fitted to
-#: the longest modes' periods and modal damping ratios.
-SURROGATE_METHODS = ('a_inf', 'modes')
+#: The surrogate methods: ``a_inf``: the added-mass coefficients are the mean diagonal of
+#: A_inf over the pontoon's mass and pitch inertia, the damping ratios the configured ones;
+#: ``modes``: all four fitted to the longest modes' periods and modal damping ratios;
+#: ``band``: the water at the bridge's response band, the longest bem mode's own
+#: frequency omega_1 (:func:`band_water`): the mean diagonal of A(omega_1), and damping
+#: ratios giving the bem model's viscous damping plus the mean diagonal of B(omega_1).
+SURROGATE_METHODS = ('a_inf', 'modes', 'band')
 #: The method :func:`choose_forecast`'s surrogate uses.
 DEFAULT_SURROGATE = 'a_inf'
 
@@ -201,6 +203,8 @@ def coefficient_surrogate(model, modes: int | None = None, method: str = 'modes'
     if method == 'modes':
         sol = least_squares(resid, x0, method='trf', x_scale=1.0, xtol=1e-12, ftol=1e-12)
         cm, ci, zh, zp = (float(v) for v in np.exp(sol.x))
+    elif method == 'band':
+        cm, ci, zh, zp = band_water(model, fd[0]['omega_rad_s'])[:4]
     else:
         cm, ci = a_h, a_p
         zh, zp = model.heave_damping_ratio, model.pitch_damping_ratio
@@ -212,6 +216,38 @@ def coefficient_surrogate(model, modes: int | None = None, method: str = 'modes'
         _SURROGATES.clear()
     _SURROGATES[key] = out
     return out
+
+
+def band_water(model, omega_rad_s: float) -> tuple[float, float, float, float, float]:
+    """The coefficient water standing in for the bem ``model``'s water at one frequency
+    omega (rad/s, > 0; :data:`SURROGATE_METHODS` ``band``): (c_m, c_I, zeta_z, zeta_th,
+    omega). c_m, c_I (1): the mean heave and pitch diagonal of A(omega)
+    (:func:`~floating_bridge_twin.analysis.linear_bem.water_at`, the database
+    interpolated; the realisation for a bridge longer than the database) over the
+    pontoon's mass and pitch inertia; zeta_z, zeta_th (1): the damping ratios whose
+    coefficient damping constants (``critical_fraction``: 2 zeta sqrt(k (m + c m)))
+    equal the bem model's viscous constants (2 zeta_cfg sqrt(k m): under bem the
+    configured ratio is on the dry mass) plus the mean diagonal of B(omega) (N s/m,
+    N m s/rad). A mode oscillating at omega feels the memory force as exactly A(omega) -
+    A_inf and B(omega) (analysis/linear_bem.py); the surrogate keeps only each pontoon's
+    own (diagonal) part."""
+    from floating_bridge_twin.analysis.linear_bem import water_at
+    if model.damping_model != 'critical_fraction':
+        raise InputError(f"band surrogate: bridge.damping_model {model.damping_model!r}: "
+                         "only 'critical_fraction' is converted")
+    try:
+        A, B = water_at(model, omega_rad_s)
+    except InputError:
+        A, B = water_at(model, omega_rad_s, source='realisation')
+    mp, ip = model.pontoon_mass, model.pitch_inertia
+    cm = float(np.mean(np.diag(A)[0::2]) / mp)
+    ci = float(np.mean(np.diag(A)[1::2]) / ip)
+    kz, kt = model.heave_stiffness, model.pitch_stiffness
+    c_z = model.heave_damping + float(np.mean(np.diag(B)[0::2]))
+    c_t = model.pitch_damping + float(np.mean(np.diag(B)[1::2]))
+    zh = c_z / (2.0 * math.sqrt(kz * mp * (1.0 + cm)))
+    zp = c_t / (2.0 * math.sqrt(kt * ip * (1.0 + ci)))
+    return cm, ci, zh, zp, float(omega_rad_s)
 
 
 class Forecast:
@@ -249,8 +285,9 @@ class Forecast:
                          'per member; added-mass and damping scales not estimated)')
         else:
             s = surrogate
-            how = (f'fitted to the {s.modes} longest bem modes' if s.method == 'modes'
-                   else 'the mean diagonal of A_inf')
+            how = {'modes': f'fitted to the {s.modes} longest bem modes',
+                   'band': 'A(omega), B(omega) at the longest bem mode',
+                   'a_inf': 'the mean diagonal of A_inf'}[s.method]
             self.line = (f'forecast water: coefficient surrogate of bem (c_m '
                          f'{s.added_mass_coefficient:.3g}, c_I '
                          f'{s.added_pitch_inertia_coefficient:.3g}, damping ratios '
