@@ -174,3 +174,38 @@ def test_estimate_command_names_its_water(bem, tmp_path, capsys):
                  '--forecast-water', 'coefficients']) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "'coefficients' needs hydro.model: coefficients" in err[0], err
+
+
+def test_band_surrogate_reproduces_the_database_at_the_fit_frequency(bem):
+    """The ``band`` surrogate's water equals the bem database's at its fit frequency,
+    recomputed here from the database file with numpy's own interpolation: its added
+    mass and pitch inertia (the coefficient model's ``added_mass``, c_m m) are the mean
+    heave / pitch diagonal of A(omega) to 1e-9, and its damping constants (the
+    coefficient model's ``heave_damping``, ``pitch_damping``, computed by model.py from
+    the fitted ratios) are the bem model's viscous constants plus the mean diagonal of
+    B(omega) to 1e-9; the fit frequency is the longest bem mode's own
+    (linear_bem.frequency_dependent), and a frequency off the database is refused."""
+    from floating_bridge_twin.analysis.estimation.forecast_water import band_water
+    from floating_bridge_twin.analysis.linear_bem import frequency_dependent
+    db = load_database(bem.hydro_database)
+    fit = coefficient_surrogate(bem, method='band')
+    w1 = frequency_dependent(bem)['modes'][0]['omega_rad_s']
+    assert band_water(bem, w1)[4] == w1
+    assert db.omega[0] < w1 < db.omega[-1]
+
+    def diag_at(arr, dofs):
+        d = np.einsum('kii->ki', arr)[:, dofs]               # (n_omega, N)
+        return np.mean([np.interp(w1, db.omega, d[:, j]) for j in range(d.shape[1])])
+
+    m = fit.model
+    assert m.hydro_model == 'coefficients'
+    assert m.added_mass == pytest.approx(diag_at(db.added_mass, slice(0, None, 2)), rel=1e-9)
+    assert m.added_pitch_inertia == pytest.approx(diag_at(db.added_mass, slice(1, None, 2)),
+                                                  rel=1e-9)
+    assert m.heave_damping == pytest.approx(
+        bem.heave_damping + diag_at(db.radiation_damping, slice(0, None, 2)), rel=1e-9)
+    assert m.pitch_damping == pytest.approx(
+        bem.pitch_damping + diag_at(db.radiation_damping, slice(1, None, 2)), rel=1e-9)
+    assert fit.method == 'band'
+    with pytest.raises(InputError, match='omega'):
+        band_water(bem, -1.0)
