@@ -57,7 +57,8 @@ class EstimateResult:
     standard deviation per component (unit of the reading) the filter ended with (the
     prescribed one, or the adaptive estimate); obs_std_diagnosed: Desroziers' estimate of
     it from the run's residuals (:meth:`TwinEstimator.r_diagnosed`); forecast_water: the
-    line naming the members' water (TwinEstimator.forecast_water)."""
+    line naming the members' water (TwinEstimator.forecast_water); members: M, the
+    ensemble size (0: unknown)."""
 
     t: np.ndarray
     mean_m: np.ndarray
@@ -72,6 +73,7 @@ class EstimateResult:
     obs_std_final: dict | None = None
     obs_std_diagnosed: dict | None = None
     forecast_water: str = ''
+    members: int = 0
 
 
 def run_estimator(model, layout: SensorLayout, t_s, y, *,
@@ -131,7 +133,8 @@ def run_estimator(model, layout: SensorLayout, t_s, y, *,
         obs_std.setdefault(row.component, float(np.sqrt(r)))
         obs_diag.setdefault(row.component, float(np.sqrt(rd)))
     return EstimateResult(t_s, mean, std, pm, ps, nis, dof, excluded, members,
-                          time.perf_counter() - wall0, obs_std, obs_diag, est.forecast_water)
+                          time.perf_counter() - wall0, obs_std, obs_diag, est.forecast_water,
+                          est.M)
 
 
 def on_time_base(t_src, values, t_dst) -> np.ndarray:
@@ -149,8 +152,12 @@ def score(result: EstimateResult, truth_t, truth_nodes, layout: SensorLayout, *,
           open_loop_nodes=None, mass_tolerance: float = 0.10) -> dict:
     """Scores of an estimate against a truth history (truth_t (T,) s, truth_nodes (T, N+1)
     m), over the analysis times: RMS error (m) at measured nodes (the two nodes of each
-    sensed pontoon) and at the others; spread-to-error ratio (RMS ensemble std over RMS
-    error, all nodes); with ``open_loop_nodes`` (T, N+1) the open-loop twin's RMS errors
+    sensed pontoon) and at the others; spread-to-error ratio (all nodes and analysis
+    times: sqrt((M + 1) / M) times the RMS ensemble std (ddof 1) over the RMS error of
+    the ensemble mean, 1 for a reliable ensemble of M members: Fortin, Abaza, Anctil
+    and Turcotte 2014, J. Hydrometeorology 15, "Why should ensemble spread match the RMSE
+    of the ensemble mean?": E[(mean - truth)^2] = (M + 1) / M E[s^2] for a reliable
+    ensemble; also Leutbecher and Palmer 2008; the factor is 1 when M is unknown); with ``open_loop_nodes`` (T, N+1) the open-loop twin's RMS errors
     and the ratios; with true_mass_kg and entry_time_s, the first time (s after entry)
     from which the mass estimate stays within mass_tolerance (relative) and the final
     relative mass error; NIS mean per degree of freedom."""
@@ -162,11 +169,14 @@ def score(result: EstimateResult, truth_t, truth_nodes, layout: SensorLayout, *,
     measured[sensed] = True
     measured[[k + 1 for k in sensed]] = True
 
+    M = result.members
+    fortin = math.sqrt((M + 1) / M) if M >= 2 else 1.0
+
     def rms(a, cols):
         return float(np.sqrt(np.mean(a[:, cols] ** 2)))
 
     out = {'rms_measured_m': rms(err, measured), 'rms_unmeasured_m': rms(err, ~measured),
-           'spread_to_error': float(np.sqrt(np.mean(result.std_m ** 2))
+           'spread_to_error': float(fortin * np.sqrt(np.mean(result.std_m ** 2))
                                     / np.sqrt(np.mean(err ** 2))),
            'nis_per_dof': float(np.nansum(result.nis) / max(result.dof.sum(), 1)),
            'analyses': int(result.t.size), 'wall_time_s': result.wall_time_s,
