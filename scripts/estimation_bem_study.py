@@ -60,7 +60,8 @@ def cases(prior):
                         pitch_damping_ratio=prior.pitch_damping_ratio * 2, vehicle_mass=TRUE_T)
     mass = prior.replace(vehicle_mass=TRUE_T)
     out = [('bem_model_error/bem_memory', err, 'bem_memory', {}, {})]
-    for water in ('bem', 'surrogate', 'surrogate_modes', 'surrogate_band'):
+    for water in ('bem', 'surrogate', 'surrogate_modes', 'surrogate_band',
+                  'surrogate_bandmass'):
         out += [(f'bem_model_error/{water}', err, water, {}, {}),
                 (f'bem_mass_only/{water}', mass, water, FIXED, {}),
                 (f'bem_model_error_dead/{water}', err, water, {}, {'dead': 7}),
@@ -81,6 +82,7 @@ def main() -> None:
     fit = coefficient_surrogate(prior, method='a_inf')
     fit_m = coefficient_surrogate(prior, method='modes')
     fit_b = coefficient_surrogate(prior, method='band')
+    fit_bm = coefficient_surrogate(prior, method='band_mass')
     fit_s = time.perf_counter() - t0
     print('surrogates', json.dumps([fit.summary(), fit_m.summary(), fit_b.summary()]),
           f'({fit_s:.2f} s)', flush=True)
@@ -88,7 +90,8 @@ def main() -> None:
     # each surrogate run open loop ('': the a_inf one, also the bem rows' reference)
     ol_surrogate = {'': simulate(fit.model, duration_s=args.seconds).disp,
                     '_modes': simulate(fit_m.model, duration_s=args.seconds).disp,
-                    '_band': simulate(fit_b.model, duration_s=args.seconds).disp}
+                    '_band': simulate(fit_b.model, duration_s=args.seconds).disp,
+                    '_bandmass': simulate(fit_bm.model, duration_s=args.seconds).disp}
     results, truths = {}, {}
     for name, truth_model, water, fixed, opts in cases(prior):
         if args.only and args.only not in name:
@@ -107,7 +110,8 @@ def main() -> None:
         # surrogate_modes: the alternative surrogate (fitted to the modes), measured beside
         # bem_memory: the bem forecast with the radiation states analysed (measured worse)
         fw.DEFAULT_SURROGATE = {'surrogate_modes': 'modes',
-                                'surrogate_band': 'band'}.get(water, 'a_inf')
+                                'surrogate_band': 'band',
+                                'surrogate_bandmass': 'band_mass'}.get(water, 'a_inf')
         fw.Forecast.analyse_memory_default = water == 'bem_memory'
         res = run_estimator(prior, layout, t, y, vehicle=lambda s: (START_X + SPEED * s, SPEED),
                             settings=EstimatorSettings(members=args.members, seed=5,

@@ -152,8 +152,9 @@ DEFAULT_MODES = 8
 #: ``modes``: all four fitted to the longest modes' periods and modal damping ratios;
 #: ``band``: the water at the bridge's response band, the longest bem mode's own
 #: frequency omega_1 (:func:`band_water`): the mean diagonal of A(omega_1), and damping
-#: ratios giving the bem model's viscous damping plus the mean diagonal of B(omega_1).
-SURROGATE_METHODS = ('a_inf', 'modes', 'band')
+#: ratios giving the bem model's viscous damping plus the mean diagonal of B(omega_1);
+#: ``band_mass``: band's added mass with the configured ratios (as ``a_inf``).
+SURROGATE_METHODS = ('a_inf', 'modes', 'band', 'band_mass')
 #: The method :func:`choose_forecast`'s surrogate uses.
 DEFAULT_SURROGATE = 'a_inf'
 
@@ -203,8 +204,10 @@ def coefficient_surrogate(model, modes: int | None = None, method: str = 'modes'
     if method == 'modes':
         sol = least_squares(resid, x0, method='trf', x_scale=1.0, xtol=1e-12, ftol=1e-12)
         cm, ci, zh, zp = (float(v) for v in np.exp(sol.x))
-    elif method == 'band':
+    elif method in ('band', 'band_mass'):
         cm, ci, zh, zp = band_water(model, fd[0]['omega_rad_s'])[:4]
+        if method == 'band_mass':
+            zh, zp = model.heave_damping_ratio, model.pitch_damping_ratio
     else:
         cm, ci = a_h, a_p
         zh, zp = model.heave_damping_ratio, model.pitch_damping_ratio
@@ -287,6 +290,7 @@ class Forecast:
             s = surrogate
             how = {'modes': f'fitted to the {s.modes} longest bem modes',
                    'band': 'A(omega), B(omega) at the longest bem mode',
+                   'band_mass': 'A(omega) at the longest bem mode, the configured ratios',
                    'a_inf': 'the mean diagonal of A_inf'}[s.method]
             self.line = (f'forecast water: coefficient surrogate of bem (c_m '
                          f'{s.added_mass_coefficient:.3g}, c_I '
