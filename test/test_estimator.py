@@ -203,3 +203,28 @@ def test_mass_spread_floor_decays_from_the_vehicle_entry(small):
     want = floor0 * np.array([np.exp(-2.0 / 1.5), 1.0, 1.0, 1.0])
     np.testing.assert_allclose(out.std(axis=0, ddof=1), want, rtol=1e-12)
 
+
+
+def test_spread_to_error_is_one_for_a_reliable_ensemble():
+    """score's spread-to-error ratio is 1 for a statistically reliable ensemble: truth and
+    M = 4 members drawn independently from the same N(0, sigma^2) at 16 nodes x 4000
+    times (seeded), for which E[(mean - truth)^2] = (1 + 1/M) sigma^2 while the unbiased
+    ensemble variance is sigma^2 (Fortin et al. 2014). With the sqrt((M+1)/M) factor the
+    ratio is within 1.5 % of 1; without it (M unknown) it would be sqrt(M/(M+1)) = 0.894."""
+    from floating_bridge_twin.analysis.estimation.experiment import EstimateResult, score
+    rng = np.random.default_rng(3)
+    K, M, n1, sigma = 4000, 4, 16, 0.01
+    t = np.arange(K) * 0.01
+    truth = rng.standard_normal((K, n1)) * sigma
+    members = rng.standard_normal((K, M, n1)) * sigma
+    layout = SensorLayout(imu_pontoons=(0, 7))
+
+    def result(m):
+        return EstimateResult(t, members.mean(axis=1), members.std(axis=1, ddof=1),
+                              np.ones((K, 4)), np.zeros((K, 4)), np.full(K, np.nan),
+                              np.zeros(K, dtype=int), {}, None, 0.0, members=m)
+    ratio = score(result(M), t, truth, layout)['spread_to_error']
+    assert abs(ratio - 1.0) < 0.015
+    bare = score(result(0), t, truth, layout)['spread_to_error']
+    assert bare == pytest.approx(ratio * np.sqrt(M / (M + 1)), rel=1e-12)
+    assert abs(bare - np.sqrt(M / (M + 1))) < 0.015
