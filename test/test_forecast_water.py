@@ -70,8 +70,10 @@ def test_surrogate_fit_is_the_coefficient_models_own_modes(bem):
 
 
 def test_choice_and_refusals(bem):
-    """auto: coefficients for a coefficient model, surrogate in real time (A_inf's mean
-    diagonal from the database file, the configured ratios) and bem offline under bem;
+    """auto: coefficients for a coefficient model, surrogate in real time (the default
+    band_mass: A(omega_1)'s mean diagonal, omega_1 the longest bem mode's own frequency,
+    interpolated here from the database file with np.interp; the configured ratios; the
+    a_inf method: A_inf's mean diagonal from the file) and bem offline under bem;
     'bem' or 'surrogate' on a coefficient model, 'coefficients' on a bem model
     and unknown names are refused (InputError naming the choice)."""
     coef = BridgeModel(pontoons=N)
@@ -82,16 +84,27 @@ def test_choice_and_refusals(bem):
     assert f_rt.estimates_added_mass and not f_rt.estimates_damping
     assert choose_forecast(coef).estimates_damping
     assert f_rt.line.startswith('forecast water: coefficient surrogate of bem')
-    # the default surrogate: A_inf's mean diagonal over the pontoon's mass and inertia, read
-    # here from the database file itself, and the configured damping ratios
-    A = load_database(bem.hydro_database).added_mass_inf
+    # the default surrogate: A(omega_1)'s mean diagonal over the pontoon's mass and
+    # inertia, interpolated here from the database file, and the configured damping ratios
+    from floating_bridge_twin.analysis.linear_bem import frequency_dependent
+    db = load_database(bem.hydro_database)
+    w1 = frequency_dependent(bem)['modes'][0]['omega_rad_s']
+    diag = np.array([np.interp(w1, db.omega, d) for d in np.einsum('kii->ik', db.added_mass)])
     s = f_rt.surrogate
-    assert s.method == 'a_inf'
+    assert s.method == 'band_mass' and 'longest bem mode' in f_rt.line
+    assert s.added_mass_coefficient == pytest.approx(diag[0::2].mean() / bem.pontoon_mass,
+                                                     rel=1e-9)
+    assert s.added_pitch_inertia_coefficient == pytest.approx(diag[1::2].mean()
+                                                              / bem.pitch_inertia, rel=1e-9)
+    assert (f_rt.model.heave_damping_ratio, f_rt.model.pitch_damping_ratio) == (
+        bem.heave_damping_ratio, bem.pitch_damping_ratio)
+    A = db.added_mass_inf
+    s = coefficient_surrogate(bem, method='a_inf')
     assert s.added_mass_coefficient == pytest.approx(np.mean(np.diag(A)[0::2]) / bem.pontoon_mass,
                                                      rel=1e-9)
     assert s.added_pitch_inertia_coefficient == pytest.approx(
         np.mean(np.diag(A)[1::2]) / bem.pitch_inertia, rel=1e-9)
-    assert (f_rt.model.heave_damping_ratio, f_rt.model.pitch_damping_ratio) == (
+    assert (s.heave_damping_ratio, s.pitch_damping_ratio) == (
         bem.heave_damping_ratio, bem.pitch_damping_ratio)
     f_off = choose_forecast(bem, 'auto', realtime=False)
     assert f_off.water == 'bem' and f_off.model is bem and not f_off.estimates_added_mass

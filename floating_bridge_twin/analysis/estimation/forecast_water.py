@@ -15,9 +15,14 @@ configuration by :func:`choose_forecast`:
   viscous share beside the radiation damping: weakly observed, it drifts);
 - ``surrogate``: a coefficient model standing in for the bem water
   (:func:`coefficient_surrogate`), per-pontoon added-mass and added-pitch-inertia
-  coefficients and two damping ratios, by one of two methods: ``a_inf`` (the default,
-  measured better): the mean diagonal of A_inf over the pontoon's mass and pitch inertia,
-  the configured damping ratios; ``modes``: all four chosen so that the free-hinge modes
+  coefficients and two damping ratios, by one of four methods: ``band_mass`` (the
+  default, measured better for the mass): the mean diagonal of A(omega_1), the bem
+  database at the longest bem mode's own frequency (the band the loaded chain responds
+  in), over the pontoon's mass and pitch inertia, the configured damping ratios;
+  ``band``: the same added mass and damping constants matched to the bem model's
+  viscous ones plus the diagonal of B(omega_1) (:func:`band_water`); ``a_inf``: the mean
+  diagonal of A_inf (the water's instantaneous added mass, lighter than A(omega_1) for
+  this hull), the configured damping ratios; ``modes``: all four chosen so that the free-hinge modes
   of the coefficient model's linearisation (:mod:`floating_bridge_twin.analysis.linear`)
   have the periods and modal damping ratios of the bem model's modes with A(omega),
   B(omega) at each mode's own frequency
@@ -155,8 +160,11 @@ DEFAULT_MODES = 8
 #: ratios giving the bem model's viscous damping plus the mean diagonal of B(omega_1);
 #: ``band_mass``: band's added mass with the configured ratios (as ``a_inf``).
 SURROGATE_METHODS = ('a_inf', 'modes', 'band', 'band_mass')
-#: The method :func:`choose_forecast`'s surrogate uses.
-DEFAULT_SURROGATE = 'a_inf'
+#: The method :func:`choose_forecast`'s surrogate uses: ``band_mass`` (h15cal, measured
+#: in docs/estimation.md "Under bem water": the mass bias of ``a_inf``, +21 to +33 %
+#: against a bem truth, becomes -3 to +14 %; the RMS error equal with a correct model and
+#: a dead sensor, 1.4 times a_inf's under the model error).
+DEFAULT_SURROGATE = 'band_mass'
 
 
 def coefficient_surrogate(model, modes: int | None = None, method: str = 'modes'
