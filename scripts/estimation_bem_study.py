@@ -73,7 +73,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--members', type=int, default=32)
     ap.add_argument('--seconds', type=float, default=8.0)
-    ap.add_argument('--only', help='run the cases whose name contains this')
+    ap.add_argument('--only', help='run only these cases (comma-separated: a full case '
+                    'name, or a part of names)')
     args = ap.parse_args()
     prior = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml').replace(
         vehicle_speed=SPEED, vehicle_start_x=START_X, vehicle_mass=PRIOR_T)
@@ -93,8 +94,10 @@ def main() -> None:
                     '_band': simulate(fit_b.model, duration_s=args.seconds).disp,
                     '_bandmass': simulate(fit_bm.model, duration_s=args.seconds).disp}
     results, truths = {}, {}
+    names = {c[0] for c in cases(prior)}
     for name, truth_model, water, fixed, opts in cases(prior):
-        if args.only and args.only not in name:
+        if args.only and not any(o == name or (o not in names and o in name)
+                                 for o in args.only.split(',')):
             continue
         layout = SensorLayout(imu_pontoons=imus, timestamp_jitter_s=0.0005,
                               dropout_probability=opts.get('dropout', 0.0))
