@@ -16,7 +16,7 @@ configuration by :func:`choose_forecast`:
 - ``surrogate``: a coefficient model standing in for the bem water
   (:func:`coefficient_surrogate`), per-pontoon added-mass and added-pitch-inertia
   coefficients and two damping ratios, by one of four methods: ``band_mass`` (the
-  default, measured better for the mass): the mean diagonal of A(omega_1), the bem
+  default, measured better): the mean diagonal of A(omega_1), the bem
   database at the longest bem mode's own frequency (the band the loaded chain responds
   in), over the pontoon's mass and pitch inertia, the configured damping ratios;
   ``band``: the same added mass and damping constants matched to the bem model's
@@ -161,9 +161,9 @@ DEFAULT_MODES = 8
 #: ``band_mass``: band's added mass with the configured ratios (as ``a_inf``).
 SURROGATE_METHODS = ('a_inf', 'modes', 'band', 'band_mass')
 #: The method :func:`choose_forecast`'s surrogate uses: ``band_mass`` (h15cal, measured
-#: in docs/estimation.md "Under bem water": the mass bias of ``a_inf``, +21 to +33 %
-#: against a bem truth, becomes -3 to +14 %; the RMS error equal with a correct model and
-#: a dead sensor, 1.4 times a_inf's under the model error).
+#: in docs/estimation.md "Under bem water" against bem truths: RMS error at the unmeasured
+#: nodes 0.51-0.79 of the open loop's against ``a_inf``'s 0.79-0.94, spread-to-error
+#: 0.61-0.79 against 0.41-0.67; the final mass -3 to +14 % against a_inf's -10 to 0 %).
 DEFAULT_SURROGATE = 'band_mass'
 
 
