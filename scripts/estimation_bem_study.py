@@ -19,8 +19,11 @@ members, 8 s of data, prior vehicle mass 50 t. Truths (all bem):
 
 ``bem_model_error/bem_memory``: the bem forecast with the members' radiation states
 analysed with the rest (``Forecast.analyse_memory``; measured worse, so off). Each
-against three forecasts: ``bem``, ``surrogate`` (the A_inf-diagonal surrogate, the
-default) and ``surrogate_modes`` (the surrogate fitted to the 8 longest modes); "open loop"
+against five forecasts: ``bem``, ``surrogate`` (the A_inf-diagonal surrogate, method
+``a_inf``, the default until h15cal), ``surrogate_modes`` (fitted to the 8 longest
+modes), ``surrogate_band`` (A(omega_1) and B(omega_1) at the longest bem mode) and
+``surrogate_bandmass`` (A(omega_1), the configured damping ratios: method ``band_mass``,
+the node's default now); "open loop"
 is the prior bem twin run without sensors (the twin the default scenario runs), and
 ``open_loop_surrogate`` that forecast's surrogate run open loop.
 Writes docs/estimation_bem_study.json and prints the table of docs/estimation.md.
