@@ -151,16 +151,17 @@ def score(result: EstimateResult, truth_t, truth_nodes, layout: SensorLayout, *,
           true_mass_kg: float | None = None, entry_time_s: float | None = None,
           open_loop_nodes=None, mass_tolerance: float = 0.10) -> dict:
     """Scores of an estimate against a truth history (truth_t (T,) s, truth_nodes (T, N+1)
-    m), over the result's times (every reading time): RMS error (m) at measured nodes (the two nodes of each
-    sensed pontoon) and at the others; spread-to-error ratio (all nodes and analysis
-    times: sqrt((M + 1) / M) times the RMS ensemble std (ddof 1) over the RMS error of
-    the ensemble mean, 1 for a reliable ensemble of M members: Fortin, Abaza, Anctil
-    and Turcotte 2014, J. Hydrometeorology 15, "Why should ensemble spread match the RMSE
-    of the ensemble mean?": E[(mean - truth)^2] = (M + 1) / M E[s^2] for a reliable
-    ensemble; also Leutbecher and Palmer 2008; the factor is 1 when M is unknown); with
-    ``open_loop_nodes`` (T, N+1) the open-loop twin's RMS errors and the ratios; with true_mass_kg and entry_time_s, the first time (s after entry)
-    from which the mass estimate stays within mass_tolerance (relative) and the final
-    relative mass error; NIS mean per degree of freedom."""
+    m), over the result's times (every reading time): RMS error (m) at measured nodes (the
+    two nodes of each sensed pontoon) and at the others; spread-to-error ratio (all nodes
+    and times: sqrt((M + 1) / M) times the RMS ensemble std (ddof 1) over the RMS error of
+    the ensemble mean, 1 for a reliable ensemble of M members: Fortin, Abaza, Anctil and
+    Turcotte 2014, J. Hydrometeorology 15, "Why should ensemble spread match the RMSE of
+    the ensemble mean?": E[(mean - truth)^2] = (M + 1) / M E[s^2] for a reliable ensemble;
+    also Leutbecher and Palmer 2008; the factor is 1 when M is unknown); with
+    ``open_loop_nodes`` (T, N+1) the open-loop twin's RMS errors and the ratios; with
+    true_mass_kg and entry_time_s, the first time (s after entry) from which the mass
+    estimate stays within mass_tolerance (relative) and the final relative mass error; NIS
+    mean per degree of freedom."""
     truth = on_time_base(truth_t, truth_nodes, result.t)
     err = result.mean_m - truth
     n1 = truth.shape[1]
