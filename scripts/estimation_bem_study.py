@@ -146,6 +146,7 @@ def main() -> None:
         out.write_text(json.dumps({'members': args.members, 'seconds': args.seconds,
                                    'surrogate': fit.summary(), 'surrogate_modes': fit_m.summary(),
                                    'surrogate_band': fit_b.summary(),
+                                   'surrogate_band_mass': fit_bm.summary(),
                                    'surrogate_fit_s': fit_s,
                                    'cases': results}, indent=1, default=str) + '\n')
     _table(results)
