@@ -19,8 +19,11 @@ members, 8 s of data, prior vehicle mass 50 t. Truths (all bem):
 
 ``bem_model_error/bem_memory``: the bem forecast with the members' radiation states
 analysed with the rest (``Forecast.analyse_memory``; measured worse, so off). Each
-against three forecasts: ``bem``, ``surrogate`` (the A_inf-diagonal surrogate, the
-default) and ``surrogate_modes`` (the surrogate fitted to the 8 longest modes); "open loop"
+against five forecasts: ``bem``, ``surrogate`` (the A_inf-diagonal surrogate, method
+``a_inf``, the default until h15cal), ``surrogate_modes`` (fitted to the 8 longest
+modes), ``surrogate_band`` (A(omega_1) and B(omega_1) at the longest bem mode) and
+``surrogate_bandmass`` (A(omega_1), the configured damping ratios: method ``band_mass``,
+the node's default now); "open loop"
 is the prior bem twin run without sensors (the twin the default scenario runs), and
 ``open_loop_surrogate`` that forecast's surrogate run open loop.
 Writes docs/estimation_bem_study.json and prints the table of docs/estimation.md.
@@ -60,7 +63,8 @@ def cases(prior):
                         pitch_damping_ratio=prior.pitch_damping_ratio * 2, vehicle_mass=TRUE_T)
     mass = prior.replace(vehicle_mass=TRUE_T)
     out = [('bem_model_error/bem_memory', err, 'bem_memory', {}, {})]
-    for water in ('bem', 'surrogate', 'surrogate_modes'):
+    for water in ('bem', 'surrogate', 'surrogate_modes', 'surrogate_band',
+                  'surrogate_bandmass'):
         out += [(f'bem_model_error/{water}', err, water, {}, {}),
                 (f'bem_mass_only/{water}', mass, water, FIXED, {}),
                 (f'bem_model_error_dead/{water}', err, water, {}, {'dead': 7}),
@@ -72,7 +76,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--members', type=int, default=32)
     ap.add_argument('--seconds', type=float, default=8.0)
-    ap.add_argument('--only', help='run the cases whose name contains this')
+    ap.add_argument('--only', help='run only these cases (comma-separated: a full case '
+                    'name, or a part of names)')
     args = ap.parse_args()
     prior = BridgeModel.from_yaml(config_dir() / 'reference_50t.yaml').replace(
         vehicle_speed=SPEED, vehicle_start_x=START_X, vehicle_mass=PRIOR_T)
@@ -80,16 +85,22 @@ def main() -> None:
     t0 = time.perf_counter()
     fit = coefficient_surrogate(prior, method='a_inf')
     fit_m = coefficient_surrogate(prior, method='modes')
+    fit_b = coefficient_surrogate(prior, method='band')
+    fit_bm = coefficient_surrogate(prior, method='band_mass')
     fit_s = time.perf_counter() - t0
-    print('surrogates', json.dumps([fit.summary(), fit_m.summary()]), f'({fit_s:.2f} s)',
-          flush=True)
+    print('surrogates', json.dumps([fit.summary(), fit_m.summary(), fit_b.summary()]),
+          f'({fit_s:.2f} s)', flush=True)
     ol = simulate(prior, duration_s=args.seconds)
     # each surrogate run open loop ('': the a_inf one, also the bem rows' reference)
     ol_surrogate = {'': simulate(fit.model, duration_s=args.seconds).disp,
-                    '_modes': simulate(fit_m.model, duration_s=args.seconds).disp}
+                    '_modes': simulate(fit_m.model, duration_s=args.seconds).disp,
+                    '_band': simulate(fit_b.model, duration_s=args.seconds).disp,
+                    '_bandmass': simulate(fit_bm.model, duration_s=args.seconds).disp}
     results, truths = {}, {}
+    names = {c[0] for c in cases(prior)}
     for name, truth_model, water, fixed, opts in cases(prior):
-        if args.only and args.only not in name:
+        if args.only and not any(o == name or (o not in names and o in name)
+                                 for o in args.only.split(',')):
             continue
         layout = SensorLayout(imu_pontoons=imus, timestamp_jitter_s=0.0005,
                               dropout_probability=opts.get('dropout', 0.0))
@@ -104,12 +115,14 @@ def main() -> None:
         t1 = time.perf_counter()
         # surrogate_modes: the alternative surrogate (fitted to the modes), measured beside
         # bem_memory: the bem forecast with the radiation states analysed (measured worse)
-        fw.DEFAULT_SURROGATE = 'modes' if water == 'surrogate_modes' else 'a_inf'
+        fw.DEFAULT_SURROGATE = {'surrogate_modes': 'modes',
+                                'surrogate_band': 'band',
+                                'surrogate_bandmass': 'band_mass'}.get(water, 'a_inf')
         fw.Forecast.analyse_memory_default = water == 'bem_memory'
         res = run_estimator(prior, layout, t, y, vehicle=lambda s: (START_X + SPEED * s, SPEED),
                             settings=EstimatorSettings(members=args.members, seed=5,
                                                        mass_prior_kg=PRIOR_T, **fixed),
-                            forecast_water=water.replace('_modes', '').replace('_memory', ''))
+                            forecast_water=water.split('_')[0])
         fw.DEFAULT_SURROGATE = 'a_inf'
         fw.Forecast.analyse_memory_default = False
         ol_s = ol_surrogate[water.replace('surrogate', '') if 'surrogate' in water else '']
@@ -132,6 +145,8 @@ def main() -> None:
         out = ROOT / 'docs' / 'estimation_bem_study.json'
         out.write_text(json.dumps({'members': args.members, 'seconds': args.seconds,
                                    'surrogate': fit.summary(), 'surrogate_modes': fit_m.summary(),
+                                   'surrogate_band': fit_b.summary(),
+                                   'surrogate_band_mass': fit_bm.summary(),
                                    'surrogate_fit_s': fit_s,
                                    'cases': results}, indent=1, default=str) + '\n')
     _table(results)
