@@ -20,6 +20,7 @@ twin:
     advice_process: true         # speed advice in a child process (wall clock only; read-only)
     input_bag: ''                # '' = inputs from topics; a path = inputs from this bag (read-only)
     ensemble_members: 32         # members of the ensemble Kalman filter (with a sensors section), [2, 1024] (read-only)
+    sensor_catch_up: true        # thin the filter's analyses while it is behind its data (read-only)
     vehicle_mass: 50000.0        # kg, used until a vehicle/mass message arrives
     warn_accumulation_m: 0.05    # m, accumulation ahead of the vehicle raising WARN
     error_accumulation_m: 0.15   # m, ... raising ERROR (must be > warn)

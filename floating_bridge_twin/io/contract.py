@@ -191,7 +191,10 @@ OUTPUTS = (
           'members step), `imu_received`, `gnss_received`, `sensor_messages_rejected`, '
           '`sensor_rejected_<reason>`, `last_sensor_rejection`, '
           '`sensor_messages_late_in_filter`, `sensor_messages_dropped_behind`, '
-          '`posterior_lag_s`, `assimilation_busy_s`, `sensor_fusion_reason` (why it is off), '
+          '`posterior_lag_s`, `assimilation_busy_s`, `sensor_analysis_every` (the filter '
+          'analyses every so many readings now: more than configured while it catches up '
+          'a backlog), `sensor_catch_up` (analyses the catch-up left out so far), '
+          '`sensor_fusion_reason` (why it is off), '
           '`nis`, `nis_dof`, `nis_per_dof` (normalised innovation squared of the last '
           'analysis, and over all), `analyses`, `mass_estimate_kg`, `mass_std_kg`, '
           '`sensors_excluded` (stale, dead, gated). After the reset service, '
@@ -223,7 +226,8 @@ DIAGNOSTICS_KEYS = {
         'sensor_messages_dropped_behind', 'posterior_lag_s', 'assimilation_busy_s',
         'sensor_forecast_water', 'sensor_rejected_<reason>', 'sensor_fusion_reason', 'nis',
         'nis_dof', 'nis_per_dof', 'analyses', 'mass_estimate_kg', 'mass_std_kg',
-        'sensors_excluded', 'last_sensor_rejection'),
+        'sensors_excluded', 'last_sensor_rejection', 'sensor_analysis_every',
+        'sensor_catch_up'),
     'reset': ('resets', 't_s', 'steps', 'vehicle_x_m', 'clock_ns'),
     'numerical health': ('t_s', 'steps', 'vehicle_x_m', 'vehicle_speed_m_s', 'vehicle_mass_kg',
                          'q', 'dq'),

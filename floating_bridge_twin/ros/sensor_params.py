@@ -49,7 +49,8 @@ def sensor_layout(node) -> SensorLayout | None:
 
 def sensor_setup(node, layout: SensorLayout | None, bag: str) -> dict:
     """The Twin's sensor keyword arguments: the layout, the ensemble's settings
-    (``ensemble_members``, the vehicle-mass prior of the ``vehicle_mass`` parameter) and,
+    (``ensemble_members``, the vehicle-mass prior of the ``vehicle_mass`` parameter), the
+    catch-up (``sensor_catch_up``, runtime/assimilation.py CatchUp) and,
     with an input bag, its sensor messages and sensor time zero."""
     if layout is None:
         return {}
@@ -57,8 +58,12 @@ def sensor_setup(node, layout: SensorLayout | None, bag: str) -> dict:
     from floating_bridge_twin.io.sensor_input import read_sensor_events
     settings = EstimatorSettings(members=int(node.get_parameter('ensemble_members').value),
                                  mass_prior_kg=float(node.get_parameter('vehicle_mass').value))
+    catch_up = node.get_parameter('sensor_catch_up').value
+    if not isinstance(catch_up, bool):
+        raise InputError(f'twin: invalid parameter sensor_catch_up: must be true or false, '
+                         f'got {catch_up!r}')
     out = {'sensors': layout, 'sensor_settings': settings, 'sensor_events': [],
-           'sensor_t0_ns': None}
+           'sensor_t0_ns': None, 'sensor_catch_up': catch_up}
     if bag:
         out['sensor_events'] = read_sensor_events(bag)
         rec = read_metadata(bag).get('floating_bridge_twin.sensor_bag', {})

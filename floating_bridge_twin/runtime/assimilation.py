@@ -17,6 +17,17 @@ mass' mean and standard deviation, ``probability_exceed_warn`` (the fraction of 
 whose deck uplift ahead of the vehicle is at least the warning level, by the wave
 detector's own measure, :func:`floating_bridge_twin.analysis.detector.measure_deck`) and
 the NIS statistics and excluded sensors for diagnostics.
+
+Catch-up (:class:`CatchUp`): when the machine is slower than its data (the node's child
+process needs more than 1 CPU s per s of data, e.g. on a loaded machine), each request
+carries more data than the last and the posterior falls behind the clock. A request
+whose backlog -- the data time from the posterior to its newest ready sample time, s --
+exceeds :data:`CATCH_UP_ENTER_S` doubles the analysis interval (every ``analysis_every``
+x 2, x 4 ... readings, at most :data:`CATCH_UP_MAX_GAP_S` apart; rows with a GNSS height
+are analysed still); one whose backlog is under :data:`CATCH_UP_LEAVE_S` halves it
+again, down to the configured ``analysis_every``. The decision uses only the request's
+stamps, never wall time: the inline path and the child give the same posterior for the
+same requests, and a request without backlog is analysed exactly as without catch-up.
 """
 
 from __future__ import annotations
@@ -31,7 +42,53 @@ from floating_bridge_twin.analysis.estimation.enkf import OBS_REASONS, OBS_USED
 from floating_bridge_twin.analysis.estimation.estimator import EstimatorSettings, TwinEstimator
 from floating_bridge_twin.core.errors import InputError
 
-__all__ = ['SensorAssimilator', 'AssimilationSnapshot']
+__all__ = ['SensorAssimilator', 'AssimilationSnapshot', 'CatchUp', 'CATCH_UP_ENTER_S',
+           'CATCH_UP_LEAVE_S', 'CATCH_UP_MAX_GAP_S']
+
+#: A request with more backlog than this (s of data from the posterior to its newest
+#: reading) thins the analyses. The node's child gets in each request the data that came
+#: while it ran the previous one, so the posterior lags by about twice the backlog: at
+#: 0.4 s, 2 x 0.4 + the 0.02 s latency window stays under the 1 s after which the node
+#: stops publishing the posterior (sensor_fusion.MAX_POSTERIOR_LAG_S). A child keeping
+#: up sees 0.01-0.1 s.
+CATCH_UP_ENTER_S = 0.4
+#: A request with less backlog than this (s) returns one step towards the configured
+#: rate (hysteresis: between the two bounds the interval is held).
+CATCH_UP_LEAVE_S = 0.1
+#: The longest interval between analyses catch-up makes (s): the filter's default
+#: dead-sensor age (EstimatorSettings.dead_after_s, 1 s), and about the time the
+#: vehicle takes to cross a pontoon at 6 m/s.
+CATCH_UP_MAX_GAP_S = 1.0
+
+
+class CatchUp:
+    """The catch-up policy (mutable; module doc): ``every`` (readings) is
+    ``analysis_every * 2**level``, level 0..``max_level`` (the largest with ``every`` /
+    ``rate_hz`` <= CATCH_UP_MAX_GAP_S); :meth:`update` with each request's backlog (s).
+    ``enabled`` False: always the configured rate."""
+
+    def __init__(self, analysis_every: int, rate_hz: float, enabled: bool = True):
+        if not isinstance(enabled, bool):
+            raise InputError(f'catch_up must be True or False, got {enabled!r}')
+        self.base, self.enabled = int(analysis_every), enabled
+        self.level = self.max_level = 0
+        while self.base * 2 ** (self.max_level + 1) <= CATCH_UP_MAX_GAP_S * rate_hz + 1e-9:
+            self.max_level += 1
+
+    @property
+    def every(self) -> int:
+        """Analyse every so many readings now."""
+        return self.base * 2 ** self.level
+
+    def update(self, backlog_s: float) -> int:
+        """A request with ``backlog_s`` (s) of data behind its newest reading: one level
+        up above CATCH_UP_ENTER_S, one down under CATCH_UP_LEAVE_S; returns ``every``."""
+        if self.enabled:
+            if backlog_s > CATCH_UP_ENTER_S:
+                self.level = min(self.level + 1, self.max_level)
+            elif backlog_s < CATCH_UP_LEAVE_S:
+                self.level = max(self.level - 1, 0)
+        return self.every
 
 
 @dataclass(frozen=True)
@@ -42,7 +99,8 @@ class AssimilationSnapshot:
     ``hinges_at_stops`` for the mean); ``mass_kg``, ``mass_std_kg``;
     ``probability_exceed_warn`` (0..1); ``nis``, ``nis_dof`` of the last analysis and
     ``nis_ratio`` (sum NIS / sum dof so far); ``excluded`` row name -> reason at the last
-    analysis; ``analyses`` so far."""
+    analysis; ``analyses`` so far; ``analysis_every`` (readings) the catch-up's interval
+    now and ``thinned`` the analyses it left out so far (:class:`CatchUp`)."""
 
     t: float
     mean_m: np.ndarray
@@ -57,21 +115,27 @@ class AssimilationSnapshot:
     nis_ratio: float
     excluded: dict
     analyses: int
+    analysis_every: int
+    thinned: int
 
 
 class SensorAssimilator:
     """The node's ensemble twin (mutable; module doc). model, layout as
     :class:`TwinEstimator`; vehicle_x_m, vehicle_speed_m_s: the vehicle at t = 0 (m, m/s);
     latency_s (s, >= 0): how long a slot waits for late messages; warn_m (m) and
-    lookahead_m (m): the wave warning's level and window."""
+    lookahead_m (m): the wave warning's level and window; catch_up: thin the analyses
+    of a request with a backlog (:class:`CatchUp`; False: always ``analysis_every``)."""
 
     def __init__(self, model, layout, settings: EstimatorSettings | None = None, *,
                  vehicle_x_m: float | None = None, vehicle_speed_m_s: float | None = None,
-                 latency_s: float = 0.02, warn_m: float = 0.05, lookahead_m: float = 30.0):
+                 latency_s: float = 0.02, warn_m: float = 0.05, lookahead_m: float = 30.0,
+                 catch_up: bool = True):
         if not (math.isfinite(latency_s) and latency_s >= 0):
             raise InputError(f'latency_s must be >= 0 s, got {latency_s!r} s')
         self.est = TwinEstimator(model, layout, settings, vehicle_x_m=vehicle_x_m,
                                  vehicle_speed_m_s=vehicle_speed_m_s)
+        self.catch_up = CatchUp(self.est.settings.analysis_every, layout.rate_hz, catch_up)
+        self.thinned = 0                  # analyses the catch-up left out
         self.model, self.layout = model, layout
         self.latency_s, self.warn_m, self.lookahead_m = latency_s, warn_m, lookahead_m
         self._slots: dict[tuple[str, int], np.ndarray] = {}
@@ -153,13 +217,22 @@ class SensorAssimilator:
                 del self._slots[(kind, i)]
         n = 0
         est = self.est
-        for key in sorted(ready):
+        keys = sorted(ready)
+        # the backlog this request brings: its data time from the posterior on (s)
+        every = self.catch_up.update(keys[-1] * 1e-9 - est.t) if keys else self.catch_up.every
+        for key in keys:
             t = key * 1e-9
             x, v = vehicle(float(est.t))
             est.forecast_to(t, vehicle_x_m=x, vehicle_speed_m_s=v)
-            if est.analysis_due(self._count, ready[key]):
-                self._last = est.assimilate(ready[key])
+            row = ready[key]
+            if est.analysis_due(self._count, row, every):
+                self._last = est.assimilate(row)
                 n += 1
+            elif est.analysis_due(self._count, row):
+                # left out by the catch-up: its sensors count as seen (not stale) as if
+                # analysed (every is a multiple of analysis_every: the rest is unchanged)
+                est.mark_seen(row)
+                self.thinned += 1
             self._count += 1
             self._done_t = t
         return n
@@ -188,4 +261,4 @@ class SensorAssimilator:
             post.t, post.mean_m, post.std_m, q_mean, stop_side, float(post.params_mean[0]),
             float(post.params_std[0]), self._p_exceed,
             math.nan if an is None else an.nis, 0 if an is None else an.dof,
-            est.nis.ratio(), excluded, est.nis.count)
+            est.nis.ratio(), excluded, est.nis.count, self.catch_up.every, self.thinned)

@@ -99,12 +99,14 @@ class SensorFusion:
     model: the bridge; layout: the SensorLayout; settings: EstimatorSettings (members,
     seed, mass prior); frame_id: the bridge frame GNSS points must be in; warn_m,
     lookahead_m (m): the warning level and window of ``probability_exceed_warn``; log:
-    the twin's LimitedLog.
+    the twin's LimitedLog; catch_up: thin the analyses when the filter falls behind its
+    data (runtime/assimilation.py CatchUp; the node's ``sensor_catch_up``).
     """
 
     def __init__(self, model, layout, settings: EstimatorSettings, *, frame_id: str,
-                 warn_m: float, lookahead_m: float, log):
+                 warn_m: float, lookahead_m: float, log, catch_up: bool = True):
         self.model, self.layout, self.settings = model, layout, settings
+        self.catch_up = catch_up
         self.frame_id = frame_id
         self.warn_m, self.lookahead_m = warn_m, lookahead_m
         self._log = log
@@ -136,7 +138,7 @@ class SensorFusion:
         return SensorAssimilator(self.model, self.layout, self.settings,
                                  vehicle_x_m=NO_VEHICLE_X_M, vehicle_speed_m_s=0.0,
                                  latency_s=LATENCY_S, warn_m=self.warn_m,
-                                 lookahead_m=self.lookahead_m)
+                                 lookahead_m=self.lookahead_m, catch_up=self.catch_up)
 
     def _clear(self) -> None:
         self.origin_ns = None
@@ -188,7 +190,7 @@ class SensorFusion:
             self.worker = AssimilationWorker(
                 self.model, self.layout, self.settings, vehicle_x_m=NO_VEHICLE_X_M,
                 vehicle_speed_m_s=0.0, latency_s=LATENCY_S, warn_m=self.warn_m,
-                lookahead_m=self.lookahead_m)
+                lookahead_m=self.lookahead_m, catch_up=self.catch_up)
             self.mode = 'process'
             if wait and not self.worker.wait_ready(WORKER_READY_TIMEOUT_S):
                 self._log('warning', f'assimilation process not ready after '
@@ -418,7 +420,9 @@ class SensorFusion:
             kv += [('nis', f'{snap.nis:.3f}'), ('nis_dof', str(snap.nis_dof)),
                    ('nis_per_dof', f'{snap.nis_ratio:.3f}'), ('analyses', str(snap.analyses)),
                    ('mass_estimate_kg', f'{snap.mass_kg:.1f}'),
-                   ('mass_std_kg', f'{snap.mass_std_kg:.1f}')]
+                   ('mass_std_kg', f'{snap.mass_std_kg:.1f}'),
+                   ('sensor_analysis_every', str(snap.analysis_every)),
+                   ('sensor_catch_up', str(snap.thinned))]
             for row, why in snap.excluded.items():
                 if why in ('stale', 'dead', 'gated'):
                     excluded.setdefault(row.split('/')[0], why)

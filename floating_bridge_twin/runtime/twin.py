@@ -128,6 +128,8 @@ class Twin(CrossingMixin, OutputsMixin):
         or None: the twin runs open loop, exactly as without this code
         (:mod:`~floating_bridge_twin.runtime.sensor_fusion` otherwise).
     :param sensor_settings: the ensemble's EstimatorSettings (members, seed, mass prior).
+    :param sensor_catch_up: thin the analyses when the filter falls behind its data
+        (the node's ``sensor_catch_up``; runtime/assimilation.py CatchUp).
     :param sensor_events: sensor messages of the input bag (``io/sensor_input.py``
         SensorEvent), fed by clock time shifted as the vehicle inputs are;
         ``sensor_t0_ns`` (ns): the bag's sensor time zero (its ``t0_ns`` metadata; None:
@@ -140,7 +142,7 @@ class Twin(CrossingMixin, OutputsMixin):
                  wall_s: Callable[[], float] = time.perf_counter,
                  mono_ns: Callable[[], int] = time.monotonic_ns, frame_id: str = FRAME_ID,
                  sensors=None, sensor_settings=None, sensor_events=None,
-                 sensor_t0_ns: int | None = None):
+                 sensor_t0_ns: int | None = None, sensor_catch_up: bool = True):
         self.model = model
         self.fusion = None              # SensorFusion, with sensors (after _reset_core)
         self.frame_id = frame_id
@@ -171,7 +173,8 @@ class Twin(CrossingMixin, OutputsMixin):
         if sensors is not None:
             self.fusion = SensorFusion(model, sensors, sensor_settings, frame_id=frame_id,
                                        warn_m=self.p['warn_accumulation_m'],
-                                       lookahead_m=self.p['lookahead_m'], log=self._log)
+                                       lookahead_m=self.p['lookahead_m'], log=self._log,
+                                       catch_up=sensor_catch_up)
         self._sensor_events = list(sensor_events or ())
         self._sensor_t0_ns = sensor_t0_ns
         self.guard = InputGuard(model.bridge_length, self.p['stale_after_s'], frame_id=frame_id)

@@ -392,15 +392,25 @@ class TwinEstimator:
         return max(n, 0)
 
     # ------------------------------------------------------------------ analysis
-    def analysis_due(self, count: int, y) -> bool:
+    def analysis_due(self, count: int, y, every: int | None = None) -> bool:
         """Whether the reading row y (n_obs,) at sample count ``count`` (0-based, every
-        sample time counted) is analysed: every ``analysis_every``-th, and any row that
-        carries a GNSS height (GNSS comes at a few Hz, off the IMU analysis slots, and is
-        the only direct height measurement: forecasting past it would discard it)."""
-        if count % self.settings.analysis_every == 0:
+        sample time counted) is analysed: every ``every``-th (default ``analysis_every``;
+        the node's catch-up passes a multiple of it, runtime/assimilation.py), and any row
+        that carries a GNSS height (GNSS comes at a few Hz, off the IMU analysis slots,
+        and is the only direct height measurement: forecasting past it would discard it)."""
+        if count % (self.settings.analysis_every if every is None else every) == 0:
             return True
         g = self.layout.gnss_slice
         return g.stop > g.start and bool(np.isfinite(np.asarray(y, dtype=float)[g]).any())
+
+    def mark_seen(self, y) -> np.ndarray:
+        """The sensors with a reading in y (n_obs,) are seen now (their stale and dead age
+        restarts), without an analysis: :meth:`assimilate` does it, and the node's
+        catch-up for a row it does not analyse (a sensor is not stale because the filter
+        did not look). Returns the rows with a reading (n_obs,) bool."""
+        seen = np.isfinite(np.asarray(y, dtype=float))
+        self._last_seen[np.unique(self._row_sensor[seen])] = self.t
+        return seen
 
     def predicted(self) -> np.ndarray:
         """The observation operator on every member now: (M, n_obs)."""
@@ -414,8 +424,7 @@ class TwinEstimator:
         if y.shape != (self.op.n_obs,):
             raise InputError(f'y must have shape ({self.op.n_obs},) (one value per sensor '
                              f'row), got {y.shape}')
-        seen = np.isfinite(y)
-        self._last_seen[np.unique(self._row_sensor[seen])] = self.t
+        seen = self.mark_seen(y)
         age = self.t - self._last_seen[self._row_sensor]
         exclude = np.zeros(y.size, dtype=np.int8)
         exclude[~seen & (age > np.maximum(s.stale_after_s, self._period))] = OBS_STALE
