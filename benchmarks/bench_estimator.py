@@ -61,15 +61,17 @@ class Stage:
         return timed
 
 
-def child_path(model, layout, t, y, members: int) -> dict:
+def child_path(model, layout, t, y, members: int, every: int = 5) -> dict:
     """CPU seconds per second of data of the node's child process's own path
     (``assimilation_worker.apply_batch`` on a ``SensorAssimilator``, the snapshots
     included), fed as the node feeds it at 100 Hz: every 10 ms the IMU messages stamped in
-    that interval, the vehicle's sample and the clock time to advance to."""
+    that interval, the vehicle's sample and the clock time to advance to; analyses every
+    ``every`` readings (what the node's catch-up does behind a backlog, runtime/assimilation.py
+    CatchUp)."""
     from floating_bridge_twin.runtime.assimilation import SensorAssimilator
     from floating_bridge_twin.runtime.assimilation_worker import (Batch, VehicleHistory,
                                                                   apply_batch)
-    settings = EstimatorSettings(members=members, mass_prior_kg=50000.0)
+    settings = EstimatorSettings(members=members, mass_prior_kg=50000.0, analysis_every=every)
     sa = SensorAssimilator(model, layout, settings, vehicle_x_m=-6.0, vehicle_speed_m_s=6.0)
     history = VehicleHistory()
     pontoons = layout.imu_pontoons
@@ -154,7 +156,7 @@ def main() -> None:
            'mass_end_kg': float(est.posterior().params_mean[0]),
            'load_average_1min': os.getloadavg()[0], 'cpus': os.cpu_count()}
     if args.child:
-        out.update(child_path(model, layout, t, y, args.members))
+        out.update(child_path(model, layout, t, y, args.members, args.every))
     print(json.dumps(out, indent=1))
 
 
