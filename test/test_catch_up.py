@@ -19,7 +19,8 @@ from floating_bridge_twin.core.config import config_dir
 from floating_bridge_twin.core.errors import InputError
 from floating_bridge_twin.core.model import BridgeModel
 from floating_bridge_twin.runtime.assimilation import (CATCH_UP_ENTER_S, CATCH_UP_LEAVE_S,
-                                                       CatchUp, SensorAssimilator)
+                                                       CATCH_UP_MAX_GAP_S, CatchUp,
+                                                       SensorAssimilator)
 from floating_bridge_twin.runtime.assimilation_worker import Batch, VehicleHistory, apply_batch
 
 SECONDS = 3.4
@@ -64,18 +65,22 @@ def _run(prior, layout, t, y, catch_up, plan):
 
 def test_policy_steps_up_to_the_cap_holds_and_steps_back():
     """CatchUp alone, on backlogs (s): each request above CATCH_UP_ENTER_S doubles the
-    interval (5 -> 10 -> 20 -> 40 -> 80 readings at 100 Hz), never past 1 s between
-    analyses (80, not 160); between the bounds it holds; each request under
-    CATCH_UP_LEAVE_S halves it, back to the configured 5 and no lower. Disabled, it
-    stays at 5 whatever the backlog; a non-bool switch is refused."""
+    interval (5 -> 10 -> 20 readings at 100 Hz), never past CATCH_UP_MAX_GAP_S = 0.2 s
+    between analyses (20, not 40); between the bounds it holds; each request under
+    CATCH_UP_LEAVE_S halves it, back to the configured 5 and no lower. At 400 Hz the
+    cap is 80 readings; a configured interval already past the cap is kept. Disabled,
+    it stays at 5 whatever the backlog; a non-bool switch is refused."""
     c = CatchUp(5, 100.0)
-    up = [c.update(3.0) for _ in range(6)]
-    assert up == [10, 20, 40, 80, 80, 80]
+    assert CATCH_UP_MAX_GAP_S == 0.2
+    up = [c.update(3.0) for _ in range(4)]
+    assert up == [10, 20, 20, 20]
     mid = 0.5 * (CATCH_UP_ENTER_S + CATCH_UP_LEAVE_S)
-    assert [c.update(mid) for _ in range(3)] == [80, 80, 80]
-    assert [c.update(0.01) for _ in range(6)] == [40, 20, 10, 5, 5, 5]
+    assert [c.update(mid) for _ in range(3)] == [20, 20, 20]
+    assert [c.update(0.01) for _ in range(4)] == [10, 5, 5, 5]
     assert c.update(CATCH_UP_ENTER_S) == 5                   # the bound itself: no step
-    assert CatchUp(5, 10.0).max_level == 1                   # 10 Hz: 5, 10 readings (1 s)
+    fast = CatchUp(5, 400.0)
+    assert [fast.update(1.0) for _ in range(5)] == [10, 20, 40, 80, 80]
+    assert CatchUp(50, 100.0).update(3.0) == 50              # 0.5 s configured: kept
     off = CatchUp(5, 100.0, enabled=False)
     assert [off.update(b) for b in (3.0, 3.0, 0.0)] == [5, 5, 5]
     with pytest.raises(InputError, match='catch_up'):

@@ -55,10 +55,12 @@ CATCH_UP_ENTER_S = 0.4
 #: A request with less backlog than this (s) returns one step towards the configured
 #: rate (hysteresis: between the two bounds the interval is held).
 CATCH_UP_LEAVE_S = 0.1
-#: The longest interval between analyses catch-up makes (s): the filter's default
-#: dead-sensor age (EstimatorSettings.dead_after_s, 1 s), and about the time the
-#: vehicle takes to cross a pontoon at 6 m/s.
-CATCH_UP_MAX_GAP_S = 1.0
+#: The longest interval between analyses catch-up makes (s): at 0.2 s (every 20th
+#: reading at 100 Hz) the analyses are under 10 % of the filter's CPU (the forecast is
+#: the rest), so longer intervals gain no speed, and they cost accuracy: the
+#: model_error+20 study's unmeasured RMS is 0.27 of the open loop's at 0.2 s, 0.41 at
+#: 0.4 s, 0.69 at 0.8 s (benchmarks/README.md, bench_catch_up.py).
+CATCH_UP_MAX_GAP_S = 0.2
 
 
 class CatchUp:

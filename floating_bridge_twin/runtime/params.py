@@ -80,8 +80,8 @@ PARAMS = (
     Param('ensemble_members', 32, 'members', 'ensemble Kalman filter members assimilating '
           'the pontoon sensors (only with a sensors section)', 2, 1024, read_only=True),
     Param('sensor_catch_up', True, '', 'when the ensemble falls behind its data (a request '
-          'with more than 0.4 s of backlog), analyse every 2, 4 ... times fewer readings (at '
-          'most 1 s apart; GNSS rows always) until it is back under 0.1 s '
+          'with more than 0.4 s of backlog), analyse 2, 4 ... times fewer readings (at '
+          'most 0.2 s apart; GNSS rows always) until it is back under 0.1 s '
           '(runtime/assimilation.py CatchUp); false: always analysis_every', read_only=True),
     Param('vehicle_mass', None, 'kg', 'vehicle mass until a vehicle/mass message arrives',
           0.0, MAX_MASS_KG, lo_open=True),
