@@ -10,14 +10,16 @@ CPU seconds it took here, rounded up to the node's 10 ms tick, and the next requ
 handed over at that tick, as ``SensorFusion._exchange`` does. ``--slow`` 2 emulates a
 machine (or a load) that gives the child half the CPU this process had.
 
-Prints, for each slowdown and catch-up off / on: the CPU s per s of data, the analyses
+Prints, for each slowdown and catch-up off / on (medians of ``--repeat`` interleaved runs,
+and each run): the CPU s per s of data, the analyses
 and those the catch-up left out, the posterior's lag behind the clock (the largest, and
 the share of the run's clock time it was within ``MAX_POSTERIOR_LAG_S``, when the node
 publishes it), the intervals the catch-up used, and the RMS error (m) of the published
 mean's node displacements against the truth at the posterior's time (all nodes, from
 the vehicle's entry on). Results with the machine in benchmarks/README.md.
 
-    nice -n 10 .venv/bin/python benchmarks/bench_catch_up.py [--seconds 10] [--slow 1.5,2.2,3]
+    nice -n 10 .venv/bin/python benchmarks/bench_catch_up.py [--seconds 10]
+        [--slow 1.5,2,2.5] [--repeat 3]
 """
 
 from __future__ import annotations
@@ -94,8 +96,9 @@ def emulate(model, layout, t, y, truth, slow: float, catch_up: bool, members: in
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--seconds', type=float, default=10.0, help='data seconds')
-    ap.add_argument('--slow', default='1.5,2.2,3', help='slowdowns (comma-separated)')
+    ap.add_argument('--slow', default='1.5,2,2.5', help='slowdowns (comma-separated)')
     ap.add_argument('--members', type=int, default=32)
+    ap.add_argument('--repeat', type=int, default=3, help='runs of each case (medians)')
     args = ap.parse_args()
     model = BridgeModel.from_yaml(config_dir() / 'reference_50t_coefficients.yaml').replace(
         vehicle_speed=6.0, vehicle_start_x=-6.0)
@@ -106,9 +109,18 @@ def main() -> None:
     t, y = readings_table(layout, truth.imu)
     # untimed: the kernels and the snapshot's paths load
     emulate(model, layout, t[:20], y[:20], truth, 1.0, True, args.members)
+    # interleaved repeats: the CPU time of one run varies by +-10 % with the others' load
     rows = [emulate(model, layout, t, y, truth, float(s), c, args.members)
-            for s in args.slow.split(',') for c in (False, True)]
-    print(json.dumps({'data_s': float(t[-1]), 'members': args.members, 'rows': rows,
+            for _ in range(args.repeat) for s in args.slow.split(',') for c in (False, True)]
+    median = {}
+    for r in rows:
+        median.setdefault(f"slow {r['slow']:g}, catch_up {r['catch_up']}", []).append(r)
+    keys = ('emulated_per_data_s', 'lag_max_s', 'share_published', 'thinned',
+            'rms_published_m', 'mass_end_kg')
+    median = {name: {k: float(np.median([r[k] for r in rs])) for k in keys}
+              for name, rs in median.items()}
+    print(json.dumps({'data_s': float(t[-1]), 'members': args.members, 'repeat': args.repeat,
+                      'median': median, 'rows': rows,
                       'load_average_1min': os.getloadavg()[0], 'cpus': os.cpu_count()},
                      indent=1))
 
