@@ -117,12 +117,37 @@ def _only_bag_error(fn, *args, **kwargs):
         return None
 
 
-_RSS0_KB = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+def _status_kb(key: str) -> int:
+    """A ``kB`` field of /proc/self/status (VmRSS, VmHWM)."""
+    with open('/proc/self/status') as f:
+        for line in f:
+            if line.startswith(key + ':'):
+                return int(line.split()[1])
+    raise KeyError(key)
+
+
+@pytest.fixture(scope='module')
+def rss_mark():
+    """What the memory test measures from: (reader of the peak RSS in kB, baseline kB).
+
+    On Linux the kernel's peak mark (VmHWM) is reset to the current RSS here, just before
+    the mutated-MCAP examples, so the peak read afterwards is theirs alone, whatever other
+    tests ran before in this process (under xdist a worker runs many; a peak left by one of
+    them hid the examples' own and its growth, counted from import time, failed the limit
+    at 365 MB). Elsewhere: the process's lifetime peak (ru_maxrss), from now. The fixture
+    groups this file's users on one xdist worker (conftest.py), in file order."""
+    try:
+        with open('/proc/self/clear_refs', 'w') as f:
+            f.write('5')
+        return (lambda: _status_kb('VmHWM')), _status_kb('VmRSS')
+    except OSError:
+        peak = lambda: resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # noqa: E731
+        return peak, peak()
 
 
 @FUZZ_MCAP
 @given(mutated_mcap())
-def test_mutated_mcap_through_every_reader_raises_only_bag_error(case):
+def test_mutated_mcap_through_every_reader_raises_only_bag_error(rss_mark, case):
     """Mutated bundled bags and recorder files: read_vehicle_bag, read_messages (list)
     and recover (summary only, then rewriting) return or raise BagError, nothing else,
     within the deadline; a recovered rewrite is itself a finished file that
@@ -141,11 +166,13 @@ def test_mutated_mcap_through_every_reader_raises_only_bag_error(case):
         assert counts == s.counts
 
 
-def test_fuzz_memory_stayed_bounded():
-    """After the mutated-MCAP examples (this test runs after them), the process's peak
-    RSS has grown by less than 300 MB: no mutated length field made a reader allocate
-    what the file claims."""
-    grown_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - _RSS0_KB) / 1024
+def test_fuzz_memory_stayed_bounded(rss_mark):
+    """After the mutated-MCAP examples (this test runs after them, on the same worker),
+    the process's peak RSS since just before them (``rss_mark``) is less than 300 MB
+    above the RSS it had then: no mutated length field made a reader allocate what the
+    file claims."""
+    peak_kb, base_kb = rss_mark
+    grown_mb = (peak_kb() - base_kb) / 1024
     assert grown_mb < 300, grown_mb
 
 
