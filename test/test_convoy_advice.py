@@ -29,7 +29,7 @@ from test_twin import _twin
 BAGS = Path(__file__).resolve().parent.parent / 'bags'
 COARSE = dict(spacings_m=(15.25, 30.5), floor_m_s=2.5, top_m_s=3.5, tol_m_s=1.0,
               dt_s=0.004, every=25)
-#: wall time (s) the niced child may take on a loaded machine (~6 s of CPU at load 9)
+#: wall time (s) the child may take on a loaded machine (~6 s of CPU at load 9)
 CHILD_TIMEOUT_S = 240.0
 
 
@@ -67,7 +67,10 @@ def test_twin_advises_each_vehicle_and_the_column_spacing_from_the_convoy_bags()
     run itself: one 50 t at the advised speed stays normal, at one tolerance more not (the
     excess left out of this check, no static table: the other quantities decide)."""
     tw = _twin()
-    tw.convoy_advisor = ConvoyAdvisor(tw.model, **COARSE)
+    # nice 0 (the default adds 10 for a node's child): this test waits for the answer, and
+    # a niced child on a loaded machine beside the other xdist worker got ~5 % of a core
+    # (172 s of wall time for ~6 s of CPU); test_node_convoy does the same
+    tw.convoy_advisor = ConvoyAdvisor(tw.model, nice=0, **COARSE)
     try:
         t_ns, data = _column('convoy_4x50t_30p5m')
         tw.on_vehicles(t_ns, data)
