@@ -26,8 +26,11 @@ demo: $(STAMP)
 ## Run the full test suite: two xdist workers, then the wall-clock-timed tests alone.
 ## One BLAS thread per worker: two workers with OpenBLAS's default two threads each on
 ## two cores made the bem realisation's fit 13.7 s instead of 1.8 s (docs/validation.md).
+## --dist loadgroup: the tests sharing a module-scoped fixture (a twin's recording, a
+## built wheel) run on one worker, so it is built once (test/conftest.py; phase times in
+## benchmarks/README.md, "Test-suite time").
 test: $(STAMP)
-	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -p no:cacheprovider -n 2 -m 'not serial' test
+	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -p no:cacheprovider -n 2 --dist loadgroup -m 'not serial' test
 	$(PY) -m pytest -q -p no:cacheprovider -m serial test
 
 bench: $(STAMP)
