@@ -24,8 +24,6 @@ import numpy as np
 import pytest
 from proc_helpers import sigkill, ros_domain
 
-pytestmark = pytest.mark.serial   # rates and kill instants in wall-clock time
-
 ROOT = Path(__file__).resolve().parent.parent
 BAG = ROOT / 'bags' / 'realistic_crossing_50t.mcap'
 TOPICS = ('/vehicle/speed', '/vehicle/position', '/vehicle/mass', '/bridge/pontoon_poses',
@@ -72,6 +70,7 @@ def killed_run(tmp_path_factory):
     return rec, kill_ns
 
 
+@pytest.mark.serial              # the kill instant in wall-clock time
 def test_sigkilled_recording_recovers_up_to_about_the_last_second(killed_run, tmp_path):
     """recover() on the SIGKILLed file: not complete, every topic present, the last log
     time within 1 s of the kill (0.5 s chunks), the model/parameter metadata there; the
@@ -121,6 +120,7 @@ def test_sigkilled_recording_recovers_up_to_about_the_last_second(killed_run, tm
     assert by_stream == s.counts
 
 
+@pytest.mark.serial              # rates in wall-clock time
 def test_sigkilled_recording_counts_match_the_bag_and_the_rates(killed_run):
     """The recovered inputs are the source bag's messages, in order, each shifted by one
     common offset (the node feeds the bag by node-clock time) with the same values; the
@@ -195,13 +195,16 @@ def test_demo_runs_the_twin_on_a_bag_and_summarizes_its_recording(tmp_path):
     of the run; the fast heavy crossing raises WARN; the summary files say so; the twin
     runs the node's default scenario, which is bem water (``make demo``'s model). A second
     run, on the coefficient file through ``--config``, replaces twin.mcap on purpose
-    instead of refusing and says it ran the coefficient water."""
+    instead of refusing and says it ran the coefficient water. (Lock-step, one tick per
+    /clock step: nothing here is a wall-clock rate, so it runs in the parallel phase, on
+    this worker's slice of ROS domain ids.)"""
     import json
     from rosbags.highlevel import AnyReader
     from floating_bridge_twin.cli import demo
     bag = ROOT / 'bags' / 'crossing_50t_15ms.mcap'
     out = tmp_path / 'demo'
-    assert demo.main(['--bag', str(bag), '--out', str(out), '--duration', '6']) == 0
+    domain = ['--domain-id', str(ros_domain())]
+    assert demo.main(['--bag', str(bag), '--out', str(out), '--duration', '6', *domain]) == 0
     s = json.loads((out / 'summary.json').read_text())
     node, rec = s['node'], s['recording']
     assert node['ticks'] == 601 and node['steps'] == 6000, node
@@ -226,7 +229,7 @@ def test_demo_runs_the_twin_on_a_bag_and_summarizes_its_recording(tmp_path):
     first = (out / 'twin.mcap').stat().st_size
     coef = ROOT / 'msg_config' / 'reference_50t_coefficients.yaml'
     assert demo.main(['--bag', str(bag), '--out', str(out), '--duration', '1',
-                      '--config', str(coef)]) == 0
+                      '--config', str(coef), *domain]) == 0
     s2 = json.loads((out / 'summary.json').read_text())
     assert s2['node']['hydro_model'] == 'coefficients'
     assert s2['recording']['counts']['/bridge/pontoon_poses'] == 101
