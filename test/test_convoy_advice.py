@@ -67,9 +67,9 @@ def test_twin_advises_each_vehicle_and_the_column_spacing_from_the_convoy_bags()
     run itself: one 50 t at the advised speed stays normal, at one tolerance more not (the
     excess left out of this check, no static table: the other quantities decide)."""
     tw = _twin()
-    # nice 0 (the default adds 10 for a node's child): this test waits for the answer, and
-    # a niced child on a loaded machine beside the other xdist worker got ~5 % of a core
-    # (172 s of wall time for ~6 s of CPU); test_node_convoy does the same
+    # nice 0 (the default adds 10 for a node's child), as test_node_convoy: this test
+    # waits for the answer, and at +10 the child gets only what the other xdist worker
+    # and the rest of the machine leave it
     tw.convoy_advisor = ConvoyAdvisor(tw.model, nice=0, **COARSE)
     try:
         t_ns, data = _column('convoy_4x50t_30p5m')
