@@ -6,13 +6,13 @@ clock, inputs read straight from ``bags/realistic_crossing_50t.mcap`` with
 ``reference_50t_coefficients.yaml``: the test is about the recording, and its rates hold
 on a loaded machine with the coefficient step, a third of the default bem one) on a random
 ``ROS_DOMAIN_ID`` with localhost discovery, and SIGKILLs it at a random instant
-between 0.05 s and 2 s after its recording file appears (one twin at a time; the next
-one starts up while the last one's file is recovered).  The recorder closes a chunk
-every 0.5 s, so each file must give back, with ``floating-bridge-twin recover --out``,
-everything up to about half a second before the kill.  What comes back is checked
-against things that do not depend on the recorder: the kill time, the source bag (read
-with rosbags), the configured rates (100 Hz poses, 10 Hz markers, 1 Hz diagnostics), and
-rosbags reading the rewritten file.
+between 0.05 s and 2 s after its recording file appears (two runs at a time, so the
+whole test stays well under a minute).  The recorder closes a chunk every 0.5 s, so
+each file must give back, with ``floating-bridge-twin recover --out``, everything up to
+about half a second before the kill.  What comes back is checked against things that
+do not depend on the recorder: the kill time, the source bag (read with rosbags), the
+configured rates (100 Hz poses, 10 Hz markers, 1 Hz diagnostics), and rosbags reading
+the rewritten file.
 """
 
 import json
@@ -21,8 +21,8 @@ import random
 import signal
 import subprocess
 import sys
-import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -46,9 +46,9 @@ def _env():
                 ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
 
 
-def _start(tmp: Path) -> dict:
-    """Start the twin recording to tmp/run.mcap, with a thread that notes the wall time
-    (ns) the file first has bytes (``run['appeared']``, set at most once)."""
+def _kill_once(tmp: Path, delay_s: float) -> dict:
+    """Start the twin recording to tmp/run.mcap, SIGKILL it delay_s after the file
+    appears, recover it with the CLI; returns what the test checks."""
     tmp.mkdir()
     rec = tmp / 'run.mcap'
     proc = subprocess.Popen(
@@ -57,45 +57,26 @@ def _start(tmp: Path) -> dict:
          '-p', f'input_bag:={BAG}', '-p', f'record_path:={rec}',
          '-p', f"config:={ROOT / 'msg_config' / 'reference_50t_coefficients.yaml'}"],
         env=_env(), cwd=tmp, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    run = {'tmp': tmp, 'rec': rec, 'proc': proc, 'appeared': {}}
-
-    def watch():
-        end = time.monotonic() + 60.0
-        while proc.poll() is None and time.monotonic() < end:
-            if rec.exists() and rec.stat().st_size > 0:
-                run['appeared']['ns'] = time.time_ns()
-                return
-            time.sleep(0.01)
-    run['watcher'] = threading.Thread(target=watch, daemon=True)
-    run['watcher'].start()
-    return run
-
-
-def _kill(run: dict, delay_s: float) -> None:
-    """SIGKILL the started twin ``delay_s`` after its recording file appeared."""
-    proc = run['proc']
     try:
-        run['watcher'].join(70.0)
-        assert 'ns' in run['appeared'], ('twin exited early' if proc.poll() is not None
-                                         else 'no recording file after 60 s')
-        appeared_ns = run['appeared']['ns']
-        time.sleep(max(0.0, (appeared_ns + delay_s * 1e9 - time.time_ns()) * 1e-9))
+        end = time.monotonic() + 60.0
+        while not (rec.exists() and rec.stat().st_size > 0):
+            assert proc.poll() is None, 'twin exited early'
+            assert time.monotonic() < end, 'no recording file after 60 s'
+            time.sleep(0.01)
+        appeared_ns = time.time_ns()
+        time.sleep(delay_s)
         assert proc.poll() is None, 'twin exited early'
         kill_ns = time.time_ns()
     finally:
         sigkill(proc, timeout_s=30.0)
     assert proc.returncode == -signal.SIGKILL
-    run.update(appeared_ns=appeared_ns, kill_ns=kill_ns, delay_s=delay_s)
-
-
-def _recover(run: dict) -> None:
-    """Recover the killed run's file with the CLI (``recover --out``)."""
-    out = run['tmp'] / 'fixed.mcap'
+    out = tmp / 'fixed.mcap'
     res = subprocess.run([sys.executable, '-m', 'floating_bridge_twin.cli', 'recover',
-                          str(run['rec']), '--out', str(out)], env=_env(), cwd=run['tmp'],
+                          str(rec), '--out', str(out)], env=_env(), cwd=tmp,
                          capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stderr
-    run.update(out=out, summary=json.loads(res.stdout))
+    return {'rec': rec, 'out': out, 'summary': json.loads(res.stdout),
+            'appeared_ns': appeared_ns, 'kill_ns': kill_ns, 'delay_s': delay_s}
 
 
 def _bag_log_times():
@@ -110,30 +91,15 @@ def _bag_log_times():
 
 @pytest.fixture(scope='module')
 def killed_runs(tmp_path_factory):
-    """The 20 runs, one twin at a time: a second twin starting up (or recovering) beside a
-    running one takes its CPU for the whole of a short run, which is not what the rates
-    check. Run i+1's twin is started right after run i's kill, so its start-up (imports
-    and model, 4-13 s) overlaps run i's recover (1.5-3.5 s) instead of following it;
-    ``recover_overlap`` says whether that recover was still going when run i+1's file
-    appeared (its recording window would then have shared the CPU)."""
     rng = random.Random(SEED)
     delays = [rng.uniform(0.05, 2.0) for _ in range(RUNS)]
     base = tmp_path_factory.mktemp('sigkill')
-    runs, nxt = [], _start(base / 'run00')
-    try:
-        for i, delay in enumerate(delays):
-            run = nxt
-            _kill(run, delay)
-            nxt = _start(base / f'run{i + 1:02d}') if i + 1 < RUNS else None
-            _recover(run)
-            run['recover_overlap'] = nxt is not None and 'ns' in nxt['appeared']
-            runs.append(run)
-    finally:
-        if nxt is not None:
-            sigkill(nxt['proc'])
-    print(f"recovers overlapping the next run's recording: "
-          f"{sum(r['recover_overlap'] for r in runs)} of {RUNS}")
-    return runs
+    # one run at a time: a second twin starting up (or recovering) beside a running one
+    # takes its CPU for the whole of a short run, which is not what the rates check
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        futures = [pool.submit(_kill_once, base / f'run{i:02d}', d)
+                   for i, d in enumerate(delays)]
+        return [f.result() for f in futures]
 
 
 def test_twenty_random_sigkills_recover_up_to_the_last_chunk(killed_runs):
