@@ -2,17 +2,20 @@
 
 Runs ``TwinNode`` in this process (real rclpy, private context, random domain, wall
 clock, 100 Hz, N = 15, ``msg_config/reference_50t_coefficients.yaml`` by default;
-``--config`` for the bem default, whose members step its coefficient surrogate) fed the bundled
-``bags/sensors_50t_06ms.mcap`` through ``input_bag`` (vehicle topics and 5 IMUs at 100
-Hz on pontoons 0, 4, 7, 10, 14), twice in the same run: without sensors (no ``sensors.*``
-parameters: the open-loop twin) and with them (the bag's layout as ``sensors.*``, 32
-members by default: the ensemble in its child process, the tick never waiting for it).
+``--config`` for the bem default, whose members step its coefficient surrogate) fed the
+bundled ``bags/sensors_50t_06ms.mcap`` (a coefficient-water truth; ``--bag`` for another,
+e.g. ``bags/sensors_50t_06ms_bem.mcap``, the bem-water truth for the default) through
+``input_bag`` (vehicle topics and 5 IMUs at 100 Hz on pontoons 0, 4, 7, 10, 14), twice in
+the same run: without sensors (no ``sensors.*`` parameters: the open-loop twin) and with
+them (the bag's layout as ``sensors.*``, 32 members by default: the ensemble in its child
+process, the tick never waiting for it).
 Per case it prints ticks per second of wall time, dropped core steps, the tick time
 p50 / p99 / max (us, the node's own diagnostics), the posterior's lag behind the clock
 (s: median and max over the run, sampled every tick once the first posterior came), the
 child's time per request (s) and the mass estimate at the end.
 
 Usage: python benchmarks/bench_node_sensors.py [--seconds S] [--members M] [--config YAML]
+       [--bag MCAP]
 """
 
 import argparse
@@ -39,12 +42,13 @@ ROOT = Path(__file__).resolve().parent.parent
 BAG = ROOT / 'bags' / 'sensors_50t_06ms.mcap'
 
 
-def run_case(config: Path, seconds: float, sensors: dict | None, members: int) -> dict:
+def run_case(config: Path, bag: Path, seconds: float, sensors: dict | None,
+             members: int) -> dict:
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=random.randint(1, 101))
     node = None
     try:
-        over = {'config': str(config), 'input_bag': str(BAG), 'ensemble_members': members,
+        over = {'config': str(config), 'input_bag': str(bag), 'ensemble_members': members,
                 **(sensors or {})}
         node = TwinNode(context=ctx, parameter_overrides=[Parameter(k, value=v)
                                                           for k, v in over.items()])
@@ -95,14 +99,18 @@ def main() -> int:
     ap.add_argument('--seconds', type=float, default=20.0, help='wall seconds per case')
     ap.add_argument('--members', type=int, default=32)
     ap.add_argument('--config', default=str(config_dir() / 'reference_50t_coefficients.yaml'))
+    ap.add_argument('--bag', type=Path, default=BAG,
+                    help='sensor bag (make-sensor-bag) fed through input_bag')
     args = ap.parse_args()
-    meta = read_metadata(BAG)['floating_bridge_twin.sensor_bag']
+    meta = read_metadata(args.bag)['floating_bridge_twin.sensor_bag']
+    print(f'config {args.config}, bag {args.bag} (made from {json.loads(meta.get("config", '"?"'))})', flush=True)
     lay = SensorLayout.from_mapping(json.loads(meta['sensors']))
     sensors = {f'sensors.{k}': v for k, v in lay.to_mapping().items() if v != []}
     print(f'load average before: {os.getloadavg()}', flush=True)
     res = {}
     for name, sens in (('without sensors', None), ('with sensors', sensors)):
-        res[name] = r = run_case(Path(args.config), args.seconds, sens, args.members)
+        res[name] = r = run_case(Path(args.config), args.bag, args.seconds, sens,
+                                     args.members)
         print(name, json.dumps(r, default=float), flush=True)
     print(f'load average after: {os.getloadavg()}')
     a, b = res['without sensors'], res['with sensors']
