@@ -234,3 +234,43 @@ def test_make_sensor_bag_reads_back_with_three_readers(tmp_path, capsys):
     assert rec['truth_model']['bridge']['hinge_play'] == 0.047 and rec['seed'] == 5
     assert main(args) == 2
     assert 'exists; add --force to replace it' in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('name, config', [
+    ('sensors_50t_06ms', 'reference_50t_coefficients.yaml'),
+    ('sensors_50t_06ms_bem', 'reference_50t.yaml')])
+def test_bundled_sensor_bag_names_its_scenario_and_truth(name, config):
+    """Each bundled sensor bag (scripts/make_sensor_bags.py) is for the twin of one scenario:
+    its metadata names that config, its config_model has that config's water model
+    (coefficients / bem, read from the YAML independently) with the database relative to the
+    config folder (no machine path), and its truth_model is the config with hinge play x 1.5
+    and 65 t at 6 m/s from -12 m. Its truth CSV has the columns of ``simulate --csv`` (t,
+    vehicle_x, node_0..node_15) at 100 rows/s from t = 0 and the vehicle where the truth
+    puts it (x = -12 + 6 t m, to the CSV's 1e-6 m)."""
+    import yaml
+
+    from floating_bridge_twin.io.mcap_read import read_metadata
+    bag = ROOT / 'bags' / f'{name}.mcap'
+    meta = {k: json.loads(v) for k, v in
+            read_metadata(bag)['floating_bridge_twin.sensor_bag'].items()}
+    assert meta['config'] == config
+    raw = yaml.safe_load((ROOT / 'msg_config' / config).read_text(encoding='utf-8'))
+    water = raw['hydro'].get('model', 'coefficients')
+    for key in ('config_model', 'truth_model'):
+        hydro = meta[key]['hydro']
+        assert hydro.get('model', 'coefficients') == water, (key, hydro)
+        assert hydro.get('database') == raw['hydro'].get('database'), (key, hydro)
+    play = raw['bridge']['hinge_play']
+    assert meta['config_model']['bridge']['hinge_play'] == play
+    assert meta['truth_model']['bridge']['hinge_play'] == pytest.approx(1.5 * play, rel=1e-12)
+    assert meta['truth_model']['vehicle'] == {**meta['config_model']['vehicle'],
+                                              'mass': 65000.0, 'speed': 6.0, 'start_x': -12.0}
+    assert meta['sensors']['imu_pontoons'] == [0, 4, 7, 10, 14]
+    csv = ROOT / 'bags' / meta['truth_csv']
+    assert csv.name == f'{name}_truth.csv'
+    header = csv.read_text(encoding='utf-8').splitlines()[0].split(',')
+    assert header == ['t', 'vehicle_x'] + [f'node_{j}' for j in range(16)]
+    data = np.loadtxt(csv, delimiter=',', skiprows=1)
+    np.testing.assert_allclose(data[:, 0], np.arange(len(data)) * 0.01, atol=2e-6)
+    assert data[-1, 0] == pytest.approx(meta['duration_s'], abs=0.01)
+    np.testing.assert_allclose(data[:, 1], -12.0 + 6.0 * data[:, 0], atol=1e-5)

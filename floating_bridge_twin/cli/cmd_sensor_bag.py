@@ -23,6 +23,7 @@ An existing bag is refused without ``--force``. Every argument is checked before
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -130,6 +131,17 @@ def _sensor_messages(truth, t0_ns: int, seed: int):
     return out
 
 
+def _portable(model_dict: dict, config) -> dict:
+    """``model_dict`` (BridgeModel.to_dict) with ``hydro.database`` relative to the folder of
+    ``config``, as the YAML writes it: the bag's metadata then names no path of the machine
+    that made it, and the same scenario gives the same bag from any checkout."""
+    db = model_dict.get('hydro', {}).get('database')
+    if not db:
+        return model_dict
+    rel = os.path.relpath(db, Path(config).resolve().parent)
+    return {**model_dict, 'hydro': {**model_dict['hydro'], 'database': Path(rel).as_posix()}}
+
+
 def make_sensor_bag(config, out, *, params=None, sensors=None, gnss=None, rate_hz=None,
                     gnss_rate_hz=None, noise=None, bias=None, dropout=None, jitter=None,
                     seed: int = 0, truth: str = '', with_mass: bool = False,
@@ -192,10 +204,10 @@ def make_sensor_bag(config, out, *, params=None, sensors=None, gnss=None, rate_h
         if r is not None:
             bias_rows[name] = {f'pontoon_{k}': [float(b) for b in r.bias[j]]
                                for j, k in enumerate(r.pontoons)}
-    meta = {'config': Path(config).name, 'config_model': prior.to_dict(),
+    meta = {'config': Path(config).name, 'config_model': _portable(prior.to_dict(), config),
             'truth': truth or '', 'seed': int(seed),
             'with_mass': bool(with_mass), 'sensors': layout.to_mapping(),
-            'truth_model': model.to_dict(), 'drawn_biases': bias_rows,
+            'truth_model': _portable(model.to_dict(), config), 'drawn_biases': bias_rows,
             'vehicle_sensors': vparams, 'latency_s': list(LATENCY_S),
             't0_ns': SENSOR_BAG_T0_NS, 'duration_s': float(dur),
             'truth_csv': truth_csv_path(bag).name}
