@@ -224,9 +224,11 @@ def _readme(rows: list[dict]) -> str:
               '## Other bags', '',
               '- `bags/convoys.md`: the convoy bags `convoy_4x50t_*.mcap`',
               '  (`scripts/make_convoy_bags.py`).',
-              '- `bags/sensors.md`: the pontoon-sensor bag `sensors_50t_06ms.mcap` (IMUs on',
-              '  five pontoons, the vehicle topics without the mass) and its truth',
-              '  `sensors_50t_06ms_truth.csv` (`scripts/make_sensor_bags.py`).', '']
+              '- `bags/sensors.md`: the pontoon-sensor bags `sensors_50t_06ms.mcap` (a',
+              '  coefficient-water truth, for `reference_50t_coefficients.yaml`) and',
+              '  `sensors_50t_06ms_bem.mcap` (a bem-water truth, for the default',
+              '  `reference_50t.yaml`): IMUs on five pontoons, the vehicle topics without the',
+              '  mass, each with its truth `<stem>_truth.csv` (`scripts/make_sensor_bags.py`).', '']
     return '\n'.join(lines)
 
 
