@@ -103,7 +103,8 @@ def main() -> int:
                     help='sensor bag (make-sensor-bag) fed through input_bag')
     args = ap.parse_args()
     meta = read_metadata(args.bag)['floating_bridge_twin.sensor_bag']
-    print(f'config {args.config}, bag {args.bag} (made from {json.loads(meta.get("config", '"?"'))})', flush=True)
+    made_from = json.loads(meta.get('config', 'null'))
+    print(f'config {args.config}, bag {args.bag} (made from {made_from})', flush=True)
     lay = SensorLayout.from_mapping(json.loads(meta['sensors']))
     sensors = {f'sensors.{k}': v for k, v in lay.to_mapping().items() if v != []}
     print(f'load average before: {os.getloadavg()}', flush=True)
