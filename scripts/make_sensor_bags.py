@@ -64,7 +64,7 @@ def _shocks(bag: Path) -> tuple[int, float]:
 
 
 def make_one(name: str, config: Path, out: Path) -> tuple[list[str], str]:
-    """Make bag ``name`` of scenario ``config`` in ``out``; its sensors.md paragraph and
+    """Make bag ``name`` of scenario ``config`` in ``out``; its bags/sensors.md paragraph and
     table rows."""
     bag = out / f'{name}.mcap'
     s = make_sensor_bag(config, bag, sensors=SENSORS, gnss='', rate_hz=RATE_HZ,
