@@ -66,10 +66,10 @@ def _per_member(value, name: str, M: int, unit: str, *, lo: float, hi: float,
     return arr
 
 
-def member_models(model, M: int, *, pontoon_mass_scale=None, hinge_play_m=None,
-                  damping_scale=None, added_mass_scale=None) -> list:
-    """The M member models of :func:`member_params` (a model per member, equal members
-    share one object). Keywords as there."""
+def _member_scales(model, M, pontoon_mass_scale, hinge_play_m, damping_scale,
+                   added_mass_scale):
+    """The checked member count and per-member changes of :func:`member_models` and
+    :func:`member_params`: (M, ms, ds, am, hp), each change None or (M,) float."""
     if isinstance(M, bool) or not isinstance(M, (int, np.integer)) or M < 1:
         raise InputError(f'M (members) must be an integer >= 1, got {M!r}')
     _check_model(model, 'member_params')
@@ -79,6 +79,15 @@ def member_models(model, M: int, *, pontoon_mass_scale=None, hinge_play_m=None,
     am = _per_member(added_mass_scale, 'added_mass_scale', M, '(factor)', lo=0.0, hi=1e3)
     hp = _per_member(hinge_play_m, 'hinge_play_m', M, 'rad', lo=0.0, hi=math.pi / 4,
                      nan_ok=True)
+    return M, ms, ds, am, hp
+
+
+def member_models(model, M: int, *, pontoon_mass_scale=None, hinge_play_m=None,
+                  damping_scale=None, added_mass_scale=None) -> list:
+    """The M member models of :func:`member_params` (a model per member, equal members
+    share one object). Keywords as there."""
+    M, ms, ds, am, hp = _member_scales(model, M, pontoon_mass_scale, hinge_play_m,
+                                       damping_scale, added_mass_scale)
     out, seen = [], {}
     for i in range(M):
         key = tuple(None if a is None else float(a[i]) for a in (ms, ds, am, hp))
@@ -124,15 +133,8 @@ def member_params(model, M: int, *, pontoon_mass_scale=None, hinge_play_m=None,
     - ``added_mass_scale`` (factor in [0, 1e3]): both added-mass coefficients (heave mass,
       pitch inertia); with the ratios held the damping follows them.
     """
-    if isinstance(M, bool) or not isinstance(M, (int, np.integer)) or M < 1:
-        raise InputError(f'M (members) must be an integer >= 1, got {M!r}')
-    _check_model(model, 'member_params')
-    M = int(M)
-    ms = _per_member(pontoon_mass_scale, 'pontoon_mass_scale', M, '(factor)', lo=1e-3, hi=1e3)
-    ds = _per_member(damping_scale, 'damping_scale', M, '(factor)', lo=0.0, hi=1e3)
-    am = _per_member(added_mass_scale, 'added_mass_scale', M, '(factor)', lo=0.0, hi=1e3)
-    hp = _per_member(hinge_play_m, 'hinge_play_m', M, 'rad', lo=0.0, hi=math.pi / 4,
-                     nan_ok=True)
+    M, ms, ds, am, hp = _member_scales(model, M, pontoon_mass_scale, hinge_play_m,
+                                       damping_scale, added_mass_scale)
     par = _vector_params(model, M, ms, ds, am, hp)
     par.setflags(write=False)
     return par
@@ -226,6 +228,22 @@ def _checked_par(model, par, M: int) -> np.ndarray:
     return par
 
 
+def check_step(model, ens, dt) -> tuple[int, float]:
+    """The member count M and the step dt (s; None: ``model.dt``) of a step of ``ens`` on
+    ``model``, checked (an EnsembleState with the model's coordinates, dt in (0, 0.05] s);
+    shared by :func:`step_ensemble` and the bem ensemble's step."""
+    if not isinstance(ens, EnsembleState):
+        raise InputError(f'ens must be an EnsembleState, got {type(ens).__name__}')
+    M, n = ens.q.shape
+    if n != model.n_coordinates:
+        raise InputError(f'ens.q must have {model.n_coordinates} coordinates per member for '
+                         f'{model.pontoons} pontoons, got shape {ens.q.shape}')
+    dt = model.dt if dt is None else float(dt)
+    if not (math.isfinite(dt) and 0.0 < dt <= 0.05):
+        raise InputError(f'dt must be finite and in (0, 0.05] s, got {dt!r} s')
+    return M, dt
+
+
 def step_ensemble(model, ens: EnsembleState, dt: float | None = None,
                   par: np.ndarray | None = None) -> np.ndarray:
     """Advance every member of ``ens`` in place by one step dt (s, default ``model.dt``)
@@ -236,15 +254,7 @@ def step_ensemble(model, ens: EnsembleState, dt: float | None = None,
 
     Only ``engine: fast`` and ``hydro.model: coefficients`` (module doc)."""
     _check_model(model, 'step_ensemble')
-    if not isinstance(ens, EnsembleState):
-        raise InputError(f'ens must be an EnsembleState, got {type(ens).__name__}')
-    M, n = ens.q.shape
-    if n != model.n_coordinates:
-        raise InputError(f'ens.q must have {model.n_coordinates} coordinates per member for '
-                         f'{model.pontoons} pontoons, got shape {ens.q.shape}')
-    dt = model.dt if dt is None else float(dt)
-    if not (math.isfinite(dt) and 0.0 < dt <= 0.05):
-        raise InputError(f'dt must be finite and in (0, 0.05] s, got {dt!r} s')
+    M, dt = check_step(model, ens, dt)
     par = _checked_par(model, par, M)
     status = np.empty(M, dtype=np.int8)
     ensemble_kernel(par, ens.q, ens.dq, ens.stop_side, ens.stop_impulse, ens.vehicles,

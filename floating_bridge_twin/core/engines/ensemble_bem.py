@@ -32,8 +32,8 @@ import numpy as np
 
 from floating_bridge_twin.core.engines import fast
 from floating_bridge_twin.core.engines import fast_layout as fl
-from floating_bridge_twin.core.engines.ensemble import _per_member, STATUS_MESSAGES
-from floating_bridge_twin.core.engines.fast_bem import band_weights
+from floating_bridge_twin.core.engines.ensemble import _per_member, check_step, STATUS_MESSAGES
+from floating_bridge_twin.core.engines.fast_bem import band_weights, warm_up_case
 from floating_bridge_twin.core.engines.fast_bem_ensemble import bem_ensemble_kernel
 from floating_bridge_twin.core.ensemble import EnsembleState
 from floating_bridge_twin.core.errors import InputError
@@ -131,23 +131,14 @@ def step_bem_ensemble(model, ens: EnsembleState, z: np.ndarray, dt: float | None
     int8 (0 stepped; else a code of :data:`STATUS_MESSAGES`, that member untouched;
     :func:`ensemble.raise_failed` turns failures into a NumericalError)."""
     _check_bem(model, 'step_bem_ensemble')
-    if not isinstance(ens, EnsembleState):
-        raise InputError(f'ens must be an EnsembleState, got {type(ens).__name__}')
-    M, n = ens.q.shape
-    if n != model.n_coordinates:
-        raise InputError(f'ens.q must have {model.n_coordinates} coordinates per member for '
-                         f'{model.pontoons} pontoons, got shape {ens.q.shape}')
-    zeta, A_inf, A_eff, D0, W, row, R, e, g = _water(model, float(model.dt if dt is None
-                                                                  else dt))
+    M, dt = check_step(model, ens, dt)
+    zeta, A_inf, A_eff, D0, W, row, R, e, g = _water(model, dt)
     shape = (M,) + (2 * model.pontoons, e.size)
     if not (isinstance(z, np.ndarray) and z.shape == shape and z.dtype == np.complex128
             and z.flags.c_contiguous):
         raise InputError(f'z must be a C-contiguous complex array of shape {shape} (the '
                          f'members\' radiation states, radiation_states), got '
                          f'{getattr(z, "shape", None)} {getattr(z, "dtype", type(z).__name__)}')
-    dt = model.dt if dt is None else float(dt)
-    if not (math.isfinite(dt) and 0.0 < dt <= 0.05):
-        raise InputError(f'dt must be finite and in (0, 0.05] s, got {dt!r} s')
     if par is None:
         par = np.tile(fast.params(model), (M, 1))
     elif np.shape(par) != (M, fl.N_PARAMS):
@@ -170,21 +161,10 @@ def step_bem_ensemble(model, ens: EnsembleState, z: np.ndarray, dt: float | None
 
 def warm_up() -> None:
     """Compile (or load from numba's cache) the bem ensemble kernel on a tiny model with a
-    hand-made two-pole realisation (as :func:`fast_bem.warm_up`; no database)."""
-    from floating_bridge_twin.core.model import BridgeModel
-    from floating_bridge_twin.core.radiation import Radiation
-    from floating_bridge_twin.core.state import equilibrium_state
-    N, R = 3, 2
-    poles = np.array([-1.0 + 3.0j, -0.5 + 1.0j])
-    blocks = np.zeros((N, 2 * R + 1, 2, 2, 2), complex)
-    blocks[:, R] = np.eye(2)[None, :, :, None] * 1e3
-    rad = Radiation(N, R, poles, blocks, np.eye(2 * N) * 1e4, 0.0)
-    m = BridgeModel(pontoons=N, hinge_play=1e-3)
-    s = equilibrium_state(m, vehicle_x=-0.001, vehicle_speed=10.0)
+    hand-made two-pole realisation (:func:`fast_bem.warm_up_case`; no database)."""
+    m, s, rad, dt, e, g, D0, W, row = warm_up_case()
+    R = rad.coupling_range
     ens = EnsembleState.from_states([s, s], m)
-    dt = m.dt
-    e, g, _h, D0, _band = rad.discrete(dt)
-    W, row = band_weights(rad, dt)
     z = np.zeros((2,) + rad.zero_state().shape, complex)
     par = np.tile(fast.params(m), (2, 1))
     bem_ensemble_kernel(par, m.draft - m.hinge_height, ens.q, ens.dq, ens.stop_side,

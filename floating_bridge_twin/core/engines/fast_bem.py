@@ -295,10 +295,10 @@ def bem_step(model, par, state, q, dq, warm, dt):
     return q_out, dq_out, side, imp, z_out
 
 
-def warm_up() -> None:
-    """Compile (or load from numba's cache) the kernels of this module on a tiny model
-    (a hand-made two-pole realisation on three pontoons: no database, no fit)."""
-    from floating_bridge_twin.core.engines.kernel_params import params
+def warm_up_case():
+    """A tiny bem case to compile the bem kernels on: three pontoons with a hand-made
+    two-pole realisation (no database, no fit). Returns (model, state at equilibrium with
+    a vehicle at the start, radiation, dt s, its discrete e, g, D0, band W, row)."""
     from floating_bridge_twin.core.model import BridgeModel
     from floating_bridge_twin.core.radiation import Radiation
     from floating_bridge_twin.core.state import equilibrium_state
@@ -309,10 +309,19 @@ def warm_up() -> None:
     rad = Radiation(N, R, poles, blocks, np.eye(2 * N) * 1e4, 0.0)
     m = BridgeModel(pontoons=N, hinge_play=1e-3)
     s = equilibrium_state(m, vehicle_x=-0.001, vehicle_speed=10.0)
-    s.dq[2:] = 1.0
     dt = m.dt
-    e, g, h, D0, band = rad.discrete(dt)
+    e, g, _h, D0, _band = rad.discrete(dt)
     W, row = band_weights(rad, dt)
+    return m, s, rad, dt, e, g, D0, W, row
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the kernels of this module on
+    :func:`warm_up_case`."""
+    from floating_bridge_twin.core.engines.kernel_params import params
+    m, s, rad, dt, e, g, D0, W, row = warm_up_case()
+    N, R = m.pontoons, rad.coupling_range
+    s.dq[2:] = 1.0
     z = rad.zero_state()
     out = (np.empty(N + 1), np.empty(N + 1), np.empty(N - 1, np.int8), np.empty(N - 1),
            np.empty_like(z))
