@@ -8,7 +8,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import time
 from pathlib import Path
 
 import numpy as np
@@ -36,18 +35,11 @@ def _bag_layout():
 
 
 def _lockstep(node, ex, pub, start_ns, n_ticks, period_ns):
-    from rosgraph_msgs.msg import Clock
-    rt = node.runtime
+    from floating_bridge_twin.ros.lockstep import clock_tick
     for k in range(n_ticks):
         t_ns = start_ns + k * period_ns
-        c = Clock()
-        c.clock.sec, c.clock.nanosec = divmod(t_ns, 1_000_000_000)
-        before = rt.ticks
-        pub.publish(c)
-        deadline = time.perf_counter() + 10.0
-        while rt.ticks == before and time.perf_counter() < deadline:
-            ex.spin_once(timeout_sec=0.05)
-        assert rt.ticks > before, f'no tick at sim {(t_ns - start_ns) * 1e-9:.2f} s'
+        assert clock_tick(node.runtime, ex, pub, t_ns, timeout_s=10.0), \
+            f'no tick at sim {(t_ns - start_ns) * 1e-9:.2f} s'
 
 
 def _sensor_params(layout):

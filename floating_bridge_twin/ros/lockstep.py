@@ -33,6 +33,20 @@ __all__ = ['run_lockstep', 'TICK_TIMEOUT_S']
 TICK_TIMEOUT_S = 5.0
 
 
+def clock_tick(rt, ex, pub, t_ns: int, timeout_s: float = TICK_TIMEOUT_S) -> bool:
+    """Publish one /clock message at ``t_ns`` (ns) on ``pub`` and spin ``ex`` until the
+    twin ``rt`` (the node's runtime) has ticked, at most ``timeout_s`` (s) of wall time.
+    Returns whether it ticked."""
+    c = Clock()
+    c.clock.sec, c.clock.nanosec = divmod(int(t_ns), 1_000_000_000)
+    before = rt.ticks
+    pub.publish(c)
+    deadline = time.perf_counter() + timeout_s
+    while rt.ticks == before and time.perf_counter() < deadline:
+        ex.spin_once(timeout_sec=0.05)
+    return rt.ticks != before
+
+
 def run_lockstep(bag: Path, out: Path, *, duration_s: float | None = None,
                   tail_s: float = 3.0, domain_id: int | None = None,
                   config: str | Path | None = None) -> dict:
@@ -76,14 +90,7 @@ def run_lockstep(bag: Path, out: Path, *, duration_s: float | None = None,
         wall0 = time.perf_counter()
         for k in range(n_ticks):
             t_ns = start_ns + k * period_ns
-            c = Clock()
-            c.clock.sec, c.clock.nanosec = divmod(t_ns, 1_000_000_000)
-            before = rt.ticks
-            pub.publish(c)
-            deadline = time.perf_counter() + TICK_TIMEOUT_S
-            while rt.ticks == before and time.perf_counter() < deadline:
-                ex.spin_once(timeout_sec=0.05)
-            if rt.ticks == before:
+            if not clock_tick(rt, ex, pub, t_ns):
                 stalls += 1
                 if stalls >= 3:
                     raise BagError(f'the twin did not tick for {TICK_TIMEOUT_S:g} s of wall '
